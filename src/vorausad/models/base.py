@@ -1,0 +1,247 @@
+"""The detector API every method shares, and its safe on-disk format.
+
+A detector is a small estimator in the scikit-learn style: the constructor takes only
+hyperparameters (explicit, documented keyword arguments), ``fit(train)`` learns from normal
+cycles and returns ``self``, learned state ends with ``_``.
+
+Model folder layout (no pickle anywhere, safe to load from strangers)::
+
+    model.json            {"format": "vorausad-model", "format_version": 1, "detector": name,
+                           "params": {...}, "signal_names": [...], "hz": float, "n_steps": int,
+                           "state": {...JSON state...}, "vorausad_version": "..."}
+    weights.safetensors   named float/int arrays (network weights, PCA components, ...)
+"""
+
+from __future__ import annotations
+
+import inspect
+import json
+import os
+import shutil
+import tempfile
+from abc import ABC, abstractmethod
+from pathlib import Path
+from typing import Any, ClassVar, TypeVar
+
+import numpy as np
+
+from vorausad.data.episodes import Episodes
+from vorausad.errors import DataError, ModelFileError
+
+MODEL_FORMAT = "vorausad-model"
+MODEL_FORMAT_VERSION = 1
+_CONFIG_FILE = "model.json"
+_WEIGHTS_FILE = "weights.safetensors"
+
+D = TypeVar("D", bound="Detector")
+
+
+class Detector(ABC):
+    """Base class of all anomaly detectors.
+
+    Subclasses set ``name`` (the registry key), implement ``fit`` / ``score`` and the two
+    state hooks ``_get_state`` / ``_set_state``; those with a per-time-step score set
+    ``has_timestep_scores = True`` and implement ``score_timesteps``.
+    """
+
+    name: ClassVar[str] = ""
+    has_timestep_scores: ClassVar[bool] = False
+    deterministic: ClassVar[bool] = False
+
+    # Set by fit() through _remember_data().
+    signal_names_: tuple[str, ...]
+    hz_: float
+    n_steps_: int
+
+    # -- the API ------------------------------------------------------------------------------
+    @abstractmethod
+    def fit(self: D, train: Episodes) -> D:
+        """Learn the normal behaviour from ``train`` (normal cycles only); returns self."""
+
+    @abstractmethod
+    def score(self, episodes: Episodes) -> np.ndarray:
+        """(N,) float64 anomaly score per cycle; higher = more anomalous."""
+
+    def score_timesteps(self, episodes: Episodes) -> np.ndarray:
+        """(N, T) float64 anomaly score per time step (0 on padding)."""
+        raise NotImplementedError(f"{self.name} has no per-time-step score")
+
+    # -- parameters -----------------------------------------------------------------------------
+    @classmethod
+    def param_names(cls) -> list[str]:
+        """Names of the constructor's hyperparameters (keyword arguments)."""
+        params = inspect.signature(cls.__init__).parameters.values()
+        return [p.name for p in params if p.name != "self" and p.kind in (p.KEYWORD_ONLY, p.POSITIONAL_OR_KEYWORD)]
+
+    def get_params(self) -> dict[str, Any]:
+        """The constructor arguments of this detector (JSON-compatible)."""
+        return {p: getattr(self, p) for p in self.param_names()}
+
+    def __repr__(self) -> str:
+        args = ", ".join(f"{k}={v!r}" for k, v in self.get_params().items())
+        return f"{type(self).__name__}({args})"
+
+    # -- fitted-data bookkeeping ----------------------------------------------------------------
+    def _remember_data(self, train: Episodes) -> None:
+        if len(train) == 0:
+            raise DataError("the training split is empty: nothing to fit")
+        if train.anomaly.any():
+            raise DataError(f"the training split holds {int(train.anomaly.sum())} anomalous cycles; fit on normal cycles only")
+        self.signal_names_ = tuple(train.signal_names)
+        self.hz_ = float(train.hz)
+        self.n_steps_ = int(train.n_steps)
+
+    @property
+    def is_fitted(self) -> bool:
+        return hasattr(self, "signal_names_")
+
+    def check_compatible(self, episodes: Episodes) -> None:
+        """Raise ``ModelFileError`` naming what differs between the model and ``episodes``."""
+        if not self.is_fitted:
+            raise ModelFileError(f"{self.name}: the detector is not fitted yet")
+        if tuple(episodes.signal_names) != self.signal_names_:
+            mine, theirs = set(self.signal_names_), set(episodes.signal_names)
+            parts = []
+            if mine - theirs:
+                parts.append(f"missing {_few(sorted(mine - theirs))}")
+            if theirs - mine:
+                parts.append(f"unexpected {_few(sorted(theirs - mine))}")
+            if not parts:
+                parts.append("same signals in a different order")
+            raise ModelFileError(
+                f"the data's signals differ from the model's ({len(theirs)} vs {len(mine)}): " + "; ".join(parts)
+            )
+        if abs(float(episodes.hz) - self.hz_) > 1e-6 * max(1.0, self.hz_):
+            raise ModelFileError(f"the data's sample rate is {episodes.hz:g} Hz but the model was trained at {self.hz_:g} Hz")
+
+    def _fit_length(self, episodes: Episodes) -> Episodes:
+        """Pad or truncate ``episodes`` in time to the training length ``n_steps_``."""
+        return fit_length(episodes, self.n_steps_)
+
+    # -- persistence ----------------------------------------------------------------------------
+    @abstractmethod
+    def _get_state(self) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        """Learned state as (named arrays for safetensors, JSON-compatible extras)."""
+
+    @abstractmethod
+    def _set_state(self, arrays: dict[str, np.ndarray], extra: dict[str, Any]) -> None:
+        """Restore what ``_get_state`` returned."""
+
+    def save(self, path: str | os.PathLike[str]) -> Path:
+        """Write the fitted model to folder ``path`` atomically (temp folder + rename)."""
+        from safetensors.numpy import save_file
+
+        from vorausad import __version__
+
+        if not self.is_fitted:
+            raise ModelFileError(f"{self.name}: cannot save a detector that is not fitted")
+        target = Path(path)
+        if target.exists() and not target.is_dir():
+            raise ModelFileError(f"{target} exists and is not a folder")
+        target.parent.mkdir(parents=True, exist_ok=True)
+        arrays, extra = self._get_state()
+        meta = {
+            "format": MODEL_FORMAT,
+            "format_version": MODEL_FORMAT_VERSION,
+            "detector": self.name,
+            "vorausad_version": __version__,
+            "params": self.get_params(),
+            "signal_names": list(self.signal_names_),
+            "hz": self.hz_,
+            "n_steps": self.n_steps_,
+            "state": extra,
+        }
+        tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", dir=target.parent))
+        try:
+            save_file({k: np.ascontiguousarray(v) for k, v in arrays.items()}, str(tmp / _WEIGHTS_FILE))
+            (tmp / _CONFIG_FILE).write_text(json.dumps(meta, indent=2))
+            if target.exists():
+                old = target.with_name(f".{target.name}.old")
+                shutil.rmtree(old, ignore_errors=True)
+                target.rename(old)
+                tmp.rename(target)
+                shutil.rmtree(old, ignore_errors=True)
+            else:
+                tmp.rename(target)
+        except BaseException:
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise
+        return target
+
+    @classmethod
+    def load(cls: type[D], path: str | os.PathLike[str]) -> D:
+        """Load a model folder written by ``save``. On ``Detector`` it picks the class from the file."""
+        from vorausad.models.registry import get_detector_class
+
+        meta, arrays = read_model_folder(path)
+        klass = get_detector_class(meta["detector"]) if cls is Detector else cls
+        if klass.name != meta["detector"]:
+            raise ModelFileError(f"{path} holds a {meta['detector']} model, not {klass.name}")
+        try:
+            det = klass(**meta["params"])
+        except TypeError as exc:
+            raise ModelFileError(f"{path}: parameters do not fit {klass.name}: {exc}") from None
+        det.signal_names_ = tuple(meta["signal_names"])
+        det.hz_ = float(meta["hz"])
+        det.n_steps_ = int(meta["n_steps"])
+        try:
+            det._set_state(arrays, meta.get("state", {}))
+        except (KeyError, ValueError, RuntimeError) as exc:
+            raise ModelFileError(f"{path}: weights do not fit a {klass.name} model: {exc}") from None
+        return det  # type: ignore[return-value]
+
+
+def read_model_folder(path: str | os.PathLike[str]) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+    """(meta, arrays) of a model folder, with every failure turned into ``ModelFileError``."""
+    from safetensors import SafetensorError
+    from safetensors.numpy import load_file
+
+    folder = Path(path)
+    if not folder.is_dir():
+        raise ModelFileError(f"model folder not found: {folder}")
+    cfg = folder / _CONFIG_FILE
+    if not cfg.is_file():
+        raise ModelFileError(f"{folder} is not a vorausad model folder (no {_CONFIG_FILE})")
+    try:
+        meta = json.loads(cfg.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise ModelFileError(f"{cfg} is corrupt: {exc}") from None
+    if not isinstance(meta, dict) or meta.get("format") != MODEL_FORMAT:
+        raise ModelFileError(f"{cfg} is not a vorausad model file")
+    if meta.get("format_version") != MODEL_FORMAT_VERSION:
+        raise ModelFileError(
+            f"{cfg} has model format version {meta.get('format_version')}; this vorausad reads version {MODEL_FORMAT_VERSION}"
+        )
+    for key in ("detector", "params", "signal_names", "hz", "n_steps"):
+        if key not in meta:
+            raise ModelFileError(f"{cfg} lacks the field '{key}'")
+    weights = folder / _WEIGHTS_FILE
+    if not weights.is_file():
+        raise ModelFileError(f"{folder} has no {_WEIGHTS_FILE}")
+    try:
+        arrays = load_file(str(weights))
+    except (SafetensorError, OSError, ValueError) as exc:
+        raise ModelFileError(f"{weights} is corrupt: {exc}") from None
+    return meta, arrays
+
+
+def fit_length(episodes: Episodes, n_steps: int) -> Episodes:
+    """Pad (zeros, mask False) or truncate ``episodes`` in time to ``n_steps``."""
+    from dataclasses import replace
+
+    t = episodes.n_steps
+    if t == n_steps:
+        return episodes
+    if t > n_steps:
+        return replace(episodes, x=np.ascontiguousarray(episodes.x[:, :n_steps]), mask=np.ascontiguousarray(episodes.mask[:, :n_steps]))
+    n, _, s = episodes.x.shape
+    x = np.zeros((n, n_steps, s), dtype=np.float32)
+    mask = np.zeros((n, n_steps), dtype=bool)
+    x[:, :t] = episodes.x
+    mask[:, :t] = episodes.mask
+    return replace(episodes, x=x, mask=mask)
+
+
+def _few(names: list[str], n: int = 4) -> str:
+    head = ", ".join(names[:n])
+    return head + (f" and {len(names) - n} more" if len(names) > n else "")
