@@ -1,0 +1,1 @@
+"""The ``vorausad`` command line: thin commands that wire the library together."""

@@ -1,0 +1,30 @@
+"""Entry point of the ``vorausad`` command. Subcommands live in sibling modules."""
+
+from __future__ import annotations
+
+import click
+
+from vorausad import __version__
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(__version__, prog_name="vorausad")
+def cli() -> None:
+    """Anomaly detection on industrial robot machine data (voraus-AD)."""
+
+
+def _register() -> None:
+    from vorausad.cli import data as data_cmd
+
+    cli.add_command(data_cmd.data)
+
+
+_register()
+
+
+def main() -> None:
+    cli()
+
+
+if __name__ == "__main__":
+    main()

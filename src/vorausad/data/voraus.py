@@ -1,0 +1,131 @@
+"""Reader of the official voraus-AD parquet files (``voraus-ad-dataset-100hz.parquet`` / ``-500hz``).
+
+Train = cycles with setting 72 (PRE_A), test = all other cycles. Cycles are padded to the
+longest training cycle (test cycles longer than that are truncated) and carry a mask; the
+frequency divider keeps every k-th row of each cycle, counted from the cycle's start. Signals
+are standardised with statistics of the (selected) training rows only.
+
+Differences from the reference loader, on purpose: longer test cycles are truncated (batching
+works), padding is masked (it never counts in a loss or score), the divider is applied per cycle
+(not on the global row index), and no pandas DataFrame of float64 copies is built: the signal
+columns are streamed in record batches into the float32 output arrays.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+
+from vorausad import schema
+from vorausad.data._assemble import NanPolicy, build_dataset, check_numeric, estimate_hz, find_cycles
+from vorausad.data.episodes import Dataset
+from vorausad.data.files import open_parquet, require_columns
+from vorausad.data.signals import SignalSpec, resolve_signals
+from vorausad.errors import DataError
+
+#: Schema-metadata key under which the simulator stores per-cycle ground truth (onset / end).
+EVENTS_KEY = b"vorausad.events"
+_LABEL_COLUMNS = ["sample", "anomaly", "category", "setting"]
+_BATCH_ROWS = 65_536
+
+
+def load_voraus(
+    path: str | os.PathLike[str],
+    *,
+    signals: SignalSpec = "machine",
+    frequency_divider: int = 1,
+    train_fraction: float = 1.0,
+    seed: int = 0,
+    with_events: bool = False,
+    nan_policy: NanPolicy = "error",
+    min_rows: int = 16,
+) -> Dataset:
+    """Load an official-layout voraus-AD parquet file.
+
+    Args:
+        path: the parquet file (real or simulated, same layout).
+        signals: a group name from ``schema.SIGNAL_GROUPS`` ("machine" = all 130), signal
+            names or globs (list or comma-separated string).
+        frequency_divider: keep every k-th row of each cycle (10 turns 100 Hz into 10 Hz).
+        train_fraction: seeded random fraction of the training cycles to keep (ablation).
+        seed: seed of that subset.
+        with_events: also read per-cycle ground-truth onset / end (seconds) where the file has
+            them (simulated files); otherwise ``onset`` / ``end`` are ``None``.
+        nan_policy: what to do with NaN / inf in signals: "error" (default; names cycle and
+            signal), "drop-cycle", or "interpolate" (linear in time within the cycle).
+        min_rows: cycles with fewer rows are an error.
+
+    Returns:
+        ``Dataset`` with ``train`` / ``test`` ``Episodes``: x (N, T, S) float32, mask (N, T).
+    """
+    pf = open_parquet(path)
+    source = str(path)
+    arrow_schema = pf.schema_arrow
+    names = list(arrow_schema.names)
+    require_columns(names, _LABEL_COLUMNS + ["time"], source=source)
+    available = [s for s in schema.MACHINE_SIGNALS if s in names]
+    if not available:
+        raise DataError(f"{source} has none of the 130 voraus-AD machine signals; for your own data use load_episodes")
+    chosen = resolve_signals(signals, available, source=source)
+    check_numeric(arrow_schema, chosen, source=source)
+
+    meta = pf.read(columns=_LABEL_COLUMNS + ["time"])
+    sample = meta.column("sample").to_numpy(zero_copy_only=False)
+    labels = {c: meta.column(c).to_numpy(zero_copy_only=False) for c in ("anomaly", "category", "setting")}
+    cycles = find_cycles(sample, labels, source=source, min_rows=min_rows)
+    hz = estimate_hz(meta.column("time").to_numpy(zero_copy_only=False), cycles)
+    del meta, sample, labels
+
+    setting = cycles.labels["setting"].astype(np.int64)
+    is_train = setting == schema.TRAIN_SETTING
+    if not is_train.any():
+        raise DataError(f"{source}: the train split is empty (no cycle has setting {schema.TRAIN_SETTING} PRE_A)")
+    onset = end = None
+    if with_events:
+        onset, end = _read_events(arrow_schema.metadata or {}, cycles.sample_id, source)
+
+    stat = Path(path).stat()
+    return build_dataset(
+        batches=pf.iter_batches(batch_size=_BATCH_ROWS, columns=list(chosen)),
+        cycles=cycles,
+        is_train=is_train,
+        anomaly=cycles.labels["anomaly"].astype(bool),
+        category=cycles.labels["category"].astype(np.int64),
+        variant=setting,
+        signal_names=chosen,
+        hz=hz,
+        divider=frequency_divider,
+        train_fraction=train_fraction,
+        seed=seed,
+        nan_policy=nan_policy,
+        source=source,
+        category_names=dict(schema.CATEGORIES),
+        onset=onset,
+        end=end,
+        info={"path": str(Path(path).resolve()), "format": "voraus", "bytes": stat.st_size, "mtime": stat.st_mtime,
+              "signals": signals if isinstance(signals, str) or signals is None else list(signals), "file_hz": hz},
+    )
+
+
+def _read_events(metadata: dict[bytes, bytes], sample_id: np.ndarray, source: str) -> tuple[np.ndarray, np.ndarray]:
+    """(C,) onset and end seconds per cycle from the schema metadata (NaN where absent)."""
+    onset = np.full(sample_id.shape, np.nan)
+    end = np.full(sample_id.shape, np.nan)
+    raw = metadata.get(EVENTS_KEY)
+    if raw is None:
+        return onset, end
+    try:
+        events = json.loads(raw)
+        pos = {int(s): i for i, s in enumerate(sample_id)}
+        for ev in events:
+            i = pos.get(int(ev["sample"]))
+            if i is None:
+                continue
+            onset[i] = np.nan if ev.get("onset") is None else float(ev["onset"])
+            end[i] = np.nan if ev.get("end") is None else float(ev["end"])
+    except (ValueError, KeyError, TypeError) as exc:
+        raise DataError(f"{source}: corrupt ground-truth events in the file metadata ({exc})") from None
+    return onset, end

@@ -1,0 +1,270 @@
+"""The MVT-Flow network in plain torch: a Real-NVP-style chain of affine coupling blocks.
+
+Signals are channels and the internal networks convolve over time (paper, section "MVT-Flow").
+Per block: a fixed random permutation of the signals, a split into ``x1`` (the first
+``S // 2`` permuted signals) and ``x2`` (the remaining ``S - S // 2``, so odd ``S`` works), and
+two affine half-steps with soft-clamped log-scales::
+
+    [s1, t1] = g1(x1);  y2 = x2 * exp(s1) + t1
+    [s2, t2] = g2(y2);  y1 = x1 * exp(s2) + t2        output = cat(y1, y2)
+    s = clamp * (2 / pi) * atan(s_raw / clamp)
+
+Subnetwork ``g``: Conv1d(c_in -> S*r, k1, dilation d1) -> ReLU -> n_hidden_layers x
+[Conv1d(S*r -> S*r, k2, d2) -> ReLU] -> Conv1d(S*r -> 2*c_out, k3, d3), split into s, t.
+All convolutions use 'same' length with replicate padding. The paper describes three
+convolutions (``n_hidden_layers=1``); the reference code's default has none (two convolutions,
+2.03 M parameters for 130 signals).
+
+Masking: a cycle of ``L`` real steps inside a padded array of length ``T`` is computed exactly
+as if it stood alone with length ``L``: before every convolution with a kernel wider than 1,
+the padded steps are overwritten with the last real step (this is what replicate padding at the
+cycle's own end would see). Real steps therefore never depend on the padding, and the per-step
+outputs on real steps do not change when padding is added or removed. Padded steps still carry
+(meaningless) values; likelihoods must be summed over real steps only.
+
+Layouts: the public methods take and return ``(N, T, S)``; internally everything is channel
+first ``(N, S, T)`` for Conv1d.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+from torch import nn
+
+
+def soft_clamp(s: torch.Tensor, clamp: float) -> torch.Tensor:
+    """``clamp * 2/pi * atan(s / clamp)``: smooth, odd, bounded to (-clamp, clamp)."""
+    return (2.0 * clamp / math.pi) * torch.atan(s / clamp)
+
+
+def _fill_padding(h: torch.Tensor, keep: torch.Tensor | None, last: torch.Tensor | None) -> torch.Tensor:
+    """h: (N, C, T); padded steps (keep False) replaced by the value at the last real step."""
+    if keep is None or last is None:
+        return h
+    idx = last.view(-1, 1, 1).expand(h.shape[0], h.shape[1], 1)
+    return torch.where(keep, h, torch.gather(h, 2, idx))
+
+
+class _Conv(nn.Conv1d):
+    """Conv1d with 'same' output length and replicate padding."""
+
+    def __init__(self, c_in: int, c_out: int, kernel: int, dilation: int) -> None:
+        super().__init__(c_in, c_out, kernel, dilation=dilation, padding="same", padding_mode="replicate")
+
+
+class Subnet(nn.Module):
+    """The internal network ``g``: (N, c_in, T) -> s, t each (N, c_out, T) (s not yet clamped).
+
+    Args:
+        c_in: input channels (the half that conditions).
+        c_out: channels of the half to transform.
+        hidden: hidden channels (``S * r``).
+        kernels: kernel sizes (k1, k2, k3); k2 is used by every hidden layer.
+        dilations: dilations (d1, d2, d3).
+        n_hidden_layers: number of hidden hidden->hidden convolutions.
+    """
+
+    def __init__(
+        self,
+        c_in: int,
+        c_out: int,
+        hidden: int,
+        kernels: tuple[int, int, int],
+        dilations: tuple[int, int, int],
+        n_hidden_layers: int,
+    ) -> None:
+        super().__init__()
+        self.c_out = c_out
+        layers: list[nn.Conv1d] = [_Conv(c_in, hidden, kernels[0], dilations[0])]
+        layers += [_Conv(hidden, hidden, kernels[1], dilations[1]) for _ in range(n_hidden_layers)]
+        layers.append(_Conv(hidden, 2 * c_out, kernels[2], dilations[2]))
+        self.convs = nn.ModuleList(layers)
+        # Start every block at the identity map (s = t = 0): stable first steps of training.
+        nn.init.zeros_(self.convs[-1].weight)
+        nn.init.zeros_(self.convs[-1].bias)  # type: ignore[arg-type]
+
+    def forward(
+        self, h: torch.Tensor, keep: torch.Tensor | None = None, last: torch.Tensor | None = None
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        n_layers = len(self.convs)
+        for i, conv in enumerate(self.convs):
+            if conv.kernel_size[0] > 1:
+                h = _fill_padding(h, keep, last)
+            h = conv(h)
+            if i < n_layers - 1:
+                h = torch.relu(h)
+        return h[:, : self.c_out], h[:, self.c_out :]
+
+
+class CouplingBlock(nn.Module):
+    """One permutation + two affine half-steps on (N, S, T) channel-first tensors."""
+
+    perm: torch.Tensor
+    inv_perm: torch.Tensor
+
+    def __init__(
+        self,
+        n_signals: int,
+        perm: torch.Tensor,
+        *,
+        scale: int,
+        kernels: tuple[int, int, int],
+        dilations: tuple[int, int, int],
+        n_hidden_layers: int,
+        clamp: float,
+    ) -> None:
+        super().__init__()
+        self.n1 = n_signals // 2
+        self.n2 = n_signals - self.n1
+        self.clamp = float(clamp)
+        self.register_buffer("perm", perm.clone())
+        self.register_buffer("inv_perm", torch.argsort(perm))
+        hidden = n_signals * scale
+        self.g1 = Subnet(self.n1, self.n2, hidden, kernels, dilations, n_hidden_layers)
+        self.g2 = Subnet(self.n2, self.n1, hidden, kernels, dilations, n_hidden_layers)
+
+    def forward(
+        self, x: torch.Tensor, keep: torch.Tensor | None = None, last: torch.Tensor | None = None
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """x: (N, S, T) -> y (N, S, T), s2 (N, n1, T), s1 (N, n2, T) (log-scales of y1 and y2)."""
+        x = x[:, self.perm]
+        x1, x2 = x[:, : self.n1], x[:, self.n1 :]
+        s1, t1 = self.g1(x1, keep, last)
+        s1 = soft_clamp(s1, self.clamp)
+        y2 = x2 * torch.exp(s1) + t1
+        s2, t2 = self.g2(y2, keep, last)
+        s2 = soft_clamp(s2, self.clamp)
+        y1 = x1 * torch.exp(s2) + t2
+        return torch.cat([y1, y2], dim=1), s2, s1
+
+    def inverse(self, y: torch.Tensor, keep: torch.Tensor | None = None, last: torch.Tensor | None = None) -> torch.Tensor:
+        """Exact inverse of ``forward``: y (N, S, T) -> x (N, S, T)."""
+        y1, y2 = y[:, : self.n1], y[:, self.n1 :]
+        s2, t2 = self.g2(y2, keep, last)
+        x1 = (y1 - t2) * torch.exp(-soft_clamp(s2, self.clamp))
+        s1, t1 = self.g1(x1, keep, last)
+        x2 = (y2 - t1) * torch.exp(-soft_clamp(s1, self.clamp))
+        return torch.cat([x1, x2], dim=1)[:, self.inv_perm]
+
+
+class MVTFlow(nn.Module):
+    """The normalizing flow ``z = f(x)`` for multivariate time series.
+
+    Args:
+        n_signals: number of signals S (>= 2; odd is fine).
+        n_blocks: coupling blocks (paper: 4).
+        scale: hidden channels = ``scale * n_signals`` (paper: r = 2).
+        kernels: kernel sizes of the first / hidden / last convolution (paper: 13, 1, 1).
+        dilations: dilations of the first / hidden / last convolution (paper: 2, 1, 1).
+        n_hidden_layers: hidden convolutions between first and last (paper: 1; reference code: 0).
+        clamp: soft-clamp bound alpha of the log-scales (1.2).
+        perm_seed: seed of the fixed random permutations (part of the model, saved as buffers).
+    """
+
+    def __init__(
+        self,
+        n_signals: int,
+        *,
+        n_blocks: int = 4,
+        scale: int = 2,
+        kernels: tuple[int, int, int] = (13, 1, 1),
+        dilations: tuple[int, int, int] = (2, 1, 1),
+        n_hidden_layers: int = 1,
+        clamp: float = 1.2,
+        perm_seed: int = 0,
+    ) -> None:
+        super().__init__()
+        if n_signals < 2:
+            raise ValueError(f"MVT-Flow needs at least 2 signals, got {n_signals}")
+        gen = torch.Generator().manual_seed(int(perm_seed))
+        self.n_signals = int(n_signals)
+        self.blocks = nn.ModuleList(
+            CouplingBlock(
+                n_signals,
+                torch.randperm(n_signals, generator=gen),
+                scale=scale,
+                kernels=tuple(kernels),  # type: ignore[arg-type]
+                dilations=tuple(dilations),  # type: ignore[arg-type]
+                n_hidden_layers=n_hidden_layers,
+                clamp=clamp,
+            )
+            for _ in range(n_blocks)
+        )
+
+    @staticmethod
+    def _padding_info(mask: torch.Tensor | None, n_steps: int) -> tuple[torch.Tensor | None, torch.Tensor | None]:
+        """(keep (N, 1, T) bool, last (N,) index of the last real step) or (None, None) when unpadded."""
+        if mask is None or bool(mask.all()):
+            return None, None
+        lengths = mask.sum(dim=1).clamp(min=1)
+        keep = (torch.arange(n_steps, device=mask.device)[None, :] < lengths[:, None]).unsqueeze(1)
+        return keep, lengths - 1
+
+    def forward(self, x: torch.Tensor, mask: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """x: (N, T, S), mask: (N, T) bool or None -> z (N, T, S), log_jac (N, T, S).
+
+        ``log_jac[n, t, j]`` is the sum over blocks of the log-scale applied to the element that
+        ends up as ``z[n, t, j]``; ``log_jac.sum()`` over real steps is ``log|det dz/dx|``.
+        Cycles are treated as contiguous real steps followed by padding (``mask`` is a prefix).
+        """
+        keep, last = self._padding_info(mask, x.shape[1])
+        h = x.transpose(1, 2)
+        log_jac = torch.zeros_like(h)
+        for block in self.blocks:
+            h, s_first, s_second = block(h, keep, last)
+            log_jac = log_jac[:, block.perm] + torch.cat([s_first, s_second], dim=1)
+        return h.transpose(1, 2), log_jac.transpose(1, 2)
+
+    def nll_steps(self, x: torch.Tensor, mask: torch.Tensor | None = None) -> torch.Tensor:
+        """Per-step negative log-likelihood (without the constant): (N, T), 0 on padding.
+
+        ``0.5 * sum_j z[t, j]**2 - sum_j log_jac[t, j]``; the same numbers as ``forward`` but
+        without tracking which latent element each log-scale belongs to (cheaper).
+        """
+        keep, last = self._padding_info(mask, x.shape[1])
+        h = x.transpose(1, 2)
+        log_det = x.new_zeros(x.shape[0], x.shape[1])
+        for block in self.blocks:
+            h, s_first, s_second = block(h, keep, last)
+            log_det = log_det + s_first.sum(dim=1) + s_second.sum(dim=1)
+        nll = 0.5 * h.square().sum(dim=1) - log_det
+        if mask is not None:
+            nll = nll * mask.to(nll.dtype)
+        return nll
+
+    def inverse(self, z: torch.Tensor, mask: torch.Tensor | None = None) -> torch.Tensor:
+        """z: (N, T, S) -> x: (N, T, S), the exact inverse of ``forward`` on real steps."""
+        keep, last = self._padding_info(mask, z.shape[1])
+        h = z.transpose(1, 2)
+        for block in reversed(self.blocks):
+            h = block.inverse(h, keep, last)
+        return h.transpose(1, 2)
+
+
+def count_parameters(module: nn.Module) -> int:
+    """Number of trainable parameters."""
+    return sum(p.numel() for p in module.parameters() if p.requires_grad)
+
+
+def expected_parameters(
+    n_signals: int,
+    *,
+    n_blocks: int = 4,
+    scale: int = 2,
+    kernels: tuple[int, int, int] = (13, 1, 1),
+    n_hidden_layers: int = 1,
+) -> int:
+    """Closed-form parameter count of ``MVTFlow`` (weights + biases of every convolution)."""
+    hidden = n_signals * scale
+    n1, n2 = n_signals // 2, n_signals - n_signals // 2
+    k1, k2, k3 = kernels
+
+    def subnet(c_in: int, c_out: int) -> int:
+        first = c_in * hidden * k1 + hidden
+        middle = n_hidden_layers * (hidden * hidden * k2 + hidden)
+        last = hidden * 2 * c_out * k3 + 2 * c_out
+        return first + middle + last
+
+    return n_blocks * (subnet(n1, n2) + subnet(n2, n1))

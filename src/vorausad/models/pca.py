@@ -1,0 +1,186 @@
+"""PCA reconstruction error (Hornung et al., IROS 2014).
+
+Paper setting (voraus-AD, section "PCA"): a PCA is fitted on the flattened normal training
+cycles (T·S features, standardised signals, all cycles zero-padded to one length) and the
+anomaly score is the reconstruction error; the authors' tuning found 90 principal components
+(81.1 % of the variance on the real data) best. ``n_components`` is either that number (an
+``int``) or a variance fraction (a ``float`` in (0, 1), e.g. ``0.811``: the fewest components
+whose cumulative explained variance reaches it).
+
+Choices made here:
+
+* Score = sum of squared reconstruction errors over the test cycle's real steps and all
+  signals (padding excluded); ``score_timesteps`` = that error per step, summed over signals
+  (so it sums to ``score``). The projection itself sees the zero-padded cycle, as in training.
+* Fitting: exact eigendecomposition in float64 of the smaller Gram matrix (N×N cycles or
+  D×D features, D = T·S), built in feature chunks so memory stays at the float32 data plus
+  one chunk. Component signs are fixed (largest-magnitude loading positive) so refits agree.
+* An ``int`` larger than the rank of the centred training data (at most N - 1) is clamped to
+  that rank with a warning: directions without variance carry no information.
+* Components (k, D) float32 and the mean (D,) are stored in the safetensors file.
+"""
+
+from __future__ import annotations
+
+import warnings
+from typing import Any, ClassVar
+
+import numpy as np
+import torch
+
+from vorausad.data.episodes import Episodes
+from vorausad.errors import ConfigError, DataError
+from vorausad.models.base import Detector
+
+_FEATURE_CHUNK = 16384
+
+
+class PCADetector(Detector):
+    """Reconstruction error of a PCA fitted on flattened normal cycles.
+
+    Args:
+        n_components: number of principal components (``int`` >= 1) or the fraction of the
+            training variance to keep (``float`` in (0, 1)).
+        batch_size: test cycles projected at a time (memory only).
+
+    Learned state: ``mean_`` (T·S,), ``components_`` (k, T·S) orthonormal rows,
+    ``explained_variance_`` (k,), ``explained_variance_ratio_`` (k,), ``n_components_``.
+    """
+
+    name: ClassVar[str] = "pca"
+    has_timestep_scores: ClassVar[bool] = True
+    deterministic: ClassVar[bool] = True
+    #: "quick" keeps the paper's variance fraction so that it also suits small training sets.
+    presets: ClassVar[dict[str, dict[str, Any]]] = {"quick": {"n_components": 0.811}, "paper": {}}
+
+    def __init__(self, *, n_components: int | float = 90, batch_size: int = 256) -> None:
+        self.n_components = n_components
+        self.batch_size = batch_size
+
+    def _check_params(self) -> None:
+        k = self.n_components
+        if isinstance(k, bool) or not isinstance(k, (int, float)):
+            raise ConfigError(f"pca: n_components must be an int >= 1 or a float in (0, 1), got {k!r}")
+        if isinstance(k, float) and not 0.0 < k < 1.0:
+            raise ConfigError(f"pca: a fractional n_components must lie in (0, 1), got {k}")
+        if isinstance(k, int) and k < 1:
+            raise ConfigError(f"pca: n_components must be >= 1, got {k}")
+        if int(self.batch_size) < 1:
+            raise ConfigError(f"pca: batch_size must be >= 1, got {self.batch_size}")
+
+    # -- fit ------------------------------------------------------------------------------------
+    def fit(self, train: Episodes) -> PCADetector:
+        """Fit the principal components of the flattened training cycles."""
+        self._check_params()
+        self._remember_data(train)
+        n = len(train)
+        if n < 2:
+            raise DataError(f"pca: needs at least 2 training cycles, got {n}")
+        x = np.where(train.mask[..., None], train.x, np.float32(0.0)).astype(np.float32, copy=False).reshape(n, -1)
+        d = x.shape[1]
+        mean = x.mean(axis=0, dtype=np.float64).astype(np.float32)
+        x -= mean
+        xc = torch.from_numpy(x)
+
+        if n <= d:  # Gram matrix over cycles: G = Xc Xcᵀ, eigvecs U, components = Uᵀ Xc / σ
+            gram = torch.zeros((n, n), dtype=torch.float64)
+            for a in range(0, d, _FEATURE_CHUNK):
+                blk = xc[:, a : a + _FEATURE_CHUNK].to(torch.float64)
+                gram += blk @ blk.T
+            evals, evecs = torch.linalg.eigh(gram)
+        else:  # covariance over features: C = Xcᵀ Xc, eigvecs are the components
+            xd = xc.to(torch.float64)
+            evals, evecs = torch.linalg.eigh(xd.T @ xd)
+        evals, evecs = evals.flip(0), evecs.flip(1)  # descending
+        total = float(evals.clamp_min(0).sum())
+        if total <= 0.0:
+            raise DataError("pca: the training cycles have no variance")
+        rank = int((evals > evals[0] * max(n, d) * 1e-12).sum())
+        rank = max(1, min(rank, n - 1))
+        ratio = (evals[:rank].clamp_min(0) / total).numpy()
+        k = self._choose_k(ratio, rank)
+
+        if n <= d:
+            sigma = evals[:k].sqrt()
+            comps = torch.zeros((k, d), dtype=torch.float64)
+            u = evecs[:, :k]  # (n, k)
+            for a in range(0, d, _FEATURE_CHUNK):
+                comps[:, a : a + _FEATURE_CHUNK] = (u.T @ xc[:, a : a + _FEATURE_CHUNK].to(torch.float64)) / sigma[:, None]
+        else:
+            comps = evecs[:, :k].T.contiguous()
+        # sign convention: the loading with the largest magnitude is positive
+        pivot = comps.abs().argmax(dim=1)
+        signs = torch.sign(comps[torch.arange(k), pivot])
+        comps = comps * torch.where(signs == 0, 1.0, signs)[:, None]
+
+        self.mean_ = mean
+        self.components_ = comps.to(torch.float32).numpy()
+        self.explained_variance_ = (evals[:k] / (n - 1)).numpy()
+        self.explained_variance_ratio_ = ratio[:k].astype(np.float64)
+        self.n_components_ = k
+        return self
+
+    def _choose_k(self, ratio: np.ndarray, rank: int) -> int:
+        k_req = self.n_components
+        if isinstance(k_req, float):
+            cum = np.cumsum(ratio)
+            return int(min(rank, np.searchsorted(cum, k_req - 1e-12) + 1))
+        k = int(k_req)
+        if k > rank:
+            warnings.warn(
+                f"pca: n_components={k} exceeds the rank {rank} of the training cycles; using {rank}",
+                stacklevel=3,
+            )
+            k = rank
+        return k
+
+    # -- score ----------------------------------------------------------------------------------
+    def _errors(self, episodes: Episodes) -> np.ndarray:
+        """(N, T) squared reconstruction error per step, summed over signals; 0 on padding."""
+        self.check_compatible(episodes)
+        episodes = self._fit_length(episodes)
+        n, t, s = episodes.x.shape
+        mean = torch.from_numpy(self.mean_)
+        comps = torch.from_numpy(self.components_)
+        out = np.zeros((n, t), dtype=np.float64)
+        bs = int(self.batch_size)
+        with torch.no_grad():
+            for a in range(0, n, bs):
+                m = torch.from_numpy(episodes.mask[a : a + bs])
+                x = torch.from_numpy(np.ascontiguousarray(episodes.x[a : a + bs])) * m.unsqueeze(-1)
+                xc = x.reshape(x.shape[0], -1) - mean
+                resid = xc - (xc @ comps.T) @ comps
+                err = resid.reshape(-1, t, s).to(torch.float64).square().sum(-1) * m
+                out[a : a + bs] = err.numpy()
+        return out
+
+    def score(self, episodes: Episodes) -> np.ndarray:
+        """(N,) sum of squared reconstruction errors over the real steps."""
+        return self._errors(episodes).sum(axis=1)
+
+    def score_timesteps(self, episodes: Episodes) -> np.ndarray:
+        """(N, T) squared reconstruction error per step (summed over signals); 0 on padding."""
+        return self._errors(episodes)
+
+    # -- persistence ----------------------------------------------------------------------------
+    def _get_state(self) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        arrays = {
+            "mean": self.mean_,
+            "components": self.components_,
+            "explained_variance": self.explained_variance_,
+            "explained_variance_ratio": self.explained_variance_ratio_,
+        }
+        return arrays, {"n_components": int(self.n_components_)}
+
+    def _set_state(self, arrays: dict[str, np.ndarray], extra: dict[str, Any]) -> None:
+        d = self.n_steps_ * len(self.signal_names_)
+        mean = np.ascontiguousarray(arrays["mean"], dtype=np.float32)
+        comps = np.ascontiguousarray(arrays["components"], dtype=np.float32)
+        k = int(extra["n_components"])
+        if mean.shape != (d,) or comps.shape != (k, d):
+            raise ValueError(f"mean {mean.shape} / components {comps.shape} do not fit {k} components of {d} features")
+        self.mean_ = mean
+        self.components_ = comps
+        self.explained_variance_ = np.asarray(arrays["explained_variance"], dtype=np.float64)
+        self.explained_variance_ratio_ = np.asarray(arrays["explained_variance_ratio"], dtype=np.float64)
+        self.n_components_ = k
