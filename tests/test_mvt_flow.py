@@ -142,3 +142,140 @@ def test_starts_at_identity() -> None:
 def test_rejects_single_signal() -> None:
     with pytest.raises(ValueError, match="at least 2"):
         MVTFlow(1)
+
+
+# -- detector ---------------------------------------------------------------------------------
+from vorausad.errors import ConfigError, DataError, ModelFileError, TrainingError  # noqa: E402
+from vorausad.models.base import Detector  # noqa: E402
+from vorausad.models.mvt_flow.detector import MVTFlowDetector  # noqa: E402
+
+TINY = {"n_blocks": 2, "scale": 1, "kernels": (5, 1, 1), "n_hidden_layers": 0, "epochs": 3, "batch_size": 4, "lr": 3e-3, "seed": 3}
+
+
+@pytest.fixture(scope="module")
+def tiny_data():
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).parent))
+    from conftest import episodes_factory
+
+    train = episodes_factory(12, 0, 40, 5, seed=1, ragged=True)
+    test = episodes_factory(6, 6, 40, 5, seed=2, ragged=True)
+    return train, test
+
+
+@pytest.fixture(scope="module")
+def fitted(tiny_data):
+    torch.set_num_threads(1)
+    return MVTFlowDetector(**TINY).fit(tiny_data[0])
+
+
+def test_detector_scores_and_timesteps_consistent(fitted, tiny_data) -> None:
+    _, test = tiny_data
+    scores = fitted.score(test)
+    steps = fitted.score_timesteps(test)
+    assert scores.shape == (len(test),) and steps.shape == test.mask.shape
+    assert np.all(np.isfinite(scores))
+    assert np.allclose(steps.sum(axis=1), scores)
+    assert np.all(steps[~test.mask] == 0)
+    from sklearn.metrics import roc_auc_score
+
+    assert roc_auc_score(test.anomaly, scores) > 0.8
+    assert len(fitted.history_["loss"]) == 3
+    assert fitted.history_["loss"][-1] < fitted.history_["loss"][0]
+
+
+def test_detector_scores_unchanged_by_extra_padding(fitted, tiny_data) -> None:
+    _, test = tiny_data
+    ref = fitted.score(test)
+    n, t, s = test.x.shape
+    x = np.concatenate([test.x, np.zeros((n, 30, s), np.float32)], axis=1)
+    mask = np.concatenate([test.mask, np.zeros((n, 30), bool)], axis=1)
+    longer = replace(test, x=x, mask=mask)
+    assert np.allclose(fitted.score(longer), ref, rtol=1e-5)
+    # and each cycle scored alone, cut to its own length, gives the same number
+    for i in (0, 7):
+        length = int(test.lengths[i])
+        alone = replace(test[i], x=test.x[i : i + 1, :length].copy(), mask=test.mask[i : i + 1, :length].copy())
+        assert np.allclose(fitted.score(alone), ref[i], rtol=1e-5)
+
+
+def test_training_loss_is_the_mean_element_nll(fitted, tiny_data) -> None:
+    train, _ = tiny_data
+    per_cycle = fitted.score(train)
+    loss = per_cycle.sum() / (train.mask.sum() * train.n_signals)
+    assert np.isfinite(loss) and loss < fitted.history_["loss"][0]
+
+
+def test_detector_deterministic_for_a_seed(fitted, tiny_data) -> None:
+    train, test = tiny_data
+    again = MVTFlowDetector(**TINY).fit(train)
+    assert np.array_equal(again.score(test), fitted.score(test))
+    other = MVTFlowDetector(**{**TINY, "seed": 4}).fit(train)
+    assert not np.allclose(other.score(test), fitted.score(test))
+
+
+def test_detector_save_load_round_trip(fitted, tiny_data, tmp_path) -> None:
+    _, test = tiny_data
+    fitted.save(tmp_path / "m")
+    back = Detector.load(tmp_path / "m")
+    assert isinstance(back, MVTFlowDetector)
+    assert back.get_params() == fitted.get_params()
+    assert np.array_equal(back.score(test), fitted.score(test))
+    assert back.history_ == fitted.history_
+
+
+def test_detector_rejects_other_signals(fitted, tiny_data) -> None:
+    _, test = tiny_data
+    renamed = replace(test, signal_names=("a",) + test.signal_names[1:])
+    with pytest.raises(ModelFileError, match="signals differ"):
+        fitted.score(renamed)
+
+
+def test_detector_rejects_mask_with_holes(fitted, tiny_data) -> None:
+    _, test = tiny_data
+    mask = test.mask.copy()
+    mask[0, 3] = False
+    with pytest.raises(DataError, match="padding between real time steps"):
+        fitted.score(replace(test, mask=mask))
+
+
+def test_nan_loss_names_the_epoch(tiny_data) -> None:
+    train, _ = tiny_data
+    x = train.x.copy()
+    x[2, 5, 1] = np.nan
+    with pytest.raises(TrainingError, match="epoch 1/"):
+        MVTFlowDetector(**TINY).fit(replace(train, x=x))
+
+
+def test_validation_split_and_early_stopping(tiny_data) -> None:
+    train, _ = tiny_data
+    seen = []
+    det = MVTFlowDetector(**{**TINY, "epochs": 4, "validation_fraction": 0.25, "patience": 1}).fit(
+        train, progress=lambda done, total, info: seen.append((done, total, sorted(info)))
+    )
+    assert 1 <= len(det.history_["val_loss"]) <= 4
+    assert seen[0] == (1, 4, ["loss", "val_loss"])
+
+
+def test_odd_signal_count_detector(make_episodes) -> None:
+    train = make_episodes(6, 0, 24, 3, seed=5)
+    det = MVTFlowDetector(**{**TINY, "epochs": 1}).fit(train)
+    assert det.score(train).shape == (6,)
+
+
+@pytest.mark.parametrize("bad", [{"kernels": (3, 1)}, {"precision": "fp8"}, {"validation_fraction": 1.0}, {"epochs": 0}])
+def test_bad_params(bad) -> None:
+    with pytest.raises(ConfigError):
+        MVTFlowDetector(**bad)
+
+
+def test_presets_are_constructor_kwargs() -> None:
+    assert set(MVTFlowDetector.presets) >= {"quick", "paper"}
+    assert MVTFlowDetector.presets["paper"] == {}
+    d = MVTFlowDetector()
+    assert (d.n_blocks, d.scale, d.kernels, d.dilations, d.clamp, d.lr, d.decay_epochs, d.epochs, d.batch_size, d.seed) == (
+        4, 2, (13, 1, 1), (2, 1, 1), 1.2, 8e-4, (11, 61), 70, 32, 177
+    )
+    MVTFlowDetector(**MVTFlowDetector.presets["quick"])

@@ -88,6 +88,7 @@ class Subnet(nn.Module):
     def forward(
         self, h: torch.Tensor, keep: torch.Tensor | None = None, last: torch.Tensor | None = None
     ) -> tuple[torch.Tensor, torch.Tensor]:
+        dtype = h.dtype  # under bf16 autocast the convs run in bf16; s and t come back in this dtype
         n_layers = len(self.convs)
         for i, conv in enumerate(self.convs):
             if conv.kernel_size[0] > 1:
@@ -95,6 +96,7 @@ class Subnet(nn.Module):
             h = conv(h)
             if i < n_layers - 1:
                 h = torch.relu(h)
+        h = h.to(dtype)
         return h[:, : self.c_out], h[:, self.c_out :]
 
 

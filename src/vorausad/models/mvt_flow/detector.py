@@ -1,0 +1,293 @@
+"""MVT-Flow as a registered detector (registry name ``"mvt-flow"``).
+
+Score of a cycle = its negative log-likelihood under the flow, summed over real time steps only:
+``0.5 * sum z**2 - sum log|det|`` (no constant). ``score_timesteps`` is the same sum over signals
+per step (0 on padding). The training loss is the same NLL (with the 1/2, unlike the reference
+code), summed over the batch and divided by the number of real elements (steps x signals) of the
+batch, i.e. the mean per-element NLL: a well-scaled number whose minimiser is the score's.
+
+Cycles of any length can be scored: the network is convolutional and exact under padding (see
+``network``), so nothing is truncated to the training length.
+
+Conventions shared by every detector of the benchmark (the runner in ``vorausad.benchmark``
+relies on them):
+
+- ``presets: ClassVar[dict[str, dict]]`` with keys ``"quick"`` and ``"paper"``: constructor
+  kwargs. ``"paper"`` = the paper's settings (= the constructor defaults). The reserved key
+  ``"frequency_divider"`` is popped by the runner (data loaded at ``hz / divider``).
+- Non-deterministic detectors take ``seed: int``; ``deterministic = True`` detectors are run
+  once and get std 0.
+- ``fit(train, *, progress=None)`` may accept a ``progress(done, total, info)`` callback
+  called once per epoch (the runner passes it when the signature has it).
+- ``has_timestep_scores = True`` where ``score_timesteps`` exists.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from typing import Any, ClassVar
+
+import numpy as np
+import torch
+
+from vorausad.data.episodes import Episodes
+from vorausad.errors import ConfigError, DataError, TrainingError
+from vorausad.models import _torch
+from vorausad.models.base import Detector
+from vorausad.models.mvt_flow.network import MVTFlow
+
+ProgressFn = Callable[[int, int, dict[str, float]], None]
+
+_PRECISIONS = ("fp32", "bf16", "auto")
+
+
+class MVTFlowDetector(Detector):
+    """The paper's normalizing flow for multivariate time series.
+
+    Args:
+        n_blocks: coupling blocks (paper: 4).
+        scale: hidden channels = ``scale * S`` (paper: r = 2).
+        kernels: kernel sizes of first / hidden / last convolution (paper: 13, 1, 1).
+        dilations: dilations of first / hidden / last convolution (paper: 2, 1, 1).
+        n_hidden_layers: hidden convolutions per subnetwork; 1 = the paper's three convolutions,
+            0 = the reference code's default (two convolutions, 2.03 M parameters for 130 signals).
+        clamp: soft-clamp bound of the log-scales (1.2).
+        epochs: training epochs (70).
+        batch_size: cycles per batch (32).
+        lr: Adam learning rate (8e-4).
+        lr_decay: factor applied at each of ``decay_epochs`` (0.1).
+        decay_epochs: epochs (0-based index of the first epoch at the lower rate) (11, 61).
+        seed: seed of initialisation, permutations, shuffling and the validation split (177).
+        validation_fraction: share of the *training* normals held out to track a validation
+            NLL per epoch (0 = none). The test split is never used for any choice.
+        patience: with a validation split, stop after this many epochs without improvement and
+            keep the best weights (None = train all epochs, keep the last weights).
+        precision: "fp32"; "bf16" = bf16 autocast for the convolutions with s, t, the affine
+            steps and the log-det in fp32, used only where the CPU has native bf16 units
+            (``_torch.bf16_fast()``), else fp32; "auto" = bf16 where fast, fp32 elsewhere.
+    """
+
+    name: ClassVar[str] = "mvt-flow"
+    has_timestep_scores: ClassVar[bool] = True
+    deterministic: ClassVar[bool] = False
+    presets: ClassVar[dict[str, dict[str, Any]]] = {
+        "paper": {},
+        # CI / laptop setting: a narrower, shorter flow and few epochs (quick benchmark preset).
+        "quick": {"n_blocks": 2, "scale": 1, "n_hidden_layers": 0, "epochs": 8, "lr": 2e-3, "decay_epochs": (6,)},
+    }
+
+    def __init__(
+        self,
+        *,
+        n_blocks: int = 4,
+        scale: int = 2,
+        kernels: tuple[int, int, int] = (13, 1, 1),
+        dilations: tuple[int, int, int] = (2, 1, 1),
+        n_hidden_layers: int = 1,
+        clamp: float = 1.2,
+        epochs: int = 70,
+        batch_size: int = 32,
+        lr: float = 8e-4,
+        lr_decay: float = 0.1,
+        decay_epochs: tuple[int, ...] = (11, 61),
+        seed: int = 177,
+        validation_fraction: float = 0.0,
+        patience: int | None = None,
+        precision: str = "fp32",
+    ) -> None:
+        self.n_blocks = int(n_blocks)
+        self.scale = int(scale)
+        self.kernels = tuple(int(k) for k in kernels)
+        self.dilations = tuple(int(d) for d in dilations)
+        self.n_hidden_layers = int(n_hidden_layers)
+        self.clamp = float(clamp)
+        self.epochs = int(epochs)
+        self.batch_size = int(batch_size)
+        self.lr = float(lr)
+        self.lr_decay = float(lr_decay)
+        self.decay_epochs = tuple(int(e) for e in decay_epochs)
+        self.seed = int(seed)
+        self.validation_fraction = float(validation_fraction)
+        self.patience = None if patience is None else int(patience)
+        self.precision = str(precision)
+        self._check_params()
+
+    def _check_params(self) -> None:
+        if len(self.kernels) != 3 or len(self.dilations) != 3:
+            raise ConfigError("mvt-flow: kernels and dilations need three values (first, hidden, last)")
+        if min(self.kernels) < 1 or min(self.dilations) < 1:
+            raise ConfigError("mvt-flow: kernel sizes and dilations must be >= 1")
+        for name in ("n_blocks", "scale", "epochs", "batch_size"):
+            if getattr(self, name) < 1:
+                raise ConfigError(f"mvt-flow: {name} must be >= 1, got {getattr(self, name)}")
+        if self.n_hidden_layers < 0:
+            raise ConfigError(f"mvt-flow: n_hidden_layers must be >= 0, got {self.n_hidden_layers}")
+        if not self.clamp > 0 or not self.lr > 0:
+            raise ConfigError("mvt-flow: clamp and lr must be positive")
+        if not 0.0 <= self.validation_fraction < 1.0:
+            raise ConfigError(f"mvt-flow: validation_fraction must be in [0, 1), got {self.validation_fraction}")
+        if self.patience is not None and self.patience < 1:
+            raise ConfigError(f"mvt-flow: patience must be >= 1, got {self.patience}")
+        if self.precision not in _PRECISIONS:
+            raise ConfigError(f"mvt-flow: precision must be one of {', '.join(_PRECISIONS)}, got '{self.precision}'")
+
+    # -- network ------------------------------------------------------------------------------
+    def _build(self, n_signals: int) -> MVTFlow:
+        return MVTFlow(
+            n_signals,
+            n_blocks=self.n_blocks,
+            scale=self.scale,
+            kernels=self.kernels,  # type: ignore[arg-type]
+            dilations=self.dilations,  # type: ignore[arg-type]
+            n_hidden_layers=self.n_hidden_layers,
+            clamp=self.clamp,
+            perm_seed=self.seed,
+        )
+
+    def _use_bf16(self) -> bool:
+        return self.precision in ("bf16", "auto") and _torch.bf16_fast()
+
+    # -- training -------------------------------------------------------------------------------
+    def fit(self, train: Episodes, *, progress: ProgressFn | None = None) -> MVTFlowDetector:
+        """Train on normal cycles ``train`` (x: (N, T, S)); returns self."""
+        self._remember_data(train)
+        if train.n_signals < 2:
+            raise DataError(f"mvt-flow needs at least 2 signals, the data has {train.n_signals}")
+        _check_prefix_mask(train)
+        gen = _torch.seed_everything(self.seed)
+        net = self._build(train.n_signals)
+        x_all, m_all = _torch.as_tensors(train)
+        n = len(train)
+        order = torch.randperm(n, generator=gen)
+        n_val = int(round(self.validation_fraction * n)) if self.validation_fraction > 0 else 0
+        if n_val == n:
+            n_val = n - 1
+        val_idx, tr_idx = order[:n_val], order[n_val:]
+        bf16 = self._use_bf16()
+        opt = torch.optim.Adam(net.parameters(), lr=self.lr)
+        sched = torch.optim.lr_scheduler.MultiStepLR(opt, milestones=list(self.decay_epochs), gamma=self.lr_decay)
+        history: dict[str, list[float]] = {"loss": [], "val_loss": []}
+        best_val, best_state, since_best = math.inf, None, 0
+        start = time.perf_counter()
+        net.train()
+        for epoch in range(self.epochs):
+            total, count = 0.0, 0
+            for bidx in _torch.batches(len(tr_idx), self.batch_size, shuffle=True, generator=gen):
+                idx = tr_idx[bidx]
+                x, m = _crop(x_all[idx], m_all[idx])
+                with _torch.autocast(bf16):
+                    nll = net.nll_steps(x, m)
+                n_el = float(m.sum()) * x.shape[2]
+                loss = nll.float().sum() / n_el
+                if not bool(torch.isfinite(loss.detach())):
+                    raise TrainingError(
+                        f"mvt-flow training diverged: the loss became {float(loss.detach())} in epoch {epoch + 1}/{self.epochs}"
+                        f" (lr {opt.param_groups[0]['lr']:g}); try a smaller lr or clamp"
+                    )
+                opt.zero_grad(set_to_none=True)
+                loss.backward()
+                opt.step()
+                total += float(loss.detach()) * n_el
+                count += int(n_el)
+            sched.step()
+            history["loss"].append(total / max(count, 1))
+            info = {"loss": history["loss"][-1]}
+            if n_val:
+                val = self._mean_nll(net, x_all[val_idx], m_all[val_idx], bf16)
+                history["val_loss"].append(val)
+                info["val_loss"] = val
+                if val < best_val:
+                    best_val, since_best = val, 0
+                    best_state = {k: v.detach().clone() for k, v in net.state_dict().items()}
+                else:
+                    since_best += 1
+                net.train()
+            if progress is not None:
+                progress(epoch + 1, self.epochs, info)
+            if self.patience is not None and n_val and since_best >= self.patience:
+                break
+        if self.patience is not None and best_state is not None:
+            net.load_state_dict(best_state)
+        net.eval()
+        self.network_ = net
+        self.history_ = history
+        self.train_seconds_ = time.perf_counter() - start
+        self.precision_used_ = "bf16" if bf16 else "fp32"
+        return self
+
+    def _mean_nll(self, net: MVTFlow, x: torch.Tensor, m: torch.Tensor, bf16: bool) -> float:
+        net.eval()
+        total, count = 0.0, 0
+        with torch.no_grad():
+            for bidx in _torch.batches(len(x), self.batch_size, shuffle=False):
+                xb, mb = _crop(x[bidx], m[bidx])
+                with _torch.autocast(bf16):
+                    total += float(net.nll_steps(xb, mb).float().sum())
+                count += int(mb.sum()) * xb.shape[2]
+        return total / max(count, 1)
+
+    # -- scoring --------------------------------------------------------------------------------
+    def _steps(self, episodes: Episodes) -> np.ndarray:
+        """(N, T) float64 per-step NLL of ``episodes``, 0 on padding."""
+        self.check_compatible(episodes)
+        _check_prefix_mask(episodes)
+        x_all, m_all = _torch.as_tensors(episodes)
+        out = np.zeros(episodes.mask.shape, dtype=np.float64)
+        bf16 = self._use_bf16()
+        net = self.network_
+        net.eval()
+        with torch.no_grad():
+            for bidx in _torch.batches(len(episodes), self.batch_size, shuffle=False):
+                x, m = _crop(x_all[bidx], m_all[bidx])
+                with _torch.autocast(bf16):
+                    nll = net.nll_steps(x, m).float()
+                out[bidx.numpy(), : x.shape[1]] = nll.numpy()
+        return out
+
+    def score(self, episodes: Episodes) -> np.ndarray:
+        """(N,) per-cycle NLL over real steps; higher = more anomalous."""
+        return self._steps(episodes).sum(axis=1)
+
+    def score_timesteps(self, episodes: Episodes) -> np.ndarray:
+        """(N, T) per-step NLL summed over signals; 0 on padding."""
+        return self._steps(episodes)
+
+    # -- persistence ----------------------------------------------------------------------------
+    def _get_state(self) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        extra = {
+            "history": self.history_,
+            "train_seconds": self.train_seconds_,
+            "precision_used": self.precision_used_,
+        }
+        return _torch.numpy_state(self.network_), extra
+
+    def _set_state(self, arrays: dict[str, np.ndarray], extra: dict[str, Any]) -> None:
+        net = self._build(len(self.signal_names_))
+        _torch.load_numpy_state(net, arrays)
+        net.eval()
+        self.network_ = net
+        self.history_ = dict(extra.get("history", {"loss": [], "val_loss": []}))
+        self.train_seconds_ = float(extra.get("train_seconds", float("nan")))
+        self.precision_used_ = str(extra.get("precision_used", "fp32"))
+
+
+def _crop(x: torch.Tensor, m: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Drop trailing steps that are padding in every cycle of the batch (exact: see network)."""
+    longest = int(m.sum(dim=1).max()) if m.numel() else 0
+    if 0 < longest < m.shape[1]:
+        return x[:, :longest], m[:, :longest]
+    return x, m
+
+
+def _check_prefix_mask(episodes: Episodes) -> None:
+    """The flow treats each cycle as real steps followed by padding; reject masks with holes."""
+    lengths = episodes.mask.sum(axis=1)
+    prefix = np.arange(episodes.n_steps)[None, :] < lengths[:, None]
+    bad = np.flatnonzero((prefix != episodes.mask).any(axis=1))
+    if bad.size:
+        raise DataError(
+            f"cycle {int(episodes.sample_id[bad[0]])} has padding between real time steps; "
+            "mvt-flow needs each cycle's real steps first, then padding"
+        )
