@@ -1,0 +1,117 @@
+"""CAE detector: network shapes, training, masking, seeds, persistence, bad input."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+import torch
+
+from vorausad.errors import ConfigError, ModelFileError, TrainingError
+from vorausad.models.base import Detector, fit_length
+from vorausad.models.cae import CAEDetector, ConvAutoencoder
+from vorausad.models.registry import make_detector
+
+SMALL = {"hidden_channels": 16, "latent_channels": 8, "epochs": 2, "batch_size": 4}
+
+
+@pytest.fixture(autouse=True)
+def _one_thread():
+    old = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(old)
+
+
+@pytest.mark.parametrize("t", [1, 37, 40, 64])
+def test_network_shapes_and_paper_layout(t):
+    net = ConvAutoencoder(130)
+    convs = [m for m in net.encoder if isinstance(m, torch.nn.Conv1d)]
+    deconvs = [m for m in net.decoder if isinstance(m, torch.nn.ConvTranspose1d)]
+    assert len(convs) == 3 and len(deconvs) == 3
+    assert all(c.kernel_size == (7,) and c.stride == (2,) for c in convs + deconvs)
+    assert [c.out_channels for c in convs] == [220, 220, 200]
+    assert [c.out_channels for c in deconvs] == [220, 220, 130]
+    x = torch.randn(2, t, 130)
+    assert net.encode(x).shape == (2, 200, -(-t // 8))
+    assert net(x).shape == (2, t, 130)
+
+
+def test_training_reduces_loss_and_detects_anomalies(make_episodes):
+    train = make_episodes(n_normal=24, n_anomalous=0, n_steps=48, n_signals=6, seed=0)
+    test = make_episodes(n_normal=8, n_anomalous=6, n_steps=48, n_signals=6, seed=1)
+    det = make_detector("cae", hidden_channels=32, latent_channels=16, epochs=12, lr=3e-3, lr_decay_epoch=9, batch_size=8, seed=1)
+    det.fit(train)
+    assert len(det.loss_history_) == 12 and det.loss_history_[-1] < 0.2 * det.loss_history_[0]
+    s = det.score(test)
+    assert s.shape == (len(test),) and s.dtype == np.float64 and np.isfinite(s).all()
+    assert s[test.anomaly].min() > 2 * s[~test.anomaly].max()
+    ts = det.score_timesteps(test)
+    assert ts.shape == (len(test), 48)
+    np.testing.assert_allclose(ts.sum(1), s, rtol=1e-10)
+    # a large offset on normal cycles raises every score
+    x = test.x.copy()
+    x[:, 12:24, 1] += 10.0
+    s2 = det.score(replace(test, x=x))
+    assert np.all(s2[~test.anomaly] > s[~test.anomaly] + 100)
+
+
+def test_padding_changes_no_score(make_episodes):
+    train = make_episodes(n_normal=8, n_anomalous=0, n_steps=30, n_signals=4, seed=2, ragged=True)
+    test = make_episodes(n_normal=3, n_anomalous=3, n_steps=30, n_signals=4, seed=3, ragged=True)
+    det = CAEDetector(**SMALL, seed=0).fit(train)
+    base = det.score(test)
+    ts = det.score_timesteps(test)
+    assert np.all(ts[~test.mask] == 0)
+    np.testing.assert_allclose(det.score(fit_length(test, 41)), base, rtol=1e-5)
+    x = test.x.copy()
+    x[~test.mask] = 99.0
+    np.testing.assert_allclose(det.score(replace(test, x=x)), base, rtol=1e-5)
+    # garbage in the training padding leaves the trained model unchanged
+    xt = train.x.copy()
+    xt[~train.mask] = -40.0
+    det2 = CAEDetector(**SMALL, seed=0).fit(replace(train, x=xt))
+    np.testing.assert_allclose(det2.score(test), base, rtol=1e-5)
+    # a single cycle scores the same alone as in a batch
+    np.testing.assert_allclose(det.score(test[[2]]), base[[2]], rtol=1e-5)
+
+
+def test_seed_determinism_and_round_trip(make_episodes, tmp_path):
+    train = make_episodes(n_normal=8, n_anomalous=0, n_steps=24, n_signals=3, seed=4)
+    test = make_episodes(n_normal=2, n_anomalous=2, n_steps=24, n_signals=3, seed=5)
+    a = CAEDetector(**SMALL, seed=7).fit(train)
+    b = CAEDetector(**SMALL, seed=7).fit(train)
+    c = CAEDetector(**SMALL, seed=8).fit(train)
+    np.testing.assert_array_equal(a.score(test), b.score(test))
+    assert not np.allclose(a.score(test), c.score(test))
+    a.save(tmp_path / "m")
+    loaded = Detector.load(tmp_path / "m")
+    assert isinstance(loaded, CAEDetector) and loaded.get_params() == a.get_params()
+    np.testing.assert_array_equal(loaded.score(test), a.score(test))
+    np.testing.assert_array_equal(loaded.score_timesteps(test), a.score_timesteps(test))
+    assert loaded.loss_history_ == a.loss_history_
+
+
+def test_contract_and_errors(make_episodes, tmp_path):
+    assert not CAEDetector.deterministic and CAEDetector.has_timestep_scores
+    assert set(CAEDetector.presets) >= {"quick", "paper"} and CAEDetector.presets["paper"] == {}
+    d = CAEDetector()
+    assert (d.hidden_channels, d.latent_channels, d.n_layers, d.kernel_size) == (220, 200, 3, 7)
+    assert (d.epochs, d.lr, d.lr_decay_epoch, d.lr_decay, d.batch_size) == (60, 5.2e-4, 55, 0.1, 32)
+    train = make_episodes(n_normal=4, n_anomalous=0, n_steps=16, n_signals=3, seed=0)
+    with pytest.raises(ConfigError):
+        CAEDetector(kernel_size=6).fit(train)
+    with pytest.raises(ConfigError):
+        CAEDetector(epochs=0).fit(train)
+    x = train.x.copy()
+    x[1, 3, 0] = np.nan
+    with pytest.raises(TrainingError, match="epoch 1"):
+        CAEDetector(**SMALL).fit(replace(train, x=x))
+    det = CAEDetector(**SMALL).fit(train)
+    with pytest.raises(ModelFileError):
+        det.score(make_episodes(n_normal=2, n_anomalous=0, n_steps=16, n_signals=4, seed=0))
+    det.save(tmp_path / "m")
+    (tmp_path / "m" / "weights.safetensors").write_bytes(b"not a model")
+    with pytest.raises(ModelFileError):
+        Detector.load(tmp_path / "m")
