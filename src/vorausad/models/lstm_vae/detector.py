@@ -1,0 +1,161 @@
+"""LSTM-VAE (Park et al., IEEE RA-L 2018) with the negative ELBO as anomaly score.
+
+Paper setting (voraus-AD, section "LSTM-VAE", the authors' reimplementation): LSTM encoder
+and decoder with 128 hidden units, latent dimension 32, Gaussian output whose standard
+deviation is ``softplus(·) + 0.05`` (the lower bound stops the model from over-fitting
+constant signal sections with tiny variances), 90 epochs, learning rate 1e-3 (Adam). The
+LSTM struggled with 130 signals at 100 Hz, so the paper evaluated it at 10 Hz: the "paper"
+preset carries ``"frequency_divider": 10`` (the benchmark runner loads the data with it);
+the constructor itself works at whatever rate the data has.
+
+Choices made here (not fixed by the paper):
+
+* One latent z_t per time step, prior N(0, I) at every step (Park et al. use a
+  progress-dependent prior; the voraus-AD paper does not say it kept it).
+* Training loss: the negative ELBO (one reparameterised sample) averaged over the real steps.
+* Score: the negative ELBO summed over the real steps, with z_t at the posterior mean so that
+  scores are deterministic; ``score_timesteps`` is the per-step negative ELBO (0 on padding).
+* The LSTMs are causal, so trailing padding never changes the terms of real steps; test
+  cycles are padded or cut to the training length first.
+* Batch size 32 (not given in the paper); log-variance of q(z) clamped to [-12, 8] for
+  numerical safety. A non-finite loss stops training with ``TrainingError`` naming the epoch.
+"""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+import numpy as np
+import torch
+
+from vorausad.data.episodes import Episodes
+from vorausad.errors import ConfigError, TrainingError
+from vorausad.models._torch import as_tensors, batches, load_numpy_state, numpy_state, seed_everything
+from vorausad.models.base import Detector
+from vorausad.models.lstm_vae.network import LSTMVAE
+
+
+class LSTMVAEDetector(Detector):
+    """LSTM-VAE; score = negative ELBO over the real time steps.
+
+    Args:
+        hidden_size: LSTM hidden units (paper: 128).
+        latent_size: latent dimensions per step (paper: 32).
+        n_layers: stacked LSTM layers in encoder and decoder.
+        std_floor: lower bound added to the softplus output std (paper: 0.05).
+        epochs: training epochs (paper: 90).
+        lr: Adam learning rate (paper: 1e-3).
+        batch_size: cycles per training batch.
+        seed: random seed of initialisation, batch order and latent samples.
+
+    Learned state: ``network_`` (an ``LSTMVAE``), ``loss_history_`` (mean loss per epoch).
+    """
+
+    name: ClassVar[str] = "lstm-vae"
+    has_timestep_scores: ClassVar[bool] = True
+    deterministic: ClassVar[bool] = False
+    #: both presets run at 10 Hz like the paper; "quick" trains 3 epochs.
+    presets: ClassVar[dict[str, dict[str, Any]]] = {
+        "quick": {"epochs": 3, "frequency_divider": 10},
+        "paper": {"frequency_divider": 10},
+    }
+
+    def __init__(
+        self,
+        *,
+        hidden_size: int = 128,
+        latent_size: int = 32,
+        n_layers: int = 1,
+        std_floor: float = 0.05,
+        epochs: int = 90,
+        lr: float = 1e-3,
+        batch_size: int = 32,
+        seed: int = 0,
+    ) -> None:
+        self.hidden_size = hidden_size
+        self.latent_size = latent_size
+        self.n_layers = n_layers
+        self.std_floor = std_floor
+        self.epochs = epochs
+        self.lr = lr
+        self.batch_size = batch_size
+        self.seed = seed
+
+    def _check_params(self) -> None:
+        for key in ("hidden_size", "latent_size", "n_layers", "epochs", "batch_size"):
+            if int(getattr(self, key)) < 1:
+                raise ConfigError(f"lstm-vae: {key} must be >= 1, got {getattr(self, key)}")
+        if not float(self.std_floor) > 0:
+            raise ConfigError(f"lstm-vae: std_floor must be > 0, got {self.std_floor}")
+        if not float(self.lr) > 0:
+            raise ConfigError(f"lstm-vae: lr must be > 0, got {self.lr}")
+
+    def _build(self, n_signals: int) -> LSTMVAE:
+        return LSTMVAE(
+            n_signals,
+            hidden_size=int(self.hidden_size),
+            latent_size=int(self.latent_size),
+            n_layers=int(self.n_layers),
+            std_floor=float(self.std_floor),
+        )
+
+    # -- fit ------------------------------------------------------------------------------------
+    def fit(self, train: Episodes) -> LSTMVAEDetector:
+        """Train the VAE on the normal cycles of ``train``."""
+        self._check_params()
+        self._remember_data(train)
+        gen = seed_everything(int(self.seed))
+        net = self._build(train.n_signals)
+        opt = torch.optim.Adam(net.parameters(), lr=float(self.lr))
+        x_all, m_all = as_tensors(train)
+        self.loss_history_: list[float] = []
+        net.train()
+        for epoch in range(int(self.epochs)):
+            total, weight = 0.0, 0.0
+            for idx in batches(len(train), int(self.batch_size), shuffle=True, generator=gen):
+                m = m_all[idx]
+                x = x_all[idx] * m.unsqueeze(-1)
+                nll, kl = net.neg_elbo(x, sample=True, generator=gen)
+                n_real = m.sum()
+                loss = ((nll + kl) * m).sum() / n_real.clamp_min(1)
+                if not torch.isfinite(loss):
+                    raise TrainingError(f"lstm-vae: the training loss became {loss.item()} in epoch {epoch + 1}")
+                opt.zero_grad(set_to_none=True)
+                loss.backward()
+                opt.step()
+                total += float(loss.detach()) * float(n_real)
+                weight += float(n_real)
+            self.loss_history_.append(total / max(weight, 1.0))
+        net.eval()
+        self.network_ = net
+        return self
+
+    # -- score ----------------------------------------------------------------------------------
+    def score_timesteps(self, episodes: Episodes) -> np.ndarray:
+        """(N, T) negative ELBO per step at the posterior mean; 0 on padding."""
+        self.check_compatible(episodes)
+        episodes = self._fit_length(episodes)
+        x_all, m_all = as_tensors(episodes)
+        out = np.zeros(m_all.shape, dtype=np.float64)
+        self.network_.eval()
+        with torch.no_grad():
+            for idx in batches(len(episodes), max(int(self.batch_size), 1), shuffle=False):
+                m = m_all[idx]
+                x = x_all[idx] * m.unsqueeze(-1)
+                out[idx.numpy()] = (self.network_(x).to(torch.float64) * m).numpy()
+        return out
+
+    def score(self, episodes: Episodes) -> np.ndarray:
+        """(N,) negative ELBO summed over the real steps."""
+        return self.score_timesteps(episodes).sum(axis=1)
+
+    # -- persistence ----------------------------------------------------------------------------
+    def _get_state(self) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        return numpy_state(self.network_), {"loss_history": list(self.loss_history_)}
+
+    def _set_state(self, arrays: dict[str, np.ndarray], extra: dict[str, Any]) -> None:
+        net = self._build(len(self.signal_names_))
+        load_numpy_state(net, arrays)
+        net.eval()
+        self.network_ = net
+        self.loss_history_ = [float(v) for v in extra.get("loss_history", [])]
