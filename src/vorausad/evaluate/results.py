@@ -1,0 +1,245 @@
+"""``Results``: per method x seed x category AUROC plus timings; renders the paper-style table.
+
+Table layout (text, Markdown, CSV): rows = anomaly categories in the paper's order, then
+``Mean`` (the unweighted category mean, averaged over seeds, +- its std over seeds), then the
+inference time in ms per cycle and the training time in s (both averaged over seeds); columns =
+methods. Cells are ``mean ± std`` AUROC in percent. JSON holds everything, per run.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from vorausad.evaluate.auroc import CategoryAUROC, SeedSummary, aggregate_seeds, category_label, row_order
+
+RESULTS_FORMAT = "vorausad-results"
+RESULTS_FORMAT_VERSION = 1
+
+
+@dataclass(frozen=True)
+class RunRecord:
+    """One trained and evaluated model.
+
+    Attributes:
+        method: registry name.
+        seed: seed of the run (None for deterministic methods).
+        auroc: per-category AUROC on the test split.
+        train_seconds: wall time of ``fit``.
+        infer_ms_per_cycle: wall time of ``score`` on the test split per cycle, in ms.
+        params: the detector's constructor parameters.
+    """
+
+    method: str
+    seed: int | None
+    auroc: CategoryAUROC
+    train_seconds: float
+    infer_ms_per_cycle: float
+    params: dict[str, Any] = field(default_factory=dict)
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "method": self.method,
+            "seed": self.seed,
+            "auroc": self.auroc.to_json(),
+            "train_seconds": self.train_seconds,
+            "infer_ms_per_cycle": self.infer_ms_per_cycle,
+            "params": self.params,
+        }
+
+    @classmethod
+    def from_json(cls, obj: dict[str, Any]) -> RunRecord:
+        return cls(
+            method=str(obj["method"]),
+            seed=None if obj.get("seed") is None else int(obj["seed"]),
+            auroc=CategoryAUROC.from_json(obj["auroc"]),
+            train_seconds=float(obj["train_seconds"]),
+            infer_ms_per_cycle=float(obj["infer_ms_per_cycle"]),
+            params=dict(obj.get("params", {})),
+        )
+
+
+@dataclass
+class Results:
+    """All runs of a benchmark plus what is needed to reproduce and read them."""
+
+    runs: list[RunRecord] = field(default_factory=list)
+    config: dict[str, Any] = field(default_factory=dict)
+    environment: dict[str, Any] = field(default_factory=dict)
+    data: dict[str, Any] = field(default_factory=dict)
+    category_names: dict[int, str] = field(default_factory=dict)
+
+    # -- queries --------------------------------------------------------------------------------
+    def methods(self) -> list[str]:
+        seen: list[str] = []
+        for r in self.runs:
+            if r.method not in seen:
+                seen.append(r.method)
+        return seen
+
+    def runs_of(self, method: str) -> list[RunRecord]:
+        return [r for r in self.runs if r.method == method]
+
+    def summary(self, method: str) -> SeedSummary:
+        return aggregate_seeds([r.auroc for r in self.runs_of(method)])
+
+    def categories(self) -> list[int]:
+        return row_order({c for r in self.runs for c in r.auroc.auroc})
+
+    def skipped(self) -> dict[int, str]:
+        """Categories skipped in any run, with the reason."""
+        out: dict[int, str] = {}
+        for r in self.runs:
+            out.update(r.auroc.skipped)
+        return {c: v for c, v in out.items() if c not in self.categories()}
+
+    def mean_timing(self, method: str) -> tuple[float, float]:
+        """(inference ms per cycle, training seconds), averaged over the method's runs."""
+        runs = self.runs_of(method)
+        return float(np.mean([r.infer_ms_per_cycle for r in runs])), float(np.mean([r.train_seconds for r in runs]))
+
+    # -- the table ------------------------------------------------------------------------------
+    def table(self) -> tuple[list[str], list[list[str]]]:
+        """(header, rows) of the paper-style table as strings."""
+        methods = self.methods()
+        summaries = {m: self.summary(m) for m in methods}
+        header = ["Category", *methods]
+        rows: list[list[str]] = []
+        for cat in self.categories():
+            row = [category_label(cat, self.category_names)]
+            for m in methods:
+                s = summaries[m]
+                row.append(_pm(s.mean[cat], s.std[cat]) if cat in s.mean else "–")
+            rows.append(row)
+        rows.append(["Mean", *[_pm(summaries[m].overall_mean, summaries[m].overall_std) for m in methods]])
+        rows.append(["Inference ms/cycle", *[f"{self.mean_timing(m)[0]:.2f}" for m in methods]])
+        rows.append(["Train s", *[f"{self.mean_timing(m)[1]:.1f}" for m in methods]])
+        return header, rows
+
+    def to_text(self) -> str:
+        header, rows = self.table()
+        widths = [max(len(r[i]) for r in [header, *rows]) for i in range(len(header))]
+        lines = ["  ".join(c.ljust(w) if i == 0 else c.rjust(w) for i, (c, w) in enumerate(zip(r, widths))) for r in [header, *rows]]
+        lines.insert(1, "-" * len(lines[0]))
+        return "\n".join(lines + self._notes())
+
+    def to_markdown(self) -> str:
+        header, rows = self.table()
+        out = ["| " + " | ".join(header) + " |", "|" + "|".join(["---"] + ["---:"] * (len(header) - 1)) + "|"]
+        out += ["| " + " | ".join(r) + " |" for r in rows]
+        notes = self._notes()
+        runs = ", ".join(f"{m}: {len(self.runs_of(m))}" for m in self.methods())
+        out += ["", f"AUROC in %, mean ± std over runs ({runs}); Mean = unweighted mean over categories per run."]
+        if self.config:
+            out += ["", "Config: `" + json.dumps(self.config, sort_keys=True, default=str) + "`"]
+        if self.environment:
+            out += ["", "Environment: " + ", ".join(f"{k} {v}" for k, v in self.environment.items())]
+        return "\n".join(out + ([""] + notes if notes else [])) + "\n"
+
+    def to_csv(self) -> str:
+        """The table as CSV with separate mean / std columns (AUROC in %, times in ms and s)."""
+        methods = self.methods()
+        summaries = {m: self.summary(m) for m in methods}
+        buf = io.StringIO()
+        w = csv.writer(buf)
+        w.writerow(["row", "category_id", *[f"{m}_{k}" for m in methods for k in ("mean", "std")]])
+        for cat in self.categories():
+            cells: list[Any] = []
+            for m in methods:
+                s = summaries[m]
+                cells += [_num(100 * s.mean[cat]), _num(100 * s.std[cat])] if cat in s.mean else ["", ""]
+            w.writerow([category_label(cat, self.category_names), cat, *cells])
+        w.writerow(["Mean", "", *[v for m in methods for v in (_num(100 * summaries[m].overall_mean), _num(100 * summaries[m].overall_std))]])
+        for label, idx in (("inference_ms_per_cycle", 0), ("train_seconds", 1)):
+            vals = []
+            for m in methods:
+                per_run = [r.infer_ms_per_cycle if idx == 0 else r.train_seconds for r in self.runs_of(m)]
+                vals += [_num(float(np.mean(per_run))), _num(float(np.std(per_run, ddof=1)) if len(per_run) > 1 else 0.0)]
+            w.writerow([label, "", *vals])
+        return buf.getvalue()
+
+    def _notes(self) -> list[str]:
+        return [f"skipped {category_label(c, self.category_names)}: {why}" for c, why in sorted(self.skipped().items())]
+
+    # -- files ----------------------------------------------------------------------------------
+    def to_json(self) -> dict[str, Any]:
+        methods = self.methods()
+        summary = {}
+        for m in methods:
+            s = self.summary(m)
+            ms, ts = self.mean_timing(m)
+            summary[m] = {
+                "auroc_mean": {str(k): v for k, v in s.mean.items()},
+                "auroc_std": {str(k): v for k, v in s.std.items()},
+                "mean": s.overall_mean,
+                "mean_std_over_seeds": s.overall_std,
+                "std_over_categories": s.category_std,
+                "n_runs": s.n_runs,
+                "infer_ms_per_cycle": ms,
+                "train_seconds": ts,
+            }
+        return {
+            "format": RESULTS_FORMAT,
+            "format_version": RESULTS_FORMAT_VERSION,
+            "config": self.config,
+            "environment": self.environment,
+            "data": self.data,
+            "category_names": {str(k): v for k, v in self.category_names.items()},
+            "summary": summary,
+            "runs": [r.to_json() for r in self.runs],
+        }
+
+    @classmethod
+    def from_json(cls, obj: dict[str, Any]) -> Results:
+        if obj.get("format") != RESULTS_FORMAT:
+            raise ValueError("not a vorausad results file")
+        return cls(
+            runs=[RunRecord.from_json(r) for r in obj["runs"]],
+            config=dict(obj.get("config", {})),
+            environment=dict(obj.get("environment", {})),
+            data=dict(obj.get("data", {})),
+            category_names={int(k): str(v) for k, v in obj.get("category_names", {}).items()},
+        )
+
+    def save(self, folder: str | os.PathLike[str]) -> dict[str, Path]:
+        """Write ``results.json``, ``results.csv``, ``results.md`` and ``results.txt`` into ``folder``."""
+        out = Path(folder)
+        out.mkdir(parents=True, exist_ok=True)
+        paths = {
+            "json": out / "results.json",
+            "csv": out / "results.csv",
+            "markdown": out / "results.md",
+            "text": out / "results.txt",
+        }
+        paths["json"].write_text(json.dumps(self.to_json(), indent=2, default=_json_default))
+        paths["csv"].write_text(self.to_csv())
+        paths["markdown"].write_text(self.to_markdown())
+        paths["text"].write_text(self.to_text() + "\n")
+        return paths
+
+
+def _pm(mean: float, std: float) -> str:
+    return f"{100 * mean:.1f} ± {100 * std:.1f}"
+
+
+def _num(v: float) -> str:
+    return f"{v:.4f}"
+
+
+def _json_default(obj: Any) -> Any:
+    if isinstance(obj, (np.integer,)):
+        return int(obj)
+    if isinstance(obj, (np.floating,)):
+        return float(obj)
+    if isinstance(obj, (tuple, set)):
+        return list(obj)
+    if isinstance(obj, Path):
+        return str(obj)
+    raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
