@@ -71,5 +71,7 @@ def print_summary(summary: dict[str, object]) -> None:
     assert isinstance(signals, list)
     shown = ", ".join(signals[:6]) + (f", ... ({len(signals) - 6} more)" if len(signals) > 6 else "")
     console.print(f"signals: {shown}")
-    for note in summary.get("notes", []) or []:  # type: ignore[union-attr]
+    notes = summary.get("notes") or []
+    assert isinstance(notes, list)
+    for note in notes:
         console.print(f"note: {note}")

@@ -186,7 +186,7 @@ def interpolate_gaps(x: np.ndarray, mask: np.ndarray, sample_id: np.ndarray, sig
         holes = np.isnan(cyc)
         if not holes.any():
             continue
-        for s in np.flatnonzero(holes.any(axis=0)):
+        for s in np.flatnonzero(holes.any(axis=0)).tolist():
             good = ~holes[:, s]
             if not good.any():
                 raise DataError(f"{source}: signal '{signal_names[s]}' of cycle {sample_id[i]} has no finite value to interpolate from")
