@@ -111,7 +111,7 @@ def test_results_table_text_markdown_csv_json(tmp_path) -> None:
     assert rows[0][1] == f"85.0 ± {100 * np.std([0.9, 0.8], ddof=1):.1f}"
     assert rows[2][1] == f"92.5 ± {100 * np.std([0.95, 0.9], ddof=1):.1f}" and rows[2][2] == "65.0 ± 0.0"
     text = res.to_text()
-    assert "Miscommutation" in text and "skipped Coll. cardboard: no anomalous" in text
+    assert "Miscommutation" in text and "skipped (no anomalous cycles in the test data): Coll. cardboard" in text
     md = res.to_markdown()
     assert md.startswith("| Category | mvt-flow | 1nn |") and "preset" in md
     csv_lines = res.to_csv().splitlines()

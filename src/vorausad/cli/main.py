@@ -18,6 +18,11 @@ def _register() -> None:
 
     cli.add_command(data_cmd.data)
 
+    from vorausad.cli import models as models_cmd
+
+    for command in models_cmd.COMMANDS:
+        cli.add_command(command)
+
 
 _register()
 

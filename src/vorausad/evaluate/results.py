@@ -166,7 +166,11 @@ class Results:
         return buf.getvalue()
 
     def _notes(self) -> list[str]:
-        return [f"skipped {category_label(c, self.category_names)}: {why}" for c, why in sorted(self.skipped().items())]
+        """One line per reason: ``skipped (reason): label, label``."""
+        by_reason: dict[str, list[str]] = {}
+        for c, why in sorted(self.skipped().items()):
+            by_reason.setdefault(why, []).append(category_label(c, self.category_names))
+        return [f"skipped ({why}): {', '.join(labels)}" for why, labels in by_reason.items()]
 
     # -- files ----------------------------------------------------------------------------------
     def to_json(self) -> dict[str, Any]:

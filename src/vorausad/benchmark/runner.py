@@ -1,0 +1,257 @@
+"""Run methods x seeds on a dataset and collect ``Results`` (the paper's Table "results").
+
+Conventions the runner relies on (every detector follows them):
+
+- ``cls.presets[preset]`` (``"quick"`` / ``"paper"``) are constructor kwargs; the reserved key
+  ``"frequency_divider"`` is popped here and selects the data rate (loaded once per divider).
+- Detectors with a ``seed`` parameter run ``n_seeds`` times with ``seed = default + i``
+  (MVT-Flow: 177, 178, ...); ``deterministic = True`` detectors run once (std 0).
+- ``fit(train, progress=...)`` gets the per-epoch callback when its signature has it.
+
+The test split is only ever scored: no choice of any kind is made on it. Inference time is the
+wall time of ``score`` on the whole test split (the detector's own batching) per cycle.
+"""
+
+from __future__ import annotations
+
+import inspect
+import os
+import platform
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+
+from vorausad import schema
+from vorausad.data.episodes import Dataset, Episodes
+from vorausad.errors import ConfigError, VorausadError
+from vorausad.evaluate.auroc import per_category_auroc
+from vorausad.evaluate.results import Results, RunRecord
+from vorausad.models.registry import available_detectors, get_detector_class
+
+PRESETS = ("quick", "paper")
+#: Seeds per seeded method when --seeds is not given (paper: 9 runs).
+DEFAULT_SEEDS = {"quick": 1, "paper": 9}
+#: Simulated dataset scale per preset (fraction of the real dataset's cycle counts).
+SIMULATED_SCALE = {"quick": 0.1, "paper": 1.0}
+
+DataLoader = Callable[[int], Dataset]
+
+
+class BenchmarkProgress:
+    """Callbacks of a benchmark run; the default does nothing (the CLI draws rich bars)."""
+
+    def run_started(self, method: str, seed: int | None, index: int, total: int, epochs: int | None) -> None:
+        """Run ``index`` (0-based) of ``total`` starts; ``epochs`` if the method has epochs."""
+
+    def epoch(self, done: int, total: int, info: dict[str, float]) -> None:
+        """An epoch of the current run finished."""
+
+    def run_finished(self, record: RunRecord) -> None:
+        """The current run was trained, scored and evaluated."""
+
+    def run_failed(self, method: str, seed: int | None, error: VorausadError) -> None:
+        """The current run stopped with a user-facing error (the benchmark goes on)."""
+
+
+@dataclass(frozen=True)
+class Failure:
+    method: str
+    seed: int | None
+    error: str
+
+
+@dataclass
+class BenchmarkOutcome:
+    results: Results
+    failures: list[Failure] = field(default_factory=list)
+
+
+def resolve_methods(spec: str | list[str] | None) -> list[str]:
+    """``"all"`` / None -> every available detector; else a comma-separated list of names."""
+    if spec is None or spec == "all" or spec == ["all"]:
+        return available_detectors()
+    names = [s.strip() for s in (spec.split(",") if isinstance(spec, str) else spec) if s.strip()]
+    if not names:
+        raise ConfigError("no methods given")
+    for n in names:
+        get_detector_class(n)  # raises ConfigError with close matches
+    dup = sorted({n for n in names if names.count(n) > 1})
+    if dup:
+        raise ConfigError(f"method(s) listed twice: {', '.join(dup)}")
+    return names
+
+
+def method_plan(name: str, preset: str) -> tuple[type, dict[str, Any], int]:
+    """(class, constructor kwargs, frequency divider) of method ``name`` under ``preset``."""
+    if preset not in PRESETS:
+        raise ConfigError(f"unknown preset '{preset}' (choose {', '.join(PRESETS)})")
+    cls = get_detector_class(name)
+    presets = getattr(cls, "presets", {"quick": {}, "paper": {}})
+    if preset not in presets:
+        raise ConfigError(f"{name} has no '{preset}' preset")
+    kwargs = dict(presets[preset])
+    divider = int(kwargs.pop("frequency_divider", 1))
+    return cls, kwargs, divider
+
+
+def seeds_for(cls: type, kwargs: dict[str, Any], n_seeds: int) -> list[int | None]:
+    """Seed values of a method: None once for deterministic methods, else default + i."""
+    if getattr(cls, "deterministic", False) or "seed" not in cls.param_names():  # type: ignore[attr-defined]
+        return [None]
+    base = kwargs.get("seed")
+    if base is None:
+        default = inspect.signature(cls.__init__).parameters["seed"].default
+        base = 0 if default is inspect.Parameter.empty else default
+    return [int(base) + i for i in range(n_seeds)]
+
+
+def downsample(episodes: Episodes, divider: int) -> Episodes:
+    """Every ``divider``-th step of each cycle (from its start): hz / divider."""
+    if divider == 1:
+        return episodes
+    x = np.ascontiguousarray(episodes.x[:, ::divider])
+    mask = np.ascontiguousarray(episodes.mask[:, ::divider])
+    return replace(episodes, x=x, mask=mask, hz=episodes.hz / divider)
+
+
+def in_memory_loader(dataset: Dataset) -> DataLoader:
+    """A loader for an already loaded dataset (dividers by striding its cycles)."""
+
+    def load(divider: int) -> Dataset:
+        if divider == 1:
+            return dataset
+        return replace(dataset, train=downsample(dataset.train, divider), test=downsample(dataset.test, divider))
+
+    return load
+
+
+def environment() -> dict[str, Any]:
+    """Versions, CPU, threads: what the timings depend on."""
+    import sklearn
+    import torch
+
+    from vorausad import __version__
+    from vorausad.models._torch import bf16_fast
+
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in open("/proc/cpuinfo"):
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return {
+        "vorausad": __version__,
+        "python": platform.python_version(),
+        "torch": torch.__version__,
+        "numpy": np.__version__,
+        "scikit-learn": sklearn.__version__,
+        "device": "cpu",
+        "cpu": cpu,
+        "cpu_count": os.cpu_count(),
+        "torch_threads": torch.get_num_threads(),
+        "bf16_fast": bf16_fast(),
+        "platform": platform.platform(),
+    }
+
+
+def _expected_categories(test: Episodes) -> list[int]:
+    normal_ids = set(int(c) for c in np.unique(test.category[~test.anomaly]))
+    if test.category_names:
+        return sorted(c for c in test.category_names if c not in normal_ids and c != schema.NORMAL_CATEGORY)
+    return sorted(int(c) for c in np.unique(test.category[test.anomaly]))
+
+
+def evaluate_detector(detector: Any, test: Episodes) -> tuple[np.ndarray, Any, float]:
+    """(scores, CategoryAUROC, inference ms per cycle) of a fitted detector on ``test``."""
+    start = time.perf_counter()
+    scores = detector.score(test)
+    ms = (time.perf_counter() - start) * 1000.0 / max(1, len(test))
+    auroc = per_category_auroc(scores, test.anomaly, test.category, expected=_expected_categories(test), sample_id=test.sample_id)
+    return scores, auroc, ms
+
+
+def run_benchmark(
+    load: DataLoader | Dataset,
+    methods: list[str],
+    *,
+    preset: str = "quick",
+    n_seeds: int | None = None,
+    progress: BenchmarkProgress | None = None,
+    overrides: dict[str, dict[str, Any]] | None = None,
+    data_info: dict[str, Any] | None = None,
+) -> BenchmarkOutcome:
+    """Train and evaluate every method (x seeds) and collect the results.
+
+    Args:
+        load: ``divider -> Dataset`` (called once per distinct frequency divider) or a Dataset.
+        methods: registry names, in column order.
+        preset: "quick" or "paper" (each detector's ``presets`` entry).
+        n_seeds: runs per seeded method (default: 1 for quick, 9 for paper).
+        progress: callbacks for progress display.
+        overrides: per-method constructor kwargs applied on top of the preset.
+        data_info: what the data is (path, scale, ...), stored in the results.
+    """
+    loader = in_memory_loader(load) if isinstance(load, Dataset) else load
+    n_seeds = DEFAULT_SEEDS.get(preset, 1) if n_seeds is None else int(n_seeds)
+    if n_seeds < 1:
+        raise ConfigError(f"--seeds must be >= 1, got {n_seeds}")
+    progress = progress or BenchmarkProgress()
+    plans = []
+    for name in methods:
+        cls, kwargs, divider = method_plan(name, preset)
+        kwargs.update((overrides or {}).get(name, {}))
+        unknown = sorted(set(kwargs) - set(cls.param_names()))
+        if unknown:
+            raise ConfigError(f"{name}: unknown parameter(s) {', '.join(unknown)}")
+        plans.append((name, cls, kwargs, divider, seeds_for(cls, kwargs, n_seeds)))
+    total = sum(len(p[4]) for p in plans)
+    cache: dict[int, Dataset] = {}
+    results = Results(
+        config={"preset": preset, "n_seeds": n_seeds, "methods": list(methods),
+                "frequency_divider": {p[0]: p[3] for p in plans}},
+        environment=environment(),
+        data=dict(data_info or {}),
+    )
+    failures: list[Failure] = []
+    index = 0
+    for name, cls, kwargs, divider, seeds in plans:
+        if divider not in cache:
+            cache[divider] = loader(divider)
+        data = cache[divider]
+        if not results.category_names:
+            results.category_names = dict(data.test.category_names)
+            results.data.setdefault("source", data.source)
+            results.data.setdefault("n_train", len(data.train))
+            results.data.setdefault("n_test", len(data.test))
+            results.data.setdefault("n_signals", data.train.n_signals)
+        fit_has_progress = "progress" in inspect.signature(cls.fit).parameters
+        for seed in seeds:
+            params = dict(kwargs)
+            if seed is not None:
+                params["seed"] = seed
+            det = cls(**params)
+            progress.run_started(name, seed, index, total, params.get("epochs", getattr(det, "epochs", None)))
+            index += 1
+            try:
+                start = time.perf_counter()
+                if fit_has_progress:
+                    det.fit(data.train, progress=progress.epoch)
+                else:
+                    det.fit(data.train)
+                train_s = time.perf_counter() - start
+                _, auroc, ms = evaluate_detector(det, data.test)
+            except VorausadError as exc:
+                failures.append(Failure(name, seed, str(exc)))
+                progress.run_failed(name, seed, exc)
+                continue
+            record = RunRecord(name, seed, auroc, train_seconds=train_s, infer_ms_per_cycle=ms, params=det.get_params())
+            results.runs.append(record)
+            progress.run_finished(record)
+    if failures:
+        results.config["failures"] = [f.__dict__ for f in failures]
+    return BenchmarkOutcome(results=results, failures=failures)

@@ -1,0 +1,184 @@
+"""One model at a time: train on a file, save with its scaler, score another file, evaluate scores.
+
+A model folder written here is the detector's folder (``model.json`` + ``weights.safetensors``)
+plus ``scaler.json``: the training file's per-signal mean / std. Scoring another file
+re-standardises that file's cycles with the model's statistics, so the numbers do not depend on
+the other file's own train split.
+
+Scores CSV columns: ``sample,split,anomaly,category,category_name,score``.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from vorausad import schema
+from vorausad.data.episodes import Dataset, Episodes, Scaler
+from vorausad.errors import ConfigError, DataError, ModelFileError
+from vorausad.evaluate.auroc import CategoryAUROC, per_category_auroc
+from vorausad.models.base import Detector
+
+SCALER_FILE = "scaler.json"
+SCORE_COLUMNS = ("sample", "split", "anomaly", "category", "category_name", "score")
+
+
+def build_detector(method: str, *, preset: str = "paper", params: dict[str, Any] | None = None) -> tuple[Detector, int]:
+    """(detector, frequency divider) for ``method`` with ``preset`` kwargs and ``params`` on top."""
+    from vorausad.benchmark.runner import method_plan
+
+    cls, kwargs, divider = method_plan(method, preset)
+    kwargs.update(params or {})
+    divider = int(kwargs.pop("frequency_divider", divider))
+    unknown = sorted(set(kwargs) - set(cls.param_names()))
+    if unknown:
+        raise ConfigError(f"{method}: unknown parameter(s) {', '.join(unknown)} (known: {', '.join(cls.param_names())})")
+    try:
+        return cls(**kwargs), divider
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"{method}: {exc}") from None
+
+
+def save_model(detector: Detector, folder: str | os.PathLike[str], scaler: Scaler, info: dict[str, Any] | None = None) -> Path:
+    """Save ``detector`` and the training scaler (and what it was trained on) into ``folder``."""
+    path = detector.save(folder)
+    payload = {"scaler": scaler.to_json(), "trained_on": info or {}}
+    (path / SCALER_FILE).write_text(json.dumps(payload, indent=2, default=str))
+    return path
+
+
+def load_model(folder: str | os.PathLike[str]) -> tuple[Detector, Scaler | None, dict[str, Any]]:
+    """(detector, scaler or None when the folder has none, training info)."""
+    det = Detector.load(folder)
+    path = Path(folder) / SCALER_FILE
+    if not path.is_file():
+        return det, None, {}
+    try:
+        payload = json.loads(path.read_text())
+        scaler = Scaler.from_json(payload["scaler"])
+    except (json.JSONDecodeError, UnicodeDecodeError, KeyError, TypeError, ValueError) as exc:
+        raise ModelFileError(f"{path} is corrupt: {exc}") from None
+    if scaler.signal_names != det.signal_names_ or scaler.mean.shape != (len(det.signal_names_),):
+        raise ModelFileError(f"{path} does not match the model's {len(det.signal_names_)} signals")
+    return det, scaler, dict(payload.get("trained_on", {}))
+
+
+def restandardise(episodes: Episodes, current: Scaler, target: Scaler) -> Episodes:
+    """Undo ``current``'s standardisation and apply ``target``'s (padding stays 0)."""
+    if current.signal_names != episodes.signal_names:
+        raise DataError("the data's scaler does not describe its signals")
+    pos = {n: i for i, n in enumerate(current.signal_names)}
+    if set(target.signal_names) != set(pos):
+        return episodes  # signal sets differ: check_compatible will name the difference
+    order = [pos[n] for n in target.signal_names]
+    raw = episodes.x.astype(np.float64) * current.std + current.mean
+    raw = raw[:, :, order]
+    x = ((raw - target.mean) / target.std).astype(np.float32)
+    x[~episodes.mask] = 0.0
+    return replace(episodes, x=x, signal_names=target.signal_names)
+
+
+def prepare_for_model(detector: Detector, dataset: Dataset, scaler: Scaler | None) -> Dataset:
+    """``dataset`` standardised with the model's scaler (when known) and checked against the model."""
+    if scaler is not None:
+        dataset = replace(
+            dataset,
+            train=restandardise(dataset.train, dataset.scaler, scaler),
+            test=restandardise(dataset.test, dataset.scaler, scaler),
+            scaler=scaler,
+        )
+    detector.check_compatible(dataset.test)
+    return dataset
+
+
+def score_rows(detector: Detector, dataset: Dataset) -> list[dict[str, Any]]:
+    """Per-cycle scores of both splits, as rows of the scores CSV."""
+    rows: list[dict[str, Any]] = []
+    for split, ep in (("train", dataset.train), ("test", dataset.test)):
+        if len(ep) == 0:
+            continue
+        scores = np.asarray(detector.score(ep), dtype=np.float64)
+        for i in range(len(ep)):
+            rows.append({
+                "sample": int(ep.sample_id[i]),
+                "split": split,
+                "anomaly": bool(ep.anomaly[i]),
+                "category": int(ep.category[i]),
+                "category_name": ep.category_name(int(ep.category[i])),
+                "score": float(scores[i]),
+            })
+    return rows
+
+
+def write_scores(rows: list[dict[str, Any]], path: str | os.PathLike[str]) -> Path:
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with out.open("w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(SCORE_COLUMNS))
+        w.writeheader()
+        for r in rows:
+            w.writerow({**r, "score": repr(r["score"])})
+    return out
+
+
+def read_scores(path: str | os.PathLike[str]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[int, str]]:
+    """(scores, anomaly, category, sample) of the *test* rows of a scores CSV, and category names.
+
+    A CSV without a ``split`` column is taken as all test rows.
+    """
+    src = Path(path)
+    if not src.is_file():
+        raise DataError(f"scores file not found: {src}")
+    try:
+        with src.open(newline="") as fh:
+            reader = csv.DictReader(fh)
+            fields = reader.fieldnames or []
+            missing = [c for c in ("anomaly", "category", "score") if c not in fields]
+            if missing:
+                raise DataError(f"{src} lacks the column(s) {', '.join(missing)} (expected {', '.join(SCORE_COLUMNS)})")
+            rows = [r for r in reader if r.get("split", "test") == "test"]
+    except UnicodeDecodeError:
+        raise DataError(f"{src} is not a text CSV file") from None
+    names: dict[int, str] = {}
+    scores, anomaly, category, sample = [], [], [], []
+    for line, r in enumerate(rows, start=2):
+        try:
+            scores.append(float(r["score"]))
+            anomaly.append(_parse_bool(r["anomaly"]))
+            category.append(int(r["category"]))
+            sample.append(int(r["sample"]) if r.get("sample") not in (None, "") else line)
+        except (TypeError, ValueError):
+            raise DataError(f"{src}: unreadable row {line}: {dict(r)}") from None
+        if r.get("category_name"):
+            names[int(r["category"])] = r["category_name"]
+    if not rows:
+        raise DataError(f"{src} has no test rows")
+    return np.array(scores), np.array(anomaly, bool), np.array(category, np.int64), np.array(sample, np.int64), names
+
+
+def _parse_bool(text: str) -> bool:
+    t = str(text).strip().lower()
+    if t in ("true", "1", "yes"):
+        return True
+    if t in ("false", "0", "no"):
+        return False
+    raise ValueError(text)
+
+
+def evaluate_scores(scores: np.ndarray, anomaly: np.ndarray, category: np.ndarray, sample: np.ndarray,
+                    names: dict[int, str] | None = None) -> CategoryAUROC:
+    """Per-category AUROC of scored test cycles (skips categories without anomalies)."""
+    expected: list[int] | None = None
+    if names and all(schema.CATEGORIES.get(c) == n for c, n in names.items()):
+        expected = list(schema.ANOMALY_CATEGORIES)  # official ids: report every missing category
+    elif names:
+        normal_ids = set(int(c) for c in np.unique(category[~anomaly]))
+        expected = [c for c in names if c not in normal_ids]
+    return per_category_auroc(scores, anomaly, category, expected=expected, sample_id=sample)
+

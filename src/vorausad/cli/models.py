@@ -1,0 +1,301 @@
+"""``vorausad benchmark | demo | train | score | evaluate``: models on data files."""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+import click
+from rich.table import Table
+
+from vorausad.cli._common import console, err_console, progress, user_errors
+from vorausad.errors import ConfigError, DataError
+
+PRESET_CHOICE = click.Choice(["quick", "paper"])
+FORMAT_CHOICE = click.Choice(["auto", "voraus", "generic"])
+
+
+def _set_threads(threads: int | None) -> None:
+    if threads is not None:
+        import torch
+
+        torch.set_num_threads(threads)
+
+
+def _parse_params(pairs: tuple[str, ...]) -> dict[str, Any]:
+    """``KEY=VALUE`` pairs; values are JSON where they parse (numbers, lists, null), else strings."""
+    out: dict[str, Any] = {}
+    for pair in pairs:
+        if "=" not in pair:
+            raise ConfigError(f"--param expects KEY=VALUE, got '{pair}'")
+        key, value = pair.split("=", 1)
+        try:
+            out[key.strip()] = json.loads(value)
+        except json.JSONDecodeError:
+            out[key.strip()] = value
+    return out
+
+
+def _loader(data: str | None, fmt: str, signals: str | None, scale: float, seed: int) -> tuple[Any, dict[str, Any]]:
+    """(divider -> Dataset, data info) for a file or the simulated default dataset."""
+    from vorausad.data.summary import load_any
+
+    info: dict[str, Any] = {}
+    if data is None:
+        try:
+            from vorausad.simulate import default_dataset
+        except ImportError:
+            raise ConfigError("the simulator is not available in this installation; pass --data FILE") from None
+        with console.status(f"preparing the simulated dataset (scale {scale:g})", spinner="dots"):
+            path = default_dataset(scale=scale, hz=100, seed=seed)
+        info.update({"simulated": True, "scale": scale, "sim_seed": seed})
+    else:
+        path = Path(data)
+        info["simulated"] = False
+    info["path"] = str(path)
+    options: dict[str, Any] = {}
+    if signals is not None:
+        options["signals"] = signals
+
+    def load(divider: int) -> Any:
+        with console.status(f"loading {path} (frequency divider {divider})", spinner="dots"):
+            return load_any(path, fmt=fmt, frequency_divider=divider, **options)
+
+    return load, info
+
+
+class _RichProgress:
+    """Benchmark callbacks drawing two rich bars: runs (methods x seeds) and epochs."""
+
+    def __init__(self, bar: Any) -> None:
+        self.bar = bar
+        self.runs = bar.add_task("runs", total=None)
+        self.epochs: Any = None
+        self.current = ""
+
+    def run_started(self, method: str, seed: int | None, index: int, total: int, epochs: int | None) -> None:
+        self.current = method if seed is None else f"{method} seed {seed}"
+        self.bar.update(self.runs, total=total, completed=index, description=f"runs ({self.current})")
+        if self.epochs is not None:
+            self.bar.remove_task(self.epochs)
+            self.epochs = None
+        if epochs:
+            self.epochs = self.bar.add_task(f"  {method} epochs", total=epochs)
+
+    def epoch(self, done: int, total: int, info: dict[str, float]) -> None:
+        if self.epochs is not None:
+            loss = f" loss {info['loss']:.4g}" if "loss" in info else ""
+            self.bar.update(self.epochs, completed=done, total=total, description=f"  epochs{loss}")
+
+    def run_finished(self, record: Any) -> None:
+        self.bar.advance(self.runs)
+        self.bar.console.print(
+            f"{self.current}: mean AUROC {100 * record.auroc.mean:.1f} %, train {record.train_seconds:.1f} s, "
+            f"{record.infer_ms_per_cycle:.2f} ms/cycle"
+        )
+
+    def run_failed(self, method: str, seed: int | None, error: Exception) -> None:
+        self.bar.advance(self.runs)
+        self.bar.console.print(f"{self.current} failed: {error}")
+
+
+def _print_results(results: Any, title: str) -> None:
+    header, rows = results.table()
+    table = Table(title=title)
+    for i, col in enumerate(header):
+        table.add_column(col, justify="left" if i == 0 else "right")
+    for r in rows:
+        table.add_row(*r, end_section=r[0] == rows[-4][0] if len(rows) >= 4 else False)
+    console.print(table)
+    for line in results._notes():
+        console.print(line)
+
+
+def _run_benchmark(data: str | None, fmt: str, methods: str, seeds: int | None, preset: str, out: str | None,
+                   threads: int | None, scale: float | None, signals: str | None, sim_seed: int) -> None:
+    from vorausad.benchmark import SIMULATED_SCALE, resolve_methods, run_benchmark
+
+    _set_threads(threads)
+    names = resolve_methods(methods)
+    if not names:
+        raise ConfigError("no detector is available")
+    load, info = _loader(data, fmt, signals, SIMULATED_SCALE[preset] if scale is None else scale, sim_seed)
+    started = time.strftime("%Y%m%d-%H%M%S")
+    with progress() as bar:
+        outcome = run_benchmark(load, names, preset=preset, n_seeds=seeds, progress=_RichProgress(bar), data_info=info)  # type: ignore[arg-type]
+    results = outcome.results
+    if results.runs:
+        _print_results(results, f"AUROC % per category ({preset} preset)")
+        folder = Path(out) if out else Path("results") / f"{preset}-{started}"
+        paths = results.save(folder)
+        console.print(f"wrote {', '.join(str(p) for p in paths.values())}")
+    for f in outcome.failures:
+        click.echo(f"error: {f.method}{'' if f.seed is None else f' seed {f.seed}'}: {f.error}", err=True)
+    if outcome.failures:
+        raise SystemExit(2)
+
+
+_benchmark_options = [
+    click.option("--data", type=click.Path(dir_okay=False), default=None, help="Data file; default: the simulated dataset."),
+    click.option("--format", "fmt", type=FORMAT_CHOICE, default="auto", show_default=True, help="Layout of --data."),
+    click.option("--methods", default="all", show_default=True, help="Comma-separated detector names, or 'all'."),
+    click.option("--seeds", type=click.IntRange(min=1), default=None, help="Runs per seeded method (default: quick 1, paper 9)."),
+    click.option("--out", type=click.Path(file_okay=False), default=None, help="Results folder (default results/<preset>-<time>)."),
+    click.option("--threads", type=click.IntRange(min=1), default=None, help="torch CPU threads."),
+    click.option("--scale", type=click.FloatRange(min=0.0, min_open=True), default=None,
+                 help="Scale of the simulated dataset (default: quick 0.1, paper 1.0)."),
+    click.option("--signals", default=None, help="Signal group or names (default: all machine signals)."),
+    click.option("--sim-seed", type=int, default=0, show_default=True, help="Seed of the simulated dataset."),
+]
+
+
+def _with_options(options: list[Any]) -> Any:
+    def deco(func: Any) -> Any:
+        for opt in reversed(options):
+            func = opt(func)
+        return func
+
+    return deco
+
+
+@click.command("benchmark")
+@_with_options(_benchmark_options)
+@click.option("--preset", type=PRESET_CHOICE, default="quick", show_default=True,
+              help="paper = the paper's settings; quick = small settings for laptops / CI.")
+@user_errors
+def benchmark(data: str | None, fmt: str, methods: str, seeds: int | None, out: str | None, threads: int | None,
+              scale: float | None, signals: str | None, sim_seed: int, preset: str) -> None:
+    """Train and evaluate methods x seeds; print the paper-style AUROC table and write CSV/JSON/Markdown."""
+    _run_benchmark(data, fmt, methods, seeds, preset, out, threads, scale, signals, sim_seed)
+
+
+@click.command("demo")
+@click.option("--methods", default="all", show_default=True, help="Comma-separated detector names, or 'all'.")
+@click.option("--out", type=click.Path(file_okay=False), default=None, help="Results folder.")
+@user_errors
+def demo(methods: str, out: str | None) -> None:
+    """``vorausad benchmark --preset quick`` on the simulated default dataset."""
+    _run_benchmark(None, "auto", methods, None, "quick", out, None, None, None, 0)
+
+
+@click.command("train")
+@click.option("--data", required=True, type=click.Path(dir_okay=False), help="Training file (its train split is used).")
+@click.option("--method", required=True, help="Detector name (mvt-flow, 1nn, pca, cae, lstm-vae, ganf, hmm).")
+@click.option("--out", required=True, type=click.Path(file_okay=False), help="Model folder to write.")
+@click.option("--preset", type=PRESET_CHOICE, default="paper", show_default=True, help="Hyperparameter preset.")
+@click.option("--param", "params", multiple=True, help="Override a hyperparameter: KEY=VALUE (JSON value); repeatable.")
+@click.option("--seed", type=int, default=None, help="Seed (seeded methods).")
+@click.option("--format", "fmt", type=FORMAT_CHOICE, default="auto", show_default=True, help="Layout of --data.")
+@click.option("--signals", default=None, help="Signal group or names (default: all machine signals).")
+@click.option("--threads", type=click.IntRange(min=1), default=None, help="torch CPU threads.")
+@user_errors
+def train(data: str, method: str, out: str, preset: str, params: tuple[str, ...], seed: int | None, fmt: str,
+          signals: str | None, threads: int | None) -> None:
+    """Train METHOD on the normal training cycles of a file and save the model folder."""
+    from vorausad.benchmark.single import build_detector, save_model
+
+    _set_threads(threads)
+    overrides = _parse_params(params)
+    if seed is not None:
+        overrides["seed"] = seed
+    det, divider = build_detector(method, preset=preset, params=overrides)
+    load, info = _loader(data, fmt, signals, 1.0, 0)
+    ds = load(divider)
+    start = time.perf_counter()
+    import inspect
+
+    with progress() as bar:
+        if "progress" in inspect.signature(det.fit).parameters:
+            task = bar.add_task(f"training {method}", total=getattr(det, "epochs", None))
+
+            def cb(done: int, total: int, info_: dict[str, float]) -> None:
+                bar.update(task, completed=done, total=total)
+
+            det.fit(ds.train, progress=cb)  # type: ignore[call-arg]
+        else:
+            bar.add_task(f"training {method}", total=None)
+            det.fit(ds.train)
+    seconds = time.perf_counter() - start
+    path = save_model(det, out, ds.scaler, {**info, "frequency_divider": divider, "train_seconds": seconds,
+                                             "n_train": len(ds.train), "preset": preset})
+    console.print(f"trained {method} on {len(ds.train)} cycles in {seconds:.1f} s -> {path}")
+
+
+def _load_for_model(model: str, data: str, fmt: str, signals: str | None) -> tuple[Any, Any]:
+    from vorausad.benchmark.single import load_model, prepare_for_model
+
+    det, scaler, trained_on = load_model(model)
+    divider = int(trained_on.get("frequency_divider", 1))
+    if signals is None:
+        signals = ",".join(det.signal_names_)
+    load, _ = _loader(data, fmt, signals, 1.0, 0)
+    ds = load(divider)
+    if scaler is None:
+        err_console.print("note: the model folder has no scaler.json; using the data file's own standardisation")
+    return det, prepare_for_model(det, ds, scaler)
+
+
+@click.command("score")
+@click.option("--model", required=True, type=click.Path(file_okay=False), help="Model folder from `vorausad train`.")
+@click.option("--data", required=True, type=click.Path(dir_okay=False), help="File to score (both splits).")
+@click.option("--out", required=True, type=click.Path(dir_okay=False), help="CSV of per-cycle scores.")
+@click.option("--format", "fmt", type=FORMAT_CHOICE, default="auto", show_default=True, help="Layout of --data.")
+@click.option("--threads", type=click.IntRange(min=1), default=None, help="torch CPU threads.")
+@user_errors
+def score(model: str, data: str, out: str, fmt: str, threads: int | None) -> None:
+    """Score every cycle of a file with a saved model; write sample, split, labels and score as CSV."""
+    import numpy as np
+
+    from vorausad.benchmark.single import score_rows, write_scores
+
+    _set_threads(threads)
+    det, ds = _load_for_model(model, data, fmt, None)
+    with console.status(f"scoring {len(ds.train) + len(ds.test)} cycles", spinner="dots"):
+        rows = score_rows(det, ds)
+    bad = [r for r in rows if not np.isfinite(r["score"])]
+    path = write_scores(rows, out)
+    if bad:
+        raise DataError(f"{len(bad)} of {len(rows)} scores are NaN or infinite (first: cycle {bad[0]['sample']}); wrote {path}")
+    console.print(f"wrote {len(rows)} scores -> {path}")
+
+
+@click.command("evaluate")
+@click.option("--scores", "scores_file", type=click.Path(dir_okay=False), default=None, help="Scores CSV from `vorausad score`.")
+@click.option("--model", type=click.Path(file_okay=False), default=None, help="Model folder (with --data).")
+@click.option("--data", type=click.Path(dir_okay=False), default=None, help="File whose test split is evaluated (with --model).")
+@click.option("--format", "fmt", type=FORMAT_CHOICE, default="auto", show_default=True, help="Layout of --data.")
+@click.option("--json", "as_json", is_flag=True, help="Print the result as JSON.")
+@user_errors
+def evaluate(scores_file: str | None, model: str | None, data: str | None, fmt: str, as_json: bool) -> None:
+    """Per-category AUROC (each category vs all test normals) and their unweighted mean."""
+    from vorausad.benchmark.single import evaluate_scores, read_scores
+    from vorausad.evaluate import category_label, row_order
+
+    if (scores_file is None) == (model is None):
+        raise ConfigError("give either --scores FILE or --model DIR with --data FILE")
+    if scores_file is not None:
+        sc, anomaly, category, sample, names = read_scores(scores_file)
+    else:
+        if data is None:
+            raise ConfigError("--model needs --data FILE")
+        det, ds = _load_for_model(model, data, fmt, None)  # type: ignore[arg-type]
+        t = ds.test
+        sc, anomaly, category, sample, names = det.score(t), t.anomaly, t.category, t.sample_id, dict(t.category_names)
+    res = evaluate_scores(sc, anomaly, category, sample, names)
+    if as_json:
+        click.echo(json.dumps(res.to_json(), indent=2))
+        return
+    table = Table(title=f"AUROC per category ({res.n_normal} test normals)")
+    for col in ("Category", "anomalies", "AUROC %"):
+        table.add_column(col, justify="left" if col == "Category" else "right")
+    for cat in row_order(res.auroc):
+        table.add_row(category_label(cat, names), str(res.n_anomalous[cat]), f"{100 * res.auroc[cat]:.1f}")
+    table.add_row("Mean", str(sum(res.n_anomalous.values())), f"{100 * res.mean:.1f}", end_section=True)
+    console.print(table)
+    for cat, why in sorted(res.skipped.items()):
+        console.print(f"skipped {category_label(cat, names)}: {why}")
+
+
+COMMANDS = (benchmark, demo, train, score, evaluate)
