@@ -124,3 +124,11 @@ def test_contract_and_errors(make_episodes):
     det = LSTMVAEDetector(**SMALL).fit(train)
     with pytest.raises(ModelFileError):
         det.score(replace(train, hz=10.0))
+
+
+def test_progress_callback_per_epoch(make_episodes):
+    train = make_episodes(n_normal=4, n_anomalous=0, n_steps=16, n_signals=3, seed=0)
+    calls = []
+    det = LSTMVAEDetector(**{**SMALL, "epochs": 3}).fit(train, progress=lambda done, total, info: calls.append((done, total, info["loss"])))
+    assert [c[:2] for c in calls] == [(1, 3), (2, 3), (3, 3)]
+    assert [c[2] for c in calls] == det.loss_history_

@@ -22,6 +22,7 @@ Choices made here (not fixed by the paper):
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any, ClassVar
 
 import numpy as np
@@ -33,6 +34,9 @@ from vorausad.models._torch import as_tensors, batches, load_numpy_state, numpy_
 from vorausad.models.base import Detector
 from vorausad.models.cae.network import ConvAutoencoder
 
+
+#: ``progress(done_epochs, total_epochs, {"loss": mean loss})`` after every epoch.
+ProgressFn = Callable[[int, int, dict[str, float]], None]
 
 class CAEDetector(Detector):
     """Convolutional autoencoder; score = squared L2 reconstruction error over real steps.
@@ -107,7 +111,7 @@ class CAEDetector(Detector):
         )
 
     # -- fit ------------------------------------------------------------------------------------
-    def fit(self, train: Episodes) -> CAEDetector:
+    def fit(self, train: Episodes, *, progress: ProgressFn | None = None) -> CAEDetector:
         """Train the autoencoder on the normal cycles of ``train``."""
         self._check_params()
         self._remember_data(train)
@@ -137,6 +141,8 @@ class CAEDetector(Detector):
                 weight += float(n_real)
             sched.step()
             self.loss_history_.append(total / max(weight, 1.0))
+            if progress is not None:
+                progress(epoch + 1, int(self.epochs), {"loss": self.loss_history_[-1]})
         net.eval()
         self.network_ = net
         return self

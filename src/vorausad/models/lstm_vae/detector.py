@@ -23,6 +23,7 @@ Choices made here (not fixed by the paper):
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any, ClassVar
 
 import numpy as np
@@ -34,6 +35,9 @@ from vorausad.models._torch import as_tensors, batches, load_numpy_state, numpy_
 from vorausad.models.base import Detector
 from vorausad.models.lstm_vae.network import LSTMVAE
 
+
+#: ``progress(done_epochs, total_epochs, {"loss": mean loss})`` after every epoch.
+ProgressFn = Callable[[int, int, dict[str, float]], None]
 
 class LSTMVAEDetector(Detector):
     """LSTM-VAE; score = negative ELBO over the real time steps.
@@ -100,7 +104,7 @@ class LSTMVAEDetector(Detector):
         )
 
     # -- fit ------------------------------------------------------------------------------------
-    def fit(self, train: Episodes) -> LSTMVAEDetector:
+    def fit(self, train: Episodes, *, progress: ProgressFn | None = None) -> LSTMVAEDetector:
         """Train the VAE on the normal cycles of ``train``."""
         self._check_params()
         self._remember_data(train)
@@ -126,6 +130,8 @@ class LSTMVAEDetector(Detector):
                 total += float(loss.detach()) * float(n_real)
                 weight += float(n_real)
             self.loss_history_.append(total / max(weight, 1.0))
+            if progress is not None:
+                progress(epoch + 1, int(self.epochs), {"loss": self.loss_history_[-1]})
         net.eval()
         self.network_ = net
         return self
