@@ -18,6 +18,10 @@ def _register() -> None:
 
     cli.add_command(data_cmd.data)
 
+    from vorausad.cli import report as report_cmd
+
+    cli.add_command(report_cmd.report)
+
     from vorausad.cli import models as models_cmd
 
     for command in models_cmd.COMMANDS:

@@ -1,0 +1,1 @@
+"""Reports: figures and comparison tables made from benchmark ``Results``."""

@@ -1,0 +1,57 @@
+"""Paper comparison (rank correlation, mean difference) and the report command."""
+
+import json
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from vorausad.cli.main import cli
+from vorausad.evaluate.auroc import CategoryAUROC
+from vorausad.evaluate.paper import PAPER_AUROC, PAPER_MEAN, compare_with_paper
+from vorausad.evaluate.results import Results, RunRecord
+
+
+def test_paper_table_is_consistent_with_its_mean_row():
+    for method, col in PAPER_AUROC.items():
+        assert len(col) == 12
+        assert np.mean(list(col.values())) == pytest.approx(PAPER_MEAN[method], abs=0.06), method
+
+
+def test_identical_ranking_gives_rho_one_and_shifted_mean():
+    paper = PAPER_AUROC["pca"]
+    cmp = compare_with_paper("pca", {c: v - 5.0 for c, v in paper.items()})
+    assert cmp is not None and cmp.spearman == pytest.approx(1.0)
+    assert cmp.mean_difference == pytest.approx(-5.0)
+    reversed_ = compare_with_paper("pca", {c: 200 - v for c, v in paper.items()})
+    assert reversed_ is not None and reversed_.spearman < -0.9
+    assert compare_with_paper("my-method", {0: 50.0}) is None
+
+
+def _results() -> Results:
+    runs = []
+    for seed in (0, 1):
+        auroc = {c: v / 100 - 0.01 * seed for c, v in PAPER_AUROC["mvt-flow"].items()}
+        runs.append(RunRecord("mvt-flow", seed, CategoryAUROC(auroc, {c: 3 for c in auroc}, 10), 1.0, 2.0))
+    auroc = {c: v / 100 for c, v in PAPER_AUROC["1nn"].items()}
+    runs.append(RunRecord("1nn", None, CategoryAUROC(auroc, {c: 3 for c in auroc}, 10), 0.1, 50.0))
+    return Results(runs=runs)
+
+
+def test_report_writes_figure_and_comparison(tmp_path):
+    res = _results()
+    res.save(tmp_path)
+    out = CliRunner().invoke(cli, ["report", str(tmp_path)])
+    assert out.exit_code == 0, out.output
+    png = (tmp_path / "time_vs_auroc.png").read_bytes()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 5000
+    md = (tmp_path / "paper_comparison.md").read_text()
+    assert "| mvt-flow | +1.00 |" in md and "| 1nn | +1.00 |" in md
+
+
+def test_report_on_folder_without_results(tmp_path):
+    out = CliRunner().invoke(cli, ["report", str(tmp_path)])
+    assert out.exit_code == 2 and out.output.startswith("error: ") and "results.json" in out.output
+    (tmp_path / "results.json").write_text(json.dumps({"format": "other"}))
+    out = CliRunner().invoke(cli, ["report", str(tmp_path)])
+    assert out.exit_code == 2 and "not a vorausad results file" in out.output
