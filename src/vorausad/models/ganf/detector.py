@@ -1,0 +1,295 @@
+"""GANF: graph-augmented normalizing flow (Dai & Chen, ICLR 2022), fit / score wrapper.
+
+Written from the paper's description (not from its repository). The joint density of the S
+signals of a cycle factorises over a learned Bayesian network (a DAG with weighted adjacency
+``A``), ``p(X) = prod_i p(X_i | X_parents(i))``; each factor is autoregressive in time:
+a shared LSTM encodes each signal's history, a graph convolution mixes a signal's own hidden
+state with its parents' (weighted by ``A``), and a conditional MAF gives the density of the
+next values. See ``network.GANFNet`` for the exact equations.
+
+Training: negative log-likelihood (mean over real steps and signals) plus the acyclicity
+constraint ``h(A) = tr(exp(A * A)) - S = 0`` handled by an augmented Lagrangian: the objective
+``NLL + alpha * h + rho / 2 * h**2`` is minimised for ``epochs_per_solve`` epochs; when
+``h`` did not shrink below ``progress_rate`` times its previous value, ``rho`` grows ×10 and the
+sub-problem is solved again; then ``alpha += rho * h``. The outer loop stops after
+``max_outer`` iterations, when ``h <= h_tol`` or when ``rho >= rho_max``; ``final_epochs``
+more epochs follow with the last multipliers. ``A`` starts as ``|xavier_uniform|`` with a zero
+diagonal and is projected to [0, 1] (zero diagonal) after each step; a fresh Adam optimiser
+(weight decay on the network, none on ``A``) is made per sub-problem; gradients of the
+network are clipped by value.
+
+Scores: ``score`` = negative log-likelihood of the cycle, summed over its real steps and all
+signals; ``score_timesteps`` = per-step negative log-density summed over signals (0 on
+padding); the two are consistent (the time sum of one is the other) and the training loss is
+the same quantity averaged. Padded steps are zeroed before the network, so padding values and
+extra padding never change a score.
+
+Settings. The voraus-AD paper ran GANF with "hyperparameters from their experiments with
+SWaT". GANF's published SWaT settings, used here as defaults (``presets["paper"]``): 1 MAF
+block, hidden size 32, 1 hidden layer per MADE, no batch norm, Adam lr 2e-3, weight decay
+5e-4, 1 epoch per sub-problem, at most 20 outer iterations, ``rho`` from 1 to at most 1e16,
+``alpha`` from 0, ``h_tol`` 1e-4, progress rate 0.5, no L1 penalty on ``A``, gradient value
+clip 1, 30 final epochs. GANF's SWaT batch of 512 windows becomes 32 whole cycles here.
+
+Choices made for 130 signals × ~1100 steps on a 2-core CPU (documented deviations):
+
+* **Tokens of ``patch_len`` steps** (default 20 = 0.2 s at 100 Hz). GANF runs the LSTM per
+  time step; here the LSTM steps over tokens of P consecutive values of one signal (1100
+  steps -> 55 LSTM steps), and the MAF models the P values of a token jointly and
+  autoregressively in time, so every step still gets its own exact conditional log-density
+  (with 1 block: ``log p(x_t | x_<t within the token, condition)``). One training batch of 32
+  cycles × 1100 steps × 130 signals (forward + backward, 1 thread) took 2.4 s with P = 20,
+  6.7 s with P = 10; P = 1 (GANF's per-step form) is far slower still. With P = 20 a paper
+  epoch over 948 cycles is about 75 s, and a paper run (20 outer iterations, a few ``rho``
+  increases, 30 final epochs) roughly an hour on this CPU.
+* **Whole cycles** instead of sliding windows: the history is the whole cycle so far.
+* **No model selection**: GANF picked its best epoch on a validation split; here training
+  never looks at any other data, the final model is used.
+* **Log-scale soft clamp** (``clamp``, default 5): constant signal stretches would otherwise
+  let the density diverge.
+
+Measured on this CPU (1 thread; 100 training cycles, 1100 steps × 130 signals): see
+``benchmarks/bench_ganf_hmm.py``.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, ClassVar
+
+import numpy as np
+import torch
+
+from vorausad.data.episodes import Episodes
+from vorausad.errors import ConfigError, TrainingError
+from vorausad.models._torch import as_tensors, batches, deterministic_cpu, load_numpy_state, numpy_state, seed_everything
+from vorausad.models.base import Detector
+from vorausad.models.ganf.network import GANFNet
+
+
+class GANFDetector(Detector):
+    """Graph-augmented normalizing flow; score = negative log-likelihood of the cycle.
+
+    Args:
+        hidden_size: LSTM / graph convolution / MADE width H.
+        n_blocks: MADE blocks in the conditional MAF.
+        n_hidden: hidden layers per MADE.
+        patch_len: P, consecutive steps of one signal per LSTM / flow token.
+        clamp: soft bound of the MADE log-scales.
+        lr: Adam learning rate (network and adjacency).
+        weight_decay: Adam weight decay on the network (not on ``A``).
+        batch_size: cycles per training / scoring batch.
+        max_outer: maximum outer (multiplier-update) iterations of the augmented Lagrangian.
+        epochs_per_solve: epochs per sub-problem solve.
+        final_epochs: epochs after the outer loop, with the last ``alpha`` / ``rho``.
+        rho_init: initial penalty weight ``rho``.
+        alpha_init: initial multiplier ``alpha``.
+        rho_max: largest penalty weight.
+        h_tol: stop the outer loop once ``h(A) <= h_tol``.
+        progress_rate: ``rho`` grows ×10 while ``h`` > ``progress_rate`` × previous ``h``.
+        grad_clip: clip network gradients to [-grad_clip, grad_clip] (0 = off).
+        seed: seeds initialisation and batch order.
+
+    Learned state: ``net_`` (``GANFNet``), ``history_`` (per outer iteration: rho, alpha, h,
+    mean NLL), ``h_`` (final acyclicity value), ``n_epochs_`` (epochs run).
+    """
+
+    name: ClassVar[str] = "ganf"
+    has_timestep_scores: ClassVar[bool] = True
+    deterministic: ClassVar[bool] = False
+    presets: ClassVar[dict[str, dict[str, Any]]] = {
+        # ~100 cycles × 1100 steps × 130 signals in well under a minute on 2 cores.
+        "quick": {"hidden_size": 16, "patch_len": 20, "max_outer": 3, "final_epochs": 1, "batch_size": 16},
+        "paper": {},
+    }
+
+    def __init__(
+        self,
+        *,
+        hidden_size: int = 32,
+        n_blocks: int = 1,
+        n_hidden: int = 1,
+        patch_len: int = 20,
+        clamp: float = 5.0,
+        lr: float = 2e-3,
+        weight_decay: float = 5e-4,
+        batch_size: int = 32,
+        max_outer: int = 20,
+        epochs_per_solve: int = 1,
+        final_epochs: int = 30,
+        rho_init: float = 1.0,
+        alpha_init: float = 0.0,
+        rho_max: float = 1e16,
+        h_tol: float = 1e-4,
+        progress_rate: float = 0.5,
+        grad_clip: float = 1.0,
+        seed: int = 0,
+    ) -> None:
+        self.hidden_size = hidden_size
+        self.n_blocks = n_blocks
+        self.n_hidden = n_hidden
+        self.patch_len = patch_len
+        self.clamp = clamp
+        self.lr = lr
+        self.weight_decay = weight_decay
+        self.batch_size = batch_size
+        self.max_outer = max_outer
+        self.epochs_per_solve = epochs_per_solve
+        self.final_epochs = final_epochs
+        self.rho_init = rho_init
+        self.alpha_init = alpha_init
+        self.rho_max = rho_max
+        self.h_tol = h_tol
+        self.progress_rate = progress_rate
+        self.grad_clip = grad_clip
+        self.seed = seed
+
+    def _check_params(self) -> None:
+        for key in ("hidden_size", "n_blocks", "n_hidden", "patch_len", "batch_size", "epochs_per_solve"):
+            if int(getattr(self, key)) < 1:
+                raise ConfigError(f"ganf: {key} must be >= 1, got {getattr(self, key)}")
+        for key in ("max_outer", "final_epochs"):
+            if int(getattr(self, key)) < 0:
+                raise ConfigError(f"ganf: {key} must be >= 0, got {getattr(self, key)}")
+        for key in ("clamp", "lr", "rho_init", "rho_max"):
+            if not float(getattr(self, key)) > 0:
+                raise ConfigError(f"ganf: {key} must be > 0, got {getattr(self, key)}")
+        if not 0 < float(self.progress_rate) <= 1:
+            raise ConfigError(f"ganf: progress_rate must be in (0, 1], got {self.progress_rate}")
+
+    def _make_net(self, n_signals: int, adjacency_init: torch.Tensor | None = None) -> GANFNet:
+        return GANFNet(
+            n_signals,
+            int(self.patch_len),
+            int(self.hidden_size),
+            int(self.n_blocks),
+            int(self.n_hidden),
+            float(self.clamp),
+            adjacency_init,
+        )
+
+    # -- fit ------------------------------------------------------------------------------------
+    def fit(self, train: Episodes) -> GANFDetector:
+        """Train the flow and the graph on the normal cycles ``train``."""
+        self._check_params()
+        self._remember_data(train)
+        gen = seed_everything(int(self.seed))
+        deterministic_cpu()
+        s = train.n_signals
+        init = torch.empty(s, s)
+        torch.nn.init.xavier_uniform_(init, generator=gen)
+        net = self._make_net(s, init.abs())
+        net.project()
+        x, mask = as_tensors(train)
+        self.net_ = net
+        self.n_epochs_ = 0
+        self.history_: list[dict[str, float]] = []
+
+        rho, alpha, h_prev = float(self.rho_init), float(self.alpha_init), math.inf
+        h = float(net.acyclicity().detach())
+        self.h_init_ = h
+        for outer in range(int(self.max_outer)):
+            while True:
+                opt = self._optimizer(net)
+                for _ in range(int(self.epochs_per_solve)):
+                    nll = self._epoch(net, opt, x, mask, rho, alpha, gen)
+                h = float(net.acyclicity().detach())
+                if h > float(self.progress_rate) * h_prev and rho < float(self.rho_max):
+                    rho *= 10.0
+                else:
+                    break
+            h_prev = h
+            alpha += rho * h
+            self.history_.append({"outer": outer, "rho": rho, "alpha": alpha, "h": h, "nll": nll})
+            if h <= float(self.h_tol) or rho >= float(self.rho_max):
+                break
+        if int(self.final_epochs):
+            opt = self._optimizer(net)
+            for _ in range(int(self.final_epochs)):
+                self._epoch(net, opt, x, mask, rho, alpha, gen)
+        net.eval()
+        self.h_ = float(net.acyclicity().detach())
+        return self
+
+    def _optimizer(self, net: GANFNet) -> torch.optim.Optimizer:
+        others = [p for n, p in net.named_parameters() if n != "adjacency"]
+        return torch.optim.Adam(
+            [{"params": others, "weight_decay": float(self.weight_decay)}, {"params": [net.adjacency], "weight_decay": 0.0}],
+            lr=float(self.lr),
+        )
+
+    def _epoch(
+        self,
+        net: GANFNet,
+        opt: torch.optim.Optimizer,
+        x: torch.Tensor,
+        mask: torch.Tensor,
+        rho: float,
+        alpha: float,
+        gen: torch.Generator,
+    ) -> float:
+        """One pass over the training cycles; returns the mean NLL per step and signal."""
+        net.train()
+        clip = float(self.grad_clip)
+        total, count = 0.0, 0.0
+        others = [p for n, p in net.named_parameters() if n != "adjacency"]
+        for idx in batches(len(x), int(self.batch_size), shuffle=True, generator=gen):
+            xb, mb = x[idx], mask[idx]
+            n_real = mb.sum() * x.shape[2]
+            nll = -net(xb, mb).sum() / n_real.clamp_min(1)
+            h = net.acyclicity()
+            loss = nll + alpha * h + 0.5 * rho * h * h
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            if clip > 0:
+                torch.nn.utils.clip_grad_value_(others, clip)
+            opt.step()
+            net.project()
+            value = float(nll.detach())
+            if not math.isfinite(value):
+                raise TrainingError(f"ganf: the training loss became {value} in epoch {self.n_epochs_ + 1}")
+            total += value * float(n_real)
+            count += float(n_real)
+        self.n_epochs_ += 1
+        return total / max(count, 1.0)
+
+    # -- score ----------------------------------------------------------------------------------
+    @torch.no_grad()
+    def _log_density(self, episodes: Episodes) -> np.ndarray:
+        """(N, T, S) float64 log-density per step and signal (0 on padding)."""
+        self.check_compatible(episodes)
+        episodes = self._fit_length(episodes)
+        x, mask = as_tensors(episodes)
+        self.net_.eval()
+        out = np.zeros(x.shape, dtype=np.float64)
+        for idx in batches(len(x), int(self.batch_size), shuffle=False):
+            out[idx.numpy()] = self.net_(x[idx], mask[idx]).double().numpy()
+        return out
+
+    def score(self, episodes: Episodes) -> np.ndarray:
+        """(N,) negative log-likelihood of each cycle (sum over real steps and signals)."""
+        return -self._log_density(episodes).sum(axis=(1, 2))
+
+    def score_timesteps(self, episodes: Episodes) -> np.ndarray:
+        """(N, T) negative log-density per step, summed over signals (0 on padding)."""
+        return -self._log_density(episodes).sum(axis=2)
+
+    @property
+    def adjacency_(self) -> np.ndarray:
+        """(S, S) learned adjacency, ``A[i, j]`` = weight of the edge ``j -> i``."""
+        return self.net_.adjacency_matrix().detach().numpy().copy()
+
+    # -- state ----------------------------------------------------------------------------------
+    def _get_state(self) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        extra = {"history": self.history_, "h": self.h_, "h_init": self.h_init_, "n_epochs": self.n_epochs_}
+        return numpy_state(self.net_), extra
+
+    def _set_state(self, arrays: dict[str, np.ndarray], extra: dict[str, Any]) -> None:
+        net = self._make_net(len(self.signal_names_))
+        load_numpy_state(net, arrays)
+        net.eval()
+        self.net_ = net
+        self.history_ = list(extra.get("history", []))
+        self.h_ = float(extra.get("h", float(net.acyclicity().detach())))
+        self.h_init_ = float(extra.get("h_init", math.nan))
+        self.n_epochs_ = int(extra.get("n_epochs", 0))

@@ -1,0 +1,336 @@
+"""HMM baseline: Azzalini et al. (AAMAS 2020), online variant, on ``hmmlearn``.
+
+Fit: a Gaussian HMM (``hmmlearn.hmm.GaussianHMM``, diagonal covariance by default) on the
+normal training cycles, each cycle one sequence of its real steps (S-dimensional
+observations). The number of states is either given or chosen by the lowest BIC over
+``bic_range`` (the voraus-AD paper ran k = 1..12 with spherical / diagonal covariances and
+found k = 7, diagonal).
+
+Score (online): the state of each step is decoded online, as the argmax of the *filtered*
+posterior ``p(state_t | x_1..t)`` (forward recursion; no future observation is used). A
+sliding window of ``window`` steps moves over the cycle with ``stride``; the last window ends
+at the cycle's last real step, a cycle shorter than ``window`` is one window. In each window,
+for each decoded state ``k`` with ``n_k`` steps, a diagonal Gaussian is fitted to those
+steps' observations (mean; variance shrunk towards the state's emission variance:
+``v = (sum (x - m)^2 + shrinkage * var_k) / (n_k + shrinkage)``, floored at ``min_covar``) and
+compared with the state's emission Gaussian by the Hellinger distance ``H_k``.
+
+Exact aggregation:
+
+* window score = count-weighted mean over the states decoded in the window,
+  ``sum_k (n_k / n) H_k`` (n = window length);
+* ``score`` (per cycle) = the maximum window score over the cycle;
+* ``score_timesteps`` = for each real step the maximum score of the windows that contain it
+  (0 on padding); its maximum over time is ``score``.
+
+Hellinger distance (``hellinger``): ``"per_signal"`` (default) is the mean over signals of the
+1-D Hellinger distances; ``"joint"`` is the distance of the S-dimensional diagonal Gaussians,
+``sqrt(1 - prod_d BC_d)``. Both are the paper's distance; they differ in how signals combine.
+With 130 signals and HMM states that span long segments of a motion, the joint product of
+Bhattacharyya coefficients underflows: the joint distance is 1.0 to float64 precision for
+normal windows as well, and all cycles tie. Hence the per-signal mean as the default.
+
+Fit cost: hmmlearn's EM over 948 cycles × 1100 steps × 130 signals for each of 12 values of k
+takes long on a 2-core CPU, so the fit uses at most ``max_fit_cycles`` training cycles (a
+seeded random subset; default 200 ≈ 220 000 observations) at the full sample rate (keeping
+the time scale of the transition matrix; steps are never decimated). ``n_iter`` EM
+iterations (default 20). Means start from one seeded k-means run on at most 20 000 of the fit
+observations (hmmlearn's own initialisation runs k-means 10 times on all of them, which
+dominated the fit time); start, transition and covariance initialisation are hmmlearn's.
+Everything is seeded by ``seed``. BIC = ``-2 log L + p log n`` with ``p`` the free
+parameters (start, transitions, means, variances) and ``n`` the number of fit observations.
+
+Window defaults: ``window = 100`` steps (1 s at 100 Hz), ``stride = 20`` (the score is updated
+every 0.2 s while a cycle runs); Azzalini et al. use a sliding window of recent observations,
+its length is not reported in the voraus-AD paper, so these are our choice.
+"""
+
+from __future__ import annotations
+
+import logging
+from typing import Any, ClassVar
+
+import numpy as np
+
+from vorausad.data.episodes import Episodes
+from vorausad.errors import ConfigError, DataError, TrainingError
+from vorausad.models.base import Detector
+
+_COVARIANCE_TYPES = ("diag", "spherical")
+_HELLINGER = ("per_signal", "joint")
+
+
+def hellinger_diag(
+    mean1: np.ndarray, var1: np.ndarray, mean2: np.ndarray, var2: np.ndarray, *, per_signal: bool = True
+) -> np.ndarray:
+    """Hellinger distance between diagonal Gaussians (arrays broadcast; last axis = signals).
+
+    ``per_signal=True``: the mean over the last axis of the 1-D distances
+    ``sqrt(1 - BC_d)`` with ``BC_d = sqrt(2 s1 s2 / (s1^2 + s2^2)) exp(-(m1 - m2)^2 / (4 (s1^2 + s2^2)))``;
+    ``per_signal=False``: the joint distance ``sqrt(1 - prod_d BC_d)``. Returns shape ``(...)``.
+    """
+    v_sum = var1 + var2
+    log_bc = 0.5 * (np.log(2.0) + 0.5 * (np.log(var1) + np.log(var2)) - np.log(v_sum)) - (mean1 - mean2) ** 2 / (4.0 * v_sum)
+    if per_signal:
+        return np.sqrt(np.clip(-np.expm1(log_bc), 0.0, 1.0)).mean(axis=-1)
+    return np.sqrt(np.clip(-np.expm1(log_bc.sum(axis=-1)), 0.0, 1.0))
+
+
+def n_hmm_parameters(n_states: int, n_features: int, covariance_type: str) -> int:
+    """Free parameters of a Gaussian HMM (start, transitions, means, covariances), for BIC."""
+    cov = n_states * n_features if covariance_type == "diag" else n_states
+    return (n_states - 1) + n_states * (n_states - 1) + n_states * n_features + cov
+
+
+class HMMDetector(Detector):
+    """Gaussian HMM with the online Hellinger-distance score of Azzalini et al.
+
+    Args:
+        n_states: number of hidden states, or ``"bic"`` to choose it by BIC over ``bic_range``.
+        bic_range: (lowest, highest) number of states tried when ``n_states="bic"``.
+        covariance_type: ``"diag"`` (paper) or ``"spherical"`` emission covariance.
+        n_iter: EM iterations per fit.
+        tol: EM convergence threshold on the log-likelihood gain.
+        min_covar: floor on emission and window variances.
+        window: window length in steps.
+        stride: step between window starts.
+        shrinkage: pseudo-count pulling a window's variance towards the emission variance.
+        hellinger: ``"per_signal"`` (mean of 1-D distances) or ``"joint"`` (S-dimensional).
+        max_fit_cycles: at most this many training cycles (seeded subset) for the fit (None = all).
+        seed: seeds the subset and hmmlearn's ``random_state``.
+
+    Learned state: ``n_states_``, ``startprob_`` (k,), ``transmat_`` (k, k), ``means_`` (k, S),
+    ``variances_`` (k, S), ``hmm_`` (the rebuilt ``GaussianHMM``), ``bic_`` ({k: BIC}).
+    """
+
+    name: ClassVar[str] = "hmm"
+    has_timestep_scores: ClassVar[bool] = True
+    deterministic: ClassVar[bool] = False
+    presets: ClassVar[dict[str, dict[str, Any]]] = {
+        # the paper's BIC search is 12 fits; quick uses the paper's k = 7 and a small fit set
+        "quick": {"n_states": 7, "max_fit_cycles": 30, "n_iter": 10},
+        "paper": {},
+    }
+
+    def __init__(
+        self,
+        *,
+        n_states: int | str = "bic",
+        bic_range: tuple[int, int] | list[int] = (1, 12),
+        covariance_type: str = "diag",
+        n_iter: int = 20,
+        tol: float = 1e-2,
+        min_covar: float = 1e-3,
+        window: int = 100,
+        stride: int = 20,
+        shrinkage: float = 1.0,
+        hellinger: str = "per_signal",
+        max_fit_cycles: int | None = 200,
+        seed: int = 0,
+    ) -> None:
+        self.n_states = n_states
+        self.bic_range = tuple(int(v) for v in bic_range)
+        self.covariance_type = covariance_type
+        self.n_iter = n_iter
+        self.tol = tol
+        self.min_covar = min_covar
+        self.window = window
+        self.stride = stride
+        self.shrinkage = shrinkage
+        self.hellinger = hellinger
+        self.max_fit_cycles = max_fit_cycles
+        self.seed = seed
+
+    def _check_params(self) -> None:
+        if isinstance(self.n_states, str):
+            if self.n_states != "bic":
+                raise ConfigError(f"hmm: n_states must be an int or 'bic', got {self.n_states!r}")
+        elif int(self.n_states) < 1:
+            raise ConfigError(f"hmm: n_states must be >= 1, got {self.n_states}")
+        if len(self.bic_range) != 2 or not 1 <= self.bic_range[0] <= self.bic_range[1]:
+            raise ConfigError(f"hmm: bic_range must be (lo, hi) with 1 <= lo <= hi, got {self.bic_range}")
+        if self.covariance_type not in _COVARIANCE_TYPES:
+            raise ConfigError(f"hmm: covariance_type must be one of {', '.join(_COVARIANCE_TYPES)}, got {self.covariance_type!r}")
+        if self.hellinger not in _HELLINGER:
+            raise ConfigError(f"hmm: hellinger must be one of {', '.join(_HELLINGER)}, got {self.hellinger!r}")
+        for key in ("n_iter", "window", "stride"):
+            if int(getattr(self, key)) < 1:
+                raise ConfigError(f"hmm: {key} must be >= 1, got {getattr(self, key)}")
+        if self.max_fit_cycles is not None and int(self.max_fit_cycles) < 1:
+            raise ConfigError(f"hmm: max_fit_cycles must be >= 1 or None, got {self.max_fit_cycles}")
+        if float(self.shrinkage) < 0 or not float(self.min_covar) > 0:
+            raise ConfigError("hmm: shrinkage must be >= 0 and min_covar > 0")
+
+    # -- fit ------------------------------------------------------------------------------------
+    def _new_hmm(self, k: int, means_init: np.ndarray | None = None) -> Any:
+        from hmmlearn.hmm import GaussianHMM
+
+        model = GaussianHMM(
+            n_components=int(k),
+            covariance_type=self.covariance_type,
+            min_covar=float(self.min_covar),
+            n_iter=int(self.n_iter),
+            tol=float(self.tol),
+            random_state=int(self.seed),
+            init_params="stc" if means_init is not None else "stmc",
+        )
+        if means_init is not None:
+            model.means_ = means_init
+        return model
+
+    def _init_means(self, obs: np.ndarray, k: int) -> np.ndarray:
+        """(k, S) k-means centres (one seeded run on at most 20 000 observations)."""
+        from sklearn.cluster import KMeans
+
+        rng = np.random.default_rng(int(self.seed) + k)
+        sub = obs if len(obs) <= 20_000 else obs[np.sort(rng.choice(len(obs), size=20_000, replace=False))]
+        return KMeans(n_clusters=k, n_init=1, random_state=int(self.seed)).fit(sub).cluster_centers_.astype(np.float64)
+
+    def fit(self, train: Episodes) -> HMMDetector:
+        """Fit the HMM (choosing the number of states by BIC where asked) on normal cycles."""
+        self._check_params()
+        self._remember_data(train)
+        rng = np.random.default_rng(int(self.seed))
+        idx = np.arange(len(train))
+        if self.max_fit_cycles is not None and len(idx) > int(self.max_fit_cycles):
+            idx = np.sort(rng.choice(idx, size=int(self.max_fit_cycles), replace=False))
+        seqs = [train.x[i][train.mask[i]].astype(np.float64) for i in idx]
+        seqs = [q for q in seqs if len(q)]
+        if not seqs:
+            raise DataError("hmm: the training cycles have no real time steps")
+        obs = np.concatenate(seqs)
+        lengths = [len(q) for q in seqs]
+        candidates = range(self.bic_range[0], self.bic_range[1] + 1) if self.n_states == "bic" else [int(self.n_states)]
+        self.bic_: dict[int, float] = {}
+        best, best_bic = None, np.inf
+        hmm_log = logging.getLogger("hmmlearn")
+        level = hmm_log.level
+        hmm_log.setLevel(logging.ERROR)  # hmmlearn warns on every tiny non-monotone EM step
+        try:
+            for k in candidates:
+                if k > len(obs):
+                    break
+                model = self._new_hmm(k, self._init_means(obs, k))
+                model.fit(obs, lengths)
+                log_l = float(model.score(obs, lengths))
+                bic = -2.0 * log_l + n_hmm_parameters(k, obs.shape[1], self.covariance_type) * np.log(len(obs))
+                if not np.isfinite(bic):
+                    raise TrainingError(f"hmm: the fit with {k} states gave a non-finite log-likelihood")
+                self.bic_[k] = float(bic)
+                if bic < best_bic:
+                    best, best_bic = model, bic
+        finally:
+            hmm_log.setLevel(level)
+        assert best is not None
+        variances = np.stack([np.diag(c) for c in best.covars_])
+        self._set_params(best.startprob_, best.transmat_, best.means_, variances)
+        return self
+
+    def _set_params(self, startprob: np.ndarray, transmat: np.ndarray, means: np.ndarray, variances: np.ndarray) -> None:
+        """Store the learned arrays and rebuild the hmmlearn model from them."""
+        self.startprob_ = np.asarray(startprob, dtype=np.float64)
+        self.transmat_ = np.asarray(transmat, dtype=np.float64)
+        self.means_ = np.asarray(means, dtype=np.float64)
+        self.variances_ = np.asarray(variances, dtype=np.float64)
+        self.n_states_ = int(len(self.startprob_))
+        model = self._new_hmm(self.n_states_)
+        model.n_features = self.means_.shape[1]
+        model.startprob_ = self.startprob_
+        model.transmat_ = self.transmat_
+        model.means_ = self.means_
+        model.covars_ = self.variances_ if self.covariance_type == "diag" else self.variances_[:, 0]
+        self.hmm_ = model
+
+    # -- score ----------------------------------------------------------------------------------
+    def _frame_log_likelihood(self, obs: np.ndarray) -> np.ndarray:
+        """obs: (L, S) -> (L, k) emission log-densities."""
+        var = self.variances_
+        const = -0.5 * (np.log(2 * np.pi * var).sum(axis=1))  # (k,)
+        prec = 1.0 / var
+        quad = (obs**2) @ prec.T - 2.0 * obs @ (self.means_ * prec).T + ((self.means_**2) * prec).sum(axis=1)
+        return const[None, :] - 0.5 * quad
+
+    def decode_online(self, obs: np.ndarray) -> np.ndarray:
+        """obs: (L, S) -> (L,) argmax of the filtered state posterior ``p(s_t | x_1..t)``."""
+        ll = self._frame_log_likelihood(obs)
+        ll = np.exp(ll - ll.max(axis=1, keepdims=True))  # each row's best state has 1
+        trans = self.transmat_
+        post = np.empty_like(ll)
+        alpha = self.startprob_ * ll[0]
+        for t in range(len(obs)):
+            if t:
+                alpha = (alpha @ trans) * ll[t]
+            total = float(alpha.sum())
+            if not total > 1e-280:  # the filter lost every state (underflow): restart from the emissions
+                alpha = ll[t].copy()
+                total = float(alpha.sum())
+            alpha /= total
+            post[t] = alpha
+        return post.argmax(axis=1)
+
+    def _windows(self, length: int) -> np.ndarray:
+        w, st = int(self.window), int(self.stride)
+        if length <= w:
+            return np.array([0])
+        starts = list(range(0, length - w + 1, st))
+        if starts[-1] != length - w:
+            starts.append(length - w)
+        return np.array(starts)
+
+    def _cycle_scores(self, obs: np.ndarray) -> np.ndarray:
+        """obs: (L, S) real steps of one cycle -> (L,) step scores (max over covering windows)."""
+        n_len, _ = obs.shape
+        k = self.n_states_
+        states = self.decode_online(obs)
+        starts = self._windows(n_len)
+        stops = np.minimum(starts + int(self.window), n_len)
+        steps = np.arange(n_len)
+        cover = ((steps[None, :] >= starts[:, None]) & (steps[None, :] < stops[:, None])).astype(np.float64)  # (W, L)
+        n = np.zeros((len(starts), k))
+        s1 = np.zeros((len(starts), k, obs.shape[1]))
+        s2 = np.zeros_like(s1)
+        for state in np.unique(states):
+            sel = states == state
+            part = cover[:, sel]
+            n[:, state] = part.sum(axis=1)
+            s1[:, state] = part @ obs[sel]
+            s2[:, state] = part @ (obs[sel] ** 2)
+        n_safe = np.maximum(n, 1.0)[..., None]
+        m = s1 / n_safe
+        ss = np.maximum(s2 - s1 * m, 0.0)  # sum of squared deviations
+        kappa = float(self.shrinkage)
+        v = (ss + kappa * self.variances_[None]) / (n[..., None] + kappa) if kappa > 0 else ss / n_safe
+        v = np.maximum(v, float(self.min_covar))
+        dist = hellinger_diag(self.means_[None], self.variances_[None], m, v, per_signal=self.hellinger == "per_signal")
+        win = (n * dist).sum(axis=1) / n.sum(axis=1)  # (W,) count-weighted mean over visited states
+        out = np.zeros(n_len)
+        for a, b, value in zip(starts, stops, win):
+            np.maximum(out[a:b], value, out=out[a:b])
+        return out
+
+    def score_timesteps(self, episodes: Episodes) -> np.ndarray:
+        """(N, T) max score of the windows covering each real step (0 on padding)."""
+        self.check_compatible(episodes)
+        episodes = self._fit_length(episodes)
+        out = np.zeros(episodes.mask.shape, dtype=np.float64)
+        for i in range(len(episodes)):
+            real = episodes.mask[i]
+            if not real.any():
+                raise DataError(f"hmm: cycle {int(episodes.sample_id[i])} has no real time steps")
+            out[i, real] = self._cycle_scores(episodes.x[i][real].astype(np.float64))
+        return out
+
+    def score(self, episodes: Episodes) -> np.ndarray:
+        """(N,) maximum window score of each cycle."""
+        return self.score_timesteps(episodes).max(axis=1)
+
+    # -- state ----------------------------------------------------------------------------------
+    def _get_state(self) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        arrays = {"startprob": self.startprob_, "transmat": self.transmat_, "means": self.means_, "variances": self.variances_}
+        return arrays, {"n_states": self.n_states_, "bic": {str(k): v for k, v in self.bic_.items()}}
+
+    def _set_state(self, arrays: dict[str, np.ndarray], extra: dict[str, Any]) -> None:
+        self._set_params(arrays["startprob"], arrays["transmat"], arrays["means"], arrays["variances"])
+        if self.means_.shape != (self.n_states_, len(self.signal_names_)):
+            raise ValueError(f"means have shape {self.means_.shape}, expected ({self.n_states_}, {len(self.signal_names_)})")
+        self.bic_ = {int(k): float(v) for k, v in extra.get("bic", {}).items()}
