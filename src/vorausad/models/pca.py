@@ -124,7 +124,7 @@ class PCADetector(Detector):
         k_req = self.n_components
         if isinstance(k_req, float):
             cum = np.cumsum(ratio)
-            return int(min(rank, np.searchsorted(cum, k_req - 1e-12) + 1))
+            return min(rank, int(np.searchsorted(cum, k_req - 1e-12)) + 1)
         k = int(k_req)
         if k > rank:
             warnings.warn(
