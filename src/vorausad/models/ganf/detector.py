@@ -55,6 +55,7 @@ Measured on this CPU (1 thread; 100 training cycles, 1100 steps × 130 signals):
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import Any, ClassVar
 
 import numpy as np
@@ -65,6 +66,10 @@ from vorausad.errors import ConfigError, TrainingError
 from vorausad.models._torch import as_tensors, batches, deterministic_cpu, load_numpy_state, numpy_state, seed_everything
 from vorausad.models.base import Detector
 from vorausad.models.ganf.network import GANFNet
+
+#: ``progress(done_epochs, planned_epochs, {"loss": mean NLL, "h": h(A)})`` after every epoch;
+#: ``planned_epochs`` = max_outer × epochs_per_solve + final_epochs, raised when ``rho`` grows.
+ProgressFn = Callable[[int, int, dict[str, float]], None]
 
 
 class GANFDetector(Detector):
@@ -169,7 +174,7 @@ class GANFDetector(Detector):
         )
 
     # -- fit ------------------------------------------------------------------------------------
-    def fit(self, train: Episodes) -> GANFDetector:
+    def fit(self, train: Episodes, *, progress: ProgressFn | None = None) -> GANFDetector:
         """Train the flow and the graph on the normal cycles ``train``."""
         self._check_params()
         self._remember_data(train)
@@ -184,6 +189,8 @@ class GANFDetector(Detector):
         self.net_ = net
         self.n_epochs_ = 0
         self.history_: list[dict[str, float]] = []
+        self._progress = progress
+        self._planned = int(self.max_outer) * int(self.epochs_per_solve) + int(self.final_epochs)
 
         rho, alpha, h_prev = float(self.rho_init), float(self.alpha_init), math.inf
         h = float(net.acyclicity().detach())
@@ -196,6 +203,7 @@ class GANFDetector(Detector):
                 h = float(net.acyclicity().detach())
                 if h > float(self.progress_rate) * h_prev and rho < float(self.rho_max):
                     rho *= 10.0
+                    self._planned += int(self.epochs_per_solve)
                 else:
                     break
             h_prev = h
@@ -209,6 +217,7 @@ class GANFDetector(Detector):
                 self._epoch(net, opt, x, mask, rho, alpha, gen)
         net.eval()
         self.h_ = float(net.acyclicity().detach())
+        del self._progress, self._planned
         return self
 
     def _optimizer(self, net: GANFNet) -> torch.optim.Optimizer:
@@ -251,7 +260,10 @@ class GANFDetector(Detector):
             total += value * float(n_real)
             count += float(n_real)
         self.n_epochs_ += 1
-        return total / max(count, 1.0)
+        mean = total / max(count, 1.0)
+        if self._progress is not None:
+            self._progress(self.n_epochs_, max(self._planned, self.n_epochs_), {"loss": mean, "h": float(net.acyclicity().detach())})
+        return mean
 
     # -- score ----------------------------------------------------------------------------------
     @torch.no_grad()

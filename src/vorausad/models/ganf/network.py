@@ -171,8 +171,8 @@ class GANFNet(nn.Module):
         """Keep ``A`` in [0, 1] with a zero diagonal (a projection after every optimiser step)."""
         self.adjacency.clamp_(0.0, 1.0).mul_(self.off_diagonal)
 
-    def forward(self, x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-        """x: (B, T, S), mask: (B, T) bool -> (B, T, S) log-density per step and signal (0 on padding).
+    def transform(self, x: torch.Tensor, mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """x: (B, T, S), mask: (B, T) bool -> z: (B, T, S), per-element log|det|: (B, T, S).
 
         Padded steps are set to 0 before the model sees them, so their values never matter.
         """
@@ -188,6 +188,15 @@ class GANFNet(nn.Module):
         own = F.pad(h[:, :, :-1], (0, 0, 1, 0))  # h[i, k-1], zeros before the first token
         parents = torch.einsum("ij,bjkh->bikh", self.adjacency_matrix(), h)
         cond = self.w_out(F.relu(self.w_parent(parents) + self.w_self(own)))
-        logp = self.flow.log_density(tokens.reshape(-1, p), cond.reshape(-1, self.hidden_size))
-        logp = logp.reshape(b, s, k * p)[:, :, :t].permute(0, 2, 1)
+        z, log_det = self.flow(tokens.reshape(-1, p), cond.reshape(-1, self.hidden_size))
+
+        def back(v: torch.Tensor) -> torch.Tensor:
+            return v.reshape(b, s, k * p)[:, :, :t].permute(0, 2, 1)
+
+        return back(z), back(log_det)
+
+    def forward(self, x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        """x: (B, T, S), mask: (B, T) bool -> (B, T, S) log-density per step and signal (0 on padding)."""
+        z, log_det = self.transform(x, mask)
+        logp = -0.5 * (z * z + _LOG_2PI) + log_det
         return logp * mask[..., None].to(logp.dtype)
