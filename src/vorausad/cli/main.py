@@ -18,6 +18,10 @@ def _register() -> None:
 
     cli.add_command(data_cmd.data)
 
+    from vorausad.cli.simulate import simulate as simulate_cmd
+
+    cli.add_command(simulate_cmd)
+
     from vorausad.cli import report as report_cmd
 
     cli.add_command(report_cmd.report)

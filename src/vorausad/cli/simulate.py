@@ -1,0 +1,35 @@
+"""``vorausad simulate``: write a simulated voraus-AD file in the official layout."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from vorausad.cli._common import err_console, progress, user_errors
+
+
+@click.command("simulate")
+@click.option("--out", "out", required=True, type=click.Path(dir_okay=False, path_type=Path), help="Parquet file to write.")
+@click.option("--scale", default=1.0, show_default=True, type=float, help="Fraction of the paper's cycle counts (every category keeps >= 3).")
+@click.option("--hz", default=100, show_default=True, type=int, help="Sample rate of the file: 100 or 500.")
+@click.option("--seed", default=0, show_default=True, type=int, help="Random seed (same seed, same file).")
+@click.option("--workers", default=1, show_default=True, type=int, help="Worker processes.")
+@click.option("--force", is_flag=True, help="Overwrite an existing file.")
+@user_errors
+def simulate(out: Path, scale: float, hz: int, seed: int, workers: int, force: bool) -> None:
+    """Simulate the pick-and-place cell (normal cycles and all 12 anomaly types) into OUT."""
+    from vorausad.simulate import cycle_counts, simulate_dataset
+    from vorausad.simulate.dataset import _check
+
+    _check(scale, hz)
+    counts = cycle_counts(scale)
+    total = int(counts["train"]) + int(counts["test_normal"]) + sum(counts["anomalies"].values())  # type: ignore[union-attr]
+    with progress() as bar:
+        task = bar.add_task("simulating", total=total)
+
+        def report(done: int, total: int) -> None:
+            bar.update(task, completed=done, total=total)
+
+        path = simulate_dataset(out, scale=scale, hz=hz, seed=seed, workers=workers, force=force, progress=report)
+    err_console.print(f"wrote {path} ({total} cycles, {hz} Hz, seed {seed})")

@@ -1,0 +1,165 @@
+"""The simulated dataset: cycle counts per scale, seeding, worker processes and the cache.
+
+Counts at ``scale``: round(948 s) train normals (setting 72, PRE_A), round(419 s) test normals
+(settings 73-76 in recording order), and max(3, round(n_c s)) anomalies of each category c with
+the paper's n_c, spread over the category's official settings. Every cycle draws from its own
+``SeedSequence(seed, spawn_key=(sample,))``; cycles are simulated in fixed batches of
+``BATCH_CYCLES`` in sample order (one row group each), so the file does not depend on the number
+of worker processes.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+from collections.abc import Callable, Iterator
+from pathlib import Path
+
+import numpy as np
+
+from vorausad.errors import ConfigError, DataError
+from vorausad.schema import (
+    ANOMALY_CATEGORIES,
+    NORMAL_CATEGORY,
+    NORMAL_TEST_SETTINGS,
+    PAPER_TEST_COUNTS,
+    PAPER_TEST_NORMALS,
+    PAPER_TRAIN_NORMALS,
+    TRAIN_SETTING,
+)
+from vorausad.simulate.anomalies import CATEGORY_SETTINGS
+from vorausad.simulate.cycle import SUBSTEPS_FOR_HZ, CycleResult, CycleSpec, simulate_cycles
+from vorausad.simulate.writer import SIMULATOR_KEY, check_writable, write_cycles
+
+#: Bump when the simulated data changes; it is part of the cache file name.
+SIMULATOR_VERSION = "1"
+BATCH_CYCLES = 32
+SUPPORTED_HZ = tuple(SUBSTEPS_FOR_HZ)
+
+Progress = Callable[[int, int], None]
+
+
+def cycle_counts(scale: float) -> dict[str, int | dict[int, int]]:
+    """Number of train normals, test normals and anomalies per category at ``scale``."""
+    return {
+        "train": max(3, int(round(PAPER_TRAIN_NORMALS * scale))),
+        "test_normal": max(3, int(round(PAPER_TEST_NORMALS * scale))),
+        "anomalies": {c: max(3, int(round(PAPER_TEST_COUNTS[c] * scale))) for c in ANOMALY_CATEGORIES},
+    }
+
+
+def plan_cycles(scale: float = 1.0, *, hz: int = 100, seed: int = 0) -> list[CycleSpec]:
+    """All cycles of the dataset, sorted by sample id (the file's row order).
+
+    Recording order follows the paper: all train normals first, then test normals and anomalies
+    alternating at random; sample ids are a random permutation of the recording order.
+    """
+    _check(scale, hz)
+    counts = cycle_counts(scale)
+    rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(2**31 - 1,)))
+    test: list[tuple[int, int]] = []
+    for c in ANOMALY_CATEGORIES:
+        settings = list(rng.permutation(CATEGORY_SETTINGS[c]))
+        test += [(c, int(settings[i % len(settings)])) for i in range(counts["anomalies"][c])]  # type: ignore[index]
+    test += [(NORMAL_CATEGORY, -1)] * int(counts["test_normal"])  # type: ignore[arg-type]
+    test = [test[i] for i in rng.permutation(len(test))]
+    n_normal = int(counts["test_normal"])  # type: ignore[arg-type]
+    k = 0
+    for i, (c, s) in enumerate(test):  # test normals: PRE_B, BETWEEN_A..C in recording order
+        if c == NORMAL_CATEGORY:
+            test[i] = (c, NORMAL_TEST_SETTINGS[min(len(NORMAL_TEST_SETTINGS) - 1, k * len(NORMAL_TEST_SETTINGS) // n_normal)])
+            k += 1
+    recording = [(NORMAL_CATEGORY, TRAIN_SETTING)] * int(counts["train"]) + test  # type: ignore[arg-type]
+    ids = rng.permutation(len(recording))
+    specs = [CycleSpec(int(ids[i]), c, s, np.random.SeedSequence(seed, spawn_key=(int(ids[i]),)), hz) for i, (c, s) in enumerate(recording)]
+    return sorted(specs, key=lambda spec: spec.sample)
+
+
+def _check(scale: float, hz: int) -> None:
+    if hz not in SUPPORTED_HZ:
+        raise ConfigError(f"unsupported sample rate {hz} Hz; choose one of {', '.join(map(str, SUPPORTED_HZ))}")
+    if not (isinstance(scale, (int, float)) and np.isfinite(scale) and scale > 0):
+        raise ConfigError(f"scale must be a positive number, got {scale}")
+
+
+def _run_batch(specs: list[CycleSpec]) -> list[CycleResult]:
+    return simulate_cycles(specs)
+
+
+def _batches(specs: list[CycleSpec]) -> list[list[CycleSpec]]:
+    return [specs[i : i + BATCH_CYCLES] for i in range(0, len(specs), BATCH_CYCLES)]
+
+
+def _results(specs: list[CycleSpec], workers: int, progress: Progress | None) -> Iterator[list[CycleResult]]:
+    batches = _batches(specs)
+    total, done = len(specs), 0
+    if progress:
+        progress(0, total)
+    if workers <= 1 or len(batches) <= 1:
+        iterator: Iterator[list[CycleResult]] = map(_run_batch, batches)
+        pool = None
+    else:
+        method = "fork" if "fork" in mp.get_all_start_methods() else "spawn"
+        pool = mp.get_context(method).Pool(min(workers, len(batches)))
+        iterator = pool.imap(_run_batch, batches)
+    try:
+        for group in iterator:
+            done += len(group)
+            if progress:
+                progress(done, total)
+            yield group
+    finally:
+        if pool is not None:
+            pool.terminate()
+            pool.join()
+
+
+def simulate_dataset(
+    out: str | os.PathLike,
+    *,
+    scale: float = 1.0,
+    hz: int = 100,
+    seed: int = 0,
+    workers: int = 1,
+    force: bool = False,
+    progress: Progress | None = None,
+) -> Path:
+    """Simulate the dataset at ``scale`` and write it to ``out`` in the official layout.
+
+    Raises ConfigError for an unsupported ``hz``, ``scale <= 0`` or ``workers < 1``; DataError
+    when ``out`` exists (without ``force``) or cannot be written.
+    """
+    out = Path(out)
+    _check(scale, hz)
+    if int(workers) < 1:
+        raise ConfigError(f"workers must be at least 1, got {workers}")
+    if out.exists() and not force:
+        raise DataError(f"{out} already exists (use --force / force=True to overwrite)")
+    check_writable(out)
+    specs = plan_cycles(scale, hz=hz, seed=seed)
+    meta = {SIMULATOR_KEY: f"version={SIMULATOR_VERSION} scale={scale:g} hz={hz} seed={seed}".encode()}
+    return write_cycles(out, _results(specs, int(workers), progress), extra_metadata=meta)
+
+
+def cache_dir() -> Path:
+    """``$VORAUSAD_CACHE`` if set, else ``~/.cache/vorausad``."""
+    env = os.environ.get("VORAUSAD_CACHE")
+    return Path(env).expanduser() if env else Path.home() / ".cache" / "vorausad"
+
+
+def default_path(*, scale: float = 0.1, hz: int = 100, seed: int = 0) -> Path:
+    """Where the cached default dataset for these settings lives."""
+    return cache_dir() / f"voraus-sim-v{SIMULATOR_VERSION}-scale{scale:g}-{hz}hz-seed{seed}.parquet"
+
+
+def default_dataset(*, scale: float = 0.1, hz: int = 100, seed: int = 0, progress: Progress | None = None) -> Path:
+    """The cached simulated dataset, generated on first use (2 worker processes) and reused."""
+    _check(scale, hz)
+    path = default_path(scale=scale, hz=hz, seed=seed)
+    if path.is_file():
+        return path
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise DataError(f"cannot create the cache folder {path.parent}: {exc.strerror}") from exc
+    return simulate_dataset(path, scale=scale, hz=hz, seed=seed, workers=2, force=True, progress=progress)

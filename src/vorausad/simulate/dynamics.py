@@ -1,0 +1,349 @@
+"""Closed-loop rigid-body simulation of one cycle at the 500 Hz bus rate.
+
+Plant: pinocchio's articulated-body algorithm (``aba``) on the UR5 model with reflected rotor
+inertia (armature), tanh-smoothed Coulomb plus viscous joint friction, the actual payload (which
+may differ from what the controller believes), contact forces at the suction cup, and the
+disturbances of an anomaly. Controller: model-based feed-forward (inverse dynamics of the target
+with the believed payload, plus a friction model) and a joint PD loop acting on the target delayed
+by the bus latency. Integration: semi-implicit Euler with dt = DT.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+import pinocchio as pin
+
+from vorausad.simulate.arm import CAN_HEIGHT, CAN_MASS, GRAVITY, Arm
+from vorausad.simulate.trajectory import DT, PRESS_DEPTH, Plan
+
+#: Bus latency between the planner's target and the drive loop, in simulation steps.
+LATENCY_STEPS = 2
+#: Suction cup / can contact: stiffness N/m and damping N s/m.
+CUP_STIFFNESS = 3000.0
+CUP_DAMPING = 40.0
+
+#: A hook adding a joint torque (6,) at step k for state q, v; it may use arm.data after FK.
+TorqueHook = Callable[[int, np.ndarray, np.ndarray], "np.ndarray | None"]
+
+
+@dataclass
+class Scenario:
+    """Everything that makes a cycle physically different from the nominal one.
+
+    Attributes:
+        can_mass: mass of the can on the conveyor (kg).
+        grip: whether the vacuum grips the can at the grip instant.
+        vacuum_on: whether the vacuum valve is switched on at the grip instant (IO current).
+        drop_time: time (s) at which the can comes off the gripper, or None.
+        vacuum_off_time: time (s) at which the valve is switched off early, or None.
+        extra_coulomb / extra_viscous: (6,) additional output-side friction (Nm, Nm s/rad).
+        extra_masses: (joint 1..6, kg, point (3,) in the joint frame) attached to links.
+        hooks: (first step, last step, hook) joint-torque disturbances active in that window.
+        base_accel: (n, 3) acceleration of the robot base in its own frame (m/s^2), or None.
+        base_tilt: (n, 2) small tilt angles about x and y (rad), or None.
+        commutation_error: (6,) electrical commutation offset (rad) per axis.
+        friction_scale: (6,) per-cycle scale of the nominal friction (temperature, lubrication).
+        events: ground-truth onset / end (s) filled by the simulation or the anomaly.
+    """
+
+    can_mass: float = CAN_MASS
+    grip: bool = True
+    vacuum_on: bool = True
+    drop_time: float | None = None
+    vacuum_off_time: float | None = None
+    extra_coulomb: np.ndarray = field(default_factory=lambda: np.zeros(6))
+    extra_viscous: np.ndarray = field(default_factory=lambda: np.zeros(6))
+    extra_masses: list[tuple[int, float, np.ndarray]] = field(default_factory=list)
+    hooks: list[tuple[int, int, TorqueHook]] = field(default_factory=list)
+    base_accel: np.ndarray | None = None
+    base_tilt: np.ndarray | None = None
+    commutation_error: np.ndarray = field(default_factory=lambda: np.zeros(6))
+    friction_scale: np.ndarray = field(default_factory=lambda: np.ones(6))
+    onset: float | None = None
+    end: float | None = None
+
+
+@dataclass
+class Motion:
+    """Simulated states at the simulation rate, each (n, 6) unless noted.
+
+    q, v, a: motor-side joint angle, velocity, acceleration. tau_motor: motor torque (joint
+    side). friction: gear friction (before the torque sensor). ff: feed-forward torque.
+    tau_ff_nominal, ...: see ``feedforward``. cup_force: (n,) suction-cup contact force (N).
+    ext_force: (n,) magnitude of anomaly disturbance torques (Nm, for ground truth).
+    vacuum: (n,) bool valve state. holding: (n,) bool can attached.
+    """
+
+    q: np.ndarray
+    v: np.ndarray
+    a: np.ndarray
+    tau_motor: np.ndarray
+    friction: np.ndarray
+    cup_force: np.ndarray
+    ext_torque: np.ndarray
+    vacuum: np.ndarray
+    holding: np.ndarray
+
+
+@dataclass
+class Feedforward:
+    """Controller-side model quantities along the target, each (n, 6).
+
+    tau: feed-forward torque (rigid body + rotor inertia + friction model, believed payload).
+    rigid: rigid-body inverse dynamics incl. gravity (the file's computed_torque).
+    gravity: gravity torque of the target. inertia: diagonal of the joint-space mass matrix.
+    """
+
+    tau: np.ndarray
+    rigid: np.ndarray
+    gravity: np.ndarray
+    inertia: np.ndarray
+
+
+def friction_torque(arm: Arm, v: np.ndarray, scale: np.ndarray | float = 1.0) -> np.ndarray:
+    """Nominal gear friction for velocities ``v`` (..., 6)."""
+    d = arm.drive
+    return scale * (d.coulomb * np.tanh(v / d.friction_eps) + d.viscous * v)
+
+
+_LOWER = np.tril_indices(6, -1)
+
+
+def _mass_matrix(model: pin.Model, data: pin.Data, q: np.ndarray) -> np.ndarray:
+    full = pin.crba(model, data, q).copy()
+    full[_LOWER] = full.T[_LOWER]
+    return full
+
+
+def feedforward(arm: Arm, plan: Plan, grip_step: int, release_step: int, every: int) -> Feedforward:
+    """Inverse dynamics of the target with the payload the controller believes it carries.
+
+    The controller assumes a nominal can between the grip and the release instants. The mass
+    matrix M(q), the bias h(q, qd) and the gravity torque are evaluated every 20 ms (``every``
+    steps if larger) and interpolated linearly in between; tau = M qdd + h then uses the exact
+    target acceleration of every step. ``rigid`` excludes the rotor inertia.
+    """
+    model, data = arm.model, arm.data
+    n = plan.n
+    spacing = max(every, 10)
+    knots = np.unique(np.r_[np.arange(0, n, spacing), n - 1])
+    mass = np.empty((len(knots), 6, 6))
+    bias = np.empty((len(knots), 6))
+    grav = np.empty((len(knots), 6))
+    arm.reset_payloads()
+    held = False
+    for j, k in enumerate(knots):
+        if held != (grip_step <= k < release_step):
+            held = not held
+            arm.set_can(CAN_MASS if held else 0.0)
+        mass[j] = _mass_matrix(model, data, plan.q[k])
+        bias[j] = pin.nonLinearEffects(model, data, plan.q[k], plan.qd[k])
+        grav[j] = pin.computeGeneralizedGravity(model, data, plan.q[k])
+    arm.reset_payloads()
+    steps = np.arange(n)
+    pos = np.interp(steps, knots, np.arange(len(knots)))
+    lo = np.minimum(pos.astype(int), len(knots) - 2) if len(knots) > 1 else np.zeros(n, int)
+    w = (pos - lo)[:, None]
+    hi = np.minimum(lo + 1, len(knots) - 1)
+    m_full = mass[lo] * (1 - w)[:, :, None] + mass[hi] * w[:, :, None]
+    h_full = bias[lo] * (1 - w) + bias[hi] * w
+    tau_rigid = np.einsum("nij,nj->ni", m_full, plan.qdd) + h_full
+    tau = tau_rigid + friction_torque(arm, plan.qd)
+    rigid = tau_rigid - model.armature * plan.qdd
+    diag = np.diagonal(mass, axis1=1, axis2=2)
+    inertia = diag[lo] * (1 - w) + diag[hi] * w - model.armature
+    gravity = grav[lo] * (1 - w) + grav[hi] * w
+    return Feedforward(tau, rigid, gravity, inertia)
+
+
+def _cup_contact(arm: Arm, plan: Plan, state: dict) -> TorqueHook:
+    """Contact of the suction cup with the can top (pick) and of the can with the table (place)."""
+    model, data, frame = arm.model, arm.data, arm.tcp_frame
+    can_xy = plan.can_xy
+
+    def hook(k: int, q: np.ndarray, v: np.ndarray) -> np.ndarray | None:
+        pin.forwardKinematics(model, data, q, v)
+        pin.updateFramePlacement(model, data, frame)
+        pos = data.oMf[frame].translation
+        z = pos[2]
+        # pick: cup on the can top while the can stands on the conveyor
+        if state["on_table"]:
+            if abs(pos[0] - can_xy[0]) > 0.04 or abs(pos[1] - can_xy[1]) > 0.04:
+                return None
+            pen = CAN_HEIGHT - z
+        elif state["holding"]:
+            pen = CAN_HEIGHT - z  # can bottom (z - CAN_HEIGHT) below the table surface
+        else:
+            return None
+        if pen <= 0.0:
+            state["force"] = 0.0
+            return None
+        vz = pin.getFrameVelocity(model, data, frame, pin.LOCAL_WORLD_ALIGNED).linear[2]
+        force = max(0.0, CUP_STIFFNESS * pen - CUP_DAMPING * vz)
+        state["force"] = force
+        jac = pin.computeFrameJacobian(model, data, q, frame, pin.LOCAL_WORLD_ALIGNED)
+        return jac[2] * force
+
+    return hook
+
+
+class _Slot:
+    """Per-cycle state of a batched simulation: its own model, payload events and hooks."""
+
+    def __init__(self, arm: Arm, plan: Plan, scenario: Scenario) -> None:
+        self.arm, self.plan, self.scenario = arm, plan, scenario
+        model = arm.model
+        arm.reset_payloads()
+        for joint, mass, point in scenario.extra_masses:
+            arm.add_point_mass(joint, mass, point)
+        self.base6 = model.inertias[6].copy()
+        self.state = {"on_table": True, "holding": False, "force": 0.0, "vacuum": False}
+        ev = plan.events
+        step = lambda name: int(round(ev[name] / DT))  # noqa: E731
+        self.grip_step, self.release_step = step("grip"), step("release")
+        self.drop_step = -1 if scenario.drop_time is None else int(round(scenario.drop_time / DT))
+        n = plan.n
+        margin = int(0.15 / DT)
+        cup = _cup_contact(arm, plan, self.state)
+        self.windows: list[tuple[int, int, TorqueHook, bool]] = [
+            (step("VOID_4") - margin, step("UP_PICK_LIN") + margin, cup, True),
+            (step("VOID_7") - margin, step("UP_PLACE_LIN") + margin, cup, True),
+        ] + [(lo, min(hi, n), hook, False) for lo, hi, hook in scenario.hooks]
+        self.events: dict[int, list[str]] = {}
+        vac_off = -1 if scenario.vacuum_off_time is None else int(round(scenario.vacuum_off_time / DT))
+        for k, name in ((self.grip_step, "grip"), (self.drop_step, "drop"), (vac_off, "vacuum_off"), (self.release_step, "release")):
+            if k >= 0:
+                self.events.setdefault(k, []).append(name)
+        self.cup = np.zeros(n)
+        self.ext = np.zeros(n)
+        self.holding = np.zeros(n, bool)
+        self.vacuum = np.zeros(n, bool)
+
+    def set_payload(self, mass: float) -> None:
+        model = self.arm.model
+        model.inertias[6] = self.base6 + self.arm.can_inertia(mass) if mass > 0 else self.base6.copy()
+
+    def event(self, k: int) -> None:
+        st = self.state
+        self._apply(k)
+        if k < len(self.holding):
+            self.holding[k:] = st["holding"]
+            self.vacuum[k:] = st["vacuum"]
+
+    def _apply(self, k: int) -> None:
+        st, sc = self.state, self.scenario
+        for name in self.events.get(k, ()):
+            if name == "grip":
+                st["vacuum"] = sc.vacuum_on
+                if sc.grip and not (0 <= self.drop_step <= k):
+                    st["on_table"], st["holding"] = False, True
+                    self.set_payload(sc.can_mass)
+            elif name == "drop" and st["holding"]:
+                st["holding"] = st["on_table"] = False
+                self.set_payload(0.0)
+            elif name == "vacuum_off":
+                st["vacuum"] = False
+            elif name == "release":
+                st["vacuum"] = False
+                if st["holding"]:
+                    st["holding"] = False
+                    self.set_payload(0.0)
+
+
+def simulate_batch(arms: list[Arm], plans: list[Plan], scenarios: list[Scenario], ffs: list[Feedforward]) -> list[Motion]:
+    """Integrate several independent cycles in lock-step (vectorised PD and friction).
+
+    Each cycle has its own arm (model, payload, hooks); all steps of all cycles use the same
+    element-wise arithmetic, so the result of a cycle depends only on its own inputs and on
+    its position in the batch. Shorter cycles are padded by holding their last target.
+    """
+    b = len(plans)
+    n_max = max(p.n for p in plans)
+    slots = [_Slot(arms[i], plans[i], scenarios[i]) for i in range(b)]
+    lag = LATENCY_STEPS
+    bias = np.empty((n_max, b, 6))
+    kp = np.empty((b, 6))
+    kdv = np.empty((b, 6))
+    coulomb = np.empty((b, 6))
+    for i, (arm, plan, sc, ff) in enumerate(zip(arms, plans, scenarios, ffs)):
+        d = arm.drive
+        pad = n_max - plan.n
+        q_ref = np.concatenate([np.repeat(plan.q[:1], lag, 0), plan.q[:-lag], np.repeat(plan.q[-1:], pad, 0)])
+        v_ref = np.concatenate([np.zeros((lag, 6)), plan.qd[:-lag], np.zeros((pad, 6))])
+        t_ff = np.concatenate([np.repeat(ff.tau[:1], lag, 0), ff.tau[:-lag], np.repeat(ff.tau[-1:], pad, 0)])
+        bias[:, i] = t_ff + d.kp * q_ref + d.kd * v_ref
+        kp[i] = d.kp
+        kdv[i] = d.kd + sc.friction_scale * d.viscous + sc.extra_viscous
+        coulomb[i] = sc.friction_scale * d.coulomb + sc.extra_coulomb
+    inv_eps = 1.0 / arms[0].drive.friction_eps
+    dt = DT
+
+    qs = np.stack([p.q[0] for p in plans])
+    vs = np.zeros((b, 6))
+    tau = np.empty((b, 6))
+    net = np.empty((b, 6))
+    acc = np.empty((b, 6))
+    out_q = np.empty((n_max, b, 6))
+    out_v = np.empty((n_max, b, 6))
+    out_a = np.empty((n_max, b, 6))
+    out_tau = np.empty((n_max, b, 6))
+    rows = [(arms[i].model, arms[i].data, qs[i], vs[i], net[i], acc[i]) for i in range(b)]
+    g0 = np.array([0.0, 0.0, -GRAVITY])
+    zero3 = np.zeros(3)
+    event_steps = sorted({k for sl in slots for k in sl.events})
+    next_events = {k: [i for i, sl in enumerate(slots) if k in sl.events] for k in event_steps}
+    windows = [(lo, hi, i, hook, is_cup) for i, sl in enumerate(slots) for lo, hi, hook, is_cup in sl.windows]
+    gravity_slots = [i for i, sc in enumerate(scenarios) if sc.base_accel is not None]
+    aba = pin.aba
+    for k in range(n_max):
+        for i in next_events.get(k, ()):
+            slots[i].event(k)
+        for i in gravity_slots:
+            sc = scenarios[i]
+            kk = min(k, len(sc.base_accel) - 1)
+            g = g0 - sc.base_accel[kk]
+            if sc.base_tilt is not None:
+                g = g + GRAVITY * np.array([-sc.base_tilt[kk, 1], sc.base_tilt[kk, 0], 0.0])
+            arms[i].model.gravity = pin.Motion(g, zero3)
+        np.subtract(bias[k], kp * qs, out=tau)
+        tau -= kdv * vs
+        np.multiply(vs, inv_eps, out=net)
+        np.tanh(net, out=net)
+        net *= coulomb
+        np.subtract(tau, net, out=net)
+        for lo, hi, i, hook, is_cup in windows:
+            if lo <= k < hi:
+                extra = hook(k, qs[i], vs[i])
+                if extra is not None:
+                    net[i] += extra
+                    if is_cup:
+                        slots[i].cup[k] = slots[i].state["force"]
+                    else:
+                        slots[i].ext[k] += float(np.abs(extra).sum())
+        for model, data, q, v, tn, a in rows:
+            a[:] = aba(model, data, q, v, tn)
+        vs += dt * acc
+        qs += dt * vs
+        out_q[k] = qs
+        out_v[k] = vs
+        out_a[k] = acc
+        out_tau[k] = tau
+    motions = []
+    for i, sl in enumerate(slots):
+        n = sl.plan.n
+        arms[i].reset_payloads()
+        v_i = out_v[:n, i].copy()
+        fric = scenarios[i].friction_scale * friction_torque(arms[i], v_i)
+        motions.append(Motion(out_q[:n, i].copy(), v_i, out_a[:n, i].copy(), out_tau[:n, i].copy(), fric, sl.cup, sl.ext, sl.vacuum, sl.holding))
+    return motions
+
+
+def simulate_motion(arm: Arm, plan: Plan, scenario: Scenario, ff: Feedforward) -> Motion:
+    """Integrate one cycle; returns the plant states at every simulation step."""
+    return simulate_batch([arm], [plan], [scenario], [ff])[0]
+
+
+__all__ = ["Scenario", "Motion", "Feedforward", "feedforward", "simulate_batch", "simulate_motion", "friction_torque", "PRESS_DEPTH"]

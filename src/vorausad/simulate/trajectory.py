@@ -1,0 +1,259 @@
+"""The cycle's motion plan: PTP and LIN moves with trapezoidal profiles and the official action ids.
+
+A cycle (paper, Table "steps"): wait at the init pose, PTP to the fixed scan pose, detect the can,
+PTP over the can, LIN down, grip, LIN up, PTP to the place pose (= init pose), LIN down, release,
+LIN up. Joint targets come from a damped least-squares IK with limited steps and wrapped angles.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import pinocchio as pin
+from scipy.interpolate import CubicSpline
+
+from vorausad.simulate.arm import CAN_HEIGHT, Arm
+
+#: Bus period of the recordings (s): the real files step by about 0.010066 s at 100 Hz.
+OUTPUT_PERIOD_100HZ = 0.0100659
+SUBSTEPS = 5
+DT = OUTPUT_PERIOD_100HZ / SUBSTEPS
+
+# Joint limits of the planner (rad/s, rad/s^2) and of linear moves (m/s, m/s^2).
+V_MAX = np.array([1.6, 1.6, 1.8, 2.4, 2.4, 2.6])
+A_MAX = np.array([3.7, 3.7, 4.2, 6.0, 6.0, 6.5])
+V_LIN = 0.38
+A_LIN = 1.8
+
+# Cell geometry (m, robot base frame). The conveyor surface is at z = 0.
+PICK_CENTER = np.array([0.42, -0.36])
+PICK_HALF_RANGE = np.array([0.11, 0.05])
+PLACE_XY = np.array([0.30, 0.40])
+APPROACH_HEIGHT = 0.11
+PLACE_HEIGHT = 0.12
+SCAN_POSITION = np.array([0.40, -0.30, 0.50])
+SCAN_TILT = 0.28
+PRESS_DEPTH = 0.003
+
+# Timing (s).
+T_START_WAIT = 0.66
+T_DETECTED = 4.5
+T_GRIP = 0.30
+T_RELEASE = 0.28
+T_SETTLE = 0.08
+T_END_WAIT = 0.12
+
+ACTION_IDS = {
+    "VOID_1": 0, "TO_SCAN_PTP": 1, "VOID_2": 2, "OVER_OBJECT_PTP": 3, "VOID_3": 4, "DOWN_PICK_LIN": 5,
+    "VOID_4": 6, "UP_PICK_LIN": 7, "VOID_5": 8, "TO_PLACE_PTP": 9, "VOID_6": 10, "DOWN_PLACE_LIN": 11,
+    "VOID_7": 12, "UP_PLACE_LIN": 13, "VOID_8": 14,
+}  # fmt: skip
+
+
+def _down(yaw: float, tilt: float = 0.0) -> np.ndarray:
+    """Rotation of a tool pointing down (tool z = -world z), turned by ``yaw`` about world z."""
+    base = np.array([[0.0, -1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
+    rz = pin.utils.rotate("z", yaw)
+    rx = pin.utils.rotate("x", tilt)
+    return rz @ rx @ base
+
+
+def wrap_near(q: np.ndarray, ref: np.ndarray) -> np.ndarray:
+    """``q`` with every angle moved by multiples of 2 pi to lie within pi of ``ref``."""
+    return ref + (q - ref + np.pi) % (2 * np.pi) - np.pi
+
+
+def ik(arm: Arm, target: pin.SE3, seed: np.ndarray, *, iters: int = 200, tol: float = 1e-9, max_step: float = 0.15) -> np.ndarray:
+    """Joint angles putting the TCP at ``target``, found from ``seed`` by damped least squares.
+
+    Each step is limited to ``max_step`` rad (norm) and the result is wrapped to stay within pi
+    of the seed. Raises RuntimeError when it does not converge (a planning bug, not user input).
+    """
+    model, data = arm.model, arm.data
+    q = seed.copy()
+    for _ in range(iters):
+        pin.framesForwardKinematics(model, data, q)
+        err = pin.log6(data.oMf[arm.tcp_frame].actInv(target)).vector
+        if err @ err < tol:
+            return wrap_near(q, seed)
+        jac = pin.computeFrameJacobian(model, data, q, arm.tcp_frame, pin.LOCAL)
+        dq = jac.T @ np.linalg.solve(jac @ jac.T + 1e-6 * np.eye(6), err)
+        norm = np.linalg.norm(dq)
+        if norm > max_step:
+            dq *= max_step / norm
+        q = q + dq
+    raise RuntimeError(f"IK did not converge for target {target.translation}")
+
+
+def trapezoid(duration_min_axes: np.ndarray, distance: np.ndarray, v_max: np.ndarray, a_max: np.ndarray) -> tuple[float, float]:
+    """(total time, acceleration time) of a synchronised trapezoidal move over ``distance`` (per axis)."""
+    d = np.abs(distance)
+    full = d > v_max**2 / a_max
+    t = np.where(full, d / np.maximum(v_max, 1e-12) + v_max / a_max, 2 * np.sqrt(d / a_max))
+    i = int(np.argmax(t))
+    total = max(float(t[i]), float(duration_min_axes))
+    ta = float(v_max[i] / a_max[i]) if full[i] else total / 2
+    ta = min(ta, total / 2)
+    return total, ta
+
+
+def profile(t: np.ndarray, total: float, ta: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Normalised trapezoidal path s(t) in [0, 1] with its first two derivatives."""
+    vs = 1.0 / (total - ta)
+    acc = vs / ta
+    s = np.where(t < ta, 0.5 * acc * t**2, np.where(t < total - ta, 0.5 * acc * ta**2 + vs * (t - ta), 1 - 0.5 * acc * (total - t) ** 2))
+    sd = np.where(t < ta, acc * t, np.where(t < total - ta, vs, acc * (total - t)))
+    sdd = np.where(t < ta, acc, np.where(t < total - ta, 0.0, -acc))
+    return np.clip(s, 0, 1), sd, sdd
+
+
+@dataclass
+class Plan:
+    """Target trajectory of one cycle at the simulation rate (dt = DT).
+
+    Attributes:
+        q, qd, qdd: (n, 6) joint targets. action: (n,) uint8 official action id per step.
+        events: named instants in seconds (grip, release, detect, and move starts/ends).
+        can_xy: (2,) can position on the conveyor. yaw: grasp yaw (rad).
+    """
+
+    q: np.ndarray
+    qd: np.ndarray
+    qdd: np.ndarray
+    action: np.ndarray
+    events: dict[str, float] = field(default_factory=dict)
+    can_xy: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    yaw: float = 0.0
+
+    @property
+    def n(self) -> int:
+        return int(self.q.shape[0])
+
+    @property
+    def duration(self) -> float:
+        return self.n * DT
+
+
+class _Builder:
+    def __init__(self, q0: np.ndarray) -> None:
+        self.q: list[np.ndarray] = []
+        self.qd: list[np.ndarray] = []
+        self.qdd: list[np.ndarray] = []
+        self.action: list[np.ndarray] = []
+        self.last = q0.copy()
+        self.events: dict[str, float] = {}
+        self.n = 0
+
+    def _push(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, action: int) -> None:
+        self.q.append(q)
+        self.qd.append(qd)
+        self.qdd.append(qdd)
+        self.action.append(np.full(len(q), action, np.uint8))
+        self.n += len(q)
+        self.last = q[-1].copy()
+
+    def wait(self, seconds: float, action: str) -> None:
+        k = max(1, int(round(seconds / DT)))
+        self.events[action] = self.n * DT
+        self._push(np.repeat(self.last[None], k, 0), np.zeros((k, 6)), np.zeros((k, 6)), ACTION_IDS[action])
+
+    def ptp(self, q1: np.ndarray, action: str) -> None:
+        q0 = self.last
+        dq = q1 - q0
+        total, ta = trapezoid(np.array(0.2), dq, V_MAX, A_MAX)
+        k = int(np.ceil(total / DT))
+        t = np.arange(1, k + 1) * DT
+        s, sd, sdd = profile(np.minimum(t, total), total, ta)
+        self.events[action] = self.n * DT
+        self._push(q0 + s[:, None] * dq, sd[:, None] * dq, sdd[:, None] * dq, ACTION_IDS[action])
+
+    def lin(self, arm: Arm, target: pin.SE3, action: str, knots: int = 7) -> None:
+        q0 = self.last
+        start = arm.tcp(q0)
+        length = float(np.linalg.norm(target.translation - start.translation))
+        full = length > V_LIN**2 / A_LIN
+        total = length / V_LIN + V_LIN / A_LIN if full else 2 * np.sqrt(length / A_LIN)
+        ta = V_LIN / A_LIN if full else total / 2
+        grid = np.linspace(0, 1, knots)
+        qs = [q0]
+        for u in grid[1:]:
+            pose = pin.SE3(target.rotation, start.translation + u * (target.translation - start.translation))
+            qs.append(ik(arm, pose, qs[-1]))
+        spline = CubicSpline(grid, np.array(qs), axis=0)
+        k = int(np.ceil(total / DT))
+        t = np.arange(1, k + 1) * DT
+        s, sd, sdd = profile(np.minimum(t, total), total, ta)
+        d1 = spline(s, 1)
+        self.events[action] = self.n * DT
+        self._push(spline(s), d1 * sd[:, None], spline(s, 2) * sd[:, None] ** 2 + d1 * sdd[:, None], ACTION_IDS[action])
+
+    def mark(self, name: str) -> None:
+        self.events[name] = self.n * DT
+
+    def build(self, can_xy: np.ndarray, yaw: float) -> Plan:
+        return Plan(
+            np.concatenate(self.q),
+            np.concatenate(self.qd),
+            np.concatenate(self.qdd),
+            np.concatenate(self.action),
+            dict(self.events),
+            np.asarray(can_xy, float),
+            float(yaw),
+        )
+
+
+_SEED = np.array([0.0, -1.25, 1.7, -2.02, -1.5708, 0.0])
+
+
+class Planner:
+    """Plans cycles for one arm; the fixed poses (init/place, scan) are solved once."""
+
+    def __init__(self, arm: Arm) -> None:
+        self.arm = arm
+        seed = _SEED.copy()
+        seed[0] = np.arctan2(PLACE_XY[1], PLACE_XY[0]) - np.pi / 2
+        self.place_up_pose = pin.SE3(_down(0.0), np.r_[PLACE_XY, CAN_HEIGHT + PLACE_HEIGHT])
+        self.q_init = ik(arm, self.place_up_pose, seed)
+        seed = _SEED.copy()
+        seed[0] = np.arctan2(SCAN_POSITION[1], SCAN_POSITION[0]) - np.pi / 2
+        self.q_scan = ik(arm, pin.SE3(_down(0.0, SCAN_TILT), SCAN_POSITION), seed)
+        self.place_pose = pin.SE3(_down(0.0), np.r_[PLACE_XY, CAN_HEIGHT - PRESS_DEPTH])
+
+    def plan(self, can_xy: np.ndarray, yaw: float, *, detect_extra: float = 0.0, pick_dz: float = 0.0) -> Plan:
+        """The target trajectory for a can at ``can_xy`` gripped with ``yaw``.
+
+        ``detect_extra`` (s) lengthens the detection wait; ``pick_dz`` (m) shifts the pick height.
+        """
+        arm = self.arm
+        b = _Builder(self.q_init)
+        b.wait(T_START_WAIT, "VOID_1")
+        b.ptp(self.q_scan, "TO_SCAN_PTP")
+        b.wait(T_DETECTED - b.n * DT + detect_extra, "VOID_2")
+        b.mark("detected")
+        rot = _down(yaw)
+        over = pin.SE3(rot, np.r_[can_xy, CAN_HEIGHT + APPROACH_HEIGHT])
+        seed = self.q_scan.copy()
+        seed[0] = np.arctan2(can_xy[1], can_xy[0]) - np.pi / 2
+        seed[3], seed[4] = -2.02, -1.5708
+        q_over = ik(arm, over, seed)
+        b.ptp(q_over, "OVER_OBJECT_PTP")
+        b.wait(T_SETTLE, "VOID_3")
+        b.lin(arm, pin.SE3(rot, np.r_[can_xy, CAN_HEIGHT - PRESS_DEPTH + pick_dz]), "DOWN_PICK_LIN")
+        b.mark("grip")
+        b.wait(T_GRIP, "VOID_4")
+        b.lin(arm, over, "UP_PICK_LIN")
+        b.wait(T_SETTLE, "VOID_5")
+        b.ptp(self.q_init, "TO_PLACE_PTP")
+        b.wait(T_SETTLE, "VOID_6")
+        b.lin(arm, self.place_pose, "DOWN_PLACE_LIN")
+        b.mark("release")
+        b.wait(T_RELEASE, "VOID_7")
+        b.lin(arm, self.place_up_pose, "UP_PLACE_LIN")
+        b.wait(T_END_WAIT, "VOID_8")
+        return b.build(can_xy, yaw)
+
+    def random_can(self, rng: np.random.Generator) -> tuple[np.ndarray, float]:
+        """A uniformly random can position on the conveyor and a grasp yaw."""
+        xy = PICK_CENTER + rng.uniform(-1, 1, 2) * PICK_HALF_RANGE
+        return xy, float(rng.uniform(-0.7, 0.7))
