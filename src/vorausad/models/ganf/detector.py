@@ -40,16 +40,19 @@ Choices made for 130 signals × ~1100 steps on a 2-core CPU (documented deviatio
   (with 1 block: ``log p(x_t | x_<t within the token, condition)``). One training batch of 32
   cycles × 1100 steps × 130 signals (forward + backward, 1 thread) took 2.4 s with P = 20,
   6.7 s with P = 10; P = 1 (GANF's per-step form) is far slower still. With P = 20 a paper
-  epoch over 948 cycles is about 75 s, and a paper run (20 outer iterations, a few ``rho``
-  increases, 30 final epochs) roughly an hour on this CPU.
+  epoch over 948 cycles takes about 75-120 s, and a paper run (at most 20 outer iterations,
+  each ``rho`` increase one more epoch, 30 final epochs: about 40-65 epochs) one to two hours
+  on this CPU.
 * **Whole cycles** instead of sliding windows: the history is the whole cycle so far.
 * **No model selection**: GANF picked its best epoch on a validation split; here training
   never looks at any other data, the final model is used.
 * **Log-scale soft clamp** (``clamp``, default 5): constant signal stretches would otherwise
   let the density diverge.
 
-Measured on this CPU (1 thread; 100 training cycles, 1100 steps × 130 signals): see
-``benchmarks/bench_ganf_hmm.py``.
+``presets["quick"]``: hidden 16, at most 2 outer iterations, 1 final epoch, batch 16 (about
+10-20 s on 100 cycles × 1100 steps × 130 signals, 1 thread). Inference (1 thread, one cycle
+of 1100 × 130, ``benchmarks/bench_ganf_hmm.py``): about 16 ms (quick) and 19 ms (paper
+architecture) per cycle.
 """
 
 from __future__ import annotations
@@ -104,7 +107,7 @@ class GANFDetector(Detector):
     deterministic: ClassVar[bool] = False
     presets: ClassVar[dict[str, dict[str, Any]]] = {
         # ~100 cycles × 1100 steps × 130 signals in well under a minute on 2 cores.
-        "quick": {"hidden_size": 16, "patch_len": 20, "max_outer": 3, "final_epochs": 1, "batch_size": 16},
+        "quick": {"hidden_size": 16, "patch_len": 20, "max_outer": 2, "final_epochs": 1, "batch_size": 16},
         "paper": {},
     }
 
