@@ -279,3 +279,49 @@ def test_presets_are_constructor_kwargs() -> None:
         4, 2, (13, 1, 1), (2, 1, 1), 1.2, 8e-4, (11, 61), 70, 32, 177
     )
     MVTFlowDetector(**MVTFlowDetector.presets["quick"])
+
+
+# -- FFT path ---------------------------------------------------------------------------------
+from vorausad.models.mvt_flow.network import fft_conv1d  # noqa: E402
+
+
+@pytest.mark.parametrize(("k", "d", "block", "t"), [(13, 2, 64, 50), (13, 2, 128, 37), (5, 1, 16, 9), (4, 3, 32, 20)])
+def test_fft_conv_matches_direct_conv(k: int, d: int, block: int, t: int) -> None:
+    torch.manual_seed(1)
+    conv = torch.nn.Conv1d(3, 5, k, dilation=d, padding="same", padding_mode="replicate").double()
+    x = torch.randn(2, 3, t, dtype=torch.float64)
+    assert torch.allclose(fft_conv1d(x, conv.weight, conv.bias, d, block), conv(x), atol=1e-10)
+
+
+def test_fft_flow_matches_direct_flow_and_gradients() -> None:
+    flow = _random_flow(6, n_blocks=2, kernels=(13, 1, 1), dilations=(2, 1, 1))
+    x = torch.randn(2, 40, 6, dtype=torch.float64)
+    mask = torch.ones(2, 40, dtype=torch.bool)
+    mask[1, 30:] = False
+    ref = flow.nll_steps(x, mask)
+    g_ref = torch.autograd.grad(ref.sum(), list(flow.parameters()))
+    flow.set_fft(64)
+    out = flow.nll_steps(x, mask)
+    g = torch.autograd.grad(out.sum(), list(flow.parameters()))
+    assert torch.allclose(out, ref, atol=1e-9)
+    assert all(torch.allclose(a, b, atol=1e-8) for a, b in zip(g, g_ref))
+    with torch.no_grad():  # cached spectrum, invalidated when the weights change
+        assert torch.allclose(flow.nll_steps(x, mask), ref, atol=1e-9)
+        for p in flow.parameters():
+            p.mul_(0.5)
+        new = flow.nll_steps(x, mask)
+        flow.set_fft(None)
+        assert torch.allclose(new, flow.nll_steps(x, mask), atol=1e-9)
+
+
+def test_fft_detector_scores_match_direct(fitted, tiny_data, tmp_path) -> None:
+    _, test = tiny_data
+    fitted.save(tmp_path / "d")
+    import json
+
+    meta = json.loads((tmp_path / "d" / "model.json").read_text())
+    meta["params"]["conv"] = "fft"
+    (tmp_path / "d" / "model.json").write_text(json.dumps(meta))
+    fft = Detector.load(tmp_path / "d")
+    assert fft.conv == "fft"
+    assert np.allclose(fft.score(test), fitted.score(test), rtol=1e-5)

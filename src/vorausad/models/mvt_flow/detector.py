@@ -41,6 +41,9 @@ from vorausad.models.mvt_flow.network import MVTFlow
 ProgressFn = Callable[[int, int, dict[str, float]], None]
 
 _PRECISIONS = ("fp32", "bf16", "auto")
+_CONVS = ("direct", "fft")
+#: FFT length of the overlap-save convolution (``conv="fft"``): fastest of 64/128/256 here.
+FFT_BLOCK = 128
 
 
 class MVTFlowDetector(Detector):
@@ -67,6 +70,10 @@ class MVTFlowDetector(Detector):
         precision: "fp32"; "bf16" = bf16 autocast for the convolutions with s, t, the affine
             steps and the log-det in fp32, used only where the CPU has native bf16 units
             (``_torch.bf16_fast()``), else fp32; "auto" = bf16 where fast, fp32 elsewhere.
+        conv: "direct" = torch's Conv1d; "fft" = the wide first convolution by overlap-save
+            FFTs (``network.fft_conv1d``): the same function up to float rounding (~1e-6
+            relative), about 2x faster on CPU for kernel 13 / dilation 2 (see
+            ``benchmarks/bench_mvt_flow.py``). Ignored under bf16 autocast.
     """
 
     name: ClassVar[str] = "mvt-flow"
@@ -75,7 +82,7 @@ class MVTFlowDetector(Detector):
     presets: ClassVar[dict[str, dict[str, Any]]] = {
         "paper": {},
         # CI / laptop setting: a narrower, shorter flow and few epochs (quick benchmark preset).
-        "quick": {"n_blocks": 2, "scale": 1, "n_hidden_layers": 0, "epochs": 8, "lr": 2e-3, "decay_epochs": (6,)},
+        "quick": {"n_blocks": 2, "scale": 1, "n_hidden_layers": 0, "epochs": 8, "lr": 2e-3, "decay_epochs": (6,), "conv": "fft"},
     }
 
     def __init__(
@@ -96,6 +103,7 @@ class MVTFlowDetector(Detector):
         validation_fraction: float = 0.0,
         patience: int | None = None,
         precision: str = "fp32",
+        conv: str = "direct",
     ) -> None:
         self.n_blocks = int(n_blocks)
         self.scale = int(scale)
@@ -112,6 +120,7 @@ class MVTFlowDetector(Detector):
         self.validation_fraction = float(validation_fraction)
         self.patience = None if patience is None else int(patience)
         self.precision = str(precision)
+        self.conv = str(conv)
         self._check_params()
 
     def _check_params(self) -> None:
@@ -130,6 +139,8 @@ class MVTFlowDetector(Detector):
             raise ConfigError(f"mvt-flow: validation_fraction must be in [0, 1), got {self.validation_fraction}")
         if self.patience is not None and self.patience < 1:
             raise ConfigError(f"mvt-flow: patience must be >= 1, got {self.patience}")
+        if self.conv not in _CONVS:
+            raise ConfigError(f"mvt-flow: conv must be one of {', '.join(_CONVS)}, got '{self.conv}'")
         if self.precision not in _PRECISIONS:
             raise ConfigError(f"mvt-flow: precision must be one of {', '.join(_PRECISIONS)}, got '{self.precision}'")
 
@@ -144,7 +155,7 @@ class MVTFlowDetector(Detector):
             n_hidden_layers=self.n_hidden_layers,
             clamp=self.clamp,
             perm_seed=self.seed,
-        )
+        ).set_fft(FFT_BLOCK if self.conv == "fft" else None)
 
     def _use_bf16(self) -> bool:
         return self.precision in ("bf16", "auto") and _torch.bf16_fast()

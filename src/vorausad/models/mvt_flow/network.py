@@ -47,11 +47,82 @@ def _fill_padding(h: torch.Tensor, keep: torch.Tensor | None, last: torch.Tensor
     return torch.where(keep, h, torch.gather(h, 2, idx))
 
 
+def fft_conv1d(x: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor | None, dilation: int, block: int,
+               weight_f: torch.Tensor | None = None) -> torch.Tensor:
+    """'same' replicate-padded Conv1d computed by overlap-save FFTs of length ``block``.
+
+    x: (N, C, T), weight: (O, C, k) -> (N, O, T); the same numbers as ``nn.Conv1d`` up to float
+    rounding. The channel mixing becomes one batched complex matmul per frequency bin, which
+    needs ~4-6x fewer multiply-adds than the direct convolution for k = 13, d = 2.
+    ``weight_f`` may pass ``fft_weight(weight, dilation, block)`` computed beforehand.
+    """
+    n, c, t = x.shape
+    o, _, k = weight.shape
+    span = (k - 1) * dilation + 1
+    left = (span - 1) // 2
+    right = span - 1 - left
+    step = block - (span - 1)
+    if step < 1:
+        raise ValueError(f"FFT block {block} is shorter than the kernel span {span}")
+    n_frames = -(-t // step)
+    xp = torch.nn.functional.pad(x, (left, right), mode="replicate")
+    xp = torch.nn.functional.pad(xp, (0, n_frames * step + span - 1 - xp.shape[-1]))
+    frames = xp.unfold(-1, block, step)  # (N, C, frames, block)
+    xf = torch.fft.rfft(frames, n=block)  # (N, C, frames, F)
+    if weight_f is None:
+        weight_f = fft_weight(weight, dilation, block)
+    n_freq = xf.shape[-1]
+    # complex channel mixing as one real batched matmul on interleaved (re, im) pairs
+    xm = torch.view_as_real(xf.permute(3, 0, 2, 1).contiguous()).reshape(n_freq, n * n_frames, 2 * c)
+    ym = torch.matmul(xm, weight_f)  # (F, N * frames, 2 * O)
+    yf = torch.view_as_complex(ym.reshape(n_freq, n, n_frames, o, 2)).permute(1, 3, 2, 0)
+    y = torch.fft.irfft(yf, n=block)[..., :step].reshape(n, o, n_frames * step)[..., :t]
+    return y if bias is None else y + bias[:, None]
+
+
+def fft_weight(weight: torch.Tensor, dilation: int, block: int) -> torch.Tensor:
+    """(F, 2C, 2O) real matrix of the kernel's conjugated spectrum (correlation, not convolution).
+
+    Rows / columns interleave (re, im): ``[xr, xi] @ [[wr, wi], [-wi, wr]] = [xr wr - xi wi,
+    xr wi + xi wr]``, the complex product ``x * w`` on real GEMMs.
+    """
+    o, c, k = weight.shape
+    span = (k - 1) * dilation + 1
+    dilated = weight.new_zeros(o, c, span)
+    dilated[:, :, ::dilation] = weight
+    wf = torch.fft.rfft(dilated, n=block).conj().permute(2, 1, 0)  # (F, C, O) complex
+    wr, wi = wf.real, wf.imag
+    top = torch.stack([wr, wi], dim=-1)  # input re -> (out re, out im)
+    bottom = torch.stack([-wi, wr], dim=-1)  # input im -> (out re, out im)
+    return torch.stack([top, bottom], dim=2).reshape(wf.shape[0], 2 * c, 2 * o)
+
+
 class _Conv(nn.Conv1d):
-    """Conv1d with 'same' output length and replicate padding."""
+    """Conv1d with 'same' output length and replicate padding; optional FFT evaluation.
+
+    ``fft_block`` (set by ``MVTFlow.set_fft``) switches kernels wider than 1 to ``fft_conv1d``.
+    In inference (no grad) the weight spectrum is cached until the weight changes.
+    """
 
     def __init__(self, c_in: int, c_out: int, kernel: int, dilation: int) -> None:
-        super().__init__(c_in, c_out, kernel, dilation=dilation, padding="same", padding_mode="replicate")
+        if kernel == 1:  # no padding needed: skip the (copying) replicate pad
+            super().__init__(c_in, c_out, 1, dilation=dilation)
+        else:
+            super().__init__(c_in, c_out, kernel, dilation=dilation, padding="same", padding_mode="replicate")
+        self.fft_block: int | None = None
+        self._cache: tuple[tuple[object, ...], torch.Tensor] | None = None
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if self.fft_block is None or self.kernel_size[0] == 1 or x.dtype == torch.bfloat16 or torch.is_autocast_enabled("cpu"):
+            return super().forward(x)
+        d = int(self.dilation[0])
+        if torch.is_grad_enabled():
+            self._cache = None
+            return fft_conv1d(x, self.weight, self.bias, d, self.fft_block)
+        key = (self.weight.data_ptr(), self.weight._version, self.fft_block, self.weight.dtype)
+        if self._cache is None or self._cache[0] != key:
+            self._cache = (key, fft_weight(self.weight, d, self.fft_block))
+        return fft_conv1d(x, self.weight, self.bias, d, self.fft_block, weight_f=self._cache[1])
 
 
 class Subnet(nn.Module):
@@ -194,6 +265,14 @@ class MVTFlow(nn.Module):
             )
             for _ in range(n_blocks)
         )
+
+    def set_fft(self, block: int | None) -> MVTFlow:
+        """Evaluate wide convolutions by FFTs of length ``block`` (None = direct); returns self."""
+        for m in self.modules():
+            if isinstance(m, _Conv):
+                m.fft_block = block
+                m._cache = None
+        return self
 
     @staticmethod
     def _padding_info(mask: torch.Tensor | None, n_steps: int) -> tuple[torch.Tensor | None, torch.Tensor | None]:
