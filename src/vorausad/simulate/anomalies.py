@@ -47,7 +47,7 @@ CATEGORY_SETTINGS: dict[int, tuple[int, ...]] = {
 #: Can masses (kg) of the can-weight settings: the empty can weighs 41 g, the normal one 241 g.
 CAN_WEIGHT_KG = {54: 0.241 - 0.095, 55: 0.241 - 0.165, 56: 0.041, 57: 0.041 + 0.242, 58: 0.041 + 0.373, 59: 0.041 + 0.407}
 #: Extra output-side friction per level, as a fraction of the axis' nominal friction.
-FRICTION_LEVEL = {"A": 0.22, "B": 0.42, "C": 0.62}
+FRICTION_LEVEL = {"A": 0.35, "B": 0.65, "C": 0.95}
 #: Commutation offsets (rad).
 COMMUTATION = {"HIGH": np.deg2rad(38.0), "MEDIUM": np.deg2rad(24.0)}
 #: Platform damping ratios of the unstable-platform levels.
@@ -107,7 +107,7 @@ def _axis_weight(setting: int, arm: Arm, scenario: Scenario, rng: np.random.Gene
     grams = int(SETTINGS[setting].split("_")[1][:-1])
     joint = axis + 1
     com = arm.link_inertias[joint].lever
-    radial = np.array([0.055, 0.0, 0.0]) if joint == 1 else np.array([0.0, 0.05, 0.0])
+    radial = np.array([0.12, 0.0, 0.0]) if joint == 1 else np.array([0.0, 0.05, 0.0])
     scenario.extra_masses.append((joint, grams / 1000.0, com + radial + rng.normal(0, 0.01, 3)))
 
 
@@ -119,12 +119,12 @@ def _commutation(setting: int, scenario: Scenario, rng: np.random.Generator) -> 
 
 def _cable_at_robot(arm: Arm, scenario: Scenario, rng: np.random.Generator) -> None:
     """A cable tied along the arm: its weight on links 2-4, bending stiffness and friction."""
-    per_metre = rng.uniform(0.22, 0.3)  # kg/m
+    per_metre = rng.uniform(0.12, 0.18)  # kg/m
     for joint, length in ((2, 0.42), (3, 0.39), (4, 0.1)):
         lever = arm.link_inertias[joint].lever
         scenario.extra_masses.append((joint, per_metre * length, lever + np.array([0.0, 0.045, 0.0])))
-    stiffness = np.array([0.0, 0.9, 1.4, 0.8, 0.5, 0.2]) * rng.uniform(0.8, 1.2)
-    rub = np.array([0.15, 0.45, 0.6, 0.35, 0.25, 0.1]) * rng.uniform(0.8, 1.2)
+    stiffness = np.array([0.0, 0.4, 0.6, 0.35, 0.2, 0.08]) * rng.uniform(0.8, 1.2)
+    rub = np.array([0.06, 0.18, 0.25, 0.14, 0.1, 0.04]) * rng.uniform(0.8, 1.2)
     scenario.extra_coulomb = scenario.extra_coulomb + rub
     rest: dict[str, np.ndarray] = {}
 
@@ -162,7 +162,7 @@ def _obstacle(setting: int, rng: np.random.Generator) -> Obstacle:
         return Obstacle(
             stiffness=u(500, 800) if large else u(350, 600),
             damping=u(8, 14),
-            give_way=u(7, 11) if large else u(4.5, 7.5),
+            give_way=u(8, 13) if large else u(5, 9),
             depth=u(0.008, 0.016) if stripe else (u(0.05, 0.09) if large else u(0.03, 0.06)),
             frames=(tcp, wrist),
             pendulum=u(0.3, 0.6) if "HANGING" in name else None,
@@ -171,9 +171,9 @@ def _obstacle(setting: int, rng: np.random.Generator) -> Obstacle:
     if setting in (38, 39, 40):  # hanging cables: soft, dragging, long contact
         connector = name.startswith("CONNECTOR")
         return Obstacle(
-            stiffness=u(90, 160),
-            damping=u(3, 6),
-            give_way=u(3.0, 5.0) if connector else u(1.8, 3.2),
+            stiffness=u(160, 300),
+            damping=u(4, 8),
+            give_way=u(5.0, 8.0) if connector else u(3.5, 5.0),
             depth=u(0.12, 0.25),
             frames=(elbow, wrist) if name.endswith("TOP") else (tcp, wrist),
             pendulum=u(0.5, 0.9),
@@ -184,8 +184,8 @@ def _obstacle(setting: int, rng: np.random.Generator) -> Obstacle:
     return Obstacle(
         stiffness=u(1500, 2500),
         damping=u(15, 30),
-        give_way=u(6, 9) if stripe else u(8, 13),
-        depth=u(0.01, 0.02) if stripe else u(0.08, 0.18),
+        give_way=u(9, 14) if stripe else u(12, 20),
+        depth=u(0.012, 0.025) if stripe else u(0.1, 0.25),
         frames=(tcp, wrist, elbow),
     )
 
@@ -283,8 +283,8 @@ PIVOT_DEPTH = 0.35  # m below the robot base
 def _platform(setting: int, rng: np.random.Generator) -> Callable[[Arm, Plan, Scenario], None]:
     zeta = PLATFORM_ZETA[setting] * rng.uniform(0.85, 1.15)
     hz = rng.uniform(3.2, 4.6)
-    stiffness = rng.uniform(2.0e4, 3.0e4)  # Nm/rad
-    ambient = rng.uniform(0.5, 1.5)  # Nm, floor excitation
+    stiffness = rng.uniform(5e3, 8e3)  # Nm/rad
+    ambient = rng.uniform(3.0, 6.0)  # Nm, floor excitation
 
     def place(arm: Arm, plan: Plan, scenario: Scenario) -> None:
         model, data = arm.model, arm.data
@@ -360,10 +360,10 @@ def apply_anomaly(
     elif category == 8:
         _cable_at_robot(arm, scenario, rng)
     elif category == 9:
-        delay = rng.uniform(0.6, 1.2)
+        delay = rng.uniform(0.35, 0.9)
         mod.detect_delay = delay
         # the belt ran on during the delay: the can lies beyond the usual pick area
-        mod.can_xy[0] = PICK_CENTER[0] + PICK_HALF_RANGE[0] + rng.uniform(0.015, 0.06)
+        mod.can_xy[0] = PICK_CENTER[0] + PICK_HALF_RANGE[0] + rng.uniform(0.01, 0.045)
         mod.can_xy[1] = PICK_CENTER[1] + rng.uniform(-1, 1) * PICK_HALF_RANGE[1]
         mod.truth = lambda plan, scenario, motion: (plan.events["detected"] - delay, None)
     elif category == 10:

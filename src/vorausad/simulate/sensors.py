@@ -80,6 +80,33 @@ def _elastic_mode(tau: np.ndarray, hz: np.ndarray, zeta: np.ndarray) -> np.ndarr
     return out
 
 
+VALVE_CURRENT = 0.03  # A drawn from the IO supply by the energised vacuum valve
+EVACUATE_S, PULSE_EVERY_S, PULSE_S, BLOW_OFF_S = 0.15, 1.1, 0.05, 0.1
+
+
+def vacuum_valve(command: np.ndarray, holding: np.ndarray) -> np.ndarray:
+    """Valve state (n,) bool of a vacuum generator with air-saving control.
+
+    Commanded on: the valve evacuates for EVACUATE_S; once the can seals the cup it only pulses
+    briefly every PULSE_EVERY_S to make up for leakage; with no can sealing the cup (misgrip, can
+    lost) it stays open. Commanded off: one blow-off pulse of BLOW_OFF_S.
+    """
+    n = len(command)
+    valve = command & ~holding
+    edges = np.flatnonzero(np.diff(command.astype(np.int8)))
+    evac, every, pulse, blow = (int(round(x / DT)) for x in (EVACUATE_S, PULSE_EVERY_S, PULSE_S, BLOW_OFF_S))
+    for e in edges:
+        k = e + 1
+        if command[k]:
+            valve[k : k + evac] = True
+            for j in range(k + evac + every, n, every):
+                if command[j] and holding[j]:
+                    valve[j : j + pulse] = True
+        else:
+            valve[k : k + blow] = True
+    return valve
+
+
 def machine_signals(
     arm: Arm, plan: Plan, motion: Motion, ff: Feedforward, scenario: Scenario, rng: np.random.Generator, substeps: int
 ) -> dict[str, np.ndarray]:
@@ -126,8 +153,8 @@ def machine_signals(
     supply = robot_voltage[:, None] - c.supply_drop - c.supply_res * robot_current[:, None] + noise(0.012)
     supply = np.round(supply / SUPPLY_STEP) * SUPPLY_STEP
     brake = 11.0 + c.brake_offset + 0.25 * (supply - supply.mean(0)) + noise(0.15)
-    vac = motion.vacuum[idx].astype(float)
-    io_current = np.round((0.088 + 0.006 * vac + noise(0.0075, (m,))) / IO_STEP) * IO_STEP
+    valve = vacuum_valve(motion.vacuum, motion.holding)[idx].astype(float)
+    io_current = np.round((0.088 + VALVE_CURRENT * valve + noise(0.0075, (m,))) / IO_STEP) * IO_STEP
     system_current = np.maximum(0.27 + 0.004 * np.abs(iq).sum(1) + noise(0.07, (m,)), 0.1)
 
     per_axis = {
