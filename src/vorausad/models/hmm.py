@@ -40,6 +40,12 @@ dominated the fit time); start, transition and covariance initialisation are hmm
 Everything is seeded by ``seed``. BIC = ``-2 log L + p log n`` with ``p`` the free
 parameters (start, transitions, means, variances) and ``n`` the number of fit observations.
 
+Cost on this CPU (1 thread, 1100 steps × 130 signals, ``benchmarks/bench_ganf_hmm.py``):
+scoring about 18 ms per cycle with k = 7 (about 20 ms with k = 12), mostly the online
+forward filter; the quick fit (k = 7, 30 cycles, 10 EM iterations) about 5 s. The paper
+preset's BIC search (12 fits on 200 cycles, 20 iterations) is estimated from that at roughly
+10-15 minutes (not measured at full size).
+
 Window defaults: ``window = 100`` steps (1 s at 100 Hz), ``stride = 20`` (the score is updated
 every 0.2 s while a cycle runs); Azzalini et al. use a sliding window of recent observations,
 its length is not reported in the voraus-AD paper, so these are our choice.
@@ -309,15 +315,22 @@ class HMMDetector(Detector):
         return out
 
     def score_timesteps(self, episodes: Episodes) -> np.ndarray:
-        """(N, T) max score of the windows covering each real step (0 on padding)."""
+        """(N, T) max score of the windows covering each real step (0 on padding).
+
+        Runs with one BLAS thread: the per-cycle products are tiny, and threaded BLAS made
+        scoring up to 9× slower on a loaded 2-core machine.
+        """
+        from threadpoolctl import threadpool_limits
+
         self.check_compatible(episodes)
         episodes = self._fit_length(episodes)
         out = np.zeros(episodes.mask.shape, dtype=np.float64)
-        for i in range(len(episodes)):
-            real = episodes.mask[i]
-            if not real.any():
-                raise DataError(f"hmm: cycle {int(episodes.sample_id[i])} has no real time steps")
-            out[i, real] = self._cycle_scores(episodes.x[i][real].astype(np.float64))
+        with threadpool_limits(limits=1, user_api="blas"):
+            for i in range(len(episodes)):
+                real = episodes.mask[i]
+                if not real.any():
+                    raise DataError(f"hmm: cycle {int(episodes.sample_id[i])} has no real time steps")
+                out[i, real] = self._cycle_scores(episodes.x[i][real].astype(np.float64))
         return out
 
     def score(self, episodes: Episodes) -> np.ndarray:
