@@ -82,6 +82,16 @@ def _check(scale: float, hz: int) -> None:
         raise ConfigError(f"scale must be a positive number, got {scale}")
 
 
+def check_options(out: Path, *, scale: float, hz: int, workers: int, force: bool) -> None:
+    """Raise ConfigError / DataError for bad options before any simulation starts."""
+    _check(scale, hz)
+    if int(workers) < 1:
+        raise ConfigError(f"workers must be at least 1, got {workers}")
+    if out.exists() and not force:
+        raise DataError(f"{out} already exists (use --force / force=True to overwrite)")
+    check_writable(out)
+
+
 def _run_batch(specs: list[CycleSpec]) -> list[CycleResult]:
     return simulate_cycles(specs)
 
@@ -130,12 +140,7 @@ def simulate_dataset(
     when ``out`` exists (without ``force``) or cannot be written.
     """
     out = Path(out)
-    _check(scale, hz)
-    if int(workers) < 1:
-        raise ConfigError(f"workers must be at least 1, got {workers}")
-    if out.exists() and not force:
-        raise DataError(f"{out} already exists (use --force / force=True to overwrite)")
-    check_writable(out)
+    check_options(out, scale=scale, hz=hz, workers=workers, force=force)
     specs = plan_cycles(scale, hz=hz, seed=seed)
     meta = {SIMULATOR_KEY: f"version={SIMULATOR_VERSION} scale={scale:g} hz={hz} seed={seed}".encode()}
     return write_cycles(out, _results(specs, int(workers), progress), extra_metadata=meta)

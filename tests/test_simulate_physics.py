@@ -1,0 +1,143 @@
+"""Physics checks of the simulator: payload gravity, miscommutation, collision onset, the cycle."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from vorausad import schema
+from vorausad.simulate.anomalies import CATEGORY_SETTINGS, COMMUTATION
+from vorausad.simulate.arm import CAN_HEIGHT, GRAVITY, TCP_OFFSET, load_arm
+from vorausad.simulate.cycle import CycleSpec, _workspace, draw_normal, simulate_cycles
+from vorausad.simulate.trajectory import DT, SUBSTEPS, wrap_near
+
+
+def _point_jacobian(arm, q: np.ndarray, joint: int, point: np.ndarray) -> np.ndarray:
+    """(3, 6) world-aligned linear Jacobian of ``point`` (given in the frame of ``joint``)."""
+    model, data = arm.model, arm.data
+    pin.computeJointJacobians(model, data, q)
+    pin.forwardKinematics(model, data, q)
+    jac = pin.getJointJacobian(model, data, joint, pin.LOCAL_WORLD_ALIGNED)
+    r = data.oMi[joint].rotation @ point
+    return jac[:3] - pin.skew(r) @ jac[3:]
+
+
+@pytest.mark.parametrize("mass", [0.115, 0.5])
+def test_point_mass_at_tool_changes_gravity_torque_by_jacobian_transpose(mass: float) -> None:
+    arm = load_arm()
+    rng = np.random.default_rng(3)
+    point = arm.flange_point(TCP_OFFSET + CAN_HEIGHT / 2)
+    for _ in range(5):
+        q = rng.uniform(-2.5, 2.5, 6)
+        g0 = pin.computeGeneralizedGravity(arm.model, arm.data, q).copy()
+        arm.add_point_mass(6, mass, point)
+        g1 = pin.computeGeneralizedGravity(arm.model, arm.data, q).copy()
+        arm.reset_payloads()
+        expected = _point_jacobian(arm, q, 6, point).T @ np.array([0.0, 0.0, mass * GRAVITY])
+        np.testing.assert_allclose(g1 - g0, expected, atol=1e-9)
+        assert np.abs(expected).max() > 0.05 * mass  # the check is not vacuous
+
+
+def test_can_payload_gravity_is_its_weight_at_its_centre() -> None:
+    arm = load_arm()
+    q = np.array([0.3, -1.4, 1.6, -1.8, -1.57, 0.4])
+    g0 = pin.computeGeneralizedGravity(arm.model, arm.data, q).copy()
+    arm.set_can(0.241)
+    g1 = pin.computeGeneralizedGravity(arm.model, arm.data, q).copy()
+    arm.reset_payloads()
+    com = arm.can_inertia(0.241).lever
+    expected = _point_jacobian(arm, q, 6, com).T @ np.array([0.0, 0.0, 0.241 * GRAVITY])
+    np.testing.assert_allclose(g1 - g0, expected, atol=1e-9)
+
+
+def test_wrap_near_keeps_angles_within_pi_of_reference() -> None:
+    ref = np.array([0.0, 3.0, -3.0, 6.0, -6.0, 0.5])
+    q = ref + np.array([2 * np.pi, -4 * np.pi, 0.1, 2 * np.pi + 0.2, -2 * np.pi - 0.3, 0.0])
+    out = wrap_near(q, ref)
+    assert np.all(np.abs(out - ref) <= np.pi)
+    np.testing.assert_allclose(np.cos(out), np.cos(q), atol=1e-12)
+
+
+def test_normal_cycles_identical_until_detection_then_vary_and_have_real_lengths() -> None:
+    planner = _workspace().planner
+    plans = [planner.plan(d.can_xy, d.yaw, detect_extra=d.detect_extra) for d in (draw_normal(planner, np.random.default_rng(s)) for s in range(8))]
+    upto = int(4.5 / DT)
+    for p in plans[1:]:
+        np.testing.assert_array_equal(p.q[:upto], plans[0].q[:upto])
+        assert p.events["detected"] >= 4.5
+    later = [p.q[upto + 400] for p in plans]
+    assert np.std(later, axis=0).max() > 0.02  # the can position shows after detection
+    rows = [int(np.ceil(p.n / SUBSTEPS)) for p in plans]
+    assert min(rows) >= 980 and max(rows) <= 1170, rows
+    assert max(rows) - min(rows) > 40
+    for p in plans:  # action ids follow the official table in order
+        assert list(dict.fromkeys(p.action.tolist())) == list(range(15))
+        assert np.abs(np.diff(p.q, axis=0)).max() < 0.01  # no IK jumps
+
+
+def _spec(category: int, setting: int, sample: int = 0) -> CycleSpec:
+    return CycleSpec(sample, category, setting, np.random.SeedSequence(11, spawn_key=(sample,)))
+
+
+def test_miscommutation_changes_currents_but_not_positions() -> None:
+    setting = 62  # A1_HIGH
+    spec = _spec(10, setting)
+    anomalous, = simulate_cycles([spec])
+    twin, = simulate_cycles([spec], anomaly=False)
+    sig_a, sig_n = anomalous.signals, twin.signals
+    for axis in range(1, 7):
+        for stem in ("joint_position", "motor_position", "motor_velocity", "torque_sensor_a", "motor_torque"):
+            np.testing.assert_array_equal(sig_a[f"{stem}_{axis}"], sig_n[f"{stem}_{axis}"])
+    iq_a, iq_n = sig_a["motor_iq_1"], sig_n["motor_iq_1"]
+    big = np.abs(iq_n) > 0.5
+    assert big.sum() > 50
+    ratio = np.median(iq_a[big] / iq_n[big])
+    expected = 1 / np.cos(COMMUTATION["HIGH"])
+    assert abs(ratio - expected) < 0.15 * (expected - 1), (ratio, expected)
+    assert np.abs(sig_a["motor_id_1"] - sig_n["motor_id_1"]).max() > 0.05
+    np.testing.assert_array_equal(sig_a["motor_iq_2"], sig_n["motor_iq_2"])  # other axes untouched
+
+
+@pytest.mark.parametrize("setting", [33, 42])
+def test_collision_torque_deviation_starts_at_recorded_onset(setting: int) -> None:
+    category = next(c for c, s in CATEGORY_SETTINGS.items() if setting in s)
+    spec = _spec(category, setting, sample=setting)
+    anomalous, = simulate_cycles([spec])
+    twin, = simulate_cycles([spec], anomaly=False)
+    assert anomalous.onset is not None and anomalous.end is not None
+    assert anomalous.end >= anomalous.onset
+    assert anomalous.n_rows == twin.n_rows
+    dev = np.zeros(anomalous.n_rows)
+    for axis in range(1, 7):
+        dev = np.maximum(dev, np.abs(anomalous.signals[f"torque_sensor_a_{axis}"] - twin.signals[f"torque_sensor_a_{axis}"]))
+    t = anomalous.time
+    first = t[np.flatnonzero(dev > 1e-9)[0]]
+    period = t[1] - t[0]
+    jitter = 1e-4  # the time column carries the bus clock's jitter (about 6 us)
+    assert anomalous.onset - jitter <= first <= anomalous.onset + period + jitter
+    near = (t >= anomalous.onset) & (t <= anomalous.onset + 0.3)
+    assert dev[near].max() > 0.05  # a real deviation, not round-off
+
+
+def test_misgrip_removes_payload_and_keeps_path() -> None:
+    spec = _spec(5, 45)
+    anomalous, = simulate_cycles([spec])
+    twin, = simulate_cycles([spec], anomaly=False)
+    np.testing.assert_array_equal(anomalous.signals["target_position_2"], twin.signals["target_position_2"])
+    t = anomalous.time
+    carry = (t > anomalous.onset + 0.8) & (t < anomalous.end - 0.5)
+    diff = anomalous.signals["torque_sensor_a_2"][carry] - twin.signals["torque_sensor_a_2"][carry]
+    assert np.abs(diff).mean() > 0.3  # about the can's weight times the lever arm
+    assert anomalous.signals["io_current"].mean() != twin.signals["io_current"].mean()
+
+
+def test_recorded_action_and_active_columns() -> None:
+    result, = simulate_cycles([_spec(12, 72)])
+    assert result.action[0] == 0 and result.action[-1] == 14
+    assert set(np.unique(result.action)) == set(range(15))
+    assert result.time[0] == 0.0 and np.all(np.diff(result.time) > 0.0095)
+    assert 980 <= result.n_rows <= 1170
+    assert set(result.signals) == set(schema.MACHINE_SIGNALS)
+    for name, values in result.signals.items():
+        assert values.shape == (result.n_rows,) and np.isfinite(values).all(), name
