@@ -32,8 +32,10 @@ normal windows as well, and all cycles tie. Hence the per-signal mean as the def
 
 Fit cost: hmmlearn's EM over 948 cycles × 1100 steps × 130 signals for each of 12 values of k
 takes long on a 2-core CPU, so the fit uses at most ``max_fit_cycles`` training cycles (a
-seeded random subset; default 200 ≈ 220 000 observations) at the full sample rate (keeping
-the time scale of the transition matrix; steps are never decimated). ``n_iter`` EM
+seeded random subset; default 100 ≈ 110 000 observations, against about 1 800 emission
+parameters for k = 7) at the full sample rate (keeping the time scale of the transition
+matrix; steps are never decimated). Fit and score run with one BLAS thread (on this shared
+2-core CPU one thread was 3× faster than two for the fit, 9× for scoring). ``n_iter`` EM
 iterations (default 20). Means start from one seeded k-means run on at most 20 000 of the fit
 observations (hmmlearn's own initialisation runs k-means 10 times on all of them, which
 dominated the fit time); start, transition and covariance initialisation are hmmlearn's.
@@ -42,9 +44,9 @@ parameters (start, transitions, means, variances) and ``n`` the number of fit ob
 
 Cost on this CPU (1 thread, 1100 steps × 130 signals, ``benchmarks/bench_ganf_hmm.py``):
 scoring about 18 ms per cycle with k = 7 (about 20 ms with k = 12), mostly the online
-forward filter; the quick fit (k = 7, 30 cycles, 10 EM iterations) about 5 s. The paper
-preset's BIC search (12 fits on 200 cycles, 20 iterations) is estimated from that at roughly
-10-15 minutes (not measured at full size).
+forward filter; the quick fit (k = 7, 30 cycles, 10 EM iterations) about 5 s; 5 EM
+iterations on 95 cycles (k = 7) took 12 s, so the paper preset's BIC search (12 fits on 100
+cycles, up to 20 iterations each) is estimated at roughly 6-10 minutes (extrapolated).
 
 Window defaults: ``window = 100`` steps (1 s at 100 Hz), ``stride = 20`` (the score is updated
 every 0.2 s while a cycle runs); Azzalini et al. use a sliding window of recent observations,
@@ -131,7 +133,7 @@ class HMMDetector(Detector):
         stride: int = 20,
         shrinkage: float = 1.0,
         hellinger: str = "per_signal",
-        max_fit_cycles: int | None = 200,
+        max_fit_cycles: int | None = 100,
         seed: int = 0,
     ) -> None:
         self.n_states = n_states
@@ -212,6 +214,9 @@ class HMMDetector(Detector):
         hmm_log = logging.getLogger("hmmlearn")
         level = hmm_log.level
         hmm_log.setLevel(logging.ERROR)  # hmmlearn warns on every tiny non-monotone EM step
+        from threadpoolctl import threadpool_limits
+
+        limits = threadpool_limits(limits=1, user_api="blas")  # 3x faster than 2 threads on this loaded CPU
         try:
             for k in candidates:
                 if k > len(obs):
@@ -227,6 +232,7 @@ class HMMDetector(Detector):
                     best, best_bic = model, bic
         finally:
             hmm_log.setLevel(level)
+            limits.restore_original_limits()
         assert best is not None
         variances = np.stack([np.diag(c) for c in best.covars_])
         self._set_params(best.startprob_, best.transmat_, best.means_, variances)
