@@ -233,7 +233,8 @@ class HMMDetector(Detector):
         finally:
             hmm_log.setLevel(level)
             limits.restore_original_limits()
-        assert best is not None
+        if best is None:
+            raise DataError(f"hmm: {len(obs)} training observations are too few for {candidates[0]} states")
         variances = np.stack([np.diag(c) for c in best.covars_])
         self._set_params(best.startprob_, best.transmat_, best.means_, variances)
         return self
