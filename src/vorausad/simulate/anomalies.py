@@ -123,8 +123,8 @@ def _cable_at_robot(arm: Arm, scenario: Scenario, rng: np.random.Generator) -> N
     for joint, length in ((2, 0.42), (3, 0.39), (4, 0.1)):
         lever = arm.link_inertias[joint].lever
         scenario.extra_masses.append((joint, per_metre * length, lever + np.array([0.0, 0.045, 0.0])))
-    stiffness = np.array([0.0, 0.4, 0.6, 0.35, 0.2, 0.08]) * rng.uniform(0.8, 1.2)
-    rub = np.array([0.06, 0.18, 0.25, 0.14, 0.1, 0.04]) * rng.uniform(0.8, 1.2)
+    stiffness = np.array([0.0, 0.2, 0.3, 0.18, 0.1, 0.04]) * rng.uniform(0.8, 1.2)
+    rub = np.array([0.03, 0.09, 0.12, 0.07, 0.05, 0.02]) * rng.uniform(0.8, 1.2)
     scenario.extra_coulomb = scenario.extra_coulomb + rub
     rest: dict[str, np.ndarray] = {}
 
@@ -162,8 +162,8 @@ def _obstacle(setting: int, rng: np.random.Generator) -> Obstacle:
         return Obstacle(
             stiffness=u(500, 800) if large else u(350, 600),
             damping=u(8, 14),
-            give_way=u(8, 13) if large else u(5, 9),
-            depth=u(0.008, 0.016) if stripe else (u(0.05, 0.09) if large else u(0.03, 0.06)),
+            give_way=u(18, 30) if large else u(10, 18),
+            depth=u(0.01, 0.02) if stripe else (u(0.06, 0.12) if large else u(0.04, 0.08)),
             frames=(tcp, wrist),
             pendulum=u(0.3, 0.6) if "HANGING" in name else None,
             restitution=u(0.35, 0.6),
@@ -173,7 +173,7 @@ def _obstacle(setting: int, rng: np.random.Generator) -> Obstacle:
         return Obstacle(
             stiffness=u(160, 300),
             damping=u(4, 8),
-            give_way=u(5.0, 8.0) if connector else u(3.5, 5.0),
+            give_way=u(8.0, 14.0) if connector else u(5.0, 9.0),
             depth=u(0.12, 0.25),
             frames=(elbow, wrist) if name.endswith("TOP") else (tcp, wrist),
             pendulum=u(0.5, 0.9),
@@ -184,7 +184,7 @@ def _obstacle(setting: int, rng: np.random.Generator) -> Obstacle:
     return Obstacle(
         stiffness=u(1500, 2500),
         damping=u(15, 30),
-        give_way=u(9, 14) if stripe else u(12, 20),
+        give_way=u(12, 18) if stripe else u(20, 35),
         depth=u(0.012, 0.025) if stripe else u(0.1, 0.25),
         frames=(tcp, wrist, elbow),
     )
@@ -283,8 +283,8 @@ PIVOT_DEPTH = 0.35  # m below the robot base
 def _platform(setting: int, rng: np.random.Generator) -> Callable[[Arm, Plan, Scenario], None]:
     zeta = PLATFORM_ZETA[setting] * rng.uniform(0.85, 1.15)
     hz = rng.uniform(3.2, 4.6)
-    stiffness = rng.uniform(5e3, 8e3)  # Nm/rad
-    ambient = rng.uniform(3.0, 6.0)  # Nm, floor excitation
+    stiffness = rng.uniform(3e3, 5e3)  # Nm/rad
+    ambient = rng.uniform(5.0, 9.0)  # Nm, floor excitation
 
     def place(arm: Arm, plan: Plan, scenario: Scenario) -> None:
         model, data = arm.model, arm.data

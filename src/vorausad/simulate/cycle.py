@@ -11,7 +11,7 @@ from vorausad.schema import NORMAL_CATEGORY
 from vorausad.simulate.arm import Arm, load_arm
 from vorausad.simulate.dynamics import Feedforward, Motion, Scenario, feedforward, simulate_batch
 from vorausad.simulate.sensors import machine_signals
-from vorausad.simulate.trajectory import DT, OUTPUT_PERIOD_100HZ, SUBSTEPS, Plan, Planner
+from vorausad.simulate.trajectory import DT, OUTPUT_PERIOD_100HZ, SUBSTEPS, Plan, Planner, grasp_yaw
 
 #: Sample rates the simulator writes, with the number of simulation steps per output row.
 SUBSTEPS_FOR_HZ = {100: SUBSTEPS, 500: 1}
@@ -87,7 +87,7 @@ def _children(seed: np.random.SeedSequence, k: int) -> list[np.random.SeedSequen
 def draw_normal(planner: Planner, rng: np.random.Generator) -> Draw:
     """Random can position and grasp yaw, detection time, and the cycle's friction level."""
     xy, yaw = planner.random_can(rng)
-    return Draw(xy, yaw, float(rng.uniform(0.35, 1.6)), 1.0 + rng.normal(0, 0.02, 6))
+    return Draw(xy, yaw, float(rng.uniform(0.45, 1.3)), 1.0 + rng.normal(0, 0.02, 6))
 
 
 @dataclass
@@ -115,7 +115,8 @@ def _prepare(spec: CycleSpec, anomaly: bool) -> _Prepared:
 
         mod = apply_anomaly(spec.category, spec.setting, arm, planner, draw, scenario, np.random.default_rng(s_anom))
         can_xy, detect = mod.can_xy, detect + mod.detect_delay
-    plan = planner.plan(can_xy, draw.yaw, detect_extra=detect)
+    yaw = draw.yaw if mod is None else grasp_yaw(can_xy)
+    plan = planner.plan(can_xy, yaw, detect_extra=detect)
     if mod is not None:
         mod.finish(arm, plan, scenario)
     substeps = SUBSTEPS_FOR_HZ[spec.hz]

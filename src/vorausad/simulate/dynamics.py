@@ -128,7 +128,7 @@ def feedforward(arm: Arm, plan: Plan, grip_step: int, release_step: int, every: 
     """
     model, data = arm.model, arm.data
     n = plan.n
-    spacing = max(every, 10)
+    spacing = max(every, 20)
     knots = np.unique(np.r_[np.arange(0, n, spacing), n - 1])
     mass = np.empty((len(knots), 6, 6))
     bias = np.empty((len(knots), 6))
@@ -285,17 +285,25 @@ def simulate_batch(arms: list[Arm], plans: list[Plan], scenarios: list[Scenario]
     vs = np.zeros((b, 6))
     tau = np.empty((b, 6))
     net = np.empty((b, 6))
-    acc = np.empty((b, 6))
+    acc = np.zeros((b, 6))
     out_q = np.empty((n_max, b, 6))
     out_v = np.empty((n_max, b, 6))
     out_a = np.empty((n_max, b, 6))
     out_tau = np.empty((n_max, b, 6))
-    rows = [(arms[i].model, arms[i].data, qs[i], vs[i], net[i], acc[i]) for i in range(b)]
+    rows = [(arms[i].model, arms[i].data, qs[i], vs[i], net[i]) for i in range(b)]
     g0 = np.array([0.0, 0.0, -GRAVITY])
     zero3 = np.zeros(3)
     event_steps = sorted({k for sl in slots for k in sl.events})
     next_events = {k: [i for i, sl in enumerate(slots) if k in sl.events] for k in event_steps}
-    windows = [(lo, hi, i, hook, is_cup) for i, sl in enumerate(slots) for lo, hi, hook, is_cup in sl.windows]
+    windows = [(lo, hi, i, hook, is_cup) for i, sl in enumerate(slots) for lo, hi, hook, is_cup in sl.windows if hi > lo]
+    opens: dict[int, list[int]] = {}
+    for w, (lo, hi, *_rest) in enumerate(windows):
+        opens.setdefault(max(lo, 0), []).append(w)
+    closes: dict[int, list[int]] = {}
+    for w, (lo, hi, *_rest) in enumerate(windows):
+        closes.setdefault(hi, []).append(w)
+    changes = set(opens) | set(closes)
+    active: list[int] = []
     gravity_slots = [i for i, sc in enumerate(scenarios) if sc.base_accel is not None]
     aba = pin.aba
     for k in range(n_max):
@@ -314,17 +322,18 @@ def simulate_batch(arms: list[Arm], plans: list[Plan], scenarios: list[Scenario]
         np.tanh(net, out=net)
         net *= coulomb
         np.subtract(tau, net, out=net)
-        for lo, hi, i, hook, is_cup in windows:
-            if lo <= k < hi:
-                extra = hook(k, qs[i], vs[i])
-                if extra is not None:
-                    net[i] += extra
-                    if is_cup:
-                        slots[i].cup[k] = slots[i].state["force"]
-                    else:
-                        slots[i].ext[k] += float(np.abs(extra).sum())
-        for model, data, q, v, tn, a in rows:
-            a[:] = aba(model, data, q, v, tn)
+        if k in changes:
+            active = sorted((set(active) | set(opens.get(k, ()))) - set(closes.get(k, ())))
+        for w in active:
+            _lo, _hi, i, hook, is_cup = windows[w]
+            extra = hook(k, qs[i], vs[i])
+            if extra is not None:
+                net[i] += extra
+                if is_cup:
+                    slots[i].cup[k] = slots[i].state["force"]
+                else:
+                    slots[i].ext[k] += float(np.abs(extra).sum())
+        acc = np.array([aba(model, data, q, v, tn) for model, data, q, v, tn in rows])
         vs += dt * acc
         qs += dt * vs
         out_q[k] = qs

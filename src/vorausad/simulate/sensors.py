@@ -80,7 +80,7 @@ def _elastic_mode(tau: np.ndarray, hz: np.ndarray, zeta: np.ndarray) -> np.ndarr
     return out
 
 
-VALVE_CURRENT = 0.03  # A drawn from the IO supply by the energised vacuum valve
+VALVE_CURRENT = 0.05  # A drawn from the IO supply by the energised vacuum valve
 EVACUATE_S, PULSE_EVERY_S, PULSE_S, BLOW_OFF_S = 0.15, 1.1, 0.05, 0.1
 
 

@@ -28,7 +28,7 @@ A_LIN = 1.8
 
 # Cell geometry (m, robot base frame). The conveyor surface is at z = 0.
 PICK_CENTER = np.array([0.42, -0.36])
-PICK_HALF_RANGE = np.array([0.11, 0.05])
+PICK_HALF_RANGE = np.array([0.17, 0.05])
 PLACE_XY = np.array([0.30, 0.40])
 APPROACH_HEIGHT = 0.11
 PLACE_HEIGHT = 0.12
@@ -42,7 +42,7 @@ T_DETECTED = 4.5
 T_GRIP = 0.30
 T_RELEASE = 0.28
 T_SETTLE = 0.08
-T_END_WAIT = 0.12
+T_END_WAIT = 0.22
 
 ACTION_IDS = {
     "VOID_1": 0, "TO_SCAN_PTP": 1, "VOID_2": 2, "OVER_OBJECT_PTP": 3, "VOID_3": 4, "DOWN_PICK_LIN": 5,
@@ -168,7 +168,7 @@ class _Builder:
         self.events[action] = self.n * DT
         self._push(q0 + s[:, None] * dq, sd[:, None] * dq, sdd[:, None] * dq, ACTION_IDS[action])
 
-    def lin(self, arm: Arm, target: pin.SE3, action: str, knots: int = 7) -> None:
+    def lin(self, arm: Arm, target: pin.SE3, action: str, knots: int = 5) -> None:
         q0 = self.last
         start = arm.tcp(q0)
         length = float(np.linalg.norm(target.translation - start.translation))
@@ -254,6 +254,12 @@ class Planner:
         return b.build(can_xy, yaw)
 
     def random_can(self, rng: np.random.Generator) -> tuple[np.ndarray, float]:
-        """A uniformly random can position on the conveyor and a grasp yaw."""
+        """A uniformly random can position on the conveyor and its grasp yaw."""
         xy = PICK_CENTER + rng.uniform(-1, 1, 2) * PICK_HALF_RANGE
-        return xy, float(rng.uniform(-0.7, 0.7))
+        return xy, grasp_yaw(xy)
+
+
+def grasp_yaw(can_xy: np.ndarray) -> float:
+    """The program turns the gripper with the can's place on the belt (so axes 4-6 all move)."""
+    u = (np.asarray(can_xy) - PICK_CENTER) / PICK_HALF_RANGE
+    return float(0.45 * u[0] + 0.25 * u[1])
