@@ -48,8 +48,13 @@ def _loader(data: str | None, fmt: str, signals: str | None, scale: float, seed:
             from vorausad.simulate import default_dataset
         except ImportError:
             raise ConfigError("the simulator is not available in this installation; pass --data FILE") from None
-        with console.status(f"preparing the simulated dataset (scale {scale:g})", spinner="dots"):
-            path = default_dataset(scale=scale, hz=100, seed=seed)
+        with progress() as bar:
+            task = bar.add_task(f"simulated dataset (scale {scale:g}): cycles", total=None)
+
+            def on_cycle(done: int, total: int) -> None:
+                bar.update(task, completed=done, total=total)
+
+            path = default_dataset(scale=scale, hz=100, seed=seed, progress=on_cycle)
         info.update({"simulated": True, "scale": scale, "sim_seed": seed})
     else:
         path = Path(data)

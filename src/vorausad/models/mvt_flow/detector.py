@@ -81,8 +81,20 @@ class MVTFlowDetector(Detector):
     deterministic: ClassVar[bool] = False
     presets: ClassVar[dict[str, dict[str, Any]]] = {
         "paper": {},
-        # CI / laptop setting: a narrower, shorter flow and few epochs (quick benchmark preset).
-        "quick": {"n_blocks": 2, "scale": 1, "n_hidden_layers": 0, "epochs": 8, "lr": 2e-3, "decay_epochs": (6,), "conv": "fft"},
+        # Laptop / CI setting for the quick benchmark (~95 simulated training cycles at 100 Hz):
+        # 3 blocks, hidden width 1 x S, two convolutions, batch 4 for more optimiser steps, 8
+        # epochs, the FFT path. About 100 s on one core. Chosen among a handful of variants by
+        # the NLL of a validation split of the *training* normals (never by test AUROC).
+        "quick": {
+            "n_blocks": 3,
+            "scale": 1,
+            "n_hidden_layers": 0,
+            "epochs": 8,
+            "batch_size": 4,
+            "lr": 2e-3,
+            "decay_epochs": (6,),
+            "conv": "fft",
+        },
     }
 
     def __init__(
