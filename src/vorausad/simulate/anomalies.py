@@ -107,7 +107,7 @@ def _axis_weight(setting: int, arm: Arm, scenario: Scenario, rng: np.random.Gene
     grams = int(SETTINGS[setting].split("_")[1][:-1])
     joint = axis + 1
     com = arm.link_inertias[joint].lever
-    radial = np.array([0.12, 0.0, 0.0]) if joint == 1 else np.array([0.0, 0.05, 0.0])
+    radial = np.array([0.12, 0.0, 0.0]) if joint == 1 else np.array([0.0, 0.08, 0.0])
     scenario.extra_masses.append((joint, grams / 1000.0, com + radial + rng.normal(0, 0.01, 3)))
 
 
@@ -283,8 +283,8 @@ PIVOT_DEPTH = 0.35  # m below the robot base
 def _platform(setting: int, rng: np.random.Generator) -> Callable[[Arm, Plan, Scenario], None]:
     zeta = PLATFORM_ZETA[setting] * rng.uniform(0.85, 1.15)
     hz = rng.uniform(3.2, 4.6)
-    stiffness = rng.uniform(3e3, 5e3)  # Nm/rad
-    ambient = rng.uniform(5.0, 9.0)  # Nm, floor excitation
+    stiffness = rng.uniform(3.5e3, 5.5e3)  # Nm/rad
+    ambient = rng.uniform(3.5, 6.5)  # Nm, floor excitation
 
     def place(arm: Arm, plan: Plan, scenario: Scenario) -> None:
         model, data = arm.model, arm.data
@@ -360,10 +360,10 @@ def apply_anomaly(
     elif category == 8:
         _cable_at_robot(arm, scenario, rng)
     elif category == 9:
-        delay = rng.uniform(0.35, 0.9)
+        delay = rng.uniform(0.25, 0.7)
         mod.detect_delay = delay
         # the belt ran on during the delay: the can lies beyond the usual pick area
-        mod.can_xy[0] = PICK_CENTER[0] + PICK_HALF_RANGE[0] + rng.uniform(0.01, 0.045)
+        mod.can_xy[0] = PICK_CENTER[0] + PICK_HALF_RANGE[0] + rng.uniform(0.005, 0.035)
         mod.can_xy[1] = PICK_CENTER[1] + rng.uniform(-1, 1) * PICK_HALF_RANGE[1]
         mod.truth = lambda plan, scenario, motion: (plan.events["detected"] - delay, None)
     elif category == 10:

@@ -136,7 +136,7 @@ def machine_signals(
 
     iq_true = tau_m / (d.k_torque * cos_d)
     iq = iq_true + noise(IQ_NOISE)
-    i_d = 0.05 * v * iq_true + 0.35 * sin_d * v * np.sign(iq_true) + noise(ID_NOISE)
+    i_d = 0.05 * v * iq_true + 0.2 * sin_d * v * np.sign(iq_true) + noise(ID_NOISE)
     u = d.resistance * iq_true + d.inductance * diq[idx] / (d.k_torque * cos_d) + d.k_emf * cos_d * v
     u = u + noise(VOLT_NOISE)
     p_el = u * iq + d.resistance * i_d**2
@@ -149,13 +149,15 @@ def machine_signals(
     p_total = p_el.sum(1)
     robot_current = 0.24 + np.maximum(p_total, -0.25 * np.abs(p_total)) / 46.0 + 0.006 * (iq**2).sum(1)
     robot_current = np.maximum(robot_current + noise(0.02, (m,)), 0.12)
-    robot_voltage = BUS_VOLTAGE - 0.012 * robot_current + noise(0.004, (m,))
-    supply = robot_voltage[:, None] - c.supply_drop - c.supply_res * robot_current[:, None] + noise(0.012)
+    robot_voltage = BUS_VOLTAGE - 0.02 * robot_current + noise(0.003, (m,))
+    supply = robot_voltage[:, None] - c.supply_drop - c.supply_res * robot_current[:, None] + noise(0.006)
     supply = np.round(supply / SUPPLY_STEP) * SUPPLY_STEP
-    brake = 11.0 + c.brake_offset + 0.25 * (supply - supply.mean(0)) + noise(0.15)
+    # brake holding voltage: a PWM stage on the axis supply that sags with the bus load
+    nominal_supply = BUS_VOLTAGE - c.supply_drop
+    brake = 11.0 + c.brake_offset + 0.25 * (supply - nominal_supply) - 0.08 * robot_current[:, None] + noise(0.06)
     valve = vacuum_valve(motion.vacuum, motion.holding)[idx].astype(float)
     io_current = np.round((0.088 + VALVE_CURRENT * valve + noise(0.0075, (m,))) / IO_STEP) * IO_STEP
-    system_current = np.maximum(0.27 + 0.004 * np.abs(iq).sum(1) + noise(0.07, (m,)), 0.1)
+    system_current = np.maximum(0.25 + 0.012 * np.abs(iq).sum(1) + noise(0.03, (m,)), 0.1)
 
     per_axis = {
         "target_position": plan.q[idx],

@@ -28,7 +28,7 @@ A_LIN = 1.8
 
 # Cell geometry (m, robot base frame). The conveyor surface is at z = 0.
 PICK_CENTER = np.array([0.42, -0.36])
-PICK_HALF_RANGE = np.array([0.17, 0.05])
+PICK_HALF_RANGE = np.array([0.12, 0.04])
 PLACE_XY = np.array([0.30, 0.40])
 APPROACH_HEIGHT = 0.11
 PLACE_HEIGHT = 0.12
@@ -42,7 +42,7 @@ T_DETECTED = 4.5
 T_GRIP = 0.30
 T_RELEASE = 0.28
 T_SETTLE = 0.08
-T_END_WAIT = 0.22
+T_END_WAIT = 0.10
 
 ACTION_IDS = {
     "VOID_1": 0, "TO_SCAN_PTP": 1, "VOID_2": 2, "OVER_OBJECT_PTP": 3, "VOID_3": 4, "DOWN_PICK_LIN": 5,
