@@ -87,7 +87,7 @@ def _children(seed: np.random.SeedSequence, k: int) -> list[np.random.SeedSequen
 def draw_normal(planner: Planner, rng: np.random.Generator) -> Draw:
     """Random can position and grasp yaw, detection time, and the cycle's friction level."""
     xy, yaw = planner.random_can(rng)
-    return Draw(xy, yaw, float(rng.uniform(0.4, 1.55)), 1.0 + rng.normal(0, 0.02, 6))
+    return Draw(xy, yaw, float(rng.uniform(0.3, 1.75)), 1.0 + rng.normal(0, 0.02, 6))
 
 
 @dataclass
