@@ -165,8 +165,8 @@ def _cup_contact(arm: Arm, plan: Plan, state: dict) -> TorqueHook:
     can_xy = plan.can_xy
 
     def hook(k: int, q: np.ndarray, v: np.ndarray) -> np.ndarray | None:
-        pin.forwardKinematics(model, data, q, v)
-        pin.updateFramePlacement(model, data, frame)
+        # one call gives the TCP placement (data.oMf) and its world-aligned Jacobian
+        jac = pin.computeFrameJacobian(model, data, q, frame, pin.LOCAL_WORLD_ALIGNED)
         pos = data.oMf[frame].translation
         z = pos[2]
         # pick: cup on the can top while the can stands on the conveyor
@@ -181,10 +181,9 @@ def _cup_contact(arm: Arm, plan: Plan, state: dict) -> TorqueHook:
         if pen <= 0.0:
             state["force"] = 0.0
             return None
-        vz = pin.getFrameVelocity(model, data, frame, pin.LOCAL_WORLD_ALIGNED).linear[2]
+        vz = float(jac[2] @ v)
         force = max(0.0, CUP_STIFFNESS * pen - CUP_DAMPING * vz)
         state["force"] = force
-        jac = pin.computeFrameJacobian(model, data, q, frame, pin.LOCAL_WORLD_ALIGNED)
         return jac[2] * force
 
     return hook
