@@ -15,6 +15,7 @@ bf16 autocast is included only where ``_torch.bf16_fast()`` says the CPU has bf1
 from __future__ import annotations
 
 import argparse
+import copy
 import statistics
 import time
 from collections.abc import Callable
@@ -62,6 +63,7 @@ def main() -> None:
     torch.set_num_threads(args.threads)
 
     flow = build(args.hidden)
+    flows: dict[int | None, MVTFlow] = {}  # one copy per convolution path (keeps each FFT weight cache)
     variants: dict[str, tuple[int | None, bool]] = {"fp32 direct": (None, False), f"fp32 fft{FFT_BLOCK}": (FFT_BLOCK, False)}
     if _torch.bf16_fast():
         variants["bf16 direct"] = (None, True)
@@ -73,10 +75,11 @@ def main() -> None:
         x = torch.randn(batch, args.steps, 130)
 
         def infer(block: int | None, bf16: bool, x: torch.Tensor = x) -> Callable[[], None]:
+            net = flows.setdefault(block, copy.deepcopy(flow).set_fft(block))
+
             def run() -> None:
-                flow.set_fft(block)
                 with torch.no_grad(), _torch.autocast(bf16):
-                    flow.nll_steps(x)
+                    net.nll_steps(x)
 
             return run
 

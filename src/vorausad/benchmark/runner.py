@@ -29,6 +29,7 @@ from vorausad.data.episodes import Dataset, Episodes
 from vorausad.errors import ConfigError, VorausadError
 from vorausad.evaluate.auroc import per_category_auroc
 from vorausad.evaluate.results import Results, RunRecord
+from vorausad.models.base import Detector
 from vorausad.models.registry import available_detectors, get_detector_class
 
 PRESETS = ("quick", "paper")
@@ -84,7 +85,7 @@ def resolve_methods(spec: str | list[str] | None) -> list[str]:
     return names
 
 
-def method_plan(name: str, preset: str) -> tuple[type, dict[str, Any], int]:
+def method_plan(name: str, preset: str) -> tuple[type[Detector], dict[str, Any], int]:
     """(class, constructor kwargs, frequency divider) of method ``name`` under ``preset``."""
     if preset not in PRESETS:
         raise ConfigError(f"unknown preset '{preset}' (choose {', '.join(PRESETS)})")
@@ -97,13 +98,13 @@ def method_plan(name: str, preset: str) -> tuple[type, dict[str, Any], int]:
     return cls, kwargs, divider
 
 
-def seeds_for(cls: type, kwargs: dict[str, Any], n_seeds: int) -> list[int | None]:
+def seeds_for(cls: type[Detector], kwargs: dict[str, Any], n_seeds: int) -> list[int | None]:
     """Seed values of a method: None once for deterministic methods, else default + i."""
-    if getattr(cls, "deterministic", False) or "seed" not in cls.param_names():  # type: ignore[attr-defined]
+    if getattr(cls, "deterministic", False) or "seed" not in cls.param_names():
         return [None]
     base = kwargs.get("seed")
     if base is None:
-        default = inspect.signature(cls.__init__).parameters["seed"].default
+        default = inspect.signature(cls).parameters["seed"].default
         base = 0 if default is inspect.Parameter.empty else default
     return [int(base) + i for i in range(n_seeds)]
 
@@ -240,7 +241,7 @@ def run_benchmark(
             try:
                 start = time.perf_counter()
                 if fit_has_progress:
-                    det.fit(data.train, progress=progress.epoch)
+                    det.fit(data.train, progress=progress.epoch)  # type: ignore[call-arg]
                 else:
                     det.fit(data.train)
                 train_s = time.perf_counter() - start

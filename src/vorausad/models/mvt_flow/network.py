@@ -153,8 +153,8 @@ class Subnet(nn.Module):
         layers.append(_Conv(hidden, 2 * c_out, kernels[2], dilations[2]))
         self.convs = nn.ModuleList(layers)
         # Start every block at the identity map (s = t = 0): stable first steps of training.
-        nn.init.zeros_(self.convs[-1].weight)
-        nn.init.zeros_(self.convs[-1].bias)  # type: ignore[arg-type]
+        nn.init.zeros_(layers[-1].weight)
+        nn.init.zeros_(layers[-1].bias)  # type: ignore[arg-type]
 
     def forward(
         self, h: torch.Tensor, keep: torch.Tensor | None = None, last: torch.Tensor | None = None
@@ -162,7 +162,7 @@ class Subnet(nn.Module):
         dtype = h.dtype  # under bf16 autocast the convs run in bf16; s and t come back in this dtype
         n_layers = len(self.convs)
         for i, conv in enumerate(self.convs):
-            if conv.kernel_size[0] > 1:
+            if conv.kernel_size[0] > 1:  # type: ignore[index]
                 h = _fill_padding(h, keep, last)
             h = conv(h)
             if i < n_layers - 1:
@@ -295,7 +295,7 @@ class MVTFlow(nn.Module):
         log_jac = torch.zeros_like(h)
         for block in self.blocks:
             h, s_first, s_second = block(h, keep, last)
-            log_jac = log_jac[:, block.perm] + torch.cat([s_first, s_second], dim=1)
+            log_jac = log_jac[:, block.perm] + torch.cat([s_first, s_second], dim=1)  # type: ignore[index]
         return h.transpose(1, 2), log_jac.transpose(1, 2)
 
     def nll_steps(self, x: torch.Tensor, mask: torch.Tensor | None = None) -> torch.Tensor:
@@ -320,7 +320,7 @@ class MVTFlow(nn.Module):
         keep, last = self._padding_info(mask, z.shape[1])
         h = z.transpose(1, 2)
         for block in reversed(self.blocks):
-            h = block.inverse(h, keep, last)
+            h = block.inverse(h, keep, last)  # type: ignore[operator]
         return h.transpose(1, 2)
 
 
