@@ -325,3 +325,27 @@ def test_fft_detector_scores_match_direct(fitted, tiny_data, tmp_path) -> None:
     fft = Detector.load(tmp_path / "d")
     assert fft.conv == "fft"
     assert np.allclose(fft.score(test), fitted.score(test), rtol=1e-5)
+
+
+def test_bf16_only_where_the_cpu_has_bf16_units(tiny_data, monkeypatch) -> None:
+    from vorausad.models import _torch
+
+    train, test = tiny_data
+    params = {**TINY, "epochs": 1, "precision": "bf16"}
+    monkeypatch.setenv("VORAUSAD_BF16", "0")
+    _torch.bf16_fast.cache_clear()
+    try:
+        det = MVTFlowDetector(**params).fit(train)
+        assert det.precision_used_ == "fp32"
+        ref = MVTFlowDetector(**{**params, "precision": "fp32"}).fit(train)
+        assert np.array_equal(det.score(test), ref.score(test))
+        monkeypatch.setenv("VORAUSAD_BF16", "1")  # pretend: exercises the autocast path
+        _torch.bf16_fast.cache_clear()
+        fast = MVTFlowDetector(**params).fit(train)
+        assert fast.precision_used_ == "bf16"
+        scores = fast.score(test)
+        assert np.all(np.isfinite(scores))
+        assert np.corrcoef(scores, ref.score(test))[0, 1] > 0.9
+    finally:
+        monkeypatch.delenv("VORAUSAD_BF16", raising=False)
+        _torch.bf16_fast.cache_clear()
