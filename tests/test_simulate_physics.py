@@ -61,7 +61,7 @@ def test_wrap_near_keeps_angles_within_pi_of_reference() -> None:
 
 def test_normal_cycles_identical_until_detection_then_vary_and_have_real_lengths() -> None:
     planner = _workspace().planner
-    plans = [planner.plan(d.can_xy, d.yaw, detect_extra=d.detect_extra) for d in (draw_normal(planner, np.random.default_rng(s)) for s in range(8))]
+    plans = [planner.plan(d.can_xy, d.yaw, detect_extra=d.detect_extra, end_extra=d.end_extra) for d in (draw_normal(planner, np.random.default_rng(s)) for s in range(8))]
     upto = int(4.5 / DT)
     for p in plans[1:]:
         np.testing.assert_array_equal(p.q[:upto], plans[0].q[:upto])

@@ -107,8 +107,8 @@ def _axis_weight(setting: int, arm: Arm, scenario: Scenario, rng: np.random.Gene
     grams = int(SETTINGS[setting].split("_")[1][:-1])
     joint = axis + 1
     com = arm.link_inertias[joint].lever
-    radial = np.array([0.12, 0.0, 0.0]) if joint == 1 else np.array([0.0, 0.08, 0.0])
-    scenario.extra_masses.append((joint, grams / 1000.0, com + radial + rng.normal(0, 0.01, 3)))
+    radial = np.array([0.12, 0.0, 0.0]) if joint == 1 else np.array([0.0, 0.1, 0.0])
+    scenario.extra_masses.append((joint, grams / 1000.0, 1.3 * com + radial + rng.normal(0, 0.01, 3)))
 
 
 def _commutation(setting: int, scenario: Scenario, rng: np.random.Generator) -> None:
@@ -119,12 +119,12 @@ def _commutation(setting: int, scenario: Scenario, rng: np.random.Generator) -> 
 
 def _cable_at_robot(arm: Arm, scenario: Scenario, rng: np.random.Generator) -> None:
     """A cable tied along the arm: its weight on links 2-4, bending stiffness and friction."""
-    per_metre = rng.uniform(0.12, 0.18)  # kg/m
+    per_metre = rng.uniform(0.15, 0.22)  # kg/m
     for joint, length in ((2, 0.42), (3, 0.39), (4, 0.1)):
         lever = arm.link_inertias[joint].lever
         scenario.extra_masses.append((joint, per_metre * length, lever + np.array([0.0, 0.045, 0.0])))
-    stiffness = np.array([0.0, 0.2, 0.3, 0.18, 0.1, 0.04]) * rng.uniform(0.8, 1.2)
-    rub = np.array([0.03, 0.09, 0.12, 0.07, 0.05, 0.02]) * rng.uniform(0.8, 1.2)
+    stiffness = np.array([0.0, 0.3, 0.45, 0.27, 0.15, 0.06]) * rng.uniform(0.8, 1.2)
+    rub = np.array([0.045, 0.14, 0.18, 0.1, 0.075, 0.03]) * rng.uniform(0.8, 1.2)
     scenario.extra_coulomb = scenario.extra_coulomb + rub
     rest: dict[str, np.ndarray] = {}
 

@@ -77,6 +77,7 @@ class Draw:
     yaw: float
     detect_extra: float
     friction_scale: np.ndarray
+    end_extra: float = 0.0
 
 
 def _children(seed: np.random.SeedSequence, k: int) -> list[np.random.SeedSequence]:
@@ -85,9 +86,10 @@ def _children(seed: np.random.SeedSequence, k: int) -> list[np.random.SeedSequen
 
 
 def draw_normal(planner: Planner, rng: np.random.Generator) -> Draw:
-    """Random can position and grasp yaw, detection time, and the cycle's friction level."""
+    """Random can position and grasp yaw, detection time, the cycle's friction level, and the
+    latency with which the recording stops after the last move."""
     xy, yaw = planner.random_can(rng)
-    return Draw(xy, yaw, float(rng.uniform(0.3, 1.75)), 1.0 + rng.normal(0, 0.02, 6))
+    return Draw(xy, yaw, float(rng.uniform(0.3, 0.95)), 1.0 + rng.normal(0, 0.02, 6), float(rng.uniform(0.0, 0.8)))
 
 
 @dataclass
@@ -116,7 +118,7 @@ def _prepare(spec: CycleSpec, anomaly: bool) -> _Prepared:
         mod = apply_anomaly(spec.category, spec.setting, arm, planner, draw, scenario, np.random.default_rng(s_anom))
         can_xy, detect = mod.can_xy, detect + mod.detect_delay
     yaw = draw.yaw if mod is None else grasp_yaw(can_xy)
-    plan = planner.plan(can_xy, yaw, detect_extra=detect)
+    plan = planner.plan(can_xy, yaw, detect_extra=detect, end_extra=draw.end_extra)
     if mod is not None:
         mod.finish(arm, plan, scenario)
     substeps = SUBSTEPS_FOR_HZ[spec.hz]

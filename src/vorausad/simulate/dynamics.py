@@ -36,7 +36,8 @@ class Scenario:
     Attributes:
         can_mass: mass of the can on the conveyor (kg).
         grip: whether the vacuum grips the can at the grip instant.
-        vacuum_on: whether the vacuum valve is switched on at the grip instant (IO current).
+        vacuum_on: whether the gripper is powered and its valve switched on at the grip instant
+            (a switched-off gripper also draws no IO current for its electronics).
         drop_time: time (s) at which the can comes off the gripper, or None.
         vacuum_off_time: time (s) at which the valve is switched off early, or None.
         extra_coulomb / extra_viscous: (6,) additional output-side friction (Nm, Nm s/rad).

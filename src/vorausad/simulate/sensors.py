@@ -81,6 +81,7 @@ def _elastic_mode(tau: np.ndarray, hz: np.ndarray, zeta: np.ndarray) -> np.ndarr
 
 
 VALVE_CURRENT = 0.05  # A drawn from the IO supply by the energised vacuum valve
+GRIPPER_ELECTRONICS = 0.03  # A drawn by the vacuum generator's controller and sensor while powered
 EVACUATE_S, PULSE_EVERY_S, PULSE_S, BLOW_OFF_S = 0.15, 1.1, 0.05, 0.1
 
 
@@ -156,7 +157,8 @@ def machine_signals(
     nominal_supply = BUS_VOLTAGE - c.supply_drop
     brake = 11.0 + c.brake_offset + 0.25 * (supply - nominal_supply) - 0.08 * robot_current[:, None] + noise(0.06)
     valve = vacuum_valve(motion.vacuum, motion.holding)[idx].astype(float)
-    io_current = np.round((0.088 + VALVE_CURRENT * valve + noise(0.0075, (m,))) / IO_STEP) * IO_STEP
+    electronics = GRIPPER_ELECTRONICS if scenario.vacuum_on else 0.0  # a switched-off gripper draws nothing
+    io_current = np.round((0.058 + electronics + VALVE_CURRENT * valve + noise(0.0075, (m,))) / IO_STEP) * IO_STEP
     system_current = np.maximum(0.25 + 0.012 * np.abs(iq).sum(1) + noise(0.03, (m,)), 0.1)
 
     per_axis = {

@@ -220,10 +220,11 @@ class Planner:
         self.q_scan = ik(arm, pin.SE3(_down(0.0, SCAN_TILT), SCAN_POSITION), seed)
         self.place_pose = pin.SE3(_down(0.0), np.r_[PLACE_XY, CAN_HEIGHT - PRESS_DEPTH])
 
-    def plan(self, can_xy: np.ndarray, yaw: float, *, detect_extra: float = 0.0, pick_dz: float = 0.0) -> Plan:
+    def plan(self, can_xy: np.ndarray, yaw: float, *, detect_extra: float = 0.0, end_extra: float = 0.0, pick_dz: float = 0.0) -> Plan:
         """The target trajectory for a can at ``can_xy`` gripped with ``yaw``.
 
-        ``detect_extra`` (s) lengthens the detection wait; ``pick_dz`` (m) shifts the pick height.
+        ``detect_extra`` (s) lengthens the detection wait, ``end_extra`` (s) the idle time before
+        the recording stops; ``pick_dz`` (m) shifts the pick height.
         """
         arm = self.arm
         b = _Builder(self.q_init)
@@ -250,7 +251,7 @@ class Planner:
         b.mark("release")
         b.wait(T_RELEASE, "VOID_7")
         b.lin(arm, self.place_up_pose, "UP_PLACE_LIN")
-        b.wait(T_END_WAIT, "VOID_8")
+        b.wait(T_END_WAIT + end_extra, "VOID_8")
         return b.build(can_xy, yaw)
 
     def random_can(self, rng: np.random.Generator) -> tuple[np.ndarray, float]:
