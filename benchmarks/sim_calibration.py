@@ -142,7 +142,7 @@ def noise_to_effect(normals: list[CycleResult], per_type: int, seed: int) -> lis
     return rows
 
 
-def auroc_table(path: Path, divider: int) -> list[tuple[int, float, float]]:
+def auroc_table(path: Path, divider: int) -> tuple[list[tuple[int, float, float]], list[str]]:
     import torch
     from scipy.stats import spearmanr
 
@@ -163,12 +163,13 @@ def auroc_table(path: Path, divider: int) -> list[tuple[int, float, float]]:
             labels = np.r_[np.zeros(normal.sum()), np.ones(sel.sum())]
             out[name][c] = 100 * roc_auc(labels, np.r_[scores[normal], scores[sel]])
     rows = [(c, out["1nn"][c], out["pca"][c]) for c in PAPER]
-    for k, name in enumerate(("1nn", "pca")):
+    summary = []
+    for k, name in enumerate(("1-NN", "PCA")):
         ours = np.array([r[1 + k] for r in rows])
         paper = np.array([PAPER[r[0]][k] for r in rows])
         rho = spearmanr(ours, paper).statistic
-        print(f"{name}: mean {ours.mean():.1f} (paper {paper.mean():.1f}), Spearman vs paper {rho:.2f}")
-    return rows
+        summary.append(f"{name}: mean {ours.mean():.1f} (paper {paper.mean():.1f}), Spearman rank correlation with the paper {rho:.2f}")
+    return rows, summary
 
 
 def main() -> None:
@@ -197,8 +198,10 @@ def main() -> None:
     if args.auroc is not None:
         print("\n| anomaly type | 1-NN sim | 1-NN paper | PCA sim | PCA paper |")
         print("|---|---:|---:|---:|---:|")
-        for c, knn, pca in auroc_table(args.auroc, args.divider):
+        rows, summary = auroc_table(args.auroc, args.divider)
+        for c, knn, pca in rows:
             print(f"| {CATEGORY_LABELS[c]} | {knn:.1f} | {PAPER[c][0]:.1f} | {pca:.1f} | {PAPER[c][1]:.1f} |")
+        print("\n" + "\n".join(summary))
 
 
 if __name__ == "__main__":
