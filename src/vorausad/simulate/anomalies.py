@@ -162,8 +162,8 @@ def _obstacle(setting: int, rng: np.random.Generator) -> Obstacle:
         return Obstacle(
             stiffness=u(500, 800) if large else u(350, 600),
             damping=u(8, 14),
-            give_way=u(18, 30) if large else u(10, 18),
-            depth=u(0.01, 0.02) if stripe else (u(0.06, 0.12) if large else u(0.04, 0.08)),
+            give_way=u(11, 18) if large else u(6, 11),
+            depth=u(0.015, 0.03) if stripe else (u(0.12, 0.24) if large else u(0.08, 0.16)),
             frames=(tcp, wrist),
             pendulum=u(0.3, 0.6) if "HANGING" in name else None,
             restitution=u(0.35, 0.6),
@@ -173,8 +173,8 @@ def _obstacle(setting: int, rng: np.random.Generator) -> Obstacle:
         return Obstacle(
             stiffness=u(160, 300),
             damping=u(4, 8),
-            give_way=u(8.0, 14.0) if connector else u(5.0, 9.0),
-            depth=u(0.12, 0.25),
+            give_way=u(5.0, 8.0) if connector else u(3.0, 5.5),
+            depth=u(0.25, 0.45),
             frames=(elbow, wrist) if name.endswith("TOP") else (tcp, wrist),
             pendulum=u(0.5, 0.9),
             restitution=u(0.4, 0.7) if connector else u(0.15, 0.35),
@@ -184,8 +184,8 @@ def _obstacle(setting: int, rng: np.random.Generator) -> Obstacle:
     return Obstacle(
         stiffness=u(1500, 2500),
         damping=u(15, 30),
-        give_way=u(12, 18) if stripe else u(20, 35),
-        depth=u(0.012, 0.025) if stripe else u(0.1, 0.25),
+        give_way=u(7, 11) if stripe else u(12, 21),
+        depth=u(0.02, 0.04) if stripe else u(0.2, 0.45),
         frames=(tcp, wrist, elbow),
     )
 
@@ -199,7 +199,6 @@ def _collision(setting: int, rng: np.random.Generator) -> Callable[[Arm, Plan, S
     move = _MOVES[rng.choice(len(_MOVES), p=_MOVE_WEIGHTS)]
     frame_name = obstacle.frames[rng.integers(len(obstacle.frames))]
     where = rng.uniform(0.2, 0.8)
-    swing_sign = 1.0
 
     def place(arm: Arm, plan: Plan, scenario: Scenario) -> None:
         model, data = arm.model, arm.data
@@ -248,11 +247,10 @@ def _collision(setting: int, rng: np.random.Generator) -> Callable[[Arm, Plan, S
                     t_b = bounce * period / 2
                     if t_b <= since < t_b + 0.12 and np.linalg.norm(p - p0) < 0.2:
                         force = state["peak"] * obstacle.restitution**bounce * np.sin(np.pi * (since - t_b) / 0.12)
-                        state["last_swing"] = k
             if force <= 0.0:
                 return None
             jac = pin.computeFrameJacobian(model, data, q, frame, pin.LOCAL_WORLD_ALIGNED)
-            return jac[:3].T @ (-swing_sign * force * normal)
+            return jac[:3].T @ (-force * normal)  # the object pushes against the arm's motion
 
         lo = max(0, k_hit - int(0.3 / DT))
         scenario.hooks.append((lo, plan.n, hook))
