@@ -48,13 +48,16 @@ def _loader(data: str | None, fmt: str, signals: str | None, scale: float, seed:
             from vorausad.simulate import default_dataset
         except ImportError:
             raise ConfigError("the simulator is not available in this installation; pass --data FILE") from None
-        with progress() as bar:
-            task = bar.add_task(f"simulated dataset (scale {scale:g}): cycles", total=None)
+        try:
+            from vorausad.simulate import default_path
 
-            def on_cycle(done: int, total: int) -> None:
-                bar.update(task, completed=done, total=total)
-
-            path = default_dataset(scale=scale, hz=100, seed=seed, progress=on_cycle)
+            cached = default_path(scale=scale, hz=100, seed=seed).is_file()
+        except ImportError:
+            cached = False
+        if cached:
+            path = default_dataset(scale=scale, hz=100, seed=seed)
+        else:
+            path = _simulate(default_dataset, scale, seed)
         info.update({"simulated": True, "scale": scale, "sim_seed": seed})
     else:
         path = Path(data)
@@ -69,6 +72,17 @@ def _loader(data: str | None, fmt: str, signals: str | None, scale: float, seed:
             return load_any(path, fmt=fmt, frequency_divider=divider, **options)
 
     return load, info
+
+
+def _simulate(default_dataset: Any, scale: float, seed: int) -> Path:
+    """Generate the simulated default dataset with a progress bar over cycles."""
+    with progress() as bar:
+        task = bar.add_task(f"simulated dataset (scale {scale:g}): cycles", total=None)
+
+        def on_cycle(done: int, total: int) -> None:
+            bar.update(task, completed=done, total=total)
+
+        return Path(default_dataset(scale=scale, hz=100, seed=seed, progress=on_cycle))
 
 
 class _RichProgress:
