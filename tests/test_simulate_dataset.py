@@ -78,6 +78,9 @@ def tiny(monkeypatch: pytest.MonkeyPatch):
 
 def test_file_has_the_official_layout_and_events(tmp_path: Path, tiny) -> None:
     out = simulate_dataset(tmp_path / "sim.parquet", scale=0.01, seed=5)
+    umask = os.umask(0)
+    os.umask(umask)
+    assert out.stat().st_mode & 0o777 == 0o666 & ~umask
     pf = pq.ParquetFile(out)
     schema_ = pf.schema_arrow
     assert schema_.names == [schema.INDEX_COLUMN, *schema.ALL_COLUMNS]

@@ -118,6 +118,9 @@ def write_cycles(out: Path, groups: Iterable[list[CycleResult]], *, extra_metada
             writer.add_key_value_metadata(meta)
         finally:
             writer.close()
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp creates 0600; give the file the usual mode
         os.replace(tmp, out)
     except BaseException:
         tmp.unlink(missing_ok=True)
