@@ -141,3 +141,12 @@ def test_recorded_action_and_active_columns() -> None:
     assert set(result.signals) == set(schema.MACHINE_SIGNALS)
     for name, values in result.signals.items():
         assert values.shape == (result.n_rows,) and np.isfinite(values).all(), name
+
+
+def test_500hz_output_is_the_bus_rate_of_the_same_cycle() -> None:
+    fast, = simulate_cycles([CycleSpec(3, 12, 72, np.random.SeedSequence(5, spawn_key=(3,)), hz=500)])
+    slow, = simulate_cycles([CycleSpec(3, 12, 72, np.random.SeedSequence(5, spawn_key=(3,)), hz=100)])
+    assert abs(fast.n_rows - SUBSTEPS * slow.n_rows) < SUBSTEPS
+    np.testing.assert_array_equal(fast.signals["target_position_1"][::SUBSTEPS], slow.signals["target_position_1"])
+    np.testing.assert_allclose(np.diff(fast.time).mean(), np.diff(slow.time).mean() / SUBSTEPS, rtol=1e-3)
+    np.testing.assert_array_equal(fast.action[::SUBSTEPS], slow.action)

@@ -101,7 +101,10 @@ def write_cycles(out: Path, groups: Iterable[list[CycleResult]], *, extra_metada
     tmp = Path(tmp_name)
     events: list[dict] = []
     try:
-        writer = pq.ParquetWriter(tmp, schema, compression="snappy", store_schema=False)
+        # dictionary encoding only pays off for the label columns; on the float signals it
+        # costs most of the write time and makes the file larger
+        labels = [name for name in META_DTYPES if name != "time"]
+        writer = pq.ParquetWriter(tmp, schema, compression="snappy", store_schema=False, use_dictionary=labels)
         try:
             row = 0
             for group in groups:
