@@ -149,9 +149,10 @@ def feedforward(arm: Arm, plan: Plan, grip_step: int, release_step: int, every: 
     lo = np.minimum(pos.astype(int), len(knots) - 2) if len(knots) > 1 else np.zeros(n, int)
     w = (pos - lo)[:, None]
     hi = np.minimum(lo + 1, len(knots) - 1)
-    m_full = mass[lo] * (1 - w)[:, :, None] + mass[hi] * w[:, :, None]
-    h_full = bias[lo] * (1 - w) + bias[hi] * w
-    tau_rigid = np.einsum("nij,nj->ni", m_full, plan.qdd) + h_full
+    # M interpolated linearly and applied to qdd = the interpolation of M_lo qdd and M_hi qdd
+    tau_lo = np.einsum("nij,nj->ni", mass[lo], plan.qdd) + bias[lo]
+    tau_hi = np.einsum("nij,nj->ni", mass[hi], plan.qdd) + bias[hi]
+    tau_rigid = tau_lo * (1 - w) + tau_hi * w
     tau = tau_rigid + friction_torque(arm, plan.qd)
     rigid = tau_rigid - model.armature * plan.qdd
     diag = np.diagonal(mass, axis1=1, axis2=2)
