@@ -121,6 +121,9 @@ class _RichProgress:
 
 
 def _print_results(results: Any, title: str) -> None:
+    if not console.is_terminal:  # logs / CI: the fixed-width plain table never wraps
+        click.echo(f"{title}\n{results.to_text()}")
+        return
     header, rows = results.table()
     table = Table(title=title)
     for i, col in enumerate(header):
