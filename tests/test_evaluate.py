@@ -100,6 +100,7 @@ def _results() -> Results:
         runs=[run("mvt-flow", 0, 0.9, 1.0), run("mvt-flow", 1, 0.8, 1.0), run("1nn", None, 0.7, 0.6)],
         config={"preset": "quick"},
         environment={"torch": "x"},
+        data={"path": "sim.parquet", "n_train": 95},
     )
 
 
@@ -113,7 +114,7 @@ def test_results_table_text_markdown_csv_json(tmp_path) -> None:
     text = res.to_text()
     assert "Miscommutation" in text and "skipped (no anomalous cycles in the test data): Coll. cardboard" in text
     md = res.to_markdown()
-    assert md.startswith("| Category | mvt-flow | 1nn |") and "preset" in md
+    assert md.startswith("| Category | mvt-flow | 1nn |") and "preset" in md and "Data: path sim.parquet, n_train 95" in md
     csv_lines = res.to_csv().splitlines()
     assert csv_lines[0] == "row,category_id,mvt-flow_mean,mvt-flow_std,1nn_mean,1nn_std"
     assert csv_lines[1].startswith("Add. Friction,0,85.0000,")

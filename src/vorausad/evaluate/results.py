@@ -137,6 +137,9 @@ class Results:
         notes = self._notes()
         runs = ", ".join(f"{m}: {len(self.runs_of(m))}" for m in self.methods())
         out += ["", f"AUROC in %, mean ± std over runs ({runs}); Mean = unweighted mean over categories per run."]
+        if self.data:
+            shown = {k: v for k, v in self.data.items() if k != "source"}
+            out += ["", "Data: " + ", ".join(f"{k} {v}" for k, v in shown.items())]
         if self.config:
             out += ["", "Config: `" + json.dumps(self.config, sort_keys=True, default=str) + "`"]
         if self.environment:
