@@ -176,6 +176,13 @@ def evaluate_detector(detector: Any, test: Episodes) -> tuple[np.ndarray, Any, f
     return scores, auroc, ms
 
 
+def _json_equal(a: dict[str, Any], b: dict[str, Any]) -> bool:
+    """Parameter dicts equal after a JSON round trip (tuples vs lists, int vs float)."""
+    import json
+
+    return bool(json.loads(json.dumps(a, default=str)) == json.loads(json.dumps(b, default=str)))
+
+
 def run_benchmark(
     load: DataLoader | Dataset,
     methods: list[str],
@@ -185,6 +192,8 @@ def run_benchmark(
     progress: BenchmarkProgress | None = None,
     overrides: dict[str, dict[str, Any]] | None = None,
     data_info: dict[str, Any] | None = None,
+    resume: Results | None = None,
+    on_record: Callable[[Results], None] | None = None,
 ) -> BenchmarkOutcome:
     """Train and evaluate every method (x seeds) and collect the results.
 
@@ -196,6 +205,10 @@ def run_benchmark(
         progress: callbacks for progress display.
         overrides: per-method constructor kwargs applied on top of the preset.
         data_info: what the data is (path, scale, ...), stored in the results.
+        resume: results of an earlier, interrupted run of the same benchmark: its runs are kept
+            and every (method, seed) it already holds with the same parameters is skipped.
+        on_record: called with the results so far after every finished run (e.g. to save them,
+            so that a long benchmark can be interrupted and resumed).
     """
     loader = in_memory_loader(load) if isinstance(load, Dataset) else load
     n_seeds = DEFAULT_SEEDS.get(preset, 1) if n_seeds is None else int(n_seeds)
@@ -219,8 +232,29 @@ def run_benchmark(
         data=dict(data_info or {}),
     )
     failures: list[Failure] = []
+    done: dict[tuple[str, int | None], dict[str, Any]] = {}
+    if resume is not None:
+        if resume.config.get("preset") != preset:
+            raise ConfigError(f"cannot resume: the earlier run used preset '{resume.config.get('preset')}', not '{preset}'")
+        results.runs.extend(resume.runs)
+        results.category_names = dict(resume.category_names)
+        results.data.update({k: v for k, v in resume.data.items() if k not in results.data})
+        done = {(r.method, r.seed): r.params for r in resume.runs}
     index = 0
     for name, cls, kwargs, divider, seeds in plans:
+        todo = []
+        for seed in seeds:
+            expect = cls(**({**kwargs, "seed": seed} if seed is not None else kwargs)).get_params()
+            prior = done.get((name, seed))
+            if prior is None:
+                todo.append(seed)
+            elif _json_equal(prior, expect):
+                index += 1
+            else:
+                raise ConfigError(f"cannot resume: {name}{'' if seed is None else f' seed {seed}'} ran with other parameters before")
+        seeds = todo
+        if not seeds:
+            continue
         if divider not in cache:
             cache[divider] = loader(divider)
         data = cache[divider]
@@ -253,6 +287,8 @@ def run_benchmark(
             record = RunRecord(name, seed, auroc, train_seconds=train_s, infer_ms_per_cycle=ms, params=det.get_params())
             results.runs.append(record)
             progress.run_finished(record)
+            if on_record is not None:
+                on_record(results)
     if failures:
         results.config["failures"] = [f.__dict__ for f in failures]
     return BenchmarkOutcome(results=results, failures=failures)

@@ -120,6 +120,15 @@ class _RichProgress:
         self.bar.console.print(f"{self.current} failed: {error}")
 
 
+def _read_results(path: Path) -> Any:
+    from vorausad.evaluate.results import Results
+
+    try:
+        return Results.from_json(json.loads(path.read_text()))
+    except (ValueError, KeyError, TypeError) as exc:
+        raise DataError(f"{path} is not a vorausad results file ({exc})") from None
+
+
 def _print_results(results: Any, title: str) -> None:
     if not console.is_terminal:  # logs / CI: the fixed-width plain table never wraps
         click.echo(f"{title}\n{results.to_text()}")
@@ -136,21 +145,30 @@ def _print_results(results: Any, title: str) -> None:
 
 
 def _run_benchmark(data: str | None, fmt: str, methods: str, seeds: int | None, preset: str, out: str | None,
-                   threads: int | None, scale: float | None, signals: str | None, sim_seed: int) -> None:
+                   threads: int | None, scale: float | None, signals: str | None, sim_seed: int,
+                   resume: bool = False) -> None:
     from vorausad.benchmark import SIMULATED_SCALE, resolve_methods, run_benchmark
 
     _set_threads(threads)
     names = resolve_methods(methods)
     if not names:
         raise ConfigError("no detector is available")
-    load, info = _loader(data, fmt, signals, SIMULATED_SCALE[preset] if scale is None else scale, sim_seed)
     started = time.strftime("%Y%m%d-%H%M%S")
+    folder = Path(out) if out else Path("results") / f"{preset}-{started}"
+    previous = None
+    if resume:
+        if out is None:
+            raise ConfigError("--resume needs --out, the folder of the run to continue")
+        previous = _read_results(folder / "results.json") if (folder / "results.json").is_file() else None
+    load, info = _loader(data, fmt, signals, SIMULATED_SCALE[preset] if scale is None else scale, sim_seed)
+    if previous is not None and previous.data.get("path") not in (None, info.get("path")):
+        raise ConfigError(f"cannot resume: {folder} was run on {previous.data.get('path')}, not {info.get('path')}")
     with progress() as bar:
-        outcome = run_benchmark(load, names, preset=preset, n_seeds=seeds, progress=_RichProgress(bar), data_info=info)  # type: ignore[arg-type]
+        outcome = run_benchmark(load, names, preset=preset, n_seeds=seeds, progress=_RichProgress(bar), data_info=info,  # type: ignore[arg-type]
+                                resume=previous, on_record=lambda res: res.save(folder))
     results = outcome.results
     if results.runs:
         _print_results(results, f"AUROC % per category ({preset} preset)")
-        folder = Path(out) if out else Path("results") / f"{preset}-{started}"
         paths = results.save(folder)
         console.print(f"wrote {', '.join(str(p) for p in paths.values())}")
     for f in outcome.failures:
@@ -187,10 +205,17 @@ def _with_options(options: list[Any]) -> Any:
 @click.option("--preset", type=PRESET_CHOICE, default="quick", show_default=True,
               help="paper = the paper's settings; quick = small settings for laptops / CI.")
 @user_errors
+@click.option("--resume", is_flag=True,
+              help="Continue the run saved in --out: keep its finished runs, do only the missing ones.")
+@user_errors
 def benchmark(data: str | None, fmt: str, methods: str, seeds: int | None, out: str | None, threads: int | None,
-              scale: float | None, signals: str | None, sim_seed: int, preset: str) -> None:
-    """Train and evaluate methods x seeds; print the paper-style AUROC table and write CSV/JSON/Markdown."""
-    _run_benchmark(data, fmt, methods, seeds, preset, out, threads, scale, signals, sim_seed)
+              scale: float | None, signals: str | None, sim_seed: int, preset: str, resume: bool) -> None:
+    """Train and evaluate methods x seeds; print the paper-style AUROC table and write CSV/JSON/Markdown.
+
+    Results are saved after every finished run, so a long benchmark can be stopped and continued
+    with --resume.
+    """
+    _run_benchmark(data, fmt, methods, seeds, preset, out, threads, scale, signals, sim_seed, resume)
 
 
 @click.command("demo")

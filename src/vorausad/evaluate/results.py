@@ -225,10 +225,16 @@ class Results:
             "markdown": out / "results.md",
             "text": out / "results.txt",
         }
-        paths["json"].write_text(json.dumps(self.to_json(), indent=2, default=_json_default))
-        paths["csv"].write_text(self.to_csv())
-        paths["markdown"].write_text(self.to_markdown())
-        paths["text"].write_text(self.to_text() + "\n")
+        texts = {
+            "json": json.dumps(self.to_json(), indent=2, default=_json_default),
+            "csv": self.to_csv(),
+            "markdown": self.to_markdown(),
+            "text": self.to_text() + "\n",
+        }
+        for key, text in texts.items():  # atomic: a reader never sees a half-written file
+            tmp = paths[key].with_name(f".{paths[key].name}.tmp")
+            tmp.write_text(text)
+            os.replace(tmp, paths[key])
         return paths
 
 

@@ -1,0 +1,38 @@
+"""A long benchmark is saved after every run and can be resumed without redoing finished runs."""
+
+import json
+
+from click.testing import CliRunner
+
+from conftest import write_official_parquet
+from vorausad.benchmark import run_benchmark
+from vorausad.cli.main import cli
+
+
+def test_resume_keeps_finished_runs_and_does_only_the_missing_ones(tmp_path, make_dataset):
+    ds = make_dataset(n_train=10, n_test_normal=6, n_anomalous=6, n_steps=32, n_signals=6, seed=1)
+    saved = []
+    first = run_benchmark(ds, ["pca"], preset="quick", on_record=lambda r: saved.append(len(r.runs)))
+    assert saved == [1]
+    both = run_benchmark(ds, ["pca", "1nn"], preset="quick", resume=first.results, on_record=lambda r: saved.append(len(r.runs)))
+    assert saved == [1, 2]  # only 1nn ran
+    assert [r.method for r in both.results.runs] == ["pca", "1nn"]
+    assert both.results.runs[0] is first.results.runs[0]
+
+
+def test_cli_resume(tmp_path):
+    data = write_official_parquet(tmp_path / "d.parquet", n_train=8, n_test_normal=4, anomalies_per_category=2, categories=(0, 1))
+    out = tmp_path / "run"
+    runner = CliRunner()
+    res = runner.invoke(cli, ["benchmark", "--data", str(data), "--methods", "pca", "--out", str(out)])
+    assert res.exit_code == 0, res.output
+    first = json.loads((out / "results.json").read_text())["runs"]
+    res = runner.invoke(cli, ["benchmark", "--data", str(data), "--methods", "pca,1nn", "--out", str(out), "--resume"])
+    assert res.exit_code == 0, res.output
+    runs = json.loads((out / "results.json").read_text())["runs"]
+    assert [r["method"] for r in runs] == ["pca", "1nn"] and runs[0] == first[0]
+    # resuming with another preset or without --out is refused in one line
+    res = runner.invoke(cli, ["benchmark", "--data", str(data), "--methods", "pca", "--out", str(out), "--resume", "--preset", "paper"])
+    assert res.exit_code == 2 and "cannot resume" in res.output
+    res = runner.invoke(cli, ["benchmark", "--data", str(data), "--methods", "pca", "--resume"])
+    assert res.exit_code == 2 and "--resume needs --out" in res.output
