@@ -16,7 +16,8 @@ from pathlib import Path
 
 import pyarrow.parquet as pq
 
-from vorausad.simulate import cycle_counts, simulate_dataset
+from vorausad.simulate import simulate_dataset
+from vorausad.simulate.dataset import total_cycles
 
 
 def main() -> None:
@@ -27,8 +28,7 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", type=Path, default=None)
     args = parser.parse_args()
-    counts = cycle_counts(args.scale)
-    n = int(counts["train"]) + int(counts["test_normal"]) + sum(counts["anomalies"].values())  # type: ignore[union-attr]
+    n = total_cycles(args.scale)
     with tempfile.TemporaryDirectory() as tmp:
         out = args.out or Path(tmp) / "sim.parquet"
         last = [0.0]

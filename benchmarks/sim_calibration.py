@@ -154,7 +154,7 @@ def auroc_table(path: Path, divider: int) -> tuple[list[tuple[int, float, float]
     data = load_voraus(path, frequency_divider=divider)
     test = data.test
     normal = ~test.anomaly
-    out = {}
+    out: dict[str, dict[int, float]] = {}
     for name, params in (("1nn", {}), ("pca", {"n_components": 0.81})):
         scores = make_detector(name, **params).fit(data.train).score(test)
         out[name] = {}

@@ -126,6 +126,7 @@ def test_misgrip_removes_payload_and_keeps_path() -> None:
     twin, = simulate_cycles([spec], anomaly=False)
     np.testing.assert_array_equal(anomalous.signals["target_position_2"], twin.signals["target_position_2"])
     t = anomalous.time
+    assert anomalous.onset is not None and anomalous.end is not None
     carry = (t > anomalous.onset + 0.8) & (t < anomalous.end - 0.5)
     diff = anomalous.signals["torque_sensor_a_2"][carry] - twin.signals["torque_sensor_a_2"][carry]
     assert np.abs(diff).mean() > 0.3  # about the can's weight times the lever arm

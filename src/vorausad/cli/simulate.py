@@ -19,12 +19,11 @@ from vorausad.cli._common import err_console, progress, user_errors
 @user_errors
 def simulate(out: Path, scale: float, hz: int, seed: int, workers: int, force: bool) -> None:
     """Simulate the pick-and-place cell (normal cycles and all 12 anomaly types) into OUT."""
-    from vorausad.simulate import cycle_counts, simulate_dataset
-    from vorausad.simulate.dataset import check_options
+    from vorausad.simulate import simulate_dataset
+    from vorausad.simulate.dataset import check_options, total_cycles
 
     check_options(out, scale=scale, hz=hz, workers=workers, force=force)
-    counts = cycle_counts(scale)
-    total = int(counts["train"]) + int(counts["test_normal"]) + sum(counts["anomalies"].values())  # type: ignore[union-attr]
+    total = total_cycles(scale)
     with progress() as bar:
         task = bar.add_task("simulating", total=total)
 

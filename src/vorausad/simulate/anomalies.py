@@ -18,6 +18,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pinocchio as pin
@@ -27,6 +28,9 @@ from vorausad.schema import SETTINGS
 from vorausad.simulate.arm import CAN_MASS, GRAVITY, Arm
 from vorausad.simulate.dynamics import Motion, Scenario
 from vorausad.simulate.trajectory import DT, PICK_CENTER, PICK_HALF_RANGE, Plan, Planner
+
+if TYPE_CHECKING:
+    from vorausad.simulate.cycle import Draw
 
 #: Official setting ids per category (the variants of each anomaly type).
 CATEGORY_SETTINGS: dict[int, tuple[int, ...]] = {
@@ -190,6 +194,17 @@ def _obstacle(setting: int, rng: np.random.Generator) -> Obstacle:
     )
 
 
+@dataclass
+class _ContactState:
+    """Progress of one collision: steps of first/last contact (-1: none yet), peak force."""
+
+    gone: bool = False
+    first: int = -1
+    last: int = -1
+    peak: float = 0.0
+    pen: float = 0.0
+
+
 _MOVES = ("OVER_OBJECT_PTP", "UP_PICK_LIN", "TO_PLACE_PTP", "DOWN_PLACE_LIN", "UP_PLACE_LIN", "TO_SCAN_PTP")
 _MOVE_WEIGHTS = np.array([0.3, 0.08, 0.4, 0.07, 0.1, 0.05])
 
@@ -215,38 +230,36 @@ def _collision(setting: int, rng: np.random.Generator) -> Callable[[Arm, Plan, S
         normal = vel / max(np.linalg.norm(vel), 1e-9)
         p0 = p0 + normal * 0.003  # the object's surface just ahead of the arm
         period = None if obstacle.pendulum is None else 2 * np.pi * np.sqrt(obstacle.pendulum / GRAVITY)
-        state = {"gone": False, "first": None, "last": None, "peak": 0.0, "pen": 0.0}
+        state = _ContactState()
 
         def hook(k: int, q: np.ndarray, v: np.ndarray) -> np.ndarray | None:
-            if state["gone"] and (period is None or (k - state["last"]) * DT > period + 0.2):
+            if state.gone and (period is None or (k - state.last) * DT > period + 0.2):
                 return None
             pin.forwardKinematics(model, data, q, v)
             pin.updateFramePlacement(model, data, frame)
             p = data.oMf[frame].translation
             force = 0.0
-            if not state["gone"]:
+            if not state.gone:
                 pen = float(normal @ (p - p0))
                 if pen > obstacle.depth:
-                    state["gone"] = True
-                    if state["last"] is None:
-                        state["last"] = k
+                    state.gone = True
+                    state.last = k if state.last < 0 else state.last
                 elif pen > 0.0:
-                    rate = (pen - state["pen"]) / DT
+                    rate = (pen - state.pen) / DT
                     force = min(obstacle.stiffness * pen + obstacle.damping * max(rate, 0.0), obstacle.give_way)
-                    if state["first"] is None:
-                        state["first"] = k
-                    state["last"] = k
-                    state["peak"] = max(state["peak"], force)
-                state["pen"] = max(pen, 0.0)
-                if state["first"] is not None and pen <= 0.0 and state["last"] is not None and k > state["last"] + 5:
-                    state["gone"] = True  # the arm has left the object (touch only)
-            if force == 0.0 and period is not None and state["gone"] and state["last"] is not None:
+                    state.first = k if state.first < 0 else state.first
+                    state.last = k
+                    state.peak = max(state.peak, force)
+                state.pen = max(pen, 0.0)
+                if state.first >= 0 and pen <= 0.0 and k > state.last + 5:
+                    state.gone = True  # the arm has left the object (touch only)
+            if force == 0.0 and period is not None and state.gone and state.last >= 0:
                 # the hanging object swings back and hits the arm again if it is still near
-                since = (k - state["last"]) * DT
+                since = (k - state.last) * DT
                 for bounce in (1, 2):
                     t_b = bounce * period / 2
                     if t_b <= since < t_b + 0.12 and np.linalg.norm(p - p0) < 0.2:
-                        force = state["peak"] * obstacle.restitution**bounce * np.sin(np.pi * (since - t_b) / 0.12)
+                        force = state.peak * obstacle.restitution**bounce * np.sin(np.pi * (since - t_b) / 0.12)
             if force <= 0.0:
                 return None
             jac = pin.computeFrameJacobian(model, data, q, frame, pin.LOCAL_WORLD_ALIGNED)
@@ -324,12 +337,12 @@ def _platform(setting: int, rng: np.random.Generator) -> Callable[[Arm, Plan, Sc
 
 # ---------------------------------------------------------------------------------------------
 def apply_anomaly(
-    category: int, setting: int, arm: Arm, planner: Planner, draw: object, scenario: Scenario, rng: np.random.Generator
+    category: int, setting: int, arm: Arm, planner: Planner, draw: Draw, scenario: Scenario, rng: np.random.Generator
 ) -> Modification:
     """Change ``scenario`` for anomaly ``category`` / ``setting``; returns the plan-level changes."""
     if setting not in CATEGORY_SETTINGS.get(category, ()):
         raise ValueError(f"setting {setting} is not a variant of category {category}")
-    can_xy = np.asarray(draw.can_xy, float).copy()  # type: ignore[attr-defined]
+    can_xy = np.array(draw.can_xy, dtype=np.float64)
     mod = Modification(can_xy=can_xy, truth=_whole_cycle)
     if category == 0:
         _friction(setting, arm, scenario, rng)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -12,6 +13,9 @@ from vorausad.simulate.arm import Arm, load_arm
 from vorausad.simulate.dynamics import Feedforward, Motion, Scenario, feedforward, simulate_batch
 from vorausad.simulate.sensors import machine_signals
 from vorausad.simulate.trajectory import DT, OUTPUT_PERIOD_100HZ, SUBSTEPS, Plan, Planner, grasp_yaw
+
+if TYPE_CHECKING:
+    from vorausad.simulate.anomalies import Modification
 
 #: Sample rates the simulator writes, with the number of simulation steps per output row.
 SUBSTEPS_FOR_HZ = {100: SUBSTEPS, 500: 1}
@@ -98,7 +102,7 @@ class _Prepared:
     plan: Plan
     scenario: Scenario
     ff: Feedforward
-    mod: object | None
+    mod: Modification | None
     noise_seed: np.random.SeedSequence
     time_seed: np.random.SeedSequence
 

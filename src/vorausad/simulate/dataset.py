@@ -14,6 +14,7 @@ import multiprocessing as mp
 import os
 from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import TypedDict
 
 import numpy as np
 
@@ -39,13 +40,27 @@ SUPPORTED_HZ = tuple(SUBSTEPS_FOR_HZ)
 Progress = Callable[[int, int], None]
 
 
-def cycle_counts(scale: float) -> dict[str, int | dict[int, int]]:
+class Counts(TypedDict):
+    """Cycle counts of a dataset: train normals, test normals, anomalies per category."""
+
+    train: int
+    test_normal: int
+    anomalies: dict[int, int]
+
+
+def cycle_counts(scale: float) -> Counts:
     """Number of train normals, test normals and anomalies per category at ``scale``."""
     return {
         "train": max(3, int(round(PAPER_TRAIN_NORMALS * scale))),
         "test_normal": max(3, int(round(PAPER_TEST_NORMALS * scale))),
         "anomalies": {c: max(3, int(round(PAPER_TEST_COUNTS[c] * scale))) for c in ANOMALY_CATEGORIES},
     }
+
+
+def total_cycles(scale: float) -> int:
+    """Number of cycles of the dataset at ``scale``."""
+    counts = cycle_counts(scale)
+    return counts["train"] + counts["test_normal"] + sum(counts["anomalies"].values())
 
 
 def plan_cycles(scale: float = 1.0, *, hz: int = 100, seed: int = 0) -> list[CycleSpec]:
@@ -60,16 +75,16 @@ def plan_cycles(scale: float = 1.0, *, hz: int = 100, seed: int = 0) -> list[Cyc
     test: list[tuple[int, int]] = []
     for c in ANOMALY_CATEGORIES:
         settings = list(rng.permutation(CATEGORY_SETTINGS[c]))
-        test += [(c, int(settings[i % len(settings)])) for i in range(counts["anomalies"][c])]  # type: ignore[index]
-    test += [(NORMAL_CATEGORY, -1)] * int(counts["test_normal"])  # type: ignore[arg-type]
+        test += [(c, int(settings[i % len(settings)])) for i in range(counts["anomalies"][c])]
+    test += [(NORMAL_CATEGORY, -1)] * counts["test_normal"]
     test = [test[i] for i in rng.permutation(len(test))]
-    n_normal = int(counts["test_normal"])  # type: ignore[arg-type]
+    n_normal = counts["test_normal"]
     k = 0
     for i, (c, s) in enumerate(test):  # test normals: PRE_B, BETWEEN_A..C in recording order
         if c == NORMAL_CATEGORY:
             test[i] = (c, NORMAL_TEST_SETTINGS[min(len(NORMAL_TEST_SETTINGS) - 1, k * len(NORMAL_TEST_SETTINGS) // n_normal)])
             k += 1
-    recording = [(NORMAL_CATEGORY, TRAIN_SETTING)] * int(counts["train"]) + test  # type: ignore[arg-type]
+    recording = [(NORMAL_CATEGORY, TRAIN_SETTING)] * counts["train"] + test
     ids = rng.permutation(len(recording))
     specs = [CycleSpec(int(ids[i]), c, s, np.random.SeedSequence(seed, spawn_key=(int(ids[i]),)), hz) for i, (c, s) in enumerate(recording)]
     return sorted(specs, key=lambda spec: spec.sample)

@@ -305,17 +305,16 @@ def simulate_batch(arms: list[Arm], plans: list[Plan], scenarios: list[Scenario]
         closes.setdefault(hi, []).append(w)
     changes = set(opens) | set(closes)
     active: list[int] = []
-    gravity_slots = [i for i, sc in enumerate(scenarios) if sc.base_accel is not None]
+    gravity_slots = [(i, sc.base_accel, sc.base_tilt) for i, sc in enumerate(scenarios) if sc.base_accel is not None]
     aba = pin.aba
     for k in range(n_max):
         for i in next_events.get(k, ()):
             slots[i].event(k)
-        for i in gravity_slots:
-            sc = scenarios[i]
-            kk = min(k, len(sc.base_accel) - 1)
-            g = g0 - sc.base_accel[kk]
-            if sc.base_tilt is not None:
-                g = g + GRAVITY * np.array([-sc.base_tilt[kk, 1], sc.base_tilt[kk, 0], 0.0])
+        for i, base_accel, base_tilt in gravity_slots:
+            kk = min(k, len(base_accel) - 1)
+            g = g0 - base_accel[kk]
+            if base_tilt is not None:
+                g = g + GRAVITY * np.array([-base_tilt[kk, 1], base_tilt[kk, 0], 0.0])
             arms[i].model.gravity = pin.Motion(g, zero3)
         np.subtract(bias[k], kp * qs, out=tau)
         tau -= kdv * vs
