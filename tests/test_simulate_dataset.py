@@ -151,6 +151,19 @@ def test_default_dataset_is_generated_once_and_cached(tmp_path: Path, tiny, monk
     assert path.stat().st_mtime_ns == stamp
 
 
+def test_cache_key_follows_the_simulator_code(monkeypatch: pytest.MonkeyPatch) -> None:
+    fp = ds_mod.source_fingerprint()
+    before = ds_mod.default_path(scale=0.5)
+    assert len(fp) == 12 and fp in before.name
+    ds_mod.source_fingerprint.cache_clear()
+    monkeypatch.setattr(ds_mod, "SIMULATOR_VERSION", "999")  # any change of the hashed inputs
+    try:
+        assert ds_mod.source_fingerprint() != fp
+        assert ds_mod.default_path(scale=0.5) != before
+    finally:
+        ds_mod.source_fingerprint.cache_clear()
+
+
 # --- CLI ---------------------------------------------------------------------------------------
 def _run(args: list[str]):
     return CliRunner().invoke(cli, ["simulate", *args])

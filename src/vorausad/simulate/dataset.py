@@ -10,6 +10,8 @@ of worker processes.
 
 from __future__ import annotations
 
+import functools
+import hashlib
 import multiprocessing as mp
 import os
 from collections.abc import Callable, Iterator
@@ -157,7 +159,7 @@ def simulate_dataset(
     out = Path(out)
     check_options(out, scale=scale, hz=hz, workers=workers, force=force)
     specs = plan_cycles(scale, hz=hz, seed=seed)
-    meta = {SIMULATOR_KEY: f"version={SIMULATOR_VERSION} scale={scale:g} hz={hz} seed={seed}".encode()}
+    meta = {SIMULATOR_KEY: f"version={SIMULATOR_VERSION} code={source_fingerprint()} scale={scale:g} hz={hz} seed={seed}".encode()}
     return write_cycles(out, _results(specs, int(workers), progress), extra_metadata=meta)
 
 
@@ -167,9 +169,24 @@ def cache_dir() -> Path:
     return Path(env).expanduser() if env else Path.home() / ".cache" / "vorausad"
 
 
+@functools.cache
+def source_fingerprint() -> str:
+    """12 hex digits of a SHA-256 over the simulator's own source files and assets.
+
+    Part of the cache file name, so a cached dataset is never reused after the simulator's code
+    changed (even when nobody remembered to bump ``SIMULATOR_VERSION``).
+    """
+    root = Path(__file__).resolve().parent
+    digest = hashlib.sha256(SIMULATOR_VERSION.encode())
+    for f in sorted(p for p in root.rglob("*") if p.is_file() and p.suffix in (".py", ".urdf", ".json", ".yaml")):
+        digest.update(f.relative_to(root).as_posix().encode())
+        digest.update(f.read_bytes())
+    return digest.hexdigest()[:12]
+
+
 def default_path(*, scale: float = 0.1, hz: int = 100, seed: int = 0) -> Path:
-    """Where the cached default dataset for these settings lives."""
-    return cache_dir() / f"voraus-sim-v{SIMULATOR_VERSION}-scale{scale:g}-{hz}hz-seed{seed}.parquet"
+    """Where the cached default dataset for these settings lives (keyed by the simulator's code)."""
+    return cache_dir() / f"voraus-sim-v{SIMULATOR_VERSION}-{source_fingerprint()}-scale{scale:g}-{hz}hz-seed{seed}.parquet"
 
 
 def default_dataset(*, scale: float = 0.1, hz: int = 100, seed: int = 0, progress: Progress | None = None) -> Path:
