@@ -22,21 +22,18 @@ Choices made here (not fixed by the paper):
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from typing import Any, ClassVar
 
 import numpy as np
 import torch
 
 from vorausad.data.episodes import Episodes
-from vorausad.errors import ConfigError, TrainingError
-from vorausad.models._torch import as_tensors, batches, load_numpy_state, numpy_state, seed_everything
+from vorausad.errors import ConfigError
+from vorausad.models._torch import as_tensors, numpy_state, seed_everything
+from vorausad.models._training import ProgressFn, masked_step_scores, restore_network, train_epochs
 from vorausad.models.base import Detector
 from vorausad.models.cae.network import ConvAutoencoder
 
-
-#: ``progress(done_epochs, total_epochs, {"loss": mean loss})`` after every epoch.
-ProgressFn = Callable[[int, int, dict[str, float]], None]
 
 class CAEDetector(Detector):
     """Convolutional autoencoder; score = squared L2 reconstruction error over real steps.
@@ -122,28 +119,17 @@ class CAEDetector(Detector):
         sched = torch.optim.lr_scheduler.MultiStepLR(opt, milestones=milestones, gamma=float(self.lr_decay))
         x_all, m_all = as_tensors(train)
         n_sig = train.n_signals
-        self.loss_history_: list[float] = []
-        net.train()
-        for epoch in range(int(self.epochs)):
-            total, weight = 0.0, 0.0
-            for idx in batches(len(train), int(self.batch_size), shuffle=True, generator=gen):
-                x, m = x_all[idx], m_all[idx].unsqueeze(-1)
-                x = x * m
-                y = net(x)
-                n_real = m.sum() * n_sig
-                loss = ((y - x).square() * m).sum() / n_real.clamp_min(1)
-                if not torch.isfinite(loss):
-                    raise TrainingError(f"cae: the training loss became {loss.item()} in epoch {epoch + 1}")
-                opt.zero_grad(set_to_none=True)
-                loss.backward()
-                opt.step()
-                total += float(loss.detach()) * float(n_real)
-                weight += float(n_real)
-            sched.step()
-            self.loss_history_.append(total / max(weight, 1.0))
-            if progress is not None:
-                progress(epoch + 1, int(self.epochs), {"loss": self.loss_history_[-1]})
-        net.eval()
+
+        def batch_loss(idx: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+            x, m = x_all[idx], m_all[idx].unsqueeze(-1)
+            x = x * m
+            n_real = m.sum() * n_sig
+            return ((net(x) - x).square() * m).sum() / n_real.clamp_min(1), n_real
+
+        self.loss_history_: list[float] = train_epochs(
+            "cae", net, opt, len(train), batch_loss,
+            epochs=int(self.epochs), batch_size=int(self.batch_size), generator=gen, scheduler=sched, progress=progress,
+        )
         self.network_ = net
         return self
 
@@ -152,16 +138,13 @@ class CAEDetector(Detector):
         """(N, T) squared reconstruction error per real step, summed over signals."""
         self.check_compatible(episodes)
         episodes = self._fit_length(episodes)
-        x_all, m_all = as_tensors(episodes)
-        out = np.zeros(m_all.shape, dtype=np.float64)
-        self.network_.eval()
-        with torch.no_grad():
-            for idx in batches(len(episodes), max(int(self.batch_size), 1), shuffle=False):
-                x, m = x_all[idx], m_all[idx]
-                x = x * m.unsqueeze(-1)
-                err = (self.network_(x) - x).to(torch.float64).square().sum(-1) * m
-                out[idx.numpy()] = err.numpy()
-        return out
+        net = self.network_
+        net.eval()
+
+        def step_error(x: torch.Tensor, m: torch.Tensor) -> torch.Tensor:
+            return (net(x) - x).to(torch.float64).square().sum(-1) * m
+
+        return masked_step_scores(episodes, max(int(self.batch_size), 1), step_error)
 
     def score(self, episodes: Episodes) -> np.ndarray:
         """(N,) sum of squared reconstruction errors over the real steps and signals."""
@@ -176,8 +159,5 @@ class CAEDetector(Detector):
         return numpy_state(self.network_), {"loss_history": list(self.loss_history_)}
 
     def _set_state(self, arrays: dict[str, np.ndarray], extra: dict[str, Any]) -> None:
-        net = self._build(len(self.signal_names_))
-        load_numpy_state(net, arrays)
-        net.eval()
-        self.network_ = net
+        self.network_ = restore_network(self._build, len(self.signal_names_), arrays)
         self.loss_history_ = [float(v) for v in extra.get("loss_history", [])]

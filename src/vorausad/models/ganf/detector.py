@@ -58,21 +58,20 @@ architecture) per cycle.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 from typing import Any, ClassVar
 
 import numpy as np
 import torch
 
 from vorausad.data.episodes import Episodes
-from vorausad.errors import ConfigError, TrainingError
-from vorausad.models._torch import as_tensors, batches, deterministic_cpu, load_numpy_state, numpy_state, seed_everything
+from vorausad.errors import ConfigError
+from vorausad.models._torch import as_tensors, batches, deterministic_cpu, numpy_state, seed_everything
+from vorausad.models._training import ProgressFn, check_finite_loss, restore_network
 from vorausad.models.base import Detector
 from vorausad.models.ganf.network import GANFNet
 
-#: ``progress(done_epochs, planned_epochs, {"loss": mean NLL, "h": h(A)})`` after every epoch;
-#: ``planned_epochs`` = max_outer × epochs_per_solve + final_epochs, raised when ``rho`` grows.
-ProgressFn = Callable[[int, int, dict[str, float]], None]
+# ``progress(done_epochs, planned_epochs, {"loss": mean NLL, "h": h(A)})`` after every epoch;
+# ``planned_epochs`` = max_outer × epochs_per_solve + final_epochs, raised when ``rho`` grows.
 
 
 class GANFDetector(Detector):
@@ -258,8 +257,7 @@ class GANFDetector(Detector):
             opt.step()
             net.project()
             value = float(nll.detach())
-            if not math.isfinite(value):
-                raise TrainingError(f"ganf: the training loss became {value} in epoch {self.n_epochs_ + 1}")
+            check_finite_loss("ganf", value, self.n_epochs_)
             total += value * float(n_real)
             count += float(n_real)
         self.n_epochs_ += 1
@@ -300,9 +298,7 @@ class GANFDetector(Detector):
         return numpy_state(self.net_), extra
 
     def _set_state(self, arrays: dict[str, np.ndarray], extra: dict[str, Any]) -> None:
-        net = self._make_net(len(self.signal_names_))
-        load_numpy_state(net, arrays)
-        net.eval()
+        net = restore_network(self._make_net, len(self.signal_names_), arrays)
         self.net_ = net
         self.history_ = list(extra.get("history", []))
         self.h_ = float(extra.get("h", float(net.acyclicity().detach())))

@@ -23,21 +23,18 @@ Choices made here (not fixed by the paper):
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from typing import Any, ClassVar
 
 import numpy as np
 import torch
 
 from vorausad.data.episodes import Episodes
-from vorausad.errors import ConfigError, TrainingError
-from vorausad.models._torch import as_tensors, batches, load_numpy_state, numpy_state, seed_everything
+from vorausad.errors import ConfigError
+from vorausad.models._torch import as_tensors, numpy_state, seed_everything
+from vorausad.models._training import ProgressFn, masked_step_scores, restore_network, train_epochs
 from vorausad.models.base import Detector
 from vorausad.models.lstm_vae.network import LSTMVAE
 
-
-#: ``progress(done_epochs, total_epochs, {"loss": mean loss})`` after every epoch.
-ProgressFn = Callable[[int, int, dict[str, float]], None]
 
 class LSTMVAEDetector(Detector):
     """LSTM-VAE; score = negative ELBO over the real time steps.
@@ -112,27 +109,18 @@ class LSTMVAEDetector(Detector):
         net = self._build(train.n_signals)
         opt = torch.optim.Adam(net.parameters(), lr=float(self.lr))
         x_all, m_all = as_tensors(train)
-        self.loss_history_: list[float] = []
-        net.train()
-        for epoch in range(int(self.epochs)):
-            total, weight = 0.0, 0.0
-            for idx in batches(len(train), int(self.batch_size), shuffle=True, generator=gen):
-                m = m_all[idx]
-                x = x_all[idx] * m.unsqueeze(-1)
-                nll, kl = net.neg_elbo(x, sample=True, generator=gen)
-                n_real = m.sum()
-                loss = ((nll + kl) * m).sum() / n_real.clamp_min(1)
-                if not torch.isfinite(loss):
-                    raise TrainingError(f"lstm-vae: the training loss became {loss.item()} in epoch {epoch + 1}")
-                opt.zero_grad(set_to_none=True)
-                loss.backward()
-                opt.step()
-                total += float(loss.detach()) * float(n_real)
-                weight += float(n_real)
-            self.loss_history_.append(total / max(weight, 1.0))
-            if progress is not None:
-                progress(epoch + 1, int(self.epochs), {"loss": self.loss_history_[-1]})
-        net.eval()
+
+        def batch_loss(idx: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+            m = m_all[idx]
+            x = x_all[idx] * m.unsqueeze(-1)
+            nll, kl = net.neg_elbo(x, sample=True, generator=gen)
+            n_real = m.sum()
+            return ((nll + kl) * m).sum() / n_real.clamp_min(1), n_real
+
+        self.loss_history_: list[float] = train_epochs(
+            "lstm-vae", net, opt, len(train), batch_loss,
+            epochs=int(self.epochs), batch_size=int(self.batch_size), generator=gen, progress=progress,
+        )
         self.network_ = net
         return self
 
@@ -141,15 +129,13 @@ class LSTMVAEDetector(Detector):
         """(N, T) negative ELBO per step at the posterior mean; 0 on padding."""
         self.check_compatible(episodes)
         episodes = self._fit_length(episodes)
-        x_all, m_all = as_tensors(episodes)
-        out = np.zeros(m_all.shape, dtype=np.float64)
-        self.network_.eval()
-        with torch.no_grad():
-            for idx in batches(len(episodes), max(int(self.batch_size), 1), shuffle=False):
-                m = m_all[idx]
-                x = x_all[idx] * m.unsqueeze(-1)
-                out[idx.numpy()] = (self.network_(x).to(torch.float64) * m).numpy()
-        return out
+        net = self.network_
+        net.eval()
+
+        def step_neg_elbo(x: torch.Tensor, m: torch.Tensor) -> torch.Tensor:
+            return net(x).to(torch.float64) * m
+
+        return masked_step_scores(episodes, max(int(self.batch_size), 1), step_neg_elbo)
 
     def score(self, episodes: Episodes) -> np.ndarray:
         """(N,) negative ELBO summed over the real steps."""
@@ -160,8 +146,5 @@ class LSTMVAEDetector(Detector):
         return numpy_state(self.network_), {"loss_history": list(self.loss_history_)}
 
     def _set_state(self, arrays: dict[str, np.ndarray], extra: dict[str, Any]) -> None:
-        net = self._build(len(self.signal_names_))
-        load_numpy_state(net, arrays)
-        net.eval()
-        self.network_ = net
+        self.network_ = restore_network(self._build, len(self.signal_names_), arrays)
         self.loss_history_ = [float(v) for v in extra.get("loss_history", [])]

@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable
 from typing import Any, ClassVar
 
 import numpy as np
@@ -35,10 +34,9 @@ import torch
 from vorausad.data.episodes import Episodes
 from vorausad.errors import ConfigError, DataError, TrainingError
 from vorausad.models import _torch
+from vorausad.models._training import ProgressFn, restore_network
 from vorausad.models.base import Detector
 from vorausad.models.mvt_flow.network import MVTFlow
-
-ProgressFn = Callable[[int, int, dict[str, float]], None]
 
 _PRECISIONS = ("fp32", "bf16", "auto")
 _CONVS = ("direct", "fft")
@@ -287,10 +285,7 @@ class MVTFlowDetector(Detector):
         return _torch.numpy_state(self.network_), extra
 
     def _set_state(self, arrays: dict[str, np.ndarray], extra: dict[str, Any]) -> None:
-        net = self._build(len(self.signal_names_))
-        _torch.load_numpy_state(net, arrays)
-        net.eval()
-        self.network_ = net
+        self.network_ = restore_network(self._build, len(self.signal_names_), arrays)
         self.history_ = dict(extra.get("history", {"loss": [], "val_loss": []}))
         self.train_seconds_ = float(extra.get("train_seconds", float("nan")))
         self.precision_used_ = str(extra.get("precision_used", "fp32"))
