@@ -79,3 +79,47 @@ def test_detector_contract(name: str, data, tmp_path) -> None:
     assert np.array_equal(back.score(test), scores)
     again = _build(name, seed=5).fit(train)
     assert np.array_equal(again.score(test), scores), f"{name}: not deterministic for a seed"
+
+
+@pytest.mark.parametrize("name", DETECTORS)
+def test_non_numeric_params_are_config_errors(name: str) -> None:
+    """``--param KEY=abc`` on a numeric hyperparameter is a one-line ConfigError, not a traceback."""
+    import inspect
+
+    from vorausad.benchmark.single import build_detector
+    from vorausad.errors import ConfigError
+
+    cls = get_detector_class(name)
+    numeric = [
+        n for n, p in inspect.signature(cls.__init__).parameters.items()
+        if isinstance(p.default, (int, float)) and not isinstance(p.default, bool)
+    ]
+    assert numeric
+    for key in numeric:
+        with pytest.raises(ConfigError, match=f"{key} must be a number, got 'abc'"):
+            build_detector(name, params={key: "abc"})
+    build_detector(name, params={numeric[0]: cls().get_params()[numeric[0]]})
+
+
+@pytest.mark.parametrize(
+    ("name", "params", "message"),
+    [
+        ("cae", {"hidden_channels": "abc"}, "cae: hidden_channels must be >= 1, got abc"),
+        ("cae", {"kernel_size": "abc"}, "cae: kernel_size must be a positive odd number, got abc"),
+        ("cae", {"lr": None}, "cae: lr must be > 0, got None"),
+        ("lstm-vae", {"std_floor": "x"}, "lstm-vae: std_floor must be > 0, got x"),
+        ("ganf", {"max_outer": -1}, "ganf: max_outer must be >= 0, got -1"),
+        ("ganf", {"patch_len": "abc"}, "ganf: patch_len must be >= 1, got abc"),
+        ("hmm", {"window": None}, "hmm: window must be >= 1, got None"),
+        ("1nn", {"chunk_size": 0}, "1nn: chunk_size must be >= 1, got 0"),
+        ("pca", {"batch_size": "abc"}, "pca: batch_size must be >= 1, got abc"),
+    ],
+)
+def test_bad_params_fail_fit_with_config_error(name: str, params: dict[str, Any], message: str, data) -> None:
+    """Python-API users who skip ``build_detector`` still get ConfigError from ``fit``."""
+    from vorausad.errors import ConfigError
+
+    det = get_detector_class(name)(**params)
+    with pytest.raises(ConfigError) as info:
+        det.fit(data[0])
+    assert str(info.value) == message

@@ -11,6 +11,7 @@ Scores CSV columns: ``sample,split,anomaly,category,category_name,score``.
 from __future__ import annotations
 
 import csv
+import inspect
 import json
 import os
 from dataclasses import replace
@@ -39,6 +40,12 @@ def build_detector(method: str, *, preset: str = "paper", params: dict[str, Any]
     unknown = sorted(set(kwargs) - set(cls.param_names()))
     if unknown:
         raise ConfigError(f"{method}: unknown parameter(s) {', '.join(unknown)} (known: {', '.join(cls.param_names())})")
+    defaults = {n: p.default for n, p in inspect.signature(cls.__init__).parameters.items()}
+    for key, value in kwargs.items():
+        default = defaults.get(key)
+        numeric_default = isinstance(default, (int, float)) and not isinstance(default, bool)
+        if numeric_default and (isinstance(value, bool) or not isinstance(value, (int, float))):
+            raise ConfigError(f"{method}: {key} must be a number, got {value!r}")
     try:
         return cls(**kwargs), divider
     except (TypeError, ValueError) as exc:

@@ -26,7 +26,7 @@ from typing import Any, ClassVar, TypeVar
 import numpy as np
 
 from vorausad.data.episodes import Episodes
-from vorausad.errors import DataError, ModelFileError
+from vorausad.errors import ConfigError, DataError, ModelFileError
 
 MODEL_FORMAT = "vorausad-model"
 MODEL_FORMAT_VERSION = 1
@@ -80,6 +80,28 @@ class Detector(ABC):
     def __repr__(self) -> str:
         args = ", ".join(f"{k}={v!r}" for k, v in self.get_params().items())
         return f"{type(self).__name__}({args})"
+
+    def _require_at_least(self, low: int, *keys: str) -> None:
+        """Raise ``ConfigError`` naming the first of the parameters ``keys`` that is not an integer >= ``low``."""
+        for key in keys:
+            value = getattr(self, key)
+            try:
+                ok = int(value) >= low
+            except (TypeError, ValueError):
+                ok = False
+            if not ok:
+                raise ConfigError(f"{self.name}: {key} must be >= {low}, got {value}")
+
+    def _require_positive(self, *keys: str) -> None:
+        """Raise ``ConfigError`` naming the first of the parameters ``keys`` that is not a number > 0."""
+        for key in keys:
+            value = getattr(self, key)
+            try:
+                ok = float(value) > 0
+            except (TypeError, ValueError):
+                ok = False
+            if not ok:
+                raise ConfigError(f"{self.name}: {key} must be > 0, got {value}")
 
     # -- fitted-data bookkeeping ----------------------------------------------------------------
     def _remember_data(self, train: Episodes) -> None:

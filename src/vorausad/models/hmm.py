@@ -161,9 +161,7 @@ class HMMDetector(Detector):
             raise ConfigError(f"hmm: covariance_type must be one of {', '.join(_COVARIANCE_TYPES)}, got {self.covariance_type!r}")
         if self.hellinger not in _HELLINGER:
             raise ConfigError(f"hmm: hellinger must be one of {', '.join(_HELLINGER)}, got {self.hellinger!r}")
-        for key in ("n_iter", "window", "stride"):
-            if int(getattr(self, key)) < 1:
-                raise ConfigError(f"hmm: {key} must be >= 1, got {getattr(self, key)}")
+        self._require_at_least(1, "n_iter", "window", "stride")
         if self.max_fit_cycles is not None and int(self.max_fit_cycles) < 1:
             raise ConfigError(f"hmm: max_fit_cycles must be >= 1 or None, got {self.max_fit_cycles}")
         if float(self.shrinkage) < 0 or not float(self.min_covar) > 0:

@@ -66,9 +66,7 @@ class NearestNeighborDetector(Detector):
     def _check_params(self) -> None:
         if self.steps not in _STEPS:
             raise ConfigError(f"1nn: steps must be one of {', '.join(_STEPS)}, got {self.steps!r}")
-        for key in ("chunk_size", "train_chunk_size"):
-            if int(getattr(self, key)) < 1:
-                raise ConfigError(f"1nn: {key} must be >= 1, got {getattr(self, key)}")
+        self._require_at_least(1, "chunk_size", "train_chunk_size")
 
     # -- fit / score ----------------------------------------------------------------------------
     def fit(self, train: Episodes) -> NearestNeighborDetector:

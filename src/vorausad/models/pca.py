@@ -65,8 +65,7 @@ class PCADetector(Detector):
             raise ConfigError(f"pca: a fractional n_components must lie in (0, 1), got {k}")
         if isinstance(k, int) and k < 1:
             raise ConfigError(f"pca: n_components must be >= 1, got {k}")
-        if int(self.batch_size) < 1:
-            raise ConfigError(f"pca: batch_size must be >= 1, got {self.batch_size}")
+        self._require_at_least(1, "batch_size")
 
     # -- fit ------------------------------------------------------------------------------------
     def fit(self, train: Episodes) -> PCADetector:

@@ -90,13 +90,14 @@ class CAEDetector(Detector):
         self.seed = seed
 
     def _check_params(self) -> None:
-        for key in ("hidden_channels", "latent_channels", "n_layers", "epochs", "batch_size"):
-            if int(getattr(self, key)) < 1:
-                raise ConfigError(f"cae: {key} must be >= 1, got {getattr(self, key)}")
-        if int(self.kernel_size) < 1 or int(self.kernel_size) % 2 != 1:
+        self._require_at_least(1, "hidden_channels", "latent_channels", "n_layers", "epochs", "batch_size")
+        try:
+            odd = int(self.kernel_size) >= 1 and int(self.kernel_size) % 2 == 1
+        except (TypeError, ValueError):
+            odd = False
+        if not odd:
             raise ConfigError(f"cae: kernel_size must be a positive odd number, got {self.kernel_size}")
-        if not float(self.lr) > 0:
-            raise ConfigError(f"cae: lr must be > 0, got {self.lr}")
+        self._require_positive("lr")
 
     def _build(self, n_signals: int) -> ConvAutoencoder:
         return ConvAutoencoder(

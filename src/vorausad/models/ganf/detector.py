@@ -152,15 +152,9 @@ class GANFDetector(Detector):
         self.seed = seed
 
     def _check_params(self) -> None:
-        for key in ("hidden_size", "n_blocks", "n_hidden", "patch_len", "batch_size", "epochs_per_solve"):
-            if int(getattr(self, key)) < 1:
-                raise ConfigError(f"ganf: {key} must be >= 1, got {getattr(self, key)}")
-        for key in ("max_outer", "final_epochs"):
-            if int(getattr(self, key)) < 0:
-                raise ConfigError(f"ganf: {key} must be >= 0, got {getattr(self, key)}")
-        for key in ("clamp", "lr", "rho_init", "rho_max"):
-            if not float(getattr(self, key)) > 0:
-                raise ConfigError(f"ganf: {key} must be > 0, got {getattr(self, key)}")
+        self._require_at_least(1, "hidden_size", "n_blocks", "n_hidden", "patch_len", "batch_size", "epochs_per_solve")
+        self._require_at_least(0, "max_outer", "final_epochs")
+        self._require_positive("clamp", "lr", "rho_init", "rho_max")
         if not 0 < float(self.progress_rate) <= 1:
             raise ConfigError(f"ganf: progress_rate must be in (0, 1], got {self.progress_rate}")
 

@@ -29,7 +29,6 @@ import numpy as np
 import torch
 
 from vorausad.data.episodes import Episodes
-from vorausad.errors import ConfigError
 from vorausad.models._torch import as_tensors, numpy_state, seed_everything
 from vorausad.models._training import ProgressFn, masked_step_scores, restore_network, train_epochs
 from vorausad.models.base import Detector
@@ -83,13 +82,8 @@ class LSTMVAEDetector(Detector):
         self.seed = seed
 
     def _check_params(self) -> None:
-        for key in ("hidden_size", "latent_size", "n_layers", "epochs", "batch_size"):
-            if int(getattr(self, key)) < 1:
-                raise ConfigError(f"lstm-vae: {key} must be >= 1, got {getattr(self, key)}")
-        if not float(self.std_floor) > 0:
-            raise ConfigError(f"lstm-vae: std_floor must be > 0, got {self.std_floor}")
-        if not float(self.lr) > 0:
-            raise ConfigError(f"lstm-vae: lr must be > 0, got {self.lr}")
+        self._require_at_least(1, "hidden_size", "latent_size", "n_layers", "epochs", "batch_size")
+        self._require_positive("std_floor", "lr")
 
     def _build(self, n_signals: int) -> LSTMVAE:
         return LSTMVAE(

@@ -138,9 +138,7 @@ class MVTFlowDetector(Detector):
             raise ConfigError("mvt-flow: kernels and dilations need three values (first, hidden, last)")
         if min(self.kernels) < 1 or min(self.dilations) < 1:
             raise ConfigError("mvt-flow: kernel sizes and dilations must be >= 1")
-        for name in ("n_blocks", "scale", "epochs", "batch_size"):
-            if getattr(self, name) < 1:
-                raise ConfigError(f"mvt-flow: {name} must be >= 1, got {getattr(self, name)}")
+        self._require_at_least(1, "n_blocks", "scale", "epochs", "batch_size")
         if self.n_hidden_layers < 0:
             raise ConfigError(f"mvt-flow: n_hidden_layers must be >= 0, got {self.n_hidden_layers}")
         if not self.clamp > 0 or not self.lr > 0:
