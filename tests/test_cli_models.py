@@ -122,12 +122,17 @@ def test_bad_inputs_one_line_exit_2(model, files, tmp_path) -> None:
     cases.append((run("evaluate", "--scores", tmp_path / "missing.csv"), "not found"))
     cases.append((run("evaluate"), "either --scores"))
     cases.append((run("train", "--data", data, "--method", "mvt-flow", "--out", tmp_path / "m", "--param", "depth=2"), "unknown parameter"))
+    cases.append((run("train", "--data", data, "--method", "cae", "--out", tmp_path / "m", "--param", "hidden_channels=abc"),
+                  "hidden_channels must be a number"))
+    # training into a folder that is not a model: refused before training, the folder kept
+    cases.append((run("train", "--data", data, "--method", "pca", "--out", foreign), "holds no vorausad model"))
     for res, msg in cases:
         text = _err(res)
         assert res.exit_code == 2, text
         assert msg in text, text
         assert len(text.splitlines()) == 1, text
         assert text.startswith("error: ")
+    assert (foreign / "notes.txt").read_text() == "hi"
 
 
 def test_training_that_diverges_names_the_epoch(files, tmp_path) -> None:

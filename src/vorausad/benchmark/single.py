@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from vorausad import schema
+from vorausad._io import atomic_path
 from vorausad.data.episodes import Dataset, Episodes, Scaler
 from vorausad.errors import ConfigError, DataError, ModelFileError
 from vorausad.evaluate.auroc import CategoryAUROC, per_category_auroc
@@ -54,10 +55,8 @@ def build_detector(method: str, *, preset: str = "paper", params: dict[str, Any]
 
 def save_model(detector: Detector, folder: str | os.PathLike[str], scaler: Scaler, info: dict[str, Any] | None = None) -> Path:
     """Save ``detector`` and the training scaler (and what it was trained on) into ``folder``."""
-    path = detector.save(folder)
     payload = {"scaler": scaler.to_json(), "trained_on": info or {}}
-    (path / SCALER_FILE).write_text(json.dumps(payload, indent=2, default=str))
-    return path
+    return detector.save(folder, extra_files={SCALER_FILE: json.dumps(payload, indent=2, default=str)})
 
 
 def load_model(folder: str | os.PathLike[str]) -> tuple[Detector, Scaler | None, dict[str, Any]]:
@@ -124,9 +123,9 @@ def score_rows(detector: Detector, dataset: Dataset) -> list[dict[str, Any]]:
 
 
 def write_scores(rows: list[dict[str, Any]], path: str | os.PathLike[str]) -> Path:
+    """Write the scores CSV atomically (an interrupted run leaves no half-written file)."""
     out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    with out.open("w", newline="") as fh:
+    with atomic_path(out) as tmp, tmp.open("w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=list(SCORE_COLUMNS))
         w.writeheader()
         for r in rows:

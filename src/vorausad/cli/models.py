@@ -242,7 +242,9 @@ def train(data: str, method: str, out: str, preset: str, params: tuple[str, ...]
           signals: str | None, threads: int | None) -> None:
     """Train METHOD on the normal training cycles of a file and save the model folder."""
     from vorausad.benchmark.single import build_detector, save_model
+    from vorausad.models.base import check_save_target
 
+    check_save_target(out)  # before the training, not after it
     _set_threads(threads)
     overrides = _parse_params(params)
     if seed is not None:

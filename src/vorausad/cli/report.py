@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 
 import click
 
+from vorausad._io import atomic_write_text
 from vorausad.cli._common import console, user_errors
 from vorausad.errors import DataError
 
@@ -30,8 +30,6 @@ def report(results_dir: Path) -> None:
         raise DataError(f"{path} is not a vorausad results file ({exc})") from None
     fig = plot_time_vs_auroc(results, results_dir / "time_vs_auroc.png")
     md = comparison_markdown(results)
-    tmp = results_dir / ".paper_comparison.md.tmp"
-    tmp.write_text(md)
-    os.replace(tmp, results_dir / "paper_comparison.md")
+    atomic_write_text(results_dir / "paper_comparison.md", md)
     console.print(md)
     console.print(f"wrote {fig} and {results_dir / 'paper_comparison.md'}")

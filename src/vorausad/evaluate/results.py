@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from vorausad._io import atomic_write_text
 from vorausad.evaluate.auroc import CategoryAUROC, SeedSummary, aggregate_seeds, category_label, row_order
 
 RESULTS_FORMAT = "vorausad-results"
@@ -232,9 +233,7 @@ class Results:
             "text": self.to_text() + "\n",
         }
         for key, text in texts.items():  # atomic: a reader never sees a half-written file
-            tmp = paths[key].with_name(f".{paths[key].name}.tmp")
-            tmp.write_text(text)
-            os.replace(tmp, paths[key])
+            atomic_write_text(paths[key], text)
         return paths
 
 

@@ -149,17 +149,20 @@ class Detector(ABC):
     def _set_state(self, arrays: dict[str, np.ndarray], extra: dict[str, Any]) -> None:
         """Restore what ``_get_state`` returned."""
 
-    def save(self, path: str | os.PathLike[str]) -> Path:
-        """Write the fitted model to folder ``path`` atomically (temp folder + rename)."""
+    def save(self, path: str | os.PathLike[str], *, extra_files: dict[str, str] | None = None) -> Path:
+        """Write the fitted model to folder ``path`` atomically (temp folder + rename).
+
+        ``extra_files`` (file name -> text) are written into the same folder before the rename,
+        so they appear together with the model. An existing model folder at ``path`` is
+        replaced; any other non-empty folder is refused (``ModelFileError``), never deleted.
+        """
         from safetensors.numpy import save_file
 
         from vorausad import __version__
 
         if not self.is_fitted:
             raise ModelFileError(f"{self.name}: cannot save a detector that is not fitted")
-        target = Path(path)
-        if target.exists() and not target.is_dir():
-            raise ModelFileError(f"{target} exists and is not a folder")
+        target = check_save_target(path)
         target.parent.mkdir(parents=True, exist_ok=True)
         arrays, extra = self._get_state()
         meta = {
@@ -175,8 +178,15 @@ class Detector(ABC):
         }
         tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", dir=target.parent))
         try:
+            umask = os.umask(0)
+            os.umask(umask)
+            tmp.chmod(0o777 & ~umask)  # the usual folder mode, not mkdtemp's 0700
             save_file({k: np.ascontiguousarray(v) for k, v in arrays.items()}, str(tmp / _WEIGHTS_FILE))
             (tmp / _CONFIG_FILE).write_text(json.dumps(meta, indent=2))
+            for name, text in (extra_files or {}).items():
+                if Path(name).name != name or name in (_CONFIG_FILE, _WEIGHTS_FILE):
+                    raise ModelFileError(f"cannot store an extra file named '{name}' in a model folder")
+                (tmp / name).write_text(text)
             if target.exists():
                 old = target.with_name(f".{target.name}.old")
                 shutil.rmtree(old, ignore_errors=True)
@@ -211,6 +221,16 @@ class Detector(ABC):
         except (KeyError, ValueError, RuntimeError) as exc:
             raise ModelFileError(f"{path}: weights do not fit a {klass.name} model: {exc}") from None
         return det  # type: ignore[return-value]
+
+
+def check_save_target(path: str | os.PathLike[str]) -> Path:
+    """``path`` as a Path if a model may be saved there (new, empty, or a model folder), else ``ModelFileError``."""
+    target = Path(path)
+    if target.exists() and not target.is_dir():
+        raise ModelFileError(f"{target} exists and is not a folder")
+    if target.is_dir() and not (target / _CONFIG_FILE).is_file() and any(target.iterdir()):
+        raise ModelFileError(f"{target} is a folder that holds no vorausad model; refusing to replace it (choose a new or empty folder)")
+    return target
 
 
 def read_model_folder(path: str | os.PathLike[str]) -> tuple[dict[str, Any], dict[str, np.ndarray]]:

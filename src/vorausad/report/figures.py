@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+from vorausad._io import atomic_path
 from vorausad.evaluate.paper import PAPER_INFERENCE_MS, PAPER_MEAN
 from vorausad.evaluate.results import Results
 
@@ -40,9 +41,9 @@ def plot_time_vs_auroc(results: Results, path: str | os.PathLike[str], *, with_p
     ax.legend(fontsize=7, loc="lower right")
     fig.tight_layout()
     out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(f".{out.name}.tmp.png")
-    fig.savefig(tmp)
-    plt.close(fig)
-    os.replace(tmp, out)
+    try:
+        with atomic_path(out, suffix=".tmp.png") as tmp:
+            fig.savefig(tmp)
+    finally:
+        plt.close(fig)
     return out
