@@ -89,7 +89,9 @@ def episodes_factory(
             x[i, start:stop, sig] *= 3.0
             x[i, start:stop, sig] += magnitude / 3
         else:
-            x[i, start:stop, sig] += rng.normal(scale=magnitude / 2, size=(stop - start, n_hit))
+            # x[i, start:stop, sig] would put the indexed signal axis first: index the (steps, signals)
+            # view of cycle i instead, so the (steps, n_hit) burst lands where it was drawn for.
+            x[i, start:stop][:, sig] += rng.normal(scale=magnitude / 2, size=(stop - start, n_hit))
         onset[i] = start / hz
         end[i] = stop / hz
     if ragged:
