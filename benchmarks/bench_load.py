@@ -99,6 +99,11 @@ def main() -> None:
     path = args.file
     tmp = None
     if path is None:
+        from vorausad.simulate import default_path
+
+        cached = default_path(scale=1.0, hz=100, seed=0)
+        path = cached if cached.is_file() else None
+    if path is None:
         tmp = tempfile.TemporaryDirectory(dir=os.environ.get("TMPDIR"))
         path = Path(tmp.name) / "synthetic-100hz.parquet"
         t0 = time.perf_counter()

@@ -42,7 +42,10 @@ def open_parquet(path: str | os.PathLike[str]) -> pq.ParquetFile:
     if table_kind(path) != "parquet":
         raise DataError(f"{path} is not a parquet file")
     try:
-        return pq.ParquetFile(str(path))
+        # pre_buffer=False: pyarrow's default pre-buffering reads ahead the selected columns of
+        # every row group while iter_batches streams, which for a full voraus-AD file holds the
+        # whole compressed file in memory (1.8 GiB measured); without it the stream stays small.
+        return pq.ParquetFile(str(path), pre_buffer=False)
     except (pa.ArrowInvalid, OSError) as exc:
         raise DataError(f"{path} is not a readable parquet file: {str(exc).splitlines()[0]}") from None
 
