@@ -123,3 +123,22 @@ def test_bad_params_fail_fit_with_config_error(name: str, params: dict[str, Any]
     with pytest.raises(ConfigError) as info:
         det.fit(data[0])
     assert str(info.value) == message
+
+
+@pytest.mark.parametrize("name", DETECTORS)
+def test_conventions_written_in_models_base(name: str) -> None:
+    """The conventions of ``vorausad.models.base``'s docstring hold for every registered detector."""
+    import inspect
+
+    cls = get_detector_class(name)
+    assert set(cls.presets) >= {"quick", "paper"}
+    paper = {k: v for k, v in cls.presets["paper"].items() if k != "frequency_divider"}
+    defaults = cls().get_params()
+    assert all(defaults[k] == v for k, v in paper.items()), f"{name}: the paper preset is not the defaults"
+    for preset in cls.presets.values():
+        assert set(preset) - {"frequency_divider"} <= set(cls.param_names())
+    assert cls.deterministic == ("seed" not in cls.param_names())
+    fit = inspect.signature(cls.fit).parameters
+    if "progress" in fit:
+        assert fit["progress"].kind is inspect.Parameter.KEYWORD_ONLY and fit["progress"].default is None
+    assert cls.has_timestep_scores == (cls.score_timesteps is not Detector.score_timesteps)

@@ -1,6 +1,7 @@
 """Run methods x seeds on a dataset and collect ``Results`` (the paper's Table "results").
 
-Conventions the runner relies on (every detector follows them):
+Conventions the runner relies on (every detector follows them; the full list is in the
+docstring of ``vorausad.models.base``):
 
 - ``cls.presets[preset]`` (``"quick"`` / ``"paper"``) are constructor kwargs; the reserved key
   ``"frequency_divider"`` is popped here and selects the data rate (loaded once per divider).
@@ -90,7 +91,7 @@ def method_plan(name: str, preset: str) -> tuple[type[Detector], dict[str, Any],
     if preset not in PRESETS:
         raise ConfigError(f"unknown preset '{preset}' (choose {', '.join(PRESETS)})")
     cls = get_detector_class(name)
-    presets = getattr(cls, "presets", {"quick": {}, "paper": {}})
+    presets = cls.presets
     if preset not in presets:
         raise ConfigError(f"{name} has no '{preset}' preset")
     kwargs = dict(presets[preset])

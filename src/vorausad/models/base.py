@@ -4,6 +4,30 @@ A detector is a small estimator in the scikit-learn style: the constructor takes
 hyperparameters (explicit, documented keyword arguments), ``fit(train)`` learns from normal
 cycles and returns ``self``, learned state ends with ``_``.
 
+Conventions every detector follows (the benchmark runner, ``vorausad train`` and the tests rely
+on them):
+
+- ``name``: the registry key (``models.registry``), also stored in the model file.
+- ``presets: ClassVar[dict[str, dict[str, Any]]]`` with the keys ``"quick"`` and ``"paper"``:
+  constructor kwargs. ``"paper"`` is the paper's setting and equals the constructor defaults
+  (usually ``{}``); ``"quick"`` is a small setting for laptops / CI. The reserved key
+  ``"frequency_divider"`` is not a constructor argument: the runner pops it and loads the data
+  at ``hz / divider`` (LSTM-VAE: 10, as in the paper).
+- Seeded detectors take ``seed: int``; the runner runs seeds ``default + i`` for i < n_seeds
+  (MVT-Flow: 177, 178, ...). ``deterministic = True`` detectors (no seed) run once and report a
+  standard deviation of 0.
+- ``fit(train, *, progress=None)`` may take a ``progress(done, total, info)`` callback, called
+  once per epoch with ``info["loss"]`` (and e.g. ``"val_loss"``); callers pass it only when
+  ``fit``'s signature has it.
+- ``has_timestep_scores = True`` where ``score_timesteps`` gives (N, T) per-step scores, 0 on
+  padding (for most methods their sum over time is ``score``; HMM: the worst window covering
+  the step); otherwise it raises ``NotImplementedError``.
+- Errors caused by the user are ``vorausad.errors`` types with a one-line message
+  (``ConfigError`` for bad hyperparameters, ``DataError`` for unusable data, ``TrainingError``
+  when training diverges, ``ModelFileError`` for model files / incompatible data).
+- Padding (``mask`` False) never changes a score; cycles are padded or cut to the training
+  length (``_fit_length``) unless the method is exact for any length.
+
 Model folder layout (no pickle anywhere, safe to load from strangers)::
 
     model.json            {"format": "vorausad-model", "format_version": 1, "detector": name,
@@ -47,6 +71,8 @@ class Detector(ABC):
     name: ClassVar[str] = ""
     has_timestep_scores: ClassVar[bool] = False
     deterministic: ClassVar[bool] = False
+    #: constructor kwargs per preset ("quick" / "paper"); see the module docstring.
+    presets: ClassVar[dict[str, dict[str, Any]]] = {"quick": {}, "paper": {}}
 
     # Set by fit() through _remember_data().
     signal_names_: tuple[str, ...]

@@ -9,17 +9,8 @@ batch, i.e. the mean per-element NLL: a well-scaled number whose minimiser is th
 Cycles of any length can be scored: the network is convolutional and exact under padding (see
 ``network``), so nothing is truncated to the training length.
 
-Conventions shared by every detector of the benchmark (the runner in ``vorausad.benchmark``
-relies on them):
-
-- ``presets: ClassVar[dict[str, dict]]`` with keys ``"quick"`` and ``"paper"``: constructor
-  kwargs. ``"paper"`` = the paper's settings (= the constructor defaults). The reserved key
-  ``"frequency_divider"`` is popped by the runner (data loaded at ``hz / divider``).
-- Non-deterministic detectors take ``seed: int``; ``deterministic = True`` detectors are run
-  once and get std 0.
-- ``fit(train, *, progress=None)`` may accept a ``progress(done, total, info)`` callback
-  called once per epoch (the runner passes it when the signature has it).
-- ``has_timestep_scores = True`` where ``score_timesteps`` exists.
+The conventions every detector follows (presets, seeds, progress callback, ...) are written
+down in ``vorausad.models.base``.
 """
 
 from __future__ import annotations
