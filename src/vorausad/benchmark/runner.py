@@ -194,7 +194,7 @@ def run_benchmark(
     overrides: dict[str, dict[str, Any]] | None = None,
     data_info: dict[str, Any] | None = None,
     resume: Results | None = None,
-    on_record: Callable[[Results], None] | None = None,
+    on_record: Callable[[Results], object] | None = None,
 ) -> BenchmarkOutcome:
     """Train and evaluate every method (x seeds) and collect the results.
 

@@ -26,6 +26,8 @@ _LOG_2PI = math.log(2.0 * math.pi)
 class MaskedLinear(nn.Linear):
     """``nn.Linear`` whose weight is multiplied by a fixed 0/1 ``mask: (out, in)``."""
 
+    mask: torch.Tensor  # a buffer
+
     def __init__(self, in_features: int, out_features: int, mask: torch.Tensor) -> None:
         super().__init__(in_features, out_features)
         self.register_buffer("mask", mask.to(torch.float32), persistent=False)
@@ -153,6 +155,7 @@ class GANFNet(nn.Module):
         self.lstm = nn.LSTM(patch_len, hidden_size, batch_first=True)
         init = torch.zeros(n_signals, n_signals) if adjacency_init is None else adjacency_init.clone().float()
         self.adjacency = nn.Parameter(init)
+        self.off_diagonal: torch.Tensor
         self.register_buffer("off_diagonal", 1.0 - torch.eye(n_signals), persistent=False)
         self.w_parent = nn.Linear(hidden_size, hidden_size, bias=False)
         self.w_self = nn.Linear(hidden_size, hidden_size)
