@@ -2,21 +2,26 @@
 
 from __future__ import annotations
 
+import json
 import sys
 from collections.abc import Callable
 from functools import wraps
+from pathlib import Path
 from typing import Any, TypeVar
 
 import click
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
-from vorausad.errors import VorausadError
+from vorausad.errors import DataError, VorausadError
 
 F = TypeVar("F", bound=Callable[..., Any])
 
 console = Console()
 err_console = Console(stderr=True)
+
+#: ``--format``: the layout of a data file (``vorausad.data.summary.load_any``).
+FORMAT_CHOICE = click.Choice(["auto", "voraus", "generic"])
 
 
 def user_errors(func: F) -> F:
@@ -34,6 +39,16 @@ def user_errors(func: F) -> F:
             sys.exit(130)
 
     return wrapper  # type: ignore[return-value]
+
+
+def read_results(path: Path) -> Any:
+    """The ``Results`` of a ``results.json``; ``DataError`` when it is not one."""
+    from vorausad.evaluate.results import Results
+
+    try:
+        return Results.from_json(json.loads(path.read_text()))
+    except (ValueError, KeyError, TypeError) as exc:
+        raise DataError(f"{path} is not a vorausad results file ({exc})") from None
 
 
 def progress() -> Progress:

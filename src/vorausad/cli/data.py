@@ -7,7 +7,7 @@ import json
 import click
 from rich.table import Table
 
-from vorausad.cli._common import console, user_errors
+from vorausad.cli._common import FORMAT_CHOICE, console, user_errors
 
 NAN_CHOICES = click.Choice(["error", "drop-cycle", "interpolate"])
 
@@ -19,7 +19,7 @@ def data() -> None:
 
 @data.command("info")
 @click.argument("file", type=click.Path(dir_okay=False, path_type=str))
-@click.option("--format", "fmt", type=click.Choice(["auto", "voraus", "generic"]), default="auto", show_default=True,
+@click.option("--format", "fmt", type=FORMAT_CHOICE, default="auto", show_default=True,
               help="File layout; auto detects the official voraus-AD layout.")
 @click.option("--signals", default=None, help="Signal group (machine, mechanical, axis2, ...), names or globs, comma-separated.")
 @click.option("--frequency-divider", type=click.IntRange(min=1), default=1, show_default=True, help="Keep every k-th row per cycle.")

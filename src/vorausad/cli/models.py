@@ -10,11 +10,10 @@ from typing import Any
 import click
 from rich.table import Table
 
-from vorausad.cli._common import console, err_console, progress, user_errors
+from vorausad.cli._common import FORMAT_CHOICE, console, err_console, progress, read_results, user_errors
 from vorausad.errors import ConfigError, DataError
 
 PRESET_CHOICE = click.Choice(["quick", "paper"])
-FORMAT_CHOICE = click.Choice(["auto", "voraus", "generic"])
 
 
 def _set_threads(threads: int | None) -> None:
@@ -120,15 +119,6 @@ class _RichProgress:
         self.bar.console.print(f"{self.current} failed: {error}")
 
 
-def _read_results(path: Path) -> Any:
-    from vorausad.evaluate.results import Results
-
-    try:
-        return Results.from_json(json.loads(path.read_text()))
-    except (ValueError, KeyError, TypeError) as exc:
-        raise DataError(f"{path} is not a vorausad results file ({exc})") from None
-
-
 def _print_results(results: Any, title: str) -> None:
     if not console.is_terminal:  # logs / CI: the fixed-width plain table never wraps
         click.echo(f"{title}\n{results.to_text()}")
@@ -159,7 +149,7 @@ def _run_benchmark(data: str | None, fmt: str, methods: str, seeds: int | None, 
     if resume:
         if out is None:
             raise ConfigError("--resume needs --out, the folder of the run to continue")
-        previous = _read_results(folder / "results.json") if (folder / "results.json").is_file() else None
+        previous = read_results(folder / "results.json") if (folder / "results.json").is_file() else None
     load, info = _loader(data, fmt, signals, SIMULATED_SCALE[preset] if scale is None else scale, sim_seed)
     if previous is not None and previous.data.get("path") not in (None, info.get("path")):
         raise ConfigError(f"cannot resume: {folder} was run on {previous.data.get('path')}, not {info.get('path')}")
@@ -204,7 +194,6 @@ def _with_options(options: list[Any]) -> Any:
 @_with_options(_benchmark_options)
 @click.option("--preset", type=PRESET_CHOICE, default="quick", show_default=True,
               help="paper = the paper's settings; quick = small settings for laptops / CI.")
-@user_errors
 @click.option("--resume", is_flag=True,
               help="Continue the run saved in --out: keep its finished runs, do only the missing ones.")
 @user_errors

@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import click
 
 from vorausad._io import atomic_write_text
-from vorausad.cli._common import console, user_errors
+from vorausad.cli._common import console, read_results, user_errors
 from vorausad.errors import DataError
 
 
@@ -17,17 +16,13 @@ from vorausad.errors import DataError
 @user_errors
 def report(results_dir: Path) -> None:
     """Write time_vs_auroc.png and paper_comparison.md into RESULTS_DIR (from its results.json)."""
-    from vorausad.evaluate.results import Results
     from vorausad.report.figures import plot_time_vs_auroc
     from vorausad.report.paper_comparison import comparison_markdown
 
     path = results_dir / "results.json"
     if not path.is_file():
         raise DataError(f"{results_dir} holds no results.json (run vorausad benchmark --out {results_dir})")
-    try:
-        results = Results.from_json(json.loads(path.read_text()))
-    except (ValueError, KeyError, TypeError) as exc:
-        raise DataError(f"{path} is not a vorausad results file ({exc})") from None
+    results = read_results(path)
     fig = plot_time_vs_auroc(results, results_dir / "time_vs_auroc.png")
     md = comparison_markdown(results)
     atomic_write_text(results_dir / "paper_comparison.md", md)
