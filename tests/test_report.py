@@ -55,3 +55,12 @@ def test_report_on_folder_without_results(tmp_path):
     (tmp_path / "results.json").write_text(json.dumps({"format": "other"}))
     out = CliRunner().invoke(cli, ["report", str(tmp_path)])
     assert out.exit_code == 2 and "not a vorausad results file" in out.output
+
+
+@pytest.mark.parametrize("body", ["[1]", '"text"', "{not json", '{"format": "vorausad-results"}'])
+def test_report_on_a_broken_results_json_is_one_line(tmp_path, body):
+    (tmp_path / "results.json").write_text(body)
+    out = CliRunner().invoke(cli, ["report", str(tmp_path)])
+    assert out.exit_code == 2, out.output
+    lines = out.output.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: ") and "is not a vorausad results file" in lines[0]

@@ -206,8 +206,10 @@ class Results:
 
     @classmethod
     def from_json(cls, obj: dict[str, Any]) -> Results:
+        if not isinstance(obj, dict):
+            raise ValueError(f"a JSON {type(obj).__name__}, not an object")
         if obj.get("format") != RESULTS_FORMAT:
-            raise ValueError("not a vorausad results file")
+            raise ValueError(f"its format is {obj.get('format')!r}, not {RESULTS_FORMAT!r}")
         return cls(
             runs=[RunRecord.from_json(r) for r in obj["runs"]],
             config=dict(obj.get("config", {})),
