@@ -21,6 +21,7 @@ of ``n_steps`` (zero padding, mask False).
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 from typing import Callable
 
@@ -185,6 +186,54 @@ def write_official_parquet(
     path = Path(path)
     pq.write_table(table, path)
     return path
+
+
+def assert_padding_changes_no_score(
+    det,
+    test: Episodes,
+    *,
+    garbage: float,
+    extra_steps: int,
+    extra_value: float,
+    rtol: float = 0.0,
+    single: int | None = None,
+) -> np.ndarray:
+    """The padding contract of a fitted detector on ragged ``test``; returns ``det.score(test)``.
+
+    Per-step scores are 0 on padding; ``garbage`` written into the padding, ``extra_steps`` more
+    padded steps holding ``extra_value`` at the end, and (with ``single``) scoring that cycle
+    alone leave every score unchanged (exactly when ``rtol`` is 0).
+    """
+    assert (~test.mask).any(), "the test set needs padding"
+
+    def same(a: np.ndarray, b: np.ndarray) -> None:
+        if rtol:
+            np.testing.assert_allclose(a, b, rtol=rtol)
+        else:
+            np.testing.assert_array_equal(a, b)
+
+    base = det.score(test)
+    if det.has_timestep_scores:
+        assert np.all(det.score_timesteps(test)[~test.mask] == 0)
+    x = test.x.copy()
+    x[~test.mask] = garbage
+    same(det.score(replace(test, x=x)), base)
+    n, _, s = test.x.shape
+    longer = replace(
+        test,
+        x=np.concatenate([test.x, np.full((n, extra_steps, s), extra_value, np.float32)], axis=1),
+        mask=np.concatenate([test.mask, np.zeros((n, extra_steps), bool)], axis=1),
+    )
+    same(det.score(longer), base)
+    if single is not None:
+        same(det.score(test[[single]]), base[[single]])
+    return base
+
+
+@pytest.fixture
+def padding_contract() -> Callable[..., np.ndarray]:
+    """``assert_padding_changes_no_score(det, test, *, garbage, extra_steps, extra_value, rtol=0, single=None)``."""
+    return assert_padding_changes_no_score
 
 
 @pytest.fixture

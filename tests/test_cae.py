@@ -9,7 +9,7 @@ import pytest
 import torch
 
 from vorausad.errors import ConfigError, ModelFileError, TrainingError
-from vorausad.models.base import Detector, fit_length
+from vorausad.models.base import Detector
 from vorausad.models.cae import CAEDetector, ConvAutoencoder
 from vorausad.models.registry import make_detector
 
@@ -57,24 +57,17 @@ def test_training_reduces_loss_and_detects_anomalies(make_episodes):
     assert np.all(s2[~test.anomaly] > s[~test.anomaly] + 100)
 
 
-def test_padding_changes_no_score(make_episodes):
+def test_padding_changes_no_score(make_episodes, padding_contract):
     train = make_episodes(n_normal=8, n_anomalous=0, n_steps=30, n_signals=4, seed=2, ragged=True)
     test = make_episodes(n_normal=3, n_anomalous=3, n_steps=30, n_signals=4, seed=3, ragged=True)
     det = CAEDetector(**SMALL, seed=0).fit(train)
-    base = det.score(test)
-    ts = det.score_timesteps(test)
-    assert np.all(ts[~test.mask] == 0)
-    np.testing.assert_allclose(det.score(fit_length(test, 41)), base, rtol=1e-5)
-    x = test.x.copy()
-    x[~test.mask] = 99.0
-    np.testing.assert_allclose(det.score(replace(test, x=x)), base, rtol=1e-5)
+    # garbage and 11 more padded steps (41 in all) in the test cycles; cycle 2 alone
+    base = padding_contract(det, test, garbage=99.0, extra_steps=11, extra_value=0.0, rtol=1e-5, single=2)
     # garbage in the training padding leaves the trained model unchanged
     xt = train.x.copy()
     xt[~train.mask] = -40.0
     det2 = CAEDetector(**SMALL, seed=0).fit(replace(train, x=xt))
     np.testing.assert_allclose(det2.score(test), base, rtol=1e-5)
-    # a single cycle scores the same alone as in a batch
-    np.testing.assert_allclose(det.score(test[[2]]), base[[2]], rtol=1e-5)
 
 
 def test_seed_determinism_and_round_trip(make_episodes, tmp_path):

@@ -160,22 +160,10 @@ def test_deterministic_for_a_seed(make_episodes):
     assert not np.allclose(a, c)
 
 
-def test_padding_changes_no_score(fitted, make_episodes):
+def test_padding_changes_no_score(fitted, make_episodes, padding_contract):
     test = make_episodes(n_normal=4, n_anomalous=2, n_steps=40, n_signals=5, seed=9, ragged=True)
-    assert (~test.mask).any()
-    base = fitted.score(test)
-    base_ts = fitted.score_timesteps(test)
-    x = test.x.copy()
-    x[~test.mask] = 50.0  # garbage in the padding
-    np.testing.assert_array_equal(fitted.score(replace(test, x=x)), base)
-    # more padding at the end (longer than the training length)
-    longer = replace(
-        test,
-        x=np.concatenate([test.x, np.full((6, 7, 5), 3.0, np.float32)], axis=1),
-        mask=np.concatenate([test.mask, np.zeros((6, 7), bool)], axis=1),
-    )
-    np.testing.assert_array_equal(fitted.score(longer), base)
-    assert np.all(base_ts[~test.mask] == 0)
+    # garbage in the padding; 7 more padded steps (longer than the training length); exact
+    padding_contract(fitted, test, garbage=50.0, extra_steps=7, extra_value=3.0)
 
 
 def test_bad_input(fitted, make_episodes):

@@ -159,20 +159,9 @@ def test_deterministic_for_a_seed(make_episodes):
     np.testing.assert_array_equal(a.means_, b.means_)
 
 
-def test_padding_changes_no_score(fitted, make_episodes):
+def test_padding_changes_no_score(fitted, make_episodes, padding_contract):
     test = make_episodes(n_normal=4, n_anomalous=2, n_steps=60, n_signals=4, seed=9, ragged=True)
-    assert (~test.mask).any()
-    base, base_ts = fitted.score(test), fitted.score_timesteps(test)
-    x = test.x.copy()
-    x[~test.mask] = 40.0
-    np.testing.assert_array_equal(fitted.score(replace(test, x=x)), base)
-    longer = replace(
-        test,
-        x=np.concatenate([test.x, np.full((6, 5, 4), 9.0, np.float32)], axis=1),
-        mask=np.concatenate([test.mask, np.zeros((6, 5), bool)], axis=1),
-    )
-    np.testing.assert_array_equal(fitted.score(longer), base)
-    assert np.all(base_ts[~test.mask] == 0)
+    padding_contract(fitted, test, garbage=40.0, extra_steps=5, extra_value=9.0)
 
 
 def test_bad_input(fitted, make_episodes):

@@ -10,7 +10,7 @@ import torch
 from torch.distributions import Normal, kl_divergence
 
 from vorausad.errors import ConfigError, ModelFileError, TrainingError
-from vorausad.models.base import Detector, fit_length
+from vorausad.models.base import Detector
 from vorausad.models.lstm_vae import LSTMVAE, LSTMVAEDetector
 from vorausad.models.registry import make_detector
 
@@ -73,22 +73,15 @@ def test_training_reduces_loss_and_detects_anomalies(make_episodes):
     assert np.all(s2[~test.anomaly] > s[~test.anomaly] + 50)
 
 
-def test_padding_changes_no_score(make_episodes):
+def test_padding_changes_no_score(make_episodes, padding_contract):
     train = make_episodes(n_normal=8, n_anomalous=0, n_steps=30, n_signals=4, seed=2, ragged=True)
     test = make_episodes(n_normal=3, n_anomalous=3, n_steps=30, n_signals=4, seed=3, ragged=True)
     det = LSTMVAEDetector(**SMALL, seed=0).fit(train)
-    base = det.score(test)
-    ts = det.score_timesteps(test)
-    assert np.all(ts[~test.mask] == 0)
-    np.testing.assert_allclose(det.score(fit_length(test, 44)), base, rtol=1e-5)
-    x = test.x.copy()
-    x[~test.mask] = 99.0
-    np.testing.assert_allclose(det.score(replace(test, x=x)), base, rtol=1e-5)
+    base = padding_contract(det, test, garbage=99.0, extra_steps=14, extra_value=0.0, rtol=1e-5, single=4)
     xt = train.x.copy()
     xt[~train.mask] = -40.0
     det2 = LSTMVAEDetector(**SMALL, seed=0).fit(replace(train, x=xt))
     np.testing.assert_allclose(det2.score(test), base, rtol=1e-5)
-    np.testing.assert_allclose(det.score(test[[4]]), base[[4]], rtol=1e-5)
 
 
 def test_seed_determinism_and_round_trip(make_episodes, tmp_path):

@@ -10,7 +10,7 @@ import pytest
 from sklearn.decomposition import PCA
 
 from vorausad.errors import ConfigError, DataError, ModelFileError
-from vorausad.models.base import Detector, fit_length
+from vorausad.models.base import Detector
 from vorausad.models.pca import PCADetector
 from vorausad.models.registry import make_detector
 
@@ -75,17 +75,11 @@ def test_anomalies_score_above_normals(make_episodes):
         assert lo <= int(ts[i].argmax()) < hi
 
 
-def test_padding_changes_no_score(make_episodes):
+def test_padding_changes_no_score(make_episodes, padding_contract):
     train = make_episodes(n_normal=15, n_anomalous=0, n_steps=32, n_signals=4, seed=5, ragged=True)
     test = make_episodes(n_normal=4, n_anomalous=3, n_steps=32, n_signals=4, seed=6, ragged=True)
     det = PCADetector(n_components=4).fit(train)
-    base = det.score(test)
-    ts = det.score_timesteps(test)
-    assert np.all(ts[~test.mask] == 0)
-    np.testing.assert_allclose(det.score(fit_length(test, 45)), base, rtol=1e-6)
-    x = test.x.copy()
-    x[~test.mask] = 77.0
-    np.testing.assert_allclose(det.score(replace(test, x=x)), base, rtol=1e-6)
+    base = padding_contract(det, test, garbage=77.0, extra_steps=13, extra_value=0.0, rtol=1e-6)
     xt = train.x.copy()
     xt[~train.mask] = -9.0
     det2 = PCADetector(n_components=4).fit(replace(train, x=xt))
