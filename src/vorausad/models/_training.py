@@ -1,4 +1,4 @@
-"""Training and scoring loops shared by the neural detectors (cae, lstm-vae, ganf, mvt-flow)."""
+"""Training and scoring loops shared by the torch-based detectors (cae, lstm-vae, ganf, mvt-flow, pca)."""
 
 from __future__ import annotations
 

@@ -30,6 +30,7 @@ import torch
 
 from vorausad.data.episodes import Episodes
 from vorausad.errors import ConfigError, DataError
+from vorausad.models._training import masked_step_scores
 from vorausad.models.base import Detector
 
 _FEATURE_CHUNK = 16384
@@ -138,20 +139,16 @@ class PCADetector(Detector):
         """(N, T) squared reconstruction error per step, summed over signals; 0 on padding."""
         self.check_compatible(episodes)
         episodes = self._fit_length(episodes)
-        n, t, s = episodes.x.shape
+        _, t, s = episodes.x.shape
         mean = torch.from_numpy(self.mean_)
         comps = torch.from_numpy(self.components_)
-        out = np.zeros((n, t), dtype=np.float64)
-        bs = int(self.batch_size)
-        with torch.no_grad():
-            for a in range(0, n, bs):
-                m = torch.from_numpy(episodes.mask[a : a + bs])
-                x = torch.from_numpy(np.ascontiguousarray(episodes.x[a : a + bs])) * m.unsqueeze(-1)
-                xc = x.reshape(x.shape[0], -1) - mean
-                resid = xc - (xc @ comps.T) @ comps
-                err = resid.reshape(-1, t, s).to(torch.float64).square().sum(-1) * m
-                out[a : a + bs] = err.numpy()
-        return out
+
+        def step_error(x: torch.Tensor, m: torch.Tensor) -> torch.Tensor:
+            xc = x.reshape(x.shape[0], -1) - mean
+            resid = xc - (xc @ comps.T) @ comps
+            return resid.reshape(-1, t, s).to(torch.float64).square().sum(-1) * m
+
+        return masked_step_scores(episodes, int(self.batch_size), step_error)
 
     def score(self, episodes: Episodes) -> np.ndarray:
         """(N,) sum of squared reconstruction errors over the real steps."""
