@@ -96,9 +96,14 @@ def test_non_numeric_params_are_config_errors(name: str) -> None:
     ]
     assert numeric
     for key in numeric:
-        with pytest.raises(ConfigError, match=f"{key} must be a number, got 'abc'"):
+        with pytest.raises(ConfigError, match=f"{key} must be a number( or null)?, got 'abc'"):
             build_detector(name, params={key: "abc"})
+        with pytest.raises(ConfigError, match=f"{key} must be a number"):
+            build_detector(name, params={key: True})
     build_detector(name, params={numeric[0]: cls().get_params()[numeric[0]]})
+    for preset in cls.presets:  # every preset passes the check (e.g. cae quick: lr_decay_epoch None)
+        det, _ = build_detector(name, preset=preset)
+        assert isinstance(det, cls)
 
 
 @pytest.mark.parametrize(

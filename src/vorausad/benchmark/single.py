@@ -11,9 +11,10 @@ Scores CSV columns: ``sample,split,anomaly,category,category_name,score``.
 from __future__ import annotations
 
 import csv
-import inspect
 import json
 import os
+import types
+import typing
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -41,16 +42,27 @@ def build_detector(method: str, *, preset: str = "paper", params: dict[str, Any]
     unknown = sorted(set(kwargs) - set(cls.param_names()))
     if unknown:
         raise ConfigError(f"{method}: unknown parameter(s) {', '.join(unknown)} (known: {', '.join(cls.param_names())})")
-    defaults = {n: p.default for n, p in inspect.signature(cls.__init__).parameters.items()}
-    for key, value in kwargs.items():
-        default = defaults.get(key)
-        numeric_default = isinstance(default, (int, float)) and not isinstance(default, bool)
-        if numeric_default and (isinstance(value, bool) or not isinstance(value, (int, float))):
-            raise ConfigError(f"{method}: {key} must be a number, got {value!r}")
+    _check_numbers(method, cls, kwargs)
     try:
         return cls(**kwargs), divider
     except (TypeError, ValueError) as exc:
         raise ConfigError(f"{method}: {exc}") from None
+
+
+def _check_numbers(method: str, cls: type[Detector], kwargs: dict[str, Any]) -> None:
+    """``ConfigError`` for a non-number given to a numeric hyperparameter (``int``/``float``, maybe ``None``)."""
+    hints = typing.get_type_hints(cls.__init__)
+    for key, value in kwargs.items():
+        hint = hints.get(key)
+        is_union = typing.get_origin(hint) in (typing.Union, types.UnionType)
+        allowed = set(typing.get_args(hint)) if is_union else {hint}
+        if not allowed & {int, float} or allowed - {int, float, type(None)}:
+            continue  # not a purely numeric parameter
+        if value is None and type(None) in allowed:
+            continue
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            what = "a number or null" if type(None) in allowed else "a number"
+            raise ConfigError(f"{method}: {key} must be {what}, got {value!r}")
 
 
 def save_model(detector: Detector, folder: str | os.PathLike[str], scaler: Scaler, info: dict[str, Any] | None = None) -> Path:
