@@ -77,3 +77,32 @@ def test_write_scores_is_atomic(tmp_path, monkeypatch):
         write_scores(rows + bad, path)
     assert path.read_text() == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["scores.csv"]
+
+
+def test_weights_that_do_not_fit_give_a_one_line_error(make_episodes, tmp_path):
+    import torch
+    from safetensors.numpy import load_file, save_file
+
+    from vorausad.models.base import Detector
+    from vorausad.models.cae import CAEDetector
+
+    torch.set_num_threads(1)
+    train = make_episodes(n_normal=4, n_anomalous=0, n_steps=16, n_signals=3, seed=0)
+    folder = CAEDetector(hidden_channels=8, latent_channels=4, epochs=1, batch_size=4).fit(train).save(tmp_path / "m")
+    meta = json.loads((folder / "model.json").read_text())
+    meta["params"]["hidden_channels"] = 6
+    (folder / "model.json").write_text(json.dumps(meta))
+    with pytest.raises(ModelFileError) as info:
+        Detector.load(folder)
+    msg = str(info.value)
+    assert "\n" not in msg and "of another shape (first: encoder.0.weight is (8, 3, 7) in the file, (6, 3, 7) in the model)" in msg
+    meta["params"]["hidden_channels"] = 8
+    (folder / "model.json").write_text(json.dumps(meta))
+    arrays = load_file(str(folder / "weights.safetensors"))
+    arrays.pop("decoder.0.bias")
+    arrays["extra.weight"] = np.zeros(2, np.float32)
+    save_file(arrays, str(folder / "weights.safetensors"))
+    with pytest.raises(ModelFileError) as info:
+        Detector.load(folder)
+    msg = str(info.value)
+    assert "\n" not in msg and "1 missing (first: decoder.0.bias); 1 unexpected (first: extra.weight)" in msg

@@ -70,6 +70,26 @@ def numpy_state(module: torch.nn.Module) -> dict[str, np.ndarray]:
 
 
 def load_numpy_state(module: torch.nn.Module, arrays: dict[str, np.ndarray], prefix: str = "") -> None:
-    """Load arrays written by ``numpy_state`` (keys may carry ``prefix``); strict about keys."""
+    """Load arrays written by ``numpy_state`` (keys may carry ``prefix``); strict about keys.
+
+    A mismatch raises ``ValueError`` with a one-line message (torch's own lists every tensor on
+    its own line).
+    """
     state = {k[len(prefix):]: torch.from_numpy(np.array(v)) for k, v in arrays.items() if k.startswith(prefix)}
+    expected = module.state_dict()
+    missing = [k for k in expected if k not in state]
+    unexpected = [k for k in state if k not in expected]
+    wrong = [k for k in expected if k in state and tuple(state[k].shape) != tuple(expected[k].shape)]
+    problems = []
+    if missing:
+        problems.append(f"{len(missing)} missing (first: {missing[0]})")
+    if unexpected:
+        problems.append(f"{len(unexpected)} unexpected (first: {unexpected[0]})")
+    if wrong:
+        k = wrong[0]
+        problems.append(
+            f"{len(wrong)} of another shape (first: {k} is {tuple(state[k].shape)} in the file, {tuple(expected[k].shape)} in the model)"
+        )
+    if problems:
+        raise ValueError("arrays " + "; ".join(problems))
     module.load_state_dict(state, strict=True)
