@@ -170,3 +170,13 @@ def test_benchmark_without_simulator_says_so(monkeypatch) -> None:
     monkeypatch.setitem(sys.modules, "vorausad.simulate", None)  # import fails
     res = run("benchmark", "--methods", "mvt-flow")
     assert res.exit_code == 2 and "pass --data FILE" in _err(res)
+
+
+def test_warnings_are_one_line(files, tmp_path) -> None:
+    root, data, _ = files
+    res = run("train", "--data", data, "--method", "pca", "--out", tmp_path / "m", "--param", "n_components=500")
+    assert res.exit_code == 0, res.output
+    text = _err(res)
+    lines = [line for line in text.splitlines() if "n_components=500" in line]
+    assert lines and lines[0].startswith("warning: pca: n_components=500 exceeds the rank"), text
+    assert "det.fit(" not in text and "UserWarning" not in text, text

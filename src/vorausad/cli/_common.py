@@ -51,6 +51,17 @@ def read_results(path: Path) -> Any:
         raise DataError(f"{path} is not a vorausad results file ({exc})") from None
 
 
+def one_line_warnings() -> None:
+    """Show Python warnings as ``warning: <message>`` (one line, no source line) on stderr."""
+    import warnings
+
+    def show(message: Warning | str, category: type[Warning], filename: str, lineno: int, file: Any = None,
+             line: str | None = None) -> None:
+        click.echo(f"warning: {' '.join(str(message).split())}", err=True)
+
+    warnings.showwarning = show
+
+
 def progress() -> Progress:
     """A rich progress bar (description, bar, n/total, elapsed, remaining) on stderr."""
     return Progress(

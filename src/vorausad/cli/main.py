@@ -11,6 +11,9 @@ from vorausad import __version__
 @click.version_option(__version__, prog_name="vorausad")
 def cli() -> None:
     """Anomaly detection on industrial robot machine data (voraus-AD)."""
+    from vorausad.cli._common import one_line_warnings
+
+    one_line_warnings()
 
 
 def _register() -> None:
