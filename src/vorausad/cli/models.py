@@ -14,6 +14,9 @@ from vorausad.cli._common import FORMAT_CHOICE, console, err_console, progress, 
 from vorausad.errors import ConfigError, DataError
 
 PRESET_CHOICE = click.Choice(["quick", "paper"])
+FORMAT_OPTION = click.option("--format", "fmt", type=FORMAT_CHOICE, default="auto", show_default=True, help="Layout of --data.")
+THREADS_OPTION = click.option("--threads", type=click.IntRange(min=1), default=None, help="torch CPU threads.")
+SIGNALS_OPTION = click.option("--signals", default=None, help="Signal group or names (default: all machine signals).")
 
 
 def _set_threads(threads: int | None) -> None:
@@ -169,14 +172,14 @@ def _run_benchmark(data: str | None, fmt: str, methods: str, seeds: int | None, 
 
 _benchmark_options = [
     click.option("--data", type=click.Path(dir_okay=False), default=None, help="Data file; default: the simulated dataset."),
-    click.option("--format", "fmt", type=FORMAT_CHOICE, default="auto", show_default=True, help="Layout of --data."),
+    FORMAT_OPTION,
     click.option("--methods", default="all", show_default=True, help="Comma-separated detector names, or 'all'."),
     click.option("--seeds", type=click.IntRange(min=1), default=None, help="Runs per seeded method (default: quick 1, paper 9)."),
     click.option("--out", type=click.Path(file_okay=False), default=None, help="Results folder (default results/<preset>-<time>)."),
-    click.option("--threads", type=click.IntRange(min=1), default=None, help="torch CPU threads."),
+    THREADS_OPTION,
     click.option("--scale", type=click.FloatRange(min=0.0, min_open=True), default=None,
                  help="Scale of the simulated dataset (default: quick 0.1, paper 1.0)."),
-    click.option("--signals", default=None, help="Signal group or names (default: all machine signals)."),
+    SIGNALS_OPTION,
     click.option("--sim-seed", type=int, default=0, show_default=True, help="Seed of the simulated dataset."),
 ]
 
@@ -223,9 +226,9 @@ def demo(methods: str, out: str | None) -> None:
 @click.option("--preset", type=PRESET_CHOICE, default="paper", show_default=True, help="Hyperparameter preset.")
 @click.option("--param", "params", multiple=True, help="Override a hyperparameter: KEY=VALUE (JSON value); repeatable.")
 @click.option("--seed", type=int, default=None, help="Seed (seeded methods).")
-@click.option("--format", "fmt", type=FORMAT_CHOICE, default="auto", show_default=True, help="Layout of --data.")
-@click.option("--signals", default=None, help="Signal group or names (default: all machine signals).")
-@click.option("--threads", type=click.IntRange(min=1), default=None, help="torch CPU threads.")
+@FORMAT_OPTION
+@SIGNALS_OPTION
+@THREADS_OPTION
 @user_errors
 def train(data: str, method: str, out: str, preset: str, params: tuple[str, ...], seed: int | None, fmt: str,
           signals: str | None, threads: int | None) -> None:
@@ -279,8 +282,8 @@ def _load_for_model(model: str, data: str, fmt: str, signals: str | None) -> tup
 @click.option("--model", required=True, type=click.Path(file_okay=False), help="Model folder from `vorausad train`.")
 @click.option("--data", required=True, type=click.Path(dir_okay=False), help="File to score (both splits).")
 @click.option("--out", required=True, type=click.Path(dir_okay=False), help="CSV of per-cycle scores.")
-@click.option("--format", "fmt", type=FORMAT_CHOICE, default="auto", show_default=True, help="Layout of --data.")
-@click.option("--threads", type=click.IntRange(min=1), default=None, help="torch CPU threads.")
+@FORMAT_OPTION
+@THREADS_OPTION
 @user_errors
 def score(model: str, data: str, out: str, fmt: str, threads: int | None) -> None:
     """Score every cycle of a file with a saved model; write sample, split, labels and score as CSV."""
@@ -303,7 +306,7 @@ def score(model: str, data: str, out: str, fmt: str, threads: int | None) -> Non
 @click.option("--scores", "scores_file", type=click.Path(dir_okay=False), default=None, help="Scores CSV from `vorausad score`.")
 @click.option("--model", type=click.Path(file_okay=False), default=None, help="Model folder (with --data).")
 @click.option("--data", type=click.Path(dir_okay=False), default=None, help="File whose test split is evaluated (with --model).")
-@click.option("--format", "fmt", type=FORMAT_CHOICE, default="auto", show_default=True, help="Layout of --data.")
+@FORMAT_OPTION
 @click.option("--json", "as_json", is_flag=True, help="Print the result as JSON.")
 @user_errors
 def evaluate(scores_file: str | None, model: str | None, data: str | None, fmt: str, as_json: bool) -> None:
