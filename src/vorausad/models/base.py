@@ -213,6 +213,8 @@ class Detector(ABC):
                 if Path(name).name != name or name in (_CONFIG_FILE, _WEIGHTS_FILE):
                     raise ModelFileError(f"cannot store an extra file named '{name}' in a model folder")
                 (tmp / name).write_text(text)
+            for file in tmp.iterdir():  # safetensors writes 0600; the usual file mode instead
+                file.chmod(0o666 & ~umask)
             if target.exists():
                 old = target.with_name(f".{target.name}.old")
                 shutil.rmtree(old, ignore_errors=True)
