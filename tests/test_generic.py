@@ -128,3 +128,10 @@ def test_nan_in_csv_and_unknown_signal(tmp_path):
     assert len(load_episodes(path, nan_policy="drop-cycle").train) == 4
     with pytest.raises(ConfigError, match="did you mean.*torque_1"):
         load_episodes(path, signals=["torque_l"])
+
+
+def test_empty_table(tmp_path):
+    path = tmp_path / "empty.csv"
+    path.write_text("sample,time,torque_1\n")
+    with pytest.raises(DataError, match="has no rows"):
+        load_episodes(path)

@@ -72,5 +72,4 @@ def progress() -> Progress:
         TimeRemainingColumn(),
         console=err_console,
         transient=False,
-        disable=not err_console.is_terminal and False,
     )

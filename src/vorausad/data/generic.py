@@ -70,6 +70,8 @@ def load_episodes(
     except (pa.ArrowInvalid, OSError) as exc:
         raise DataError(f"{source} is not a readable parquet file: {str(exc).splitlines()[0]}") from None
     names = list(table.column_names)
+    if table.num_rows == 0:
+        raise DataError(f"{source} has no rows")
     require_columns(names, [sample_column, time_column], source=source)
     if not 0.0 < train_share < 1.0:
         raise ConfigError(f"train_share must be in (0, 1), got {train_share!r}")
