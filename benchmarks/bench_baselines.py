@@ -16,56 +16,14 @@ included). The LSTM-VAE is timed at 100 Hz and at its paper rate of 10 Hz (every
 from __future__ import annotations
 
 import argparse
-import statistics
 import time
-from dataclasses import replace
 
-import numpy as np
 import torch
 
-from vorausad.data.episodes import Episodes
+from _synthetic import random_cycles
+from vorausad.benchmark.runner import downsample
+from vorausad.evaluate.timing import inference_ms_per_cycle
 from vorausad.models.registry import make_detector
-
-
-def random_episodes(n: int, n_steps: int, n_signals: int, seed: int, hz: float = 100.0) -> Episodes:
-    """(n, n_steps, n_signals) smooth-ish random cycles with 90-100 % real steps."""
-    rng = np.random.default_rng(seed)
-    x = rng.standard_normal((n, n_steps, n_signals), dtype=np.float32)
-    x = np.cumsum(x, axis=1, dtype=np.float32) / np.float32(np.sqrt(n_steps))
-    lengths = rng.integers(int(0.9 * n_steps), n_steps + 1, size=n)
-    mask = np.arange(n_steps)[None, :] < lengths[:, None]
-    x[~mask] = 0.0
-    return Episodes(
-        x=x,
-        mask=mask,
-        anomaly=np.zeros(n, dtype=bool),
-        category=np.full(n, 12, dtype=np.int64),
-        variant=np.full(n, -1, dtype=np.int64),
-        sample_id=np.arange(n, dtype=np.int64),
-        signal_names=tuple(f"s{i}" for i in range(n_signals)),
-        hz=hz,
-    )
-
-
-def downsample(ep: Episodes, divider: int) -> Episodes:
-    """Every ``divider``-th step (the loader's frequency divider), for timing only."""
-    return replace(
-        ep,
-        x=np.ascontiguousarray(ep.x[:, ::divider]),
-        mask=np.ascontiguousarray(ep.mask[:, ::divider]),
-        hz=ep.hz / divider,
-    )
-
-
-def time_score(det, episodes: Episodes, repeats: int) -> float:
-    """Median ms per cycle of ``det.score(episodes)``."""
-    det.score(episodes)  # warm-up
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        det.score(episodes)
-        times.append(time.perf_counter() - t0)
-    return 1000.0 * statistics.median(times) / len(episodes)
 
 
 def main() -> None:
@@ -80,8 +38,8 @@ def main() -> None:
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
 
-    train = random_episodes(args.train, args.steps, args.signals, seed=0)
-    test = random_episodes(args.batch, args.steps, args.signals, seed=1)
+    train = random_cycles(args.train, args.steps, args.signals, seed=0)
+    test = random_cycles(args.batch, args.steps, args.signals, seed=1)
     runs = [
         ("1nn", {}, 1),
         ("pca", {"n_components": min(90, args.train - 1)}, 1),
@@ -102,7 +60,7 @@ def main() -> None:
         t0 = time.perf_counter()
         det.fit(tr)
         fit_s = time.perf_counter() - t0
-        ms = time_score(det, te, args.repeats)
+        ms = inference_ms_per_cycle(det, te, repeats=args.repeats, warmup=1)
         print(f"{name:<10} {tr.hz:>4g}Hz {fit_s:>8.2f} {ms:>10.2f}", flush=True)
 
 

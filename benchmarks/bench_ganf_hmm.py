@@ -19,32 +19,12 @@ from __future__ import annotations
 import argparse
 import time
 
-import numpy as np
 import torch
 
-from vorausad.data.episodes import Episodes
+from _synthetic import random_cycles
 from vorausad.evaluate.timing import inference_ms_per_cycle
 from vorausad.models.ganf import GANFDetector
 from vorausad.models.hmm import HMMDetector
-
-
-def random_cycles(n: int, n_steps: int, n_signals: int, seed: int) -> Episodes:
-    """(n, n_steps, n_signals) random-walk cycles (unit scale) with 90-100 % real steps."""
-    rng = np.random.default_rng(seed)
-    x = np.cumsum(rng.standard_normal((n, n_steps, n_signals), dtype=np.float32), axis=1) / np.float32(np.sqrt(n_steps))
-    lengths = rng.integers(int(0.9 * n_steps), n_steps + 1, size=n)
-    mask = np.arange(n_steps)[None, :] < lengths[:, None]
-    x[~mask] = 0.0
-    return Episodes(
-        x=x.astype(np.float32),
-        mask=mask,
-        anomaly=np.zeros(n, dtype=bool),
-        category=np.full(n, 12, dtype=np.int64),
-        variant=np.full(n, -1, dtype=np.int64),
-        sample_id=np.arange(n, dtype=np.int64),
-        signal_names=tuple(f"s{i}" for i in range(n_signals)),
-        hz=100.0,
-    )
 
 
 def main() -> None:
