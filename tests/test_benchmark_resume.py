@@ -36,3 +36,39 @@ def test_cli_resume(tmp_path):
     assert res.exit_code == 2 and "cannot resume" in res.output
     res = runner.invoke(cli, ["benchmark", "--data", str(data), "--methods", "pca", "--resume"])
     assert res.exit_code == 2 and "--resume needs --out" in res.output
+
+
+class _Interrupt(Exception):
+    pass
+
+
+def test_run_stopped_mid_training_continues_from_its_checkpoint(tmp_path, make_dataset):
+    from vorausad.benchmark.runner import BenchmarkProgress
+
+    class StopAfterFirstEpoch(BenchmarkProgress):
+        def epoch(self, done, total, info):
+            if done == 1:
+                raise _Interrupt
+
+    ds = make_dataset(n_train=10, n_test_normal=6, n_anomalous=6, n_steps=32, n_signals=6, seed=1)
+    tiny = {"cae": {"hidden_channels": 8, "latent_channels": 4}}
+    whole = run_benchmark(ds, ["cae"], preset="quick", overrides=tiny).results.runs[0]
+    ckpts = tmp_path / "checkpoints"
+    try:
+        run_benchmark(ds, ["cae"], preset="quick", overrides=tiny, checkpoint_dir=ckpts, progress=StopAfterFirstEpoch())
+    except _Interrupt:
+        pass
+    assert [p.name for p in ckpts.iterdir()] == ["cae-seed0.pt"]
+    resumed = run_benchmark(ds, ["cae"], preset="quick", overrides=tiny, checkpoint_dir=ckpts).results.runs[0]
+    assert resumed.auroc == whole.auroc
+    assert not any(ckpts.iterdir())
+
+
+def test_cli_refuses_a_fresh_run_over_unfinished_training_state(tmp_path):
+    data = write_official_parquet(tmp_path / "d.parquet", n_train=8, n_test_normal=4, anomalies_per_category=2, categories=(0, 1))
+    out = tmp_path / "run"
+    (out / "checkpoints").mkdir(parents=True)
+    (out / "checkpoints" / "mvt-flow-seed177.pt").write_bytes(b"x")
+    res = CliRunner().invoke(cli, ["benchmark", "--data", str(data), "--methods", "pca", "--out", str(out)])
+    assert res.exit_code == 2
+    assert "holds the training state of an unfinished run: continue it with --resume" in res.output

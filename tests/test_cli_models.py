@@ -180,3 +180,15 @@ def test_warnings_are_one_line(files, tmp_path) -> None:
     lines = [line for line in text.splitlines() if "n_components=500" in line]
     assert lines and lines[0].startswith("warning: pca: n_components=500 exceeds the rank"), text
     assert "det.fit(" not in text and "UserWarning" not in text, text
+
+
+def test_train_with_checkpoint_removes_it_and_rejects_methods_without(files, tmp_path) -> None:
+    _, data, _ = files
+    ckpt = tmp_path / "train-state.pt"
+    res = run("train", "--data", data, "--method", "mvt-flow", "--out", tmp_path / "m", "--threads", "1", *FLOW,
+              "--checkpoint", ckpt)
+    assert res.exit_code == 0, res.output
+    assert (tmp_path / "m" / "model.json").is_file() and not ckpt.exists()
+    res = CliRunner().invoke(cli, ["train", "--data", str(data), "--method", "pca", "--out", str(tmp_path / "p"),
+                                   "--checkpoint", str(ckpt)])
+    assert res.exit_code == 2 and "pca has no resumable training" in res.output

@@ -320,11 +320,12 @@ def test_fft_detector_scores_match_direct(fitted, tiny_data, tmp_path) -> None:
     import json
 
     meta = json.loads((tmp_path / "d" / "model.json").read_text())
-    meta["params"]["conv"] = "fft"
+    other = "direct" if fitted.conv == "fft" else "fft"
+    meta["params"]["conv"] = other
     (tmp_path / "d" / "model.json").write_text(json.dumps(meta))
-    fft = Detector.load(tmp_path / "d")
-    assert fft.conv == "fft"
-    assert np.allclose(fft.score(test), fitted.score(test), rtol=1e-5)
+    swapped = Detector.load(tmp_path / "d")
+    assert swapped.conv == other
+    assert np.allclose(swapped.score(test), fitted.score(test), rtol=1e-5)
 
 
 def test_bf16_only_where_the_cpu_has_bf16_units(tiny_data, monkeypatch) -> None:

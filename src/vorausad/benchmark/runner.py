@@ -21,6 +21,7 @@ import platform
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -195,6 +196,7 @@ def run_benchmark(
     data_info: dict[str, Any] | None = None,
     resume: Results | None = None,
     on_record: Callable[[Results], object] | None = None,
+    checkpoint_dir: str | os.PathLike[str] | None = None,
 ) -> BenchmarkOutcome:
     """Train and evaluate every method (x seeds) and collect the results.
 
@@ -210,6 +212,10 @@ def run_benchmark(
             and every (method, seed) it already holds with the same parameters is skipped.
         on_record: called with the results so far after every finished run (e.g. to save them,
             so that a long benchmark can be interrupted and resumed).
+        checkpoint_dir: where detectors with resumable training (``supports_checkpoint``)
+            keep ``<method>-seed<k>.pt`` while they train; a run stopped mid-training continues
+            from its last finished epoch when the benchmark is started again (``resume``).
+            The reported training time then includes the time before the interruption.
     """
     loader = in_memory_loader(load) if isinstance(load, Dataset) else load
     n_seeds = DEFAULT_SEEDS.get(preset, 1) if n_seeds is None else int(n_seeds)
@@ -275,11 +281,11 @@ def run_benchmark(
             index += 1
             try:
                 start = time.perf_counter()
-                if fit_has_progress:
-                    det.fit(data.train, progress=progress.epoch)  # type: ignore[call-arg]
-                else:
-                    det.fit(data.train)
-                train_s = time.perf_counter() - start
+                fit_kwargs: dict[str, Any] = {"progress": progress.epoch} if fit_has_progress else {}
+                if checkpoint_dir is not None and getattr(cls, "supports_checkpoint", False):
+                    fit_kwargs["checkpoint"] = Path(checkpoint_dir) / f"{name}-seed{seed}.pt"
+                det.fit(data.train, **fit_kwargs)
+                train_s = time.perf_counter() - start + float(getattr(det, "resumed_seconds_", 0.0))
                 _, auroc, ms = evaluate_detector(det, data.test)
             except VorausadError as exc:
                 failures.append(Failure(name, seed, str(exc)))

@@ -149,6 +149,9 @@ def _run_benchmark(data: str | None, fmt: str, methods: str, seeds: int | None, 
     started = time.strftime("%Y%m%d-%H%M%S")
     folder = Path(out) if out else Path("results") / f"{preset}-{started}"
     previous = None
+    checkpoints = folder / "checkpoints"
+    if not resume and any(checkpoints.glob("*.pt")):
+        raise ConfigError(f"{checkpoints} holds the training state of an unfinished run: continue it with --resume, or delete the folder")
     if resume:
         if out is None:
             raise ConfigError("--resume needs --out, the folder of the run to continue")
@@ -158,7 +161,9 @@ def _run_benchmark(data: str | None, fmt: str, methods: str, seeds: int | None, 
         raise ConfigError(f"cannot resume: {folder} was run on {previous.data.get('path')}, not {info.get('path')}")
     with progress() as bar:
         outcome = run_benchmark(load, names, preset=preset, n_seeds=seeds, progress=_RichProgress(bar), data_info=info,  # type: ignore[arg-type]
-                                resume=previous, on_record=lambda res: res.save(folder))
+                                resume=previous, on_record=lambda res: res.save(folder), checkpoint_dir=checkpoints)
+    if checkpoints.is_dir() and not any(checkpoints.iterdir()):
+        checkpoints.rmdir()
     results = outcome.results
     if results.runs:
         _print_results(results, f"AUROC % per category ({preset} preset)")
@@ -204,8 +209,9 @@ def benchmark(data: str | None, fmt: str, methods: str, seeds: int | None, out: 
               scale: float | None, signals: str | None, sim_seed: int, preset: str, resume: bool) -> None:
     """Train and evaluate methods x seeds; print the paper-style AUROC table and write CSV/JSON/Markdown.
 
-    Results are saved after every finished run, so a long benchmark can be stopped and continued
-    with --resume.
+    Results are saved after every finished run, and MVT-Flow / CAE / LSTM-VAE save their training
+    state after every epoch (OUT/checkpoints), so a long benchmark can be stopped at any time and
+    continued with --resume, mid-training included.
     """
     _run_benchmark(data, fmt, methods, seeds, preset, out, threads, scale, signals, sim_seed, resume)
 
@@ -229,9 +235,12 @@ def demo(methods: str, out: str | None) -> None:
 @FORMAT_OPTION
 @SIGNALS_OPTION
 @THREADS_OPTION
+@click.option("--checkpoint", type=click.Path(dir_okay=False), default=None,
+              help="Save the training state here after every epoch; run the same command again to continue "
+                   "an interrupted training (mvt-flow, cae, lstm-vae).")
 @user_errors
 def train(data: str, method: str, out: str, preset: str, params: tuple[str, ...], seed: int | None, fmt: str,
-          signals: str | None, threads: int | None) -> None:
+          signals: str | None, threads: int | None, checkpoint: str | None) -> None:
     """Train METHOD on the normal training cycles of a file and save the model folder."""
     from vorausad.benchmark.single import build_detector, save_model
     from vorausad.models.base import check_save_target
@@ -242,6 +251,11 @@ def train(data: str, method: str, out: str, preset: str, params: tuple[str, ...]
     if seed is not None:
         overrides["seed"] = seed
     det, divider = build_detector(method, preset=preset, params=overrides)
+    fit_kwargs: dict[str, Any] = {}
+    if checkpoint is not None:
+        if not getattr(det, "supports_checkpoint", False):
+            raise ConfigError(f"{method} has no resumable training; --checkpoint works with mvt-flow, cae and lstm-vae")
+        fit_kwargs["checkpoint"] = checkpoint
     load, info = _loader(data, fmt, signals, 1.0, 0)
     ds = load(divider)
     start = time.perf_counter()
@@ -254,11 +268,11 @@ def train(data: str, method: str, out: str, preset: str, params: tuple[str, ...]
             def cb(done: int, total: int, info_: dict[str, float]) -> None:
                 bar.update(task, completed=done, total=total)
 
-            det.fit(ds.train, progress=cb)  # type: ignore[call-arg]
+            det.fit(ds.train, progress=cb, **fit_kwargs)  # type: ignore[call-arg]
         else:
             bar.add_task(f"training {method}", total=None)
-            det.fit(ds.train)
-    seconds = time.perf_counter() - start
+            det.fit(ds.train, **fit_kwargs)
+    seconds = time.perf_counter() - start + float(getattr(det, "resumed_seconds_", 0.0))
     path = save_model(det, out, ds.scaler, {**info, "frequency_divider": divider, "train_seconds": seconds,
                                              "n_train": len(ds.train), "preset": preset})
     console.print(f"trained {method} on {len(ds.train)} cycles in {seconds:.1f} s -> {path}")

@@ -10,6 +10,7 @@ import torch
 
 from vorausad.data.episodes import Episodes
 from vorausad.errors import TrainingError
+from vorausad.models._checkpoint import TrainingCheckpoint, rng_state, set_rng_state
 from vorausad.models._torch import as_tensors, batches, load_numpy_state
 
 #: ``progress(done_epochs, total_epochs, info)`` after every epoch; ``info`` holds at least
@@ -41,16 +42,31 @@ def train_epochs(
     generator: torch.Generator,
     scheduler: torch.optim.lr_scheduler.LRScheduler | None = None,
     progress: ProgressFn | None = None,
+    checkpoint: TrainingCheckpoint | None = None,
 ) -> list[float]:
     """Plain minibatch training over ``range(n)``; returns the weighted mean loss per epoch.
 
     Each epoch shuffles the cycles with ``generator``, takes one optimiser step per batch,
     stops with ``TrainingError`` at the first non-finite loss, steps ``scheduler`` (if any)
-    and reports to ``progress``. ``net`` is left in eval mode.
+    and reports to ``progress``. With ``checkpoint`` the state is saved after every epoch, a
+    saved state is continued from, and the file is removed at the end. ``net`` is left in
+    eval mode.
     """
     history: list[float] = []
+    first_epoch = 0
+    saved = None if checkpoint is None else checkpoint.load()
+    if saved is not None:
+        net.load_state_dict(saved["network"])
+        opt.load_state_dict(saved["optimizer"])
+        if scheduler is not None:
+            scheduler.load_state_dict(saved["scheduler"])
+        set_rng_state(generator, saved["rng"])
+        history = [float(v) for v in saved["history"]]
+        first_epoch = int(saved["epoch"])
+        if progress is not None and first_epoch:
+            progress(first_epoch, epochs, {"loss": history[-1]})
     net.train()
-    for epoch in range(epochs):
+    for epoch in range(first_epoch, epochs):
         total, weight = 0.0, 0.0
         for idx in batches(n, batch_size, shuffle=True, generator=generator):
             loss, n_real = batch_loss(idx)
@@ -64,9 +80,17 @@ def train_epochs(
         if scheduler is not None:
             scheduler.step()
         history.append(total / max(weight, 1.0))
+        if checkpoint is not None:
+            checkpoint.save({
+                "network": net.state_dict(), "optimizer": opt.state_dict(),
+                "scheduler": None if scheduler is None else scheduler.state_dict(),
+                "rng": rng_state(generator), "history": history, "epoch": epoch + 1,
+            })
         if progress is not None:
             progress(epoch + 1, epochs, {"loss": history[-1]})
     net.eval()
+    if checkpoint is not None:
+        checkpoint.remove()
     return history
 
 

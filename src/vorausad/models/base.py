@@ -19,6 +19,9 @@ on them):
 - ``fit(train, *, progress=None)`` may take a ``progress(done, total, info)`` callback, called
   once per epoch with ``info["loss"]`` (and e.g. ``"val_loss"``); callers pass it only when
   ``fit``'s signature has it.
+- ``supports_checkpoint = True`` detectors also take ``fit(train, *, checkpoint=PATH)``: the
+  training state is saved there after every epoch and an interrupted fit continues from it
+  (``models._checkpoint``; MVT-Flow, CAE, LSTM-VAE).
 - ``has_timestep_scores = True`` where ``score_timesteps`` gives (N, T) per-step scores, 0 on
   padding (for most methods their sum over time is ``score``; HMM: the worst window covering
   the step); otherwise it raises ``NotImplementedError``.
@@ -71,6 +74,8 @@ class Detector(ABC):
     name: ClassVar[str] = ""
     has_timestep_scores: ClassVar[bool] = False
     deterministic: ClassVar[bool] = False
+    #: True where ``fit`` takes ``checkpoint=PATH`` (resumable training, see the module docstring).
+    supports_checkpoint: ClassVar[bool] = False
     #: constructor kwargs per preset ("quick" / "paper"); see the module docstring.
     presets: ClassVar[dict[str, dict[str, Any]]] = {"quick": {}, "paper": {}}
 

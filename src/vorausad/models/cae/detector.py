@@ -22,6 +22,7 @@ Choices made here (not fixed by the paper):
 
 from __future__ import annotations
 
+import os
 from typing import Any, ClassVar
 
 import numpy as np
@@ -29,6 +30,7 @@ import torch
 
 from vorausad.data.episodes import Episodes
 from vorausad.errors import ConfigError
+from vorausad.models._checkpoint import TrainingCheckpoint
 from vorausad.models._torch import as_tensors, numpy_state, seed_everything
 from vorausad.models._training import ProgressFn, masked_step_scores, restore_network, train_epochs
 from vorausad.models.base import Detector
@@ -57,6 +59,7 @@ class CAEDetector(Detector):
     name: ClassVar[str] = "cae"
     has_timestep_scores: ClassVar[bool] = True
     deterministic: ClassVar[bool] = False
+    supports_checkpoint: ClassVar[bool] = True
     #: "quick": a narrow network, 3 epochs at a higher learning rate, no decay (seconds on the
     #: small simulated set).
     presets: ClassVar[dict[str, dict[str, Any]]] = {
@@ -109,7 +112,9 @@ class CAEDetector(Detector):
         )
 
     # -- fit ------------------------------------------------------------------------------------
-    def fit(self, train: Episodes, *, progress: ProgressFn | None = None) -> CAEDetector:
+    def fit(
+        self, train: Episodes, *, progress: ProgressFn | None = None, checkpoint: str | os.PathLike[str] | None = None
+    ) -> CAEDetector:
         """Train the autoencoder on the normal cycles of ``train``."""
         self._check_params()
         self._remember_data(train)
@@ -127,10 +132,13 @@ class CAEDetector(Detector):
             n_real = m.sum() * n_sig
             return ((net(x) - x).square() * m).sum() / n_real.clamp_min(1), n_real
 
+        ckpt = None if checkpoint is None else TrainingCheckpoint(checkpoint, self.name, self.get_params(), train)
         self.loss_history_: list[float] = train_epochs(
             "cae", net, opt, len(train), batch_loss,
             epochs=int(self.epochs), batch_size=int(self.batch_size), generator=gen, scheduler=sched, progress=progress,
+            checkpoint=ckpt,
         )
+        self.resumed_seconds_ = 0.0 if ckpt is None else ckpt.prior_seconds
         self.network_ = net
         return self
 

@@ -23,12 +23,14 @@ Choices made here (not fixed by the paper):
 
 from __future__ import annotations
 
+import os
 from typing import Any, ClassVar
 
 import numpy as np
 import torch
 
 from vorausad.data.episodes import Episodes
+from vorausad.models._checkpoint import TrainingCheckpoint
 from vorausad.models._torch import as_tensors, numpy_state, seed_everything
 from vorausad.models._training import ProgressFn, masked_step_scores, restore_network, train_epochs
 from vorausad.models.base import Detector
@@ -54,6 +56,7 @@ class LSTMVAEDetector(Detector):
     name: ClassVar[str] = "lstm-vae"
     has_timestep_scores: ClassVar[bool] = True
     deterministic: ClassVar[bool] = False
+    supports_checkpoint: ClassVar[bool] = True
     #: both presets run at 10 Hz like the paper; "quick" trains 3 epochs.
     presets: ClassVar[dict[str, dict[str, Any]]] = {
         "quick": {"epochs": 3, "frequency_divider": 10},
@@ -95,7 +98,9 @@ class LSTMVAEDetector(Detector):
         )
 
     # -- fit ------------------------------------------------------------------------------------
-    def fit(self, train: Episodes, *, progress: ProgressFn | None = None) -> LSTMVAEDetector:
+    def fit(
+        self, train: Episodes, *, progress: ProgressFn | None = None, checkpoint: str | os.PathLike[str] | None = None
+    ) -> LSTMVAEDetector:
         """Train the VAE on the normal cycles of ``train``."""
         self._check_params()
         self._remember_data(train)
@@ -111,10 +116,13 @@ class LSTMVAEDetector(Detector):
             n_real = m.sum()
             return ((nll + kl) * m).sum() / n_real.clamp_min(1), n_real
 
+        ckpt = None if checkpoint is None else TrainingCheckpoint(checkpoint, self.name, self.get_params(), train)
         self.loss_history_: list[float] = train_epochs(
             "lstm-vae", net, opt, len(train), batch_loss,
             epochs=int(self.epochs), batch_size=int(self.batch_size), generator=gen, progress=progress,
+            checkpoint=ckpt,
         )
+        self.resumed_seconds_ = 0.0 if ckpt is None else ckpt.prior_seconds
         self.network_ = net
         return self
 

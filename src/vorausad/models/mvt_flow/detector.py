@@ -16,6 +16,7 @@ down in ``vorausad.models.base``.
 from __future__ import annotations
 
 import math
+import os
 import time
 from typing import Any, ClassVar
 
@@ -25,6 +26,7 @@ import torch
 from vorausad.data.episodes import Episodes
 from vorausad.errors import ConfigError, DataError, TrainingError
 from vorausad.models import _torch
+from vorausad.models._checkpoint import TrainingCheckpoint, rng_state, set_rng_state
 from vorausad.models._training import ProgressFn, restore_network
 from vorausad.models.base import Detector
 from vorausad.models.mvt_flow.network import MVTFlow
@@ -59,15 +61,17 @@ class MVTFlowDetector(Detector):
         precision: "fp32"; "bf16" = bf16 autocast for the convolutions with s, t, the affine
             steps and the log-det in fp32, used only where the CPU has native bf16 units
             (``_torch.bf16_fast()``), else fp32; "auto" = bf16 where fast, fp32 elsewhere.
-        conv: "direct" = torch's Conv1d; "fft" = the wide first convolution by overlap-save
-            FFTs (``network.fft_conv1d``): the same function up to float rounding (~1e-6
-            relative), about 2x faster on CPU for kernel 13 / dilation 2 (see
-            ``benchmarks/bench_mvt_flow.py``). Ignored under bf16 autocast.
+        conv: "fft" (default) = the wide first convolution by overlap-save FFTs
+            (``network.fft_conv1d``); "direct" = torch's Conv1d. The same function up to float
+            rounding (~1e-6 relative; equal AUROC in ``benchmarks/mvt_flow_conv_paths.py``);
+            FFT trains 1.4x faster on this project's 2-core CPU for kernel 13 / dilation 2
+            (``benchmarks/bench_mvt_flow.py``). Ignored under bf16 autocast.
     """
 
     name: ClassVar[str] = "mvt-flow"
     has_timestep_scores: ClassVar[bool] = True
     deterministic: ClassVar[bool] = False
+    supports_checkpoint: ClassVar[bool] = True
     presets: ClassVar[dict[str, dict[str, Any]]] = {
         "paper": {},
         # Laptop / CI setting for the quick benchmark (~95 simulated training cycles at 100 Hz):
@@ -104,7 +108,7 @@ class MVTFlowDetector(Detector):
         validation_fraction: float = 0.0,
         patience: int | None = None,
         precision: str = "fp32",
-        conv: str = "direct",
+        conv: str = "fft",
     ) -> None:
         self.n_blocks = int(n_blocks)
         self.scale = int(scale)
@@ -160,8 +164,15 @@ class MVTFlowDetector(Detector):
         return self.precision in ("bf16", "auto") and _torch.bf16_fast()
 
     # -- training -------------------------------------------------------------------------------
-    def fit(self, train: Episodes, *, progress: ProgressFn | None = None) -> MVTFlowDetector:
-        """Train on normal cycles ``train`` (x: (N, T, S)); returns self."""
+    def fit(
+        self, train: Episodes, *, progress: ProgressFn | None = None, checkpoint: str | os.PathLike[str] | None = None
+    ) -> MVTFlowDetector:
+        """Train on normal cycles ``train`` (x: (N, T, S)); returns self.
+
+        ``checkpoint``: a file for the training state after every epoch; an interrupted fit
+        called again with the same file, parameters and data continues where it stopped
+        (see ``vorausad.models._checkpoint``). The file is removed when training ends.
+        """
         self._remember_data(train)
         if train.n_signals < 2:
             raise DataError(f"mvt-flow needs at least 2 signals, the data has {train.n_signals}")
@@ -180,9 +191,26 @@ class MVTFlowDetector(Detector):
         sched = torch.optim.lr_scheduler.MultiStepLR(opt, milestones=list(self.decay_epochs), gamma=self.lr_decay)
         history: dict[str, list[float]] = {"loss": [], "val_loss": []}
         best_val, best_state, since_best = math.inf, None, 0
-        start = time.perf_counter()
+        ckpt = None if checkpoint is None else TrainingCheckpoint(checkpoint, self.name, self.get_params(), train)
+        saved = None if ckpt is None else ckpt.load()
+        first_epoch, prior_seconds, stopped = 0, 0.0, False
+        if saved is not None:
+            net.load_state_dict(saved["network"])
+            opt.load_state_dict(saved["optimizer"])
+            sched.load_state_dict(saved["scheduler"])
+            set_rng_state(gen, saved["rng"])
+            history = {k: [float(v) for v in vals] for k, vals in saved["history"].items()}
+            best_val, best_state, since_best = float(saved["best_val"]), saved["best_state"], int(saved["since_best"])
+            first_epoch, prior_seconds, stopped = int(saved["epoch"]), ckpt.prior_seconds, bool(saved["stopped"])
+            if progress is not None and first_epoch:
+                progress(first_epoch, self.epochs, {k: v[-1] for k, v in history.items() if v})
+        self.resumed_from_epoch_ = first_epoch
+        self.resumed_seconds_ = prior_seconds
+        start = time.perf_counter() - prior_seconds
         net.train()
-        for epoch in range(self.epochs):
+        for epoch in range(first_epoch, self.epochs):
+            if stopped:
+                break
             total, count = 0.0, 0
             for bidx in _torch.batches(len(tr_idx), self.batch_size, shuffle=True, generator=gen):
                 idx = tr_idx[bidx]
@@ -214,10 +242,15 @@ class MVTFlowDetector(Detector):
                 else:
                     since_best += 1
                 net.train()
+            stopped = self.patience is not None and bool(n_val) and since_best >= self.patience
+            if ckpt is not None:
+                ckpt.save({
+                    "network": net.state_dict(), "optimizer": opt.state_dict(), "scheduler": sched.state_dict(),
+                    "rng": rng_state(gen), "history": history, "best_val": best_val, "best_state": best_state,
+                    "since_best": since_best, "epoch": epoch + 1, "stopped": stopped,
+                })
             if progress is not None:
                 progress(epoch + 1, self.epochs, info)
-            if self.patience is not None and n_val and since_best >= self.patience:
-                break
         if self.patience is not None and best_state is not None:
             net.load_state_dict(best_state)
         net.eval()
@@ -225,6 +258,8 @@ class MVTFlowDetector(Detector):
         self.history_ = history
         self.train_seconds_ = time.perf_counter() - start
         self.precision_used_ = "bf16" if bf16 else "fp32"
+        if ckpt is not None:
+            ckpt.remove()
         return self
 
     def _mean_nll(self, net: MVTFlow, x: torch.Tensor, m: torch.Tensor, bf16: bool) -> float:
