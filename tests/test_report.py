@@ -64,3 +64,30 @@ def test_report_on_a_broken_results_json_is_one_line(tmp_path, body):
     assert out.exit_code == 2, out.output
     lines = out.output.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("error: ") and "is not a vorausad results file" in lines[0]
+
+
+def test_report_merges_runs_done_apart(tmp_path):
+    res = _results()
+    base = Results(runs=[r for r in res.runs if r.method == "1nn"], config={"preset": "paper", "methods": ["1nn"]},
+                   data={"path": "/data/x.parquet"})
+    flow = Results(runs=[r for r in res.runs if r.method == "mvt-flow"], config={"preset": "paper", "methods": ["mvt-flow"]},
+                   data={"path": "/data/x.parquet"})
+    base.save(tmp_path / "a")
+    flow.save(tmp_path / "b")
+    out = CliRunner().invoke(cli, ["report", str(tmp_path / "a"), str(tmp_path / "b"), "--out", str(tmp_path / "all")])
+    assert out.exit_code == 0, out.output
+    merged = json.loads((tmp_path / "all" / "results.json").read_text())
+    assert [r["method"] for r in merged["runs"]] == ["1nn", "mvt-flow", "mvt-flow"]
+    assert merged["config"]["methods"] == ["1nn", "mvt-flow"]
+    assert (tmp_path / "all" / "time_vs_auroc.png").is_file() and (tmp_path / "all" / "results.md").is_file()
+    # several folders need --out; the same run twice, another preset or another data file is refused
+    out = CliRunner().invoke(cli, ["report", str(tmp_path / "a"), str(tmp_path / "b")])
+    assert out.exit_code == 2 and "--out" in out.output
+    out = CliRunner().invoke(cli, ["report", str(tmp_path / "a"), str(tmp_path / "a"), "--out", str(tmp_path / "x")])
+    assert out.exit_code == 2 and "1nn is in more than one part" in out.output
+    Results(runs=flow.runs, config={"preset": "quick"}, data={"path": "/data/x.parquet"}).save(tmp_path / "c")
+    out = CliRunner().invoke(cli, ["report", str(tmp_path / "a"), str(tmp_path / "c"), "--out", str(tmp_path / "x")])
+    assert out.exit_code == 2 and "used preset 'quick'" in out.output
+    Results(runs=flow.runs, config={"preset": "paper"}, data={"path": "/data/y.parquet"}).save(tmp_path / "d")
+    out = CliRunner().invoke(cli, ["report", str(tmp_path / "a"), str(tmp_path / "d"), "--out", str(tmp_path / "x")])
+    assert out.exit_code == 2 and "ran on /data/y.parquet" in out.output

@@ -1,4 +1,4 @@
-"""``vorausad report RESULTS_DIR``: figure and paper comparison for a benchmark run."""
+"""``vorausad report RESULTS_DIR [MORE ...]``: figure and paper comparison for benchmark runs (merged)."""
 
 from __future__ import annotations
 
@@ -8,23 +8,44 @@ import click
 
 from vorausad._io import atomic_write_text
 from vorausad.cli._common import console, read_results, user_errors
-from vorausad.errors import DataError
+from vorausad.errors import ConfigError, DataError
 
 
 @click.command("report")
-@click.argument("results_dir", type=click.Path(file_okay=False, path_type=Path))
+@click.argument("results_dirs", nargs=-1, required=True, type=click.Path(file_okay=False, path_type=Path))
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,
+              help="Folder for the merged results, figure and comparison (needed with several RESULTS_DIRS).")
 @user_errors
-def report(results_dir: Path) -> None:
-    """Write time_vs_auroc.png and paper_comparison.md into RESULTS_DIR (from its results.json)."""
+def report(results_dirs: tuple[Path, ...], out: Path | None) -> None:
+    """Write time_vs_auroc.png and paper_comparison.md for benchmark results.
+
+    One RESULTS_DIR: written into it (from its results.json). Several: their runs (same data,
+    same preset, e.g. a long MVT-Flow run done apart from the baselines) are merged into --out
+    as results.json/.csv/.md/.txt, with the figure and the comparison.
+    """
+    from vorausad.evaluate.results import merge_results
     from vorausad.report.figures import plot_time_vs_auroc
     from vorausad.report.paper_comparison import comparison_markdown
 
-    path = results_dir / "results.json"
-    if not path.is_file():
-        raise DataError(f"{results_dir} holds no results.json (run vorausad benchmark --out {results_dir})")
-    results = read_results(path)
-    fig = plot_time_vs_auroc(results, results_dir / "time_vs_auroc.png")
+    parts = []
+    for folder in results_dirs:
+        path = folder / "results.json"
+        if not path.is_file():
+            raise DataError(f"{folder} holds no results.json (run vorausad benchmark --out {folder})")
+        parts.append(read_results(path))
+    if len(parts) == 1 and out is None:
+        results, target = parts[0], results_dirs[0]
+    else:
+        if out is None:
+            raise ConfigError("several results folders are merged: name the folder for the merged results with --out")
+        try:
+            results = merge_results(parts)
+        except ValueError as exc:
+            raise DataError(f"cannot merge {', '.join(map(str, results_dirs))}: {exc}") from None
+        target = out
+        results.save(target)
+    fig = plot_time_vs_auroc(results, target / "time_vs_auroc.png")
     md = comparison_markdown(results)
-    atomic_write_text(results_dir / "paper_comparison.md", md)
+    atomic_write_text(target / "paper_comparison.md", md)
     console.print(md)
-    console.print(f"wrote {fig} and {results_dir / 'paper_comparison.md'}")
+    console.print(f"wrote {fig} and {target / 'paper_comparison.md'}")

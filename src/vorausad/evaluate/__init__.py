@@ -10,7 +10,7 @@ from vorausad.evaluate.auroc import (
     roc_auc,
     row_order,
 )
-from vorausad.evaluate.results import Results, RunRecord
+from vorausad.evaluate.results import Results, RunRecord, merge_results
 from vorausad.evaluate.timing import Timer, inference_ms_per_cycle
 
 __all__ = [
@@ -23,6 +23,7 @@ __all__ = [
     "aggregate_seeds",
     "category_label",
     "inference_ms_per_cycle",
+    "merge_results",
     "per_category_auroc",
     "roc_auc",
     "row_order",
