@@ -119,10 +119,51 @@ def test_fit_scores_shapes(fitted, make_episodes):
     ts = fitted.score_timesteps(test)
     assert s.shape == (7,) and s.dtype == np.float64 and np.isfinite(s).all()
     assert ts.shape == (7, 60) and np.isfinite(ts).all()
+    assert np.all(ts.max(axis=1) >= s - 1e-12)  # the cycle score is the mean window score
+    assert fitted.means_.shape == (3, 4) and fitted.variances_.shape == (3, 4)
+    assert fitted.dist_mean_.shape == (3, 4) and np.all(fitted.dist_std_ > 0)
+    np.testing.assert_allclose(fitted.transmat_.sum(axis=1), 1.0)
+
+
+def test_raw_distances_without_calibration(make_episodes):
+    """calibration_cycles=0, mean over signals, max over windows: plain Hellinger distances in [0, 1]."""
+    from conftest import episodes_factory
+
+    train = episodes_factory(n_normal=10, n_anomalous=0, n_steps=60, n_signals=4, seed=0)
+    raw = HMMDetector(**TINY, seed=1, calibration_cycles=0, signal_reduce="mean", window_reduce="max").fit(train)
+    test = make_episodes(n_normal=4, n_anomalous=3, n_steps=60, n_signals=4, seed=1)
+    s, ts = raw.score(test), raw.score_timesteps(test)
     assert np.all((s >= 0) & (s <= 1))
     np.testing.assert_allclose(ts.max(axis=1), s)
-    assert fitted.means_.shape == (3, 4) and fitted.variances_.shape == (3, 4)
-    np.testing.assert_allclose(fitted.transmat_.sum(axis=1), 1.0)
+    np.testing.assert_array_equal(raw.dist_mean_, 0.0)
+    # one window by hand: count-weighted mean over states of the per-signal mean distance
+    obs = test.x[0].astype(np.float64)
+    states = raw.decode_online(obs)
+    w = obs[: raw.window]
+    total = 0.0
+    for k in np.unique(states[: raw.window]):
+        part = w[states[: raw.window] == k]
+        v = (((part - part.mean(0)) ** 2).sum(0) + raw.variances_[k]) / (len(part) + 1.0)
+        total += len(part) * hellinger_diag(raw.means_[k], raw.variances_[k], part.mean(0), np.maximum(v, raw.min_covar))
+    _, _, win = raw._window_scores(obs)
+    assert win[0] == pytest.approx(total / raw.window, rel=1e-9)
+
+
+def test_calibration_statistics_are_the_normal_mean_and_std(make_episodes):
+    train = make_episodes(n_normal=8, n_anomalous=0, n_steps=60, n_signals=4, seed=11)
+    det = HMMDetector(**TINY, seed=2, max_fit_cycles=None, calibration_cycles=3).fit(train)
+    # every training cycle went into the fit, so the first three calibrate
+    n_sum, s1, s2 = np.zeros(det.n_states_), np.zeros((det.n_states_, 4)), np.zeros((det.n_states_, 4))
+    for i in range(3):
+        _, _, n, d = det._window_distances(train.x[i].astype(np.float64))
+        n_sum += n.sum(0)
+        s1 += (n[..., None] * d).sum(0)
+        s2 += (n[..., None] * d**2).sum(0)
+    seen = n_sum >= det.window
+    assert seen.any()
+    mean = s1[seen] / n_sum[seen, None]
+    np.testing.assert_allclose(det.dist_mean_[seen], mean, rtol=1e-9)
+    np.testing.assert_allclose(det.dist_std_[seen], np.sqrt(s2[seen] / n_sum[seen, None] - mean**2) + 1e-3, rtol=1e-6)
 
 
 def test_obvious_anomaly_scores_above_normals(fitted, make_episodes):
@@ -170,5 +211,9 @@ def test_bad_input(fitted, make_episodes):
         HMMDetector(n_states="aic").fit(train)
     with pytest.raises(ConfigError):
         HMMDetector(bic_range=(5, 2)).fit(train)
+    with pytest.raises(ConfigError, match="signal_reduce and window_reduce must be one of max, mean"):
+        HMMDetector(signal_reduce="median").fit(train)
+    with pytest.raises(ConfigError, match="calibration_cycles must be >= 0"):
+        HMMDetector(calibration_cycles=-1).fit(train)
     with pytest.raises(ModelFileError):
         fitted.score(make_episodes(n_normal=2, n_anomalous=0, n_steps=60, n_signals=5))

@@ -15,13 +15,33 @@ steps' observations (mean; variance shrunk towards the state's emission variance
 ``v = (sum (x - m)^2 + shrinkage * var_k) / (n_k + shrinkage)``, floored at ``min_covar``) and
 compared with the state's emission Gaussian by the Hellinger distance ``H_k``.
 
+Calibration (fit): ``calibration_cycles`` training normals *not* used for the HMM fit (seeded;
+the fit cycles themselves when the training set has no others) are scored window by window;
+their distances give every (state, signal) a normal mean ``mu`` and std ``sd`` (weighted by
+the steps spent in the state; a state seen in fewer than ``window`` steps takes the statistics
+pooled over states). A distance is then read as ``z = (H - mu) / sd``: "how unusual is this
+window for this state and this signal". ``calibration_cycles=0`` keeps raw distances.
+
 Exact aggregation:
 
+* per state: ``signal_reduce`` (default "max") of ``z`` over signals;
 * window score = count-weighted mean over the states decoded in the window,
-  ``sum_k (n_k / n) H_k`` (n = window length);
-* ``score`` (per cycle) = the maximum window score over the cycle;
+  ``sum_k (n_k / n) z_k`` (n = window length);
+* ``score`` (per cycle) = ``window_reduce`` (default "mean") of the window scores;
 * ``score_timesteps`` = for each real step the maximum score of the windows that contain it
-  (0 on padding); its maximum over time is ``score``.
+  (0 on padding).
+
+Why these defaults (chosen on a development set, never on a benchmark's test split): raw
+per-signal distances averaged over 130 signals and maximised over windows (this module's
+first version; ``calibration_cycles=0, signal_reduce="mean", window_reduce="max"``) gave
+69.9 % on the full-scale simulated benchmark against the paper's 87.4 %. Normal windows of
+some states are far from their emission Gaussian at every cycle (a state spans a whole motion
+segment), and the per-cycle maximum then mostly measures those segments. On a separate
+simulated development set (simulator seed 1, scale 0.2: 190 training and 237 test cycles; the
+benchmark uses seed 0), k = 7, ``python benchmarks/hmm_aggregation.py`` gives mean AUROC
+(signal_reduce / window_reduce): raw distances mean/max 67.7, mean/mean 71.2, max/max 78.0,
+max/mean 76.5; calibrated mean/max 71.6, mean/mean 85.0, max/max 92.1, max/mean 93.5. The
+last one is the default.
 
 Hellinger distance (``hellinger``): ``"per_signal"`` (default) is the mean over signals of the
 1-D Hellinger distances; ``"joint"`` is the distance of the S-dimensional diagonal Gaussians,
@@ -66,6 +86,8 @@ from vorausad.models.base import Detector
 
 _COVARIANCE_TYPES = ("diag", "spherical")
 _HELLINGER = ("per_signal", "joint")
+_REDUCE = ("max", "mean")
+_STD_FLOOR = 1e-3  # distances lie in [0, 1]: keeps a constant (state, signal) from dividing by 0
 
 
 def hellinger_diag(
@@ -77,11 +99,18 @@ def hellinger_diag(
     ``sqrt(1 - BC_d)`` with ``BC_d = sqrt(2 s1 s2 / (s1^2 + s2^2)) exp(-(m1 - m2)^2 / (4 (s1^2 + s2^2)))``;
     ``per_signal=False``: the joint distance ``sqrt(1 - prod_d BC_d)``. Returns shape ``(...)``.
     """
+    if per_signal:
+        return hellinger_distances(mean1, var1, mean2, var2).mean(axis=-1)
     v_sum = var1 + var2
     log_bc = 0.5 * (np.log(2.0) + 0.5 * (np.log(var1) + np.log(var2)) - np.log(v_sum)) - (mean1 - mean2) ** 2 / (4.0 * v_sum)
-    if per_signal:
-        return np.sqrt(np.clip(-np.expm1(log_bc), 0.0, 1.0)).mean(axis=-1)
     return np.sqrt(np.clip(-np.expm1(log_bc.sum(axis=-1)), 0.0, 1.0))
+
+
+def hellinger_distances(mean1: np.ndarray, var1: np.ndarray, mean2: np.ndarray, var2: np.ndarray) -> np.ndarray:
+    """1-D Hellinger distances per signal between diagonal Gaussians: shape of the broadcast inputs."""
+    v_sum = var1 + var2
+    log_bc = 0.5 * (np.log(2.0) + 0.5 * (np.log(var1) + np.log(var2)) - np.log(v_sum)) - (mean1 - mean2) ** 2 / (4.0 * v_sum)
+    return np.sqrt(np.clip(-np.expm1(log_bc), 0.0, 1.0))
 
 
 def n_hmm_parameters(n_states: int, n_features: int, covariance_type: str) -> int:
@@ -105,10 +134,16 @@ class HMMDetector(Detector):
         shrinkage: pseudo-count pulling a window's variance towards the emission variance.
         hellinger: ``"per_signal"`` (mean of 1-D distances) or ``"joint"`` (S-dimensional).
         max_fit_cycles: at most this many training cycles (seeded subset) for the fit (None = all).
-        seed: seeds the subset and hmmlearn's ``random_state``.
+        calibration_cycles: at most this many other training cycles whose window distances
+            give each (state, signal) its normal mean and std; 0 = raw distances.
+        signal_reduce: "max" or "mean" over signals of the (standardised) distances.
+        window_reduce: "mean" or "max" over a cycle's window scores (the cycle score).
+        seed: seeds the subsets and hmmlearn's ``random_state``.
 
     Learned state: ``n_states_``, ``startprob_`` (k,), ``transmat_`` (k, k), ``means_`` (k, S),
-    ``variances_`` (k, S), ``hmm_`` (the rebuilt ``GaussianHMM``), ``bic_`` ({k: BIC}).
+    ``variances_`` (k, S), ``hmm_`` (the rebuilt ``GaussianHMM``), ``bic_`` ({k: BIC}),
+    ``dist_mean_`` / ``dist_std_`` (k, S) (or (k, 1) for the joint distance) normal distance
+    statistics from the calibration cycles (0 / 1 without calibration).
     """
 
     name: ClassVar[str] = "hmm"
@@ -134,6 +169,9 @@ class HMMDetector(Detector):
         shrinkage: float = 1.0,
         hellinger: str = "per_signal",
         max_fit_cycles: int | None = 100,
+        calibration_cycles: int = 50,
+        signal_reduce: str = "max",
+        window_reduce: str = "mean",
         seed: int = 0,
     ) -> None:
         self.n_states = n_states
@@ -147,6 +185,9 @@ class HMMDetector(Detector):
         self.shrinkage = shrinkage
         self.hellinger = hellinger
         self.max_fit_cycles = max_fit_cycles
+        self.calibration_cycles = calibration_cycles
+        self.signal_reduce = signal_reduce
+        self.window_reduce = window_reduce
         self.seed = seed
 
     def _check_params(self) -> None:
@@ -164,6 +205,11 @@ class HMMDetector(Detector):
         self._require_at_least(1, "n_iter", "window", "stride")
         if self.max_fit_cycles is not None and int(self.max_fit_cycles) < 1:
             raise ConfigError(f"hmm: max_fit_cycles must be >= 1 or None, got {self.max_fit_cycles}")
+        if self.signal_reduce not in _REDUCE or self.window_reduce not in _REDUCE:
+            raise ConfigError(f"hmm: signal_reduce and window_reduce must be one of {', '.join(_REDUCE)}, "
+                              f"got {self.signal_reduce!r} / {self.window_reduce!r}")
+        if int(self.calibration_cycles) < 0:
+            raise ConfigError(f"hmm: calibration_cycles must be >= 0, got {self.calibration_cycles}")
         if float(self.shrinkage) < 0 or not float(self.min_covar) > 0:
             raise ConfigError("hmm: shrinkage must be >= 0 and min_covar > 0")
 
@@ -200,6 +246,11 @@ class HMMDetector(Detector):
         idx = np.arange(len(train))
         if self.max_fit_cycles is not None and len(idx) > int(self.max_fit_cycles):
             idx = np.sort(rng.choice(idx, size=int(self.max_fit_cycles), replace=False))
+        rest = np.setdiff1d(np.arange(len(train)), idx)
+        n_cal = int(self.calibration_cycles)
+        cal_idx = rest if len(rest) <= n_cal else np.sort(rng.choice(rest, size=n_cal, replace=False))
+        if n_cal and not len(cal_idx):  # every training cycle went into the fit: calibrate on those
+            cal_idx = idx[:n_cal]
         seqs = [train.x[i][train.mask[i]].astype(np.float64) for i in idx]
         seqs = [q for q in seqs if len(q)]
         if not seqs:
@@ -235,7 +286,39 @@ class HMMDetector(Detector):
             raise DataError(f"hmm: {len(obs)} training observations are too few for {candidates[0]} states")
         variances = np.stack([np.diag(c) for c in best.covars_])
         self._set_params(best.startprob_, best.transmat_, best.means_, variances)
+        self._calibrate(train, cal_idx)
         return self
+
+    def _calibrate(self, train: Episodes, idx: np.ndarray) -> None:
+        """Normal mean / std of each (state, signal) distance over the windows of cycles ``idx``.
+
+        Windows are weighted by the steps they spend in the state. A state seen in fewer than
+        ``window`` steps of the calibration windows takes the statistics pooled over all states.
+        """
+        width = 1 if self.hellinger == "joint" else len(self.signal_names_)
+        self.dist_mean_ = np.zeros((self.n_states_, width))
+        self.dist_std_ = np.ones((self.n_states_, width))
+        if not len(idx):
+            return
+        w_sum = np.zeros((self.n_states_, 1))
+        s1 = np.zeros((self.n_states_, width))
+        s2 = np.zeros_like(s1)
+        from threadpoolctl import threadpool_limits
+
+        with threadpool_limits(limits=1, user_api="blas"):
+            for i in idx:
+                _, _, n, dist = self._window_distances(train.x[i][train.mask[i]].astype(np.float64))
+                w_sum[:, 0] += n.sum(axis=0)
+                s1 += np.einsum("wk,wks->ks", n, dist)
+                s2 += np.einsum("wk,wks->ks", n, dist**2)
+        pooled_mean = s1.sum(axis=0) / max(float(w_sum.sum()), 1.0)
+        pooled_var = s2.sum(axis=0) / max(float(w_sum.sum()), 1.0) - pooled_mean**2
+        mean = s1 / np.maximum(w_sum, 1.0)
+        var = s2 / np.maximum(w_sum, 1.0) - mean**2
+        rare = w_sum[:, 0] < int(self.window)
+        mean[rare], var[rare] = pooled_mean, pooled_var
+        self.dist_mean_ = mean
+        self.dist_std_ = np.sqrt(np.maximum(var, 0.0)) + _STD_FLOOR
 
     def _set_params(self, startprob: np.ndarray, transmat: np.ndarray, means: np.ndarray, variances: np.ndarray) -> None:
         """Store the learned arrays and rebuild the hmmlearn model from them."""
@@ -288,8 +371,9 @@ class HMMDetector(Detector):
             starts.append(length - w)
         return np.array(starts)
 
-    def _cycle_scores(self, obs: np.ndarray) -> np.ndarray:
-        """obs: (L, S) real steps of one cycle -> (L,) step scores (max over covering windows)."""
+    def _window_distances(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """obs: (L, S) real steps of one cycle -> window starts (W,), stops (W,), steps per
+        decoded state n: (W, k) and Hellinger distances (W, k, S) per signal ((W, k, 1) joint)."""
         n_len, _ = obs.shape
         k = self.n_states_
         states = self.decode_online(obs)
@@ -312,15 +396,30 @@ class HMMDetector(Detector):
         kappa = float(self.shrinkage)
         v = (ss + kappa * self.variances_[None]) / (n[..., None] + kappa) if kappa > 0 else ss / n_safe
         v = np.maximum(v, float(self.min_covar))
-        dist = hellinger_diag(self.means_[None], self.variances_[None], m, v, per_signal=self.hellinger == "per_signal")
-        win = (n * dist).sum(axis=1) / n.sum(axis=1)  # (W,) count-weighted mean over visited states
-        out = np.zeros(n_len)
+        if self.hellinger == "joint":
+            dist = hellinger_diag(self.means_[None], self.variances_[None], m, v, per_signal=False)[..., None]
+        else:
+            dist = hellinger_distances(self.means_[None], self.variances_[None], m, v)
+        return starts, stops, n, dist
+
+    def _window_scores(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """obs: (L, S) -> starts (W,), stops (W,), window scores (W,) (see the module docstring)."""
+        starts, stops, n, dist = self._window_distances(obs)
+        z = (dist - self.dist_mean_[None]) / self.dist_std_[None]
+        per_state = z.max(axis=2) if self.signal_reduce == "max" else z.mean(axis=2)  # (W, k)
+        win = (n * per_state).sum(axis=1) / n.sum(axis=1)  # count-weighted mean over visited states
+        return starts, stops, win
+
+    def _cycle_scores(self, obs: np.ndarray) -> tuple[np.ndarray, float]:
+        """obs: (L, S) -> (L,) step scores (max over covering windows) and the cycle score."""
+        starts, stops, win = self._window_scores(obs)
+        out = np.full(len(obs), -np.inf)
         for a, b, value in zip(starts, stops, win):
             np.maximum(out[a:b], value, out=out[a:b])
-        return out
+        return out, float(win.max() if self.window_reduce == "max" else win.mean())
 
-    def score_timesteps(self, episodes: Episodes) -> np.ndarray:
-        """(N, T) max score of the windows covering each real step (0 on padding).
+    def _score_all(self, episodes: Episodes) -> tuple[np.ndarray, np.ndarray]:
+        """(N, T) step scores (0 on padding) and (N,) cycle scores.
 
         Runs with one BLAS thread: the per-cycle products are tiny, and threaded BLAS made
         scoring up to 9× slower on a loaded 2-core machine.
@@ -329,22 +428,28 @@ class HMMDetector(Detector):
 
         self.check_compatible(episodes)
         episodes = self._fit_length(episodes)
-        out = np.zeros(episodes.mask.shape, dtype=np.float64)
+        steps = np.zeros(episodes.mask.shape, dtype=np.float64)
+        cycles = np.zeros(len(episodes), dtype=np.float64)
         with threadpool_limits(limits=1, user_api="blas"):
             for i in range(len(episodes)):
                 real = episodes.mask[i]
                 if not real.any():
                     raise DataError(f"hmm: cycle {int(episodes.sample_id[i])} has no real time steps")
-                out[i, real] = self._cycle_scores(episodes.x[i][real].astype(np.float64))
-        return out
+                steps[i, real], cycles[i] = self._cycle_scores(episodes.x[i][real].astype(np.float64))
+        return steps, cycles
+
+    def score_timesteps(self, episodes: Episodes) -> np.ndarray:
+        """(N, T) for each real step the highest score of the windows covering it (0 on padding)."""
+        return self._score_all(episodes)[0]
 
     def score(self, episodes: Episodes) -> np.ndarray:
-        """(N,) maximum window score of each cycle."""
-        return self.score_timesteps(episodes).max(axis=1)
+        """(N,) per cycle the mean (``window_reduce="mean"``) or maximum of its window scores."""
+        return self._score_all(episodes)[1]
 
     # -- state ----------------------------------------------------------------------------------
     def _get_state(self) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
-        arrays = {"startprob": self.startprob_, "transmat": self.transmat_, "means": self.means_, "variances": self.variances_}
+        arrays = {"startprob": self.startprob_, "transmat": self.transmat_, "means": self.means_, "variances": self.variances_,
+                  "dist_mean": self.dist_mean_, "dist_std": self.dist_std_}
         return arrays, {"n_states": self.n_states_, "bic": {str(k): v for k, v in self.bic_.items()}}
 
     def _set_state(self, arrays: dict[str, np.ndarray], extra: dict[str, Any]) -> None:
@@ -352,3 +457,8 @@ class HMMDetector(Detector):
         if self.means_.shape != (self.n_states_, len(self.signal_names_)):
             raise ValueError(f"means have shape {self.means_.shape}, expected ({self.n_states_}, {len(self.signal_names_)})")
         self.bic_ = {int(k): float(v) for k, v in extra.get("bic", {}).items()}
+        self.dist_mean_ = np.asarray(arrays["dist_mean"], dtype=np.float64)
+        self.dist_std_ = np.asarray(arrays["dist_std"], dtype=np.float64)
+        width = 1 if self.hellinger == "joint" else len(self.signal_names_)
+        if self.dist_mean_.shape != (self.n_states_, width) or self.dist_std_.shape != self.dist_mean_.shape:
+            raise ValueError(f"distance statistics have shape {self.dist_mean_.shape}, expected ({self.n_states_}, {width})")
