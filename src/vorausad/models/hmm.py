@@ -43,12 +43,12 @@ benchmark uses seed 0), k = 7, ``python benchmarks/hmm_aggregation.py`` gives me
 max/mean 76.5; calibrated mean/max 71.6, mean/mean 85.0, max/max 92.1, max/mean 93.5. The
 last one is the default.
 
-Hellinger distance (``hellinger``): ``"per_signal"`` (default) is the mean over signals of the
-1-D Hellinger distances; ``"joint"`` is the distance of the S-dimensional diagonal Gaussians,
+Hellinger distance (``hellinger``): ``"per_signal"`` (default) gives a 1-D Hellinger distance
+per signal (combined by ``signal_reduce``); ``"joint"`` is the distance of the S-dimensional diagonal Gaussians,
 ``sqrt(1 - prod_d BC_d)``. Both are the paper's distance; they differ in how signals combine.
 With 130 signals and HMM states that span long segments of a motion, the joint product of
 Bhattacharyya coefficients underflows: the joint distance is 1.0 to float64 precision for
-normal windows as well, and all cycles tie. Hence the per-signal mean as the default.
+normal windows as well, and all cycles tie. Hence per-signal distances as the default.
 
 Fit cost: hmmlearn's EM over 948 cycles × 1100 steps × 130 signals for each of 12 values of k
 takes long on a 2-core CPU, so the fit uses at most ``max_fit_cycles`` training cycles (a
