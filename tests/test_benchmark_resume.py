@@ -72,3 +72,23 @@ def test_cli_refuses_a_fresh_run_over_unfinished_training_state(tmp_path):
     res = CliRunner().invoke(cli, ["benchmark", "--data", str(data), "--methods", "pca", "--out", str(out)])
     assert res.exit_code == 2
     assert "holds the training state of an unfinished run: continue it with --resume" in res.output
+
+
+def test_rerun_redoes_the_named_methods_only(tmp_path):
+    data = write_official_parquet(tmp_path / "d.parquet", n_train=8, n_test_normal=4, anomalies_per_category=2, categories=(0, 1))
+    out = tmp_path / "run"
+    runner = CliRunner()
+    res = runner.invoke(cli, ["benchmark", "--data", str(data), "--methods", "pca,1nn", "--out", str(out)])
+    assert res.exit_code == 0, res.output
+    before = json.loads((out / "results.json").read_text())["runs"]
+    res = runner.invoke(cli, ["benchmark", "--data", str(data), "--methods", "pca,1nn", "--out", str(out), "--resume",
+                              "--rerun", "1nn"])
+    assert res.exit_code == 0, res.output
+    after = json.loads((out / "results.json").read_text())["runs"]
+    assert [r["method"] for r in after] == ["pca", "1nn"]
+    assert after[0] == before[0]  # kept as saved
+    assert after[1]["train_seconds"] != before[1]["train_seconds"]  # done again
+    res = runner.invoke(cli, ["benchmark", "--data", str(data), "--methods", "pca", "--out", str(out), "--rerun", "pca"])
+    assert res.exit_code == 2 and "--rerun works with --resume" in res.output
+    res = runner.invoke(cli, ["benchmark", "--data", str(data), "--methods", "pca", "--out", str(out), "--resume", "--rerun", "1nn"])
+    assert res.exit_code == 2 and "--rerun names 1nn, which is not among the methods" in res.output

@@ -197,6 +197,7 @@ def run_benchmark(
     resume: Results | None = None,
     on_record: Callable[[Results], object] | None = None,
     checkpoint_dir: str | os.PathLike[str] | None = None,
+    rerun: list[str] | None = None,
 ) -> BenchmarkOutcome:
     """Train and evaluate every method (x seeds) and collect the results.
 
@@ -216,6 +217,8 @@ def run_benchmark(
             keep ``<method>-seed<k>.pt`` while they train; a run stopped mid-training continues
             from its last finished epoch when the benchmark is started again (``resume``).
             The reported training time then includes the time before the interruption.
+        rerun: methods whose runs in ``resume`` are dropped and done again (e.g. after a
+            change to the method); each must be one of ``methods``.
     """
     loader = in_memory_loader(load) if isinstance(load, Dataset) else load
     n_seeds = DEFAULT_SEEDS.get(preset, 1) if n_seeds is None else int(n_seeds)
@@ -243,10 +246,14 @@ def run_benchmark(
     if resume is not None:
         if resume.config.get("preset") != preset:
             raise ConfigError(f"cannot resume: the earlier run used preset '{resume.config.get('preset')}', not '{preset}'")
-        results.runs.extend(resume.runs)
+        again = set(rerun or [])
+        stray = sorted(again - set(methods))
+        if stray:
+            raise ConfigError(f"--rerun names {', '.join(stray)}, which is not among the methods of this run")
+        results.runs.extend(r for r in resume.runs if r.method not in again)
         results.category_names = dict(resume.category_names)
         results.data.update({k: v for k, v in resume.data.items() if k not in results.data})
-        done = {(r.method, r.seed): r.params for r in resume.runs}
+        done = {(r.method, r.seed): r.params for r in resume.runs if r.method not in again}
     index = 0
     for name, cls, kwargs, divider, seeds in plans:
         todo = []

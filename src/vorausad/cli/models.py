@@ -139,7 +139,7 @@ def _print_results(results: Any, title: str) -> None:
 
 def _run_benchmark(data: str | None, fmt: str, methods: str, seeds: int | None, preset: str, out: str | None,
                    threads: int | None, scale: float | None, signals: str | None, sim_seed: int,
-                   resume: bool = False) -> None:
+                   resume: bool = False, rerun: str | None = None) -> None:
     from vorausad.benchmark import SIMULATED_SCALE, resolve_methods, run_benchmark
 
     _set_threads(threads)
@@ -152,6 +152,9 @@ def _run_benchmark(data: str | None, fmt: str, methods: str, seeds: int | None, 
     checkpoints = folder / "checkpoints"
     if not resume and any(checkpoints.glob("*.pt")):
         raise ConfigError(f"{checkpoints} holds the training state of an unfinished run: continue it with --resume, or delete the folder")
+    if rerun is not None and not resume:
+        raise ConfigError("--rerun works with --resume: it redoes methods of a saved run")
+    again = resolve_methods(rerun) if rerun is not None else None
     if resume:
         if out is None:
             raise ConfigError("--resume needs --out, the folder of the run to continue")
@@ -161,7 +164,8 @@ def _run_benchmark(data: str | None, fmt: str, methods: str, seeds: int | None, 
         raise ConfigError(f"cannot resume: {folder} was run on {previous.data.get('path')}, not {info.get('path')}")
     with progress() as bar:
         outcome = run_benchmark(load, names, preset=preset, n_seeds=seeds, progress=_RichProgress(bar), data_info=info,  # type: ignore[arg-type]
-                                resume=previous, on_record=lambda res: res.save(folder), checkpoint_dir=checkpoints)
+                                resume=previous, on_record=lambda res: res.save(folder), checkpoint_dir=checkpoints,
+                                rerun=again)
     if checkpoints.is_dir() and not any(checkpoints.iterdir()):
         checkpoints.rmdir()
     results = outcome.results
@@ -204,16 +208,19 @@ def _with_options(options: list[Any]) -> Any:
               help="paper = the paper's settings; quick = small settings for laptops / CI.")
 @click.option("--resume", is_flag=True,
               help="Continue the run saved in --out: keep its finished runs, do only the missing ones.")
+@click.option("--rerun", default=None, metavar="METHODS",
+              help="With --resume: drop the saved runs of these methods (comma-separated) and do them again.")
 @user_errors
 def benchmark(data: str | None, fmt: str, methods: str, seeds: int | None, out: str | None, threads: int | None,
-              scale: float | None, signals: str | None, sim_seed: int, preset: str, resume: bool) -> None:
+              scale: float | None, signals: str | None, sim_seed: int, preset: str, resume: bool,
+              rerun: str | None) -> None:
     """Train and evaluate methods x seeds; print the paper-style AUROC table and write CSV/JSON/Markdown.
 
     Results are saved after every finished run, and MVT-Flow / CAE / LSTM-VAE save their training
     state after every epoch (OUT/checkpoints), so a long benchmark can be stopped at any time and
     continued with --resume, mid-training included.
     """
-    _run_benchmark(data, fmt, methods, seeds, preset, out, threads, scale, signals, sim_seed, resume)
+    _run_benchmark(data, fmt, methods, seeds, preset, out, threads, scale, signals, sim_seed, resume, rerun)
 
 
 @click.command("demo")
