@@ -84,7 +84,15 @@ def test_report_merges_runs_done_apart(tmp_path):
     out = CliRunner().invoke(cli, ["report", str(tmp_path / "a"), str(tmp_path / "b")])
     assert out.exit_code == 2 and "--out" in out.output
     out = CliRunner().invoke(cli, ["report", str(tmp_path / "a"), str(tmp_path / "a"), "--out", str(tmp_path / "x")])
-    assert out.exit_code == 2 and "1nn is in more than one part" in out.output
+    assert out.exit_code == 2 and "1nn is in more than one part with the same parameters" in out.output
+    # a rerun with other parameters in a later folder replaces the earlier run, with a note
+    again = RunRecord("1nn", None, base.runs[0].auroc, 0.2, 40.0, params={"steps": "test"})
+    Results(runs=[again], config={"preset": "paper", "methods": ["1nn"]}, data={"path": "/data/x.parquet"}).save(tmp_path / "e")
+    out = CliRunner().invoke(cli, ["report", str(tmp_path / "a"), str(tmp_path / "b"), str(tmp_path / "e"), "--out", str(tmp_path / "y")])
+    assert out.exit_code == 0, out.output
+    assert "note: 1nn: the run of part 3 replaces the one of part 1 (other parameters)" in out.output
+    runs = json.loads((tmp_path / "y" / "results.json").read_text())["runs"]
+    assert [(r["method"], r["params"]) for r in runs][0] == ("1nn", {"steps": "test"})
     Results(runs=flow.runs, config={"preset": "quick"}, data={"path": "/data/x.parquet"}).save(tmp_path / "c")
     out = CliRunner().invoke(cli, ["report", str(tmp_path / "a"), str(tmp_path / "c"), "--out", str(tmp_path / "x")])
     assert out.exit_code == 2 and "used preset 'quick'" in out.output

@@ -21,7 +21,8 @@ def report(results_dirs: tuple[Path, ...], out: Path | None) -> None:
 
     One RESULTS_DIR: written into it (from its results.json). Several: their runs (same data,
     same preset, e.g. a long MVT-Flow run done apart from the baselines) are merged into --out
-    as results.json/.csv/.md/.txt, with the figure and the comparison.
+    as results.json/.csv/.md/.txt, with the figure and the comparison; a method run again with
+    other parameters in a later folder replaces its run from an earlier one (noted).
     """
     from vorausad.evaluate.results import merge_results
     from vorausad.report.figures import plot_time_vs_auroc
@@ -39,9 +40,11 @@ def report(results_dirs: tuple[Path, ...], out: Path | None) -> None:
         if out is None:
             raise ConfigError("several results folders are merged: name the folder for the merged results with --out")
         try:
-            results = merge_results(parts)
+            results, notes = merge_results(parts)
         except ValueError as exc:
             raise DataError(f"cannot merge {', '.join(map(str, results_dirs))}: {exc}") from None
+        for note in notes:
+            console.print(f"note: {note}")
         target = out
         results.save(target)
     fig = plot_time_vs_auroc(results, target / "time_vs_auroc.png")

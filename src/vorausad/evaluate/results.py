@@ -259,32 +259,41 @@ def _json_default(obj: Any) -> Any:
     raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
 
 
-def merge_results(parts: list[Results]) -> Results:
+def merge_results(parts: list[Results]) -> tuple[Results, list[str]]:
     """One ``Results`` from benchmark runs of the same data and preset done separately.
 
     For a table whose methods ran in different processes (e.g. a long MVT-Flow run next to the
-    baselines). Raises ``ValueError`` naming the problem when the parts used another preset or
-    another data file, or when one (method, seed) run appears twice. The environment of the
-    first part is kept; every part's environment is listed in ``config["merged_environments"]``.
+    baselines). A (method, seed) run found in several parts with *different* parameters is
+    taken from the last of them (a method rerun after a change supersedes its earlier run);
+    the same run with the same parameters twice is refused as ambiguous. Raises
+    ``ValueError`` naming the problem, also when the parts used another preset or another
+    data file. Returns the merged results and one note per superseded run. The environment of
+    the first part is kept; every part's is listed in ``config["merged_environments"]``.
     """
     if not parts:
         raise ValueError("nothing to merge")
     first = parts[0]
-    seen: set[tuple[str, int | None]] = set()
-    runs: list[RunRecord] = []
+    chosen: dict[tuple[str, int | None], tuple[int, RunRecord]] = {}
+    notes: list[str] = []
     for i, part in enumerate(parts):
         if part.config.get("preset") != first.config.get("preset"):
             raise ValueError(f"part {i + 1} used preset {part.config.get('preset')!r}, part 1 {first.config.get('preset')!r}")
         if part.data.get("path") != first.data.get("path"):
             raise ValueError(f"part {i + 1} ran on {part.data.get('path')}, part 1 on {first.data.get('path')}")
         for r in part.runs:
-            if (r.method, r.seed) in seen:
-                raise ValueError(f"{r.method}{'' if r.seed is None else f' seed {r.seed}'} is in more than one part")
-            seen.add((r.method, r.seed))
-            runs.append(r)
+            key = (r.method, r.seed)
+            label = f"{r.method}{'' if r.seed is None else f' seed {r.seed}'}"
+            if key in chosen:
+                j, prior = chosen[key]
+                if json.dumps(prior.params, sort_keys=True, default=_json_default) == json.dumps(r.params, sort_keys=True, default=_json_default):
+                    raise ValueError(f"{label} is in more than one part with the same parameters")
+                notes.append(f"{label}: the run of part {i + 1} replaces the one of part {j + 1} (other parameters)")
+            chosen[key] = (i, r)
+    runs = [r for _, r in chosen.values()]
     config = dict(first.config)
     config["methods"] = list(dict.fromkeys(m for p in parts for m in p.config.get("methods", p.methods())))
     config["frequency_divider"] = {k: v for p in parts for k, v in p.config.get("frequency_divider", {}).items()}
     config["merged_environments"] = [p.environment for p in parts]
-    return Results(runs=runs, config=config, environment=dict(first.environment), data=dict(first.data),
-                   category_names=dict(first.category_names or next((p.category_names for p in parts if p.category_names), {})))
+    merged = Results(runs=runs, config=config, environment=dict(first.environment), data=dict(first.data),
+                     category_names=dict(first.category_names or next((p.category_names for p in parts if p.category_names), {})))
+    return merged, notes
