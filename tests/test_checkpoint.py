@@ -19,6 +19,9 @@ TINY: dict[str, dict[str, Any]] = {
                  "batch_size": 4, "lr": 3e-3, "decay_epochs": (2,), "validation_fraction": 0.25, "patience": 10},
     "cae": {"hidden_channels": 16, "latent_channels": 8, "epochs": 4, "batch_size": 4, "lr_decay_epoch": 2},
     "lstm-vae": {"hidden_size": 16, "latent_size": 4, "epochs": 4, "batch_size": 4},
+    # 2 outer iterations of 1 epoch (more where rho grows), then 2 final epochs: stops fall inside
+    # the augmented-Lagrangian phase and between phases
+    "ganf": {"hidden_size": 8, "patch_len": 4, "max_outer": 2, "final_epochs": 2, "batch_size": 4},
 }
 
 RESUMABLE = [n for n in available_detectors() if getattr(get_detector_class(n), "supports_checkpoint", False)]
@@ -47,7 +50,8 @@ def test_every_resumable_detector_is_covered() -> None:
 @pytest.mark.parametrize("name", RESUMABLE)
 def test_resumed_training_equals_uninterrupted(name: str, make_dataset: Any, tmp_path: Path) -> None:
     ds = make_dataset(n_train=12, n_test_normal=6, n_anomalous=6, n_steps=40, n_signals=5)
-    whole = _build(name).fit(ds.train)
+    whole_seen: list[int] = []
+    whole = _build(name).fit(ds.train, progress=lambda d, t, i: whole_seen.append(d))
 
     ckpt = tmp_path / "run" / "state.pt"
     with pytest.raises(Interrupt):
@@ -57,10 +61,13 @@ def test_resumed_training_equals_uninterrupted(name: str, make_dataset: Any, tmp
 
     seen: list[int] = []
     resumed = _build(name).fit(ds.train, checkpoint=ckpt, progress=lambda d, t, i: seen.append(d))
-    assert seen == [2, 3, 4]  # reports where it continues from, then the remaining epochs
+    assert seen == [2, *[d for d in whole_seen if d > 2]]  # where it continues from, then the remaining epochs
+    assert len(whole_seen) >= 4
     assert not ckpt.exists()  # removed once training has finished
-    for a, b in zip(whole.network_.state_dict().values(), resumed.network_.state_dict().values(), strict=True):
-        assert torch.equal(a, b)
+    arrays_whole, arrays_resumed = whole._get_state()[0], resumed._get_state()[0]  # the saved weights
+    assert arrays_whole.keys() == arrays_resumed.keys()
+    for key, value in arrays_whole.items():
+        np.testing.assert_array_equal(value, arrays_resumed[key], err_msg=key)
     np.testing.assert_array_equal(whole.score(ds.test), resumed.score(ds.test))
 
 

@@ -216,7 +216,7 @@ def benchmark(data: str | None, fmt: str, methods: str, seeds: int | None, out: 
               rerun: str | None) -> None:
     """Train and evaluate methods x seeds; print the paper-style AUROC table and write CSV/JSON/Markdown.
 
-    Results are saved after every finished run, and MVT-Flow / CAE / LSTM-VAE save their training
+    Results are saved after every finished run, and MVT-Flow / CAE / LSTM-VAE / GANF save their training
     state after every epoch (OUT/checkpoints), so a long benchmark can be stopped at any time and
     continued with --resume, mid-training included.
     """
@@ -244,7 +244,7 @@ def demo(methods: str, out: str | None) -> None:
 @THREADS_OPTION
 @click.option("--checkpoint", type=click.Path(dir_okay=False), default=None,
               help="Save the training state here after every epoch; run the same command again to continue "
-                   "an interrupted training (mvt-flow, cae, lstm-vae).")
+                   "an interrupted training (mvt-flow, cae, lstm-vae, ganf).")
 @user_errors
 def train(data: str, method: str, out: str, preset: str, params: tuple[str, ...], seed: int | None, fmt: str,
           signals: str | None, threads: int | None, checkpoint: str | None) -> None:
@@ -261,7 +261,7 @@ def train(data: str, method: str, out: str, preset: str, params: tuple[str, ...]
     fit_kwargs: dict[str, Any] = {}
     if checkpoint is not None:
         if not getattr(det, "supports_checkpoint", False):
-            raise ConfigError(f"{method} has no resumable training; --checkpoint works with mvt-flow, cae and lstm-vae")
+            raise ConfigError(f"{method} has no resumable training; --checkpoint works with mvt-flow, cae, lstm-vae and ganf")
         fit_kwargs["checkpoint"] = checkpoint
     load, info = _loader(data, fmt, signals, 1.0, 0)
     ds = load(divider)

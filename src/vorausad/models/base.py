@@ -21,7 +21,7 @@ on them):
   ``fit``'s signature has it.
 - ``supports_checkpoint = True`` detectors also take ``fit(train, *, checkpoint=PATH)``: the
   training state is saved there after every epoch and an interrupted fit continues from it
-  (``models._checkpoint``; MVT-Flow, CAE, LSTM-VAE).
+  (``models._checkpoint``; MVT-Flow, CAE, LSTM-VAE, GANF).
 - ``has_timestep_scores = True`` where ``score_timesteps`` gives (N, T) per-step scores, 0 on
   padding (for most methods their sum over time is ``score``; HMM: the worst window covering
   the step); otherwise it raises ``NotImplementedError``.

@@ -57,7 +57,9 @@ architecture) per cycle.
 
 from __future__ import annotations
 
+import json
 import math
+import os
 from typing import Any, ClassVar
 
 import numpy as np
@@ -65,6 +67,7 @@ import torch
 
 from vorausad.data.episodes import Episodes
 from vorausad.errors import ConfigError
+from vorausad.models._checkpoint import TrainingCheckpoint, rng_state, set_rng_state
 from vorausad.models._torch import as_tensors, batches, deterministic_cpu, numpy_state, seed_everything
 from vorausad.models._training import ProgressFn, check_finite_loss, restore_network
 from vorausad.models.base import Detector
@@ -104,6 +107,7 @@ class GANFDetector(Detector):
     name: ClassVar[str] = "ganf"
     has_timestep_scores: ClassVar[bool] = True
     deterministic: ClassVar[bool] = False
+    supports_checkpoint: ClassVar[bool] = True
     presets: ClassVar[dict[str, dict[str, Any]]] = {
         # ~100 cycles × 1100 steps × 130 signals in well under a minute on 2 cores.
         "quick": {"hidden_size": 16, "patch_len": 20, "max_outer": 2, "final_epochs": 1, "batch_size": 16},
@@ -170,8 +174,15 @@ class GANFDetector(Detector):
         )
 
     # -- fit ------------------------------------------------------------------------------------
-    def fit(self, train: Episodes, *, progress: ProgressFn | None = None) -> GANFDetector:
-        """Train the flow and the graph on the normal cycles ``train``."""
+    def fit(
+        self, train: Episodes, *, progress: ProgressFn | None = None, checkpoint: str | os.PathLike[str] | None = None
+    ) -> GANFDetector:
+        """Train the flow and the graph on the normal cycles ``train``.
+
+        ``checkpoint``: a file for the training state after every epoch (network, optimiser,
+        augmented-Lagrangian state, random generators); a fit called again with the same file,
+        parameters and data continues where it stopped (``vorausad.models._checkpoint``).
+        """
         self._check_params()
         self._remember_data(train)
         gen = seed_everything(int(self.seed))
@@ -185,35 +196,69 @@ class GANFDetector(Detector):
         self.net_ = net
         self.n_epochs_ = 0
         self.history_: list[dict[str, float]] = []
-        self._progress = progress
         self._planned = int(self.max_outer) * int(self.epochs_per_solve) + int(self.final_epochs)
-
-        rho, alpha, h_prev = float(self.rho_init), float(self.alpha_init), math.inf
-        h = float(net.acyclicity().detach())
-        self.h_init_ = h
-        for outer in range(int(self.max_outer)):
-            while True:
+        self.h_init_ = float(net.acyclicity().detach())
+        # The augmented Lagrangian as a resumable state machine: "solve" phases (a fresh optimiser
+        # per sub-problem, epochs_per_solve epochs, rho x10 while h did not shrink enough), then
+        # the "final" epochs with one more fresh optimiser.
+        st: dict[str, Any] = {"phase": "solve" if int(self.max_outer) > 0 else "final", "outer": 0,
+                              "rho": float(self.rho_init), "alpha": float(self.alpha_init), "h_prev": math.inf,
+                              "solve_epoch": 0, "final_epoch": 0, "nll": math.nan}
+        opt: torch.optim.Optimizer | None = None
+        ckpt = None if checkpoint is None else TrainingCheckpoint(checkpoint, self.name, self.get_params(), train)
+        saved = None if ckpt is None else ckpt.load()
+        if saved is not None:
+            net.load_state_dict(saved["network"])
+            if saved["optimizer"] is not None:
                 opt = self._optimizer(net)
-                for _ in range(int(self.epochs_per_solve)):
-                    nll = self._epoch(net, opt, x, mask, rho, alpha, gen)
-                h = float(net.acyclicity().detach())
-                if h > float(self.progress_rate) * h_prev and rho < float(self.rho_max):
-                    rho *= 10.0
-                    self._planned += int(self.epochs_per_solve)
-                else:
-                    break
-            h_prev = h
-            alpha += rho * h
-            self.history_.append({"outer": outer, "rho": rho, "alpha": alpha, "h": h, "nll": nll})
-            if h <= float(self.h_tol) or rho >= float(self.rho_max):
-                break
-        if int(self.final_epochs):
-            opt = self._optimizer(net)
-            for _ in range(int(self.final_epochs)):
-                self._epoch(net, opt, x, mask, rho, alpha, gen)
+                opt.load_state_dict(saved["optimizer"])
+            set_rng_state(gen, saved["rng"])
+            st = json.loads(saved["state"])
+            st["h_prev"] = float(st["h_prev"])
+            self.history_ = json.loads(saved["history"])
+            self.n_epochs_, self._planned = int(saved["epoch"]), int(saved["planned"])
+            self.h_init_ = float(saved["h_init"])
+            if progress is not None and self.n_epochs_:
+                progress(self.n_epochs_, max(self._planned, self.n_epochs_), {"loss": float(saved["loss"]), "h": float(net.acyclicity().detach())})
+        self.resumed_seconds_ = 0.0 if ckpt is None else ckpt.prior_seconds
+        while st["phase"] != "done":
+            if st["phase"] == "solve":
+                opt = opt or self._optimizer(net)
+                st["nll"] = loss = self._epoch(net, opt, x, mask, st["rho"], st["alpha"], gen)
+                st["solve_epoch"] += 1
+                if st["solve_epoch"] >= int(self.epochs_per_solve):
+                    st["solve_epoch"], opt = 0, None
+                    h = float(net.acyclicity().detach())
+                    if h > float(self.progress_rate) * st["h_prev"] and st["rho"] < float(self.rho_max):
+                        st["rho"] *= 10.0  # solve the same sub-problem again with a stiffer penalty
+                        self._planned += int(self.epochs_per_solve)
+                    else:
+                        st["h_prev"] = h
+                        st["alpha"] += st["rho"] * h
+                        self.history_.append({"outer": st["outer"], "rho": st["rho"], "alpha": st["alpha"], "h": h, "nll": st["nll"]})
+                        st["outer"] += 1
+                        if h <= float(self.h_tol) or st["rho"] >= float(self.rho_max) or st["outer"] >= int(self.max_outer):
+                            st["phase"] = "final"
+            elif st["final_epoch"] < int(self.final_epochs):
+                opt = opt or self._optimizer(net)
+                loss = self._epoch(net, opt, x, mask, st["rho"], st["alpha"], gen)
+                st["final_epoch"] += 1
+            else:
+                st["phase"] = "done"
+                continue
+            if ckpt is not None:
+                ckpt.save({
+                    "network": net.state_dict(), "optimizer": None if opt is None else opt.state_dict(),
+                    "rng": rng_state(gen), "state": json.dumps(st), "history": json.dumps(self.history_),
+                    "epoch": self.n_epochs_, "planned": self._planned, "h_init": self.h_init_, "loss": loss,
+                })
+            if progress is not None:
+                progress(self.n_epochs_, max(self._planned, self.n_epochs_), {"loss": loss, "h": float(net.acyclicity().detach())})
         net.eval()
         self.h_ = float(net.acyclicity().detach())
-        del self._progress, self._planned
+        del self._planned
+        if ckpt is not None:
+            ckpt.remove()
         return self
 
     def _optimizer(self, net: GANFNet) -> torch.optim.Optimizer:
@@ -255,10 +300,7 @@ class GANFDetector(Detector):
             total += value * float(n_real)
             count += float(n_real)
         self.n_epochs_ += 1
-        mean = total / max(count, 1.0)
-        if self._progress is not None:
-            self._progress(self.n_epochs_, max(self._planned, self.n_epochs_), {"loss": mean, "h": float(net.acyclicity().detach())})
-        return mean
+        return total / max(count, 1.0)
 
     # -- score ----------------------------------------------------------------------------------
     @torch.no_grad()
