@@ -21,7 +21,7 @@ def plot_time_vs_auroc(results: Results, path: str | os.PathLike[str], *, with_p
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(6.4, 4.2), dpi=120)
+    fig, ax = plt.subplots(figsize=(8.0, 4.2), dpi=120)
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     for i, method in enumerate(results.methods()):
         color = colors[i % len(colors)]
@@ -38,7 +38,7 @@ def plot_time_vs_auroc(results: Results, path: str | os.PathLike[str], *, with_p
     ax.set_ylabel("mean AUROC over categories [%]")
     ax.set_title(title or "Inference time vs. anomaly detection performance")
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=7, loc="lower right")
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))  # outside: never hides a point
     fig.tight_layout()
     out = Path(path)
     try:

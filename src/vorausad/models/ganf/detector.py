@@ -29,7 +29,14 @@ SWaT". GANF's published SWaT settings, used here as defaults (``presets["paper"]
 block, hidden size 32, 1 hidden layer per MADE, no batch norm, Adam lr 2e-3, weight decay
 5e-4, 1 epoch per sub-problem, at most 20 outer iterations, ``rho`` from 1 to at most 1e16,
 ``alpha`` from 0, ``h_tol`` 1e-4, progress rate 0.5, no L1 penalty on ``A``, gradient value
-clip 1, 30 final epochs. GANF's SWaT batch of 512 windows becomes 32 whole cycles here.
+clip 1, 30 final epochs. GANF's SWaT batch of 512 windows becomes 8 whole cycles here
+(``batch_size``). An epoch over 948 cycles is far fewer optimiser steps than an epoch over
+SWaT's sliding windows, and GANF trained with the same epoch counts is then undertrained: on a
+simulated development set (seed 1, never the benchmark's data) the training NLL per step and
+signal was still falling fast after 14 epochs (``benchmarks/ganf_training_length.py``: 1.49 ->
+-0.35, mean AUROC 58.0 -> 72.3 %), and with 6 epochs batch 8 reached NLL -0.39 / AUROC 69.1 %
+against 0.75 / 66.0 % for batch 32 in the same time (94 s each). The first full-scale run with
+batch 32 gave 63.0 % mean AUROC (paper: 79.9 %).
 
 Choices made for 130 signals × ~1100 steps on a 2-core CPU (documented deviations):
 
@@ -124,7 +131,7 @@ class GANFDetector(Detector):
         clamp: float = 5.0,
         lr: float = 2e-3,
         weight_decay: float = 5e-4,
-        batch_size: int = 32,
+        batch_size: int = 8,
         max_outer: int = 20,
         epochs_per_solve: int = 1,
         final_epochs: int = 30,
