@@ -34,8 +34,8 @@ clip 1, 30 final epochs. GANF's SWaT batch of 512 windows becomes 8 whole cycles
 SWaT's sliding windows, and GANF trained with the same epoch counts is then undertrained: on a
 simulated development set (seed 1, never the benchmark's data) the training NLL per step and
 signal was still falling fast after 14 epochs (``benchmarks/ganf_training_length.py``: 1.49 ->
--0.35, mean AUROC 58.0 -> 72.3 %), and with 6 epochs (``--batch-sizes 32 8``) batch 8 reached NLL -0.39 / AUROC 69.1 %
-against 0.75 / 66.0 % for batch 32 in the same time (94 s each). The first full-scale run with
+-0.35, mean AUROC 58.0 -> 72.3 %), and with 6 epochs (``--batch-sizes 32 8``) batch 8 reached
+NLL -0.39 / AUROC 69.1 % against 0.75 / 66.0 % for batch 32 in the same time (94 s each). The first full-scale run with
 batch 32 gave 63.0 % mean AUROC (paper: 79.9 %).
 
 Choices made for 130 signals × ~1100 steps on a 2-core CPU (documented deviations):
