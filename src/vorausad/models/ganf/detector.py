@@ -35,8 +35,9 @@ SWaT's sliding windows, and GANF trained with the same epoch counts is then unde
 simulated development set (seed 1, never the benchmark's data) the training NLL per step and
 signal was still falling fast after 14 epochs (``benchmarks/ganf_training_length.py``: 1.49 ->
 -0.35, mean AUROC 58.0 -> 72.3 %), and with 6 epochs (``--batch-sizes 32 8``) batch 8 reached
-NLL -0.39 / AUROC 69.1 % against 0.75 / 66.0 % for batch 32 in the same time (94 s each). The first full-scale run with
-batch 32 gave 63.0 % mean AUROC (paper: 79.9 %).
+NLL -0.39 / AUROC 69.1 % against 0.75 / 66.0 % for batch 32 in the same time (94 s each).
+On the full-scale simulated benchmark the paper preset gave 63.0 % mean AUROC with batch 32
+and 64.0 % with batch 8 (paper, real data: 79.9 %): more steps alone do not close the gap.
 
 Choices made for 130 signals × ~1100 steps on a 2-core CPU (documented deviations):
 
