@@ -16,17 +16,15 @@ smaller batch (about 3 min on one core).
 from __future__ import annotations
 
 import argparse
-import tempfile
 import time
-from pathlib import Path
 
 import numpy as np
 import torch
 
-from vorausad.data import load_voraus
+from _devset import development_set
+from vorausad.data.episodes import Dataset
 from vorausad.evaluate import per_category_auroc
 from vorausad.models.ganf.detector import GANFDetector
-from vorausad.simulate import simulate_dataset
 
 
 def main() -> None:
@@ -36,37 +34,25 @@ def main() -> None:
     ap.add_argument("--final-epochs", type=int, nargs="+", default=[1, 12], help="values to compare (default 1 12)")
     ap.add_argument("--batch-sizes", type=int, nargs="+", default=None, help="compare these batch sizes instead")
     args = ap.parse_args()
-    if args.seed == 0:
-        raise SystemExit("error: seed 0 is the benchmark's data; pick another seed for a development set")
     torch.set_num_threads(1)
-    folder = Path(tempfile.gettempdir()) / "vorausad-dev"
-    path = folder / f"sim-seed{args.seed}-scale{args.scale:g}.parquet"
-    if not path.is_file():
-        folder.mkdir(parents=True, exist_ok=True)
-        simulate_dataset(path, scale=args.scale, seed=args.seed, workers=2)
-    ds = load_voraus(path)
-    print(f"development set {path.name}: {len(ds.train)} training, {len(ds.test)} test cycles")
+    ds = development_set(args.seed, args.scale)
     if args.batch_sizes:
         for bs in args.batch_sizes:
-            losses: list[float] = []
-            start = time.perf_counter()
-            det = GANFDetector(max_outer=2, final_epochs=4, batch_size=bs)
-            det.fit(ds.train, progress=lambda done, total, info: losses.append(info["loss"]))
-            res = per_category_auroc(det.score(ds.test), ds.test.anomaly, ds.test.category)
-            print(f"batch {bs:>3}: {len(losses)} epochs in {time.perf_counter() - start:.0f} s, mean AUROC "
-                  f"{100 * np.mean(list(res.auroc.values())):.1f} %; training NLL per epoch " + " ".join(f"{v:.2f}" for v in losses))
-        return
-    for final in args.final_epochs:
-        losses: list[float] = []
-        start = time.perf_counter()
-        det = GANFDetector(**{**GANFDetector.presets["quick"], "final_epochs": final})
-        det.fit(ds.train, progress=lambda done, total, info: losses.append(info["loss"]))
-        fit_s = time.perf_counter() - start
-        res = per_category_auroc(det.score(ds.test), ds.test.anomaly, ds.test.category)
-        print(f"final_epochs {final:>3}: {len(losses)} epochs in {fit_s:.0f} s, mean AUROC "
-              f"{100 * np.mean(list(res.auroc.values())):.1f} %; training NLL per epoch "
-              + " ".join(f"{v:.2f}" for v in losses))
+            report(f"batch {bs:>3}", GANFDetector(max_outer=2, final_epochs=4, batch_size=bs), ds)
+    else:
+        for final in args.final_epochs:
+            report(f"final_epochs {final:>3}", GANFDetector(**{**GANFDetector.presets["quick"], "final_epochs": final}), ds)
 
+
+def report(label: str, det: GANFDetector, ds: Dataset) -> None:
+    """Fit ``det`` on the training split and print its epochs, time, mean AUROC and NLL per epoch."""
+    losses: list[float] = []
+    start = time.perf_counter()
+    det.fit(ds.train, progress=lambda done, total, info: losses.append(info["loss"]))
+    fit_s = time.perf_counter() - start
+    res = per_category_auroc(det.score(ds.test), ds.test.anomaly, ds.test.category)
+    print(f"{label}: {len(losses)} epochs in {fit_s:.0f} s, mean AUROC {100 * np.mean(list(res.auroc.values())):.1f} %; "
+          "training NLL per epoch " + " ".join(f"{v:.2f}" for v in losses))
 
 if __name__ == "__main__":
     main()

@@ -14,16 +14,13 @@ is made on the data the benchmark reports.
 from __future__ import annotations
 
 import argparse
-import tempfile
 import time
-from pathlib import Path
 
 import numpy as np
 
-from vorausad.data import load_voraus
+from _devset import development_set
 from vorausad.evaluate import per_category_auroc
 from vorausad.models.hmm import HMMDetector
-from vorausad.simulate import simulate_dataset
 
 
 def main() -> None:
@@ -32,15 +29,7 @@ def main() -> None:
     ap.add_argument("--scale", type=float, default=0.2, help="scale of the development set (default 0.2)")
     ap.add_argument("--states", type=int, default=7, help="HMM states (default 7, the paper's BIC choice)")
     args = ap.parse_args()
-    if args.seed == 0:
-        raise SystemExit("error: seed 0 is the benchmark's data; pick another seed for a development set")
-    folder = Path(tempfile.gettempdir()) / "vorausad-dev"
-    path = folder / f"sim-seed{args.seed}-scale{args.scale:g}.parquet"
-    if not path.is_file():
-        folder.mkdir(parents=True, exist_ok=True)
-        simulate_dataset(path, scale=args.scale, seed=args.seed, workers=2)
-    ds = load_voraus(path)
-    print(f"development set {path.name}: {len(ds.train)} training, {len(ds.test)} test cycles")
+    ds = development_set(args.seed, args.scale)
     print(f"{'calibration':<12} {'signals':<8} {'windows':<8} mean AUROC %")
     for cal in (50, 0):
         start = time.perf_counter()

@@ -1,0 +1,27 @@
+"""The simulated *development* set of the tuning scripts: never the benchmark's data (seed 0)."""
+
+from __future__ import annotations
+
+import tempfile
+from pathlib import Path
+
+from vorausad.data import load_voraus
+from vorausad.data.episodes import Dataset
+from vorausad.simulate import simulate_dataset
+
+
+def development_set(seed: int, scale: float) -> Dataset:
+    """The simulated dataset of ``seed`` / ``scale``, generated once into the temp folder and reused.
+
+    Exits with one line when ``seed`` is 0, the seed of the benchmark's data; prints its size.
+    """
+    if seed == 0:
+        raise SystemExit("error: seed 0 is the benchmark's data; pick another seed for a development set")
+    folder = Path(tempfile.gettempdir()) / "vorausad-dev"
+    path = folder / f"sim-seed{seed}-scale{scale:g}.parquet"
+    if not path.is_file():
+        folder.mkdir(parents=True, exist_ok=True)
+        simulate_dataset(path, scale=scale, seed=seed, workers=2)
+    ds = load_voraus(path)
+    print(f"development set {path.name}: {len(ds.train)} training, {len(ds.test)} test cycles")
+    return ds
