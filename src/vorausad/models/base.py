@@ -48,12 +48,15 @@ import shutil
 import tempfile
 from abc import ABC, abstractmethod
 from pathlib import Path
-from typing import Any, ClassVar, TypeVar
+from typing import TYPE_CHECKING, Any, ClassVar, TypeVar
 
 import numpy as np
 
 from vorausad.data.episodes import Episodes
 from vorausad.errors import ConfigError, DataError, ModelFileError
+
+if TYPE_CHECKING:
+    from vorausad.models._checkpoint import TrainingCheckpoint
 
 MODEL_FORMAT = "vorausad-model"
 MODEL_FORMAT_VERSION = 1
@@ -133,6 +136,12 @@ class Detector(ABC):
                 ok = False
             if not ok:
                 raise ConfigError(f"{self.name}: {key} must be > 0, got {value}")
+
+    def _training_checkpoint(self, path: str | os.PathLike[str] | None, train: Episodes) -> TrainingCheckpoint | None:
+        """The checkpoint of this detector's training on ``train`` at ``path`` (None without a path)."""
+        from vorausad.models._checkpoint import TrainingCheckpoint  # torch: only for the neural detectors
+
+        return None if path is None else TrainingCheckpoint(path, self.name, self.get_params(), train)
 
     # -- fitted-data bookkeeping ----------------------------------------------------------------
     def _remember_data(self, train: Episodes) -> None:

@@ -30,7 +30,6 @@ import torch
 
 from vorausad.data.episodes import Episodes
 from vorausad.errors import ConfigError
-from vorausad.models._checkpoint import TrainingCheckpoint
 from vorausad.models._torch import as_tensors, numpy_state, seed_everything
 from vorausad.models._training import ProgressFn, masked_step_scores, restore_network, train_epochs
 from vorausad.models.base import Detector
@@ -132,7 +131,7 @@ class CAEDetector(Detector):
             n_real = m.sum() * n_sig
             return ((net(x) - x).square() * m).sum() / n_real.clamp_min(1), n_real
 
-        ckpt = None if checkpoint is None else TrainingCheckpoint(checkpoint, self.name, self.get_params(), train)
+        ckpt = self._training_checkpoint(checkpoint, train)
         self.loss_history_: list[float] = train_epochs(
             "cae", net, opt, len(train), batch_loss,
             epochs=int(self.epochs), batch_size=int(self.batch_size), generator=gen, scheduler=sched, progress=progress,

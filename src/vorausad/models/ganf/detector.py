@@ -65,7 +65,6 @@ architecture) per cycle.
 
 from __future__ import annotations
 
-import json
 import math
 import os
 from typing import Any, ClassVar
@@ -75,7 +74,7 @@ import torch
 
 from vorausad.data.episodes import Episodes
 from vorausad.errors import ConfigError
-from vorausad.models._checkpoint import TrainingCheckpoint, rng_state, set_rng_state
+from vorausad.models._checkpoint import rng_state, set_rng_state
 from vorausad.models._torch import as_tensors, batches, deterministic_cpu, numpy_state, seed_everything
 from vorausad.models._training import ProgressFn, check_finite_loss, restore_network
 from vorausad.models.base import Detector
@@ -204,16 +203,16 @@ class GANFDetector(Detector):
         self.net_ = net
         self.n_epochs_ = 0
         self.history_: list[dict[str, float]] = []
-        self._planned = int(self.max_outer) * int(self.epochs_per_solve) + int(self.final_epochs)
+        planned = int(self.max_outer) * int(self.epochs_per_solve) + int(self.final_epochs)
         self.h_init_ = float(net.acyclicity().detach())
         # The augmented Lagrangian as a resumable state machine: "solve" phases (a fresh optimiser
         # per sub-problem, epochs_per_solve epochs, rho x10 while h did not shrink enough), then
         # the "final" epochs with one more fresh optimiser.
         st: dict[str, Any] = {"phase": "solve" if int(self.max_outer) > 0 else "final", "outer": 0,
                               "rho": float(self.rho_init), "alpha": float(self.alpha_init), "h_prev": math.inf,
-                              "solve_epoch": 0, "final_epoch": 0, "nll": math.nan}
+                              "solve_epoch": 0, "final_epoch": 0, "loss": math.nan}
         opt: torch.optim.Optimizer | None = None
-        ckpt = None if checkpoint is None else TrainingCheckpoint(checkpoint, self.name, self.get_params(), train)
+        ckpt = self._training_checkpoint(checkpoint, train)
         saved = None if ckpt is None else ckpt.load()
         if saved is not None:
             net.load_state_dict(saved["network"])
@@ -221,35 +220,32 @@ class GANFDetector(Detector):
                 opt = self._optimizer(net)
                 opt.load_state_dict(saved["optimizer"])
             set_rng_state(gen, saved["rng"])
-            st = json.loads(saved["state"])
-            st["h_prev"] = float(st["h_prev"])
-            self.history_ = json.loads(saved["history"])
-            self.n_epochs_, self._planned = int(saved["epoch"]), int(saved["planned"])
-            self.h_init_ = float(saved["h_init"])
+            st, self.history_ = saved["state"], saved["history"]
+            self.n_epochs_, planned = int(saved["epoch"]), int(saved["planned"])
             if progress is not None and self.n_epochs_:
-                progress(self.n_epochs_, max(self._planned, self.n_epochs_), {"loss": float(saved["loss"]), "h": float(net.acyclicity().detach())})
+                progress(self.n_epochs_, max(planned, self.n_epochs_), {"loss": st["loss"], "h": float(net.acyclicity().detach())})
         self.resumed_seconds_ = 0.0 if ckpt is None else ckpt.prior_seconds
         while st["phase"] != "done":
             if st["phase"] == "solve":
                 opt = opt or self._optimizer(net)
-                st["nll"] = loss = self._epoch(net, opt, x, mask, st["rho"], st["alpha"], gen)
+                st["loss"] = self._epoch(net, opt, x, mask, st["rho"], st["alpha"], gen)
                 st["solve_epoch"] += 1
                 if st["solve_epoch"] >= int(self.epochs_per_solve):
                     st["solve_epoch"], opt = 0, None
                     h = float(net.acyclicity().detach())
                     if h > float(self.progress_rate) * st["h_prev"] and st["rho"] < float(self.rho_max):
                         st["rho"] *= 10.0  # solve the same sub-problem again with a stiffer penalty
-                        self._planned += int(self.epochs_per_solve)
+                        planned += int(self.epochs_per_solve)
                     else:
                         st["h_prev"] = h
                         st["alpha"] += st["rho"] * h
-                        self.history_.append({"outer": st["outer"], "rho": st["rho"], "alpha": st["alpha"], "h": h, "nll": st["nll"]})
+                        self.history_.append({"outer": st["outer"], "rho": st["rho"], "alpha": st["alpha"], "h": h, "nll": st["loss"]})
                         st["outer"] += 1
                         if h <= float(self.h_tol) or st["rho"] >= float(self.rho_max) or st["outer"] >= int(self.max_outer):
                             st["phase"] = "final"
             elif st["final_epoch"] < int(self.final_epochs):
                 opt = opt or self._optimizer(net)
-                loss = self._epoch(net, opt, x, mask, st["rho"], st["alpha"], gen)
+                st["loss"] = self._epoch(net, opt, x, mask, st["rho"], st["alpha"], gen)
                 st["final_epoch"] += 1
             else:
                 st["phase"] = "done"
@@ -257,14 +253,12 @@ class GANFDetector(Detector):
             if ckpt is not None:
                 ckpt.save({
                     "network": net.state_dict(), "optimizer": None if opt is None else opt.state_dict(),
-                    "rng": rng_state(gen), "state": json.dumps(st), "history": json.dumps(self.history_),
-                    "epoch": self.n_epochs_, "planned": self._planned, "h_init": self.h_init_, "loss": loss,
+                    "rng": rng_state(gen), "state": st, "history": self.history_, "epoch": self.n_epochs_, "planned": planned,
                 })
             if progress is not None:
-                progress(self.n_epochs_, max(self._planned, self.n_epochs_), {"loss": loss, "h": float(net.acyclicity().detach())})
+                progress(self.n_epochs_, max(planned, self.n_epochs_), {"loss": st["loss"], "h": float(net.acyclicity().detach())})
         net.eval()
         self.h_ = float(net.acyclicity().detach())
-        del self._planned
         if ckpt is not None:
             ckpt.remove()
         return self

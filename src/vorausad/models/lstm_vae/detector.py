@@ -30,7 +30,6 @@ import numpy as np
 import torch
 
 from vorausad.data.episodes import Episodes
-from vorausad.models._checkpoint import TrainingCheckpoint
 from vorausad.models._torch import as_tensors, numpy_state, seed_everything
 from vorausad.models._training import ProgressFn, masked_step_scores, restore_network, train_epochs
 from vorausad.models.base import Detector
@@ -116,7 +115,7 @@ class LSTMVAEDetector(Detector):
             n_real = m.sum()
             return ((nll + kl) * m).sum() / n_real.clamp_min(1), n_real
 
-        ckpt = None if checkpoint is None else TrainingCheckpoint(checkpoint, self.name, self.get_params(), train)
+        ckpt = self._training_checkpoint(checkpoint, train)
         self.loss_history_: list[float] = train_epochs(
             "lstm-vae", net, opt, len(train), batch_loss,
             epochs=int(self.epochs), batch_size=int(self.batch_size), generator=gen, progress=progress,

@@ -26,7 +26,7 @@ import torch
 from vorausad.data.episodes import Episodes
 from vorausad.errors import ConfigError, DataError, TrainingError
 from vorausad.models import _torch
-from vorausad.models._checkpoint import TrainingCheckpoint, rng_state, set_rng_state
+from vorausad.models._checkpoint import rng_state, set_rng_state
 from vorausad.models._training import ProgressFn, restore_network
 from vorausad.models.base import Detector
 from vorausad.models.mvt_flow.network import MVTFlow
@@ -191,7 +191,7 @@ class MVTFlowDetector(Detector):
         sched = torch.optim.lr_scheduler.MultiStepLR(opt, milestones=list(self.decay_epochs), gamma=self.lr_decay)
         history: dict[str, list[float]] = {"loss": [], "val_loss": []}
         best_val, best_state, since_best = math.inf, None, 0
-        ckpt = None if checkpoint is None else TrainingCheckpoint(checkpoint, self.name, self.get_params(), train)
+        ckpt = self._training_checkpoint(checkpoint, train)
         saved = None if ckpt is None else ckpt.load()
         first_epoch, prior_seconds, stopped = 0, 0.0, False
         if saved is not None:
@@ -204,7 +204,6 @@ class MVTFlowDetector(Detector):
             first_epoch, prior_seconds, stopped = int(saved["epoch"]), ckpt.prior_seconds, bool(saved["stopped"])
             if progress is not None and first_epoch:
                 progress(first_epoch, self.epochs, {k: v[-1] for k, v in history.items() if v})
-        self.resumed_from_epoch_ = first_epoch
         self.resumed_seconds_ = prior_seconds
         start = time.perf_counter() - prior_seconds
         net.train()
