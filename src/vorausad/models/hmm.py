@@ -90,6 +90,12 @@ _REDUCE = ("max", "mean")
 _STD_FLOOR = 1e-3  # distances lie in [0, 1]: keeps a constant (state, signal) from dividing by 0
 
 
+def _log_bhattacharyya(mean1: np.ndarray, var1: np.ndarray, mean2: np.ndarray, var2: np.ndarray) -> np.ndarray:
+    """Per-signal ``log BC_d`` of two diagonal Gaussians (arrays broadcast)."""
+    v_sum = var1 + var2
+    return 0.5 * (np.log(2.0) + 0.5 * (np.log(var1) + np.log(var2)) - np.log(v_sum)) - (mean1 - mean2) ** 2 / (4.0 * v_sum)
+
+
 def hellinger_diag(
     mean1: np.ndarray, var1: np.ndarray, mean2: np.ndarray, var2: np.ndarray, *, per_signal: bool = True
 ) -> np.ndarray:
@@ -101,16 +107,12 @@ def hellinger_diag(
     """
     if per_signal:
         return hellinger_distances(mean1, var1, mean2, var2).mean(axis=-1)
-    v_sum = var1 + var2
-    log_bc = 0.5 * (np.log(2.0) + 0.5 * (np.log(var1) + np.log(var2)) - np.log(v_sum)) - (mean1 - mean2) ** 2 / (4.0 * v_sum)
-    return np.sqrt(np.clip(-np.expm1(log_bc.sum(axis=-1)), 0.0, 1.0))
+    return np.sqrt(np.clip(-np.expm1(_log_bhattacharyya(mean1, var1, mean2, var2).sum(axis=-1)), 0.0, 1.0))
 
 
 def hellinger_distances(mean1: np.ndarray, var1: np.ndarray, mean2: np.ndarray, var2: np.ndarray) -> np.ndarray:
     """1-D Hellinger distances per signal between diagonal Gaussians: shape of the broadcast inputs."""
-    v_sum = var1 + var2
-    log_bc = 0.5 * (np.log(2.0) + 0.5 * (np.log(var1) + np.log(var2)) - np.log(v_sum)) - (mean1 - mean2) ** 2 / (4.0 * v_sum)
-    return np.sqrt(np.clip(-np.expm1(log_bc), 0.0, 1.0))
+    return np.sqrt(np.clip(-np.expm1(_log_bhattacharyya(mean1, var1, mean2, var2)), 0.0, 1.0))
 
 
 def n_hmm_parameters(n_states: int, n_features: int, covariance_type: str) -> int:
@@ -289,13 +291,17 @@ class HMMDetector(Detector):
         self._calibrate(train, cal_idx)
         return self
 
+    def _distance_width(self) -> int:
+        """Distances per state: one per signal, or one for the joint distance."""
+        return 1 if self.hellinger == "joint" else len(self.signal_names_)
+
     def _calibrate(self, train: Episodes, idx: np.ndarray) -> None:
         """Normal mean / std of each (state, signal) distance over the windows of cycles ``idx``.
 
         Windows are weighted by the steps they spend in the state. A state seen in fewer than
         ``window`` steps of the calibration windows takes the statistics pooled over all states.
         """
-        width = 1 if self.hellinger == "joint" else len(self.signal_names_)
+        width = self._distance_width()
         self.dist_mean_ = np.zeros((self.n_states_, width))
         self.dist_std_ = np.ones((self.n_states_, width))
         if not len(idx):
@@ -459,6 +465,6 @@ class HMMDetector(Detector):
         self.bic_ = {int(k): float(v) for k, v in extra.get("bic", {}).items()}
         self.dist_mean_ = np.asarray(arrays["dist_mean"], dtype=np.float64)
         self.dist_std_ = np.asarray(arrays["dist_std"], dtype=np.float64)
-        width = 1 if self.hellinger == "joint" else len(self.signal_names_)
+        width = self._distance_width()
         if self.dist_mean_.shape != (self.n_states_, width) or self.dist_std_.shape != self.dist_mean_.shape:
             raise ValueError(f"distance statistics have shape {self.dist_mean_.shape}, expected ({self.n_states_}, {width})")
