@@ -30,7 +30,7 @@ from vorausad import schema
 from vorausad.data.episodes import Dataset, Episodes
 from vorausad.errors import ConfigError, VorausadError
 from vorausad.evaluate.auroc import per_category_auroc
-from vorausad.evaluate.results import Results, RunRecord
+from vorausad.evaluate.results import Results, RunRecord, same_params
 from vorausad.models.base import Detector
 from vorausad.models.registry import available_detectors, get_detector_class
 
@@ -178,13 +178,6 @@ def evaluate_detector(detector: Any, test: Episodes) -> tuple[np.ndarray, Any, f
     return scores, auroc, ms
 
 
-def _json_equal(a: dict[str, Any], b: dict[str, Any]) -> bool:
-    """Parameter dicts equal after a JSON round trip (tuples vs lists, int vs float)."""
-    import json
-
-    return bool(json.loads(json.dumps(a, default=str)) == json.loads(json.dumps(b, default=str)))
-
-
 def run_benchmark(
     load: DataLoader | Dataset,
     methods: list[str],
@@ -262,7 +255,7 @@ def run_benchmark(
             prior = done.get((name, seed))
             if prior is None:
                 todo.append(seed)
-            elif _json_equal(prior, expect):
+            elif same_params(prior, expect):
                 index += 1
             else:
                 raise ConfigError(f"cannot resume: {name}{'' if seed is None else f' seed {seed}'} ran with other parameters before")

@@ -259,6 +259,11 @@ def _json_default(obj: Any) -> Any:
     raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
 
 
+def same_params(a: dict[str, Any], b: dict[str, Any]) -> bool:
+    """Parameter dicts equal after a JSON round trip (tuples vs lists, int vs float)."""
+    return bool(json.loads(json.dumps(a, default=str)) == json.loads(json.dumps(b, default=str)))
+
+
 def merge_results(parts: list[Results]) -> tuple[Results, list[str]]:
     """One ``Results`` from benchmark runs of the same data and preset done separately.
 
@@ -285,7 +290,7 @@ def merge_results(parts: list[Results]) -> tuple[Results, list[str]]:
             label = f"{r.method}{'' if r.seed is None else f' seed {r.seed}'}"
             if key in chosen:
                 j, prior = chosen[key]
-                if json.dumps(prior.params, sort_keys=True, default=_json_default) == json.dumps(r.params, sort_keys=True, default=_json_default):
+                if same_params(prior.params, r.params):
                     raise ValueError(f"{label} is in more than one part with the same parameters")
                 notes.append(f"{label}: the run of part {i + 1} replaces the one of part {j + 1} (other parameters)")
             chosen[key] = (i, r)
