@@ -193,7 +193,7 @@ class MVTFlowDetector(Detector):
         best_val, best_state, since_best = math.inf, None, 0
         ckpt = self._training_checkpoint(checkpoint, train)
         saved = None if ckpt is None else ckpt.load()
-        first_epoch, prior_seconds, stopped = 0, 0.0, False
+        first_epoch, stopped = 0, False
         if saved is not None:
             net.load_state_dict(saved["network"])
             opt.load_state_dict(saved["optimizer"])
@@ -201,11 +201,11 @@ class MVTFlowDetector(Detector):
             set_rng_state(gen, saved["rng"])
             history = {k: [float(v) for v in vals] for k, vals in saved["history"].items()}
             best_val, best_state, since_best = float(saved["best_val"]), saved["best_state"], int(saved["since_best"])
-            first_epoch, prior_seconds, stopped = int(saved["epoch"]), ckpt.prior_seconds, bool(saved["stopped"])
+            first_epoch, stopped = int(saved["epoch"]), bool(saved["stopped"])
             if progress is not None and first_epoch:
                 progress(first_epoch, self.epochs, {k: v[-1] for k, v in history.items() if v})
-        self.resumed_seconds_ = prior_seconds
-        start = time.perf_counter() - prior_seconds
+        self.resumed_seconds_ = 0.0 if ckpt is None else ckpt.prior_seconds
+        start = time.perf_counter() - self.resumed_seconds_
         net.train()
         for epoch in range(first_epoch, self.epochs):
             if stopped:
