@@ -1,0 +1,275 @@
+"""Trivial-statistics audit: how far does one simple per-cycle statistic get on a dataset?
+
+A benchmark on which a one-line statistic rivals the methods measures the data, not the methods.
+This audit scores every test cycle of an official-layout file with detectors that need no model:
+
+- ``cycle length``: |z| of the number of rows against the training normals.
+- ``signal means``, ``signal stds``, ``means + stds``, ``mins + maxs``, ``zero fractions``:
+  per signal one statistic over the whole cycle (mean, std, min / max, fraction of exact zeros),
+  z-scored with the mean and std of that statistic over the training normals, score = max |z|
+  over the signals (signals constant over the training normals are left out).
+- the published 108-feature detectors of a real-file analysis (litianke1994-droid /
+  robot-anomaly-detection, docs/technical_report.md): per cycle six statistics (mean, std, min,
+  max, RMS, 95 % quantile of |x|) of 18 channels (``motor_iq_i``, ``joint_velocity_i``,
+  ``torque_sensor_a_i``); fitted on 570 training normals, a 5 % threshold at the 95 % quantile
+  of the scores of 190 other training normals; ``108-feature max |z|`` (z against the 570) and
+  ``108-feature PCA`` (squared reconstruction error of the standardised features with the
+  principal components that explain 95 % of their variance). For these two the false-alarm rate
+  of the threshold on the test normals is reported per normal setting (PRE_B, BETWEEN_A..C), as
+  the analysis did on the real file.
+
+Every detector is reported with its AUROC per anomaly category against all test normals, the
+mean over categories (the paper's protocol) and the pooled AUROC over all test cycles.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from vorausad import schema
+from vorausad.data._assemble import find_cycles
+from vorausad.data.files import open_parquet, require_columns
+from vorausad.errors import DataError
+from vorausad.evaluate.auroc import per_category_auroc, roc_auc
+
+#: The 18 channels of the published 108-feature analysis.
+PUBLISHED_CHANNELS: tuple[str, ...] = schema.axis_signals(("motor_iq",)) + schema.axis_signals(("joint_velocity",)) + schema.axis_signals(("torque_sensor_a",))
+#: Cycles the published analysis fitted on / calibrated its threshold on (both PRE_A).
+PUBLISHED_FIT, PUBLISHED_CALIBRATION = 570, 190
+#: Real-file numbers of that analysis (pooled ROC-AUC; false alarms at the 5 % threshold).
+REAL_PUBLISHED = {
+    "108-feature max |z|": {"pooled": 0.829, "false_alarms": 0.253, "per_setting": {73: 0.20, 74: 0.11, 75: 0.82, 76: 0.16}},
+    "108-feature PCA": {"pooled": 0.877, "false_alarms": 0.272, "per_setting": {}},
+}
+_COLUMN_CHUNK = 8
+
+
+@dataclass(frozen=True)
+class CycleStatistics:
+    """Per-cycle statistics of every machine signal of a file, in file order of the cycles.
+
+    Attributes:
+        sample_id, setting, category: (C,) per-cycle labels. anomaly: (C,) bool.
+        length: (C,) rows per cycle. signals: (S,) signal names.
+        mean, std, min, max, rms, zeros: (C, S) per-cycle statistics (zeros = fraction of exact 0).
+        q95: (C, len(PUBLISHED_CHANNELS)) 95 % quantile of |x| of the published channels.
+    """
+
+    sample_id: np.ndarray
+    setting: np.ndarray
+    category: np.ndarray
+    anomaly: np.ndarray
+    length: np.ndarray
+    signals: tuple[str, ...]
+    mean: np.ndarray
+    std: np.ndarray
+    min: np.ndarray
+    max: np.ndarray
+    rms: np.ndarray
+    zeros: np.ndarray
+    q95: np.ndarray
+
+    @property
+    def train(self) -> np.ndarray:
+        """(C,) bool: the training normals (setting PRE_A)."""
+        return self.setting == schema.TRAIN_SETTING
+
+    def column(self, stat: str, name: str) -> np.ndarray:
+        """(C,) statistic ``stat`` of signal ``name`` (``q95`` only for the published channels)."""
+        if stat == "q95":
+            return self.q95[:, PUBLISHED_CHANNELS.index(name)]
+        return getattr(self, stat)[:, self.signals.index(name)]
+
+
+def cycle_statistics(path: str | os.PathLike[str]) -> CycleStatistics:
+    """Read an official-layout parquet file column chunk by column chunk into per-cycle statistics."""
+    pf = open_parquet(path)
+    source = str(path)
+    names = list(pf.schema_arrow.names)
+    labels = ["sample", "anomaly", "category", "setting"]
+    require_columns(names, labels + list(schema.MACHINE_SIGNALS), source=source)
+    meta = pf.read(columns=labels)
+    sample = meta.column("sample").to_numpy(zero_copy_only=False)
+    cyc = find_cycles(sample, {c: meta.column(c).to_numpy(zero_copy_only=False) for c in labels[1:]}, source=source, min_rows=2)
+    del meta
+    n_cycles, n_sig = len(cyc), len(schema.MACHINE_SIGNALS)
+    out = {k: np.empty((n_cycles, n_sig)) for k in ("mean", "std", "min", "max", "rms", "zeros")}
+    q95 = np.empty((n_cycles, len(PUBLISHED_CHANNELS)))
+    starts, lengths = cyc.start, cyc.length
+    signals = schema.MACHINE_SIGNALS
+    for lo in range(0, n_sig, _COLUMN_CHUNK):
+        chunk = signals[lo : lo + _COLUMN_CHUNK]
+        table = pf.read(columns=list(chunk))
+        for j, name in enumerate(chunk):
+            x = table.column(name).to_numpy().astype(np.float64, copy=False)
+            if not np.isfinite(x).all():
+                raise DataError(f"{source}: signal '{name}' has NaN or infinite values")
+            k = lo + j
+            total = np.add.reduceat(x, starts)
+            sq = np.add.reduceat(x * x, starts)
+            mean = total / lengths
+            out["mean"][:, k] = mean
+            out["std"][:, k] = np.sqrt(np.maximum(sq / lengths - mean**2, 0.0))
+            out["rms"][:, k] = np.sqrt(sq / lengths)
+            out["min"][:, k] = np.minimum.reduceat(x, starts)
+            out["max"][:, k] = np.maximum.reduceat(x, starts)
+            out["zeros"][:, k] = np.add.reduceat((x == 0.0).astype(np.float64), starts) / lengths
+            if name in PUBLISHED_CHANNELS:
+                a = np.abs(x)
+                q95[:, PUBLISHED_CHANNELS.index(name)] = [np.quantile(a[s : s + n], 0.95) for s, n in zip(starts, lengths)]
+        del table
+    return CycleStatistics(
+        sample_id=cyc.sample_id.astype(np.int64),
+        setting=cyc.labels["setting"].astype(np.int64),
+        category=cyc.labels["category"].astype(np.int64),
+        anomaly=cyc.labels["anomaly"].astype(bool),
+        length=lengths.astype(np.int64),
+        signals=signals,
+        q95=q95,
+        **out,
+    )
+
+
+def max_abs_z(train: np.ndarray, test: np.ndarray) -> np.ndarray:
+    """Max over features of |z|, z standardised with the mean / std of ``train`` (fit rows, F feats).
+
+    train: (N, F), test: (M, F) -> (M,). Features constant over ``train`` are left out.
+    """
+    mu, sd = train.mean(0), train.std(0)
+    keep = sd > 1e-12 * np.maximum(1.0, np.abs(mu))
+    if not keep.any():
+        return np.zeros(test.shape[0])
+    return np.max(np.abs((test[:, keep] - mu[keep]) / sd[keep]), axis=1)
+
+
+def pca_residual(train: np.ndarray, test: np.ndarray, variance: float = 0.95) -> np.ndarray:
+    """Squared reconstruction error of standardised ``test`` with the components of ``train``
+    that explain ``variance`` of its variance (scikit-learn's PCA). (N, F), (M, F) -> (M,)."""
+    from sklearn.decomposition import PCA
+
+    mu, sd = train.mean(0), train.std(0)
+    keep = sd > 1e-12 * np.maximum(1.0, np.abs(mu))
+    z_train = (train[:, keep] - mu[keep]) / sd[keep]
+    z_test = (test[:, keep] - mu[keep]) / sd[keep]
+    pca = PCA(n_components=variance, svd_solver="full").fit(z_train)
+    recon = pca.inverse_transform(pca.transform(z_test))
+    return ((z_test - recon) ** 2).sum(1)
+
+
+def published_features(stats: CycleStatistics) -> np.ndarray:
+    """(C, 108) mean, std, min, max, RMS and q95 |x| of the 18 published channels."""
+    cols = [stats.column(stat, name) for stat in ("mean", "std", "min", "max", "rms", "q95") for name in PUBLISHED_CHANNELS]
+    return np.stack(cols, 1)
+
+
+@dataclass
+class AuditRow:
+    """One detector of the audit: per-category AUROC (ids -> [0, 1]), their mean, pooled AUROC,
+    and for calibrated detectors the false-alarm rate of the test normals (overall, per setting)."""
+
+    name: str
+    auroc: dict[int, float]
+    mean: float
+    pooled: float
+    false_alarms: float | None = None
+    false_alarms_per_setting: dict[int, float] = field(default_factory=dict)
+
+
+@dataclass
+class Audit:
+    """The audit of one file: its rows and the counts it used."""
+
+    rows: list[AuditRow]
+    n_train: int
+    n_test_normal: int
+    n_anomalous: int
+
+    def row(self, name: str) -> AuditRow:
+        return next(r for r in self.rows if r.name == name)
+
+    @property
+    def single_statistic_max(self) -> AuditRow:
+        """The strongest of the single-statistic detectors (every row but the published two)."""
+        single = [r for r in self.rows if r.name not in REAL_PUBLISHED]
+        return max(single, key=lambda r: r.mean)
+
+
+def _row(name: str, scores: np.ndarray, stats: CycleStatistics, test: np.ndarray) -> AuditRow:
+    res = per_category_auroc(scores, stats.anomaly[test], stats.category[test], expected=schema.ANOMALY_CATEGORIES)
+    pooled = roc_auc(stats.anomaly[test], scores)
+    return AuditRow(name, dict(res.auroc), res.mean, pooled)
+
+
+def single_statistic_detectors(stats: CycleStatistics) -> dict[str, Callable[[np.ndarray], np.ndarray]]:
+    """Name -> feature matrix builder (C, F) of every single-statistic detector."""
+    return {
+        "cycle length": lambda idx: stats.length[idx, None].astype(np.float64),
+        "signal means": lambda idx: stats.mean[idx],
+        "signal stds": lambda idx: stats.std[idx],
+        "means + stds": lambda idx: np.hstack([stats.mean[idx], stats.std[idx]]),
+        "mins + maxs": lambda idx: np.hstack([stats.min[idx], stats.max[idx]]),
+        "zero fractions": lambda idx: stats.zeros[idx],
+    }
+
+
+def run_audit(stats: CycleStatistics, *, seed: int = 0) -> Audit:
+    """All audit detectors on ``stats``; ``seed`` draws the published 570 / 190 split of PRE_A."""
+    train_idx = np.flatnonzero(stats.train)
+    test_idx = np.flatnonzero(~stats.train)
+    test = ~stats.train
+    if len(train_idx) < 3:
+        raise DataError(f"the audit needs at least 3 training normals (setting {schema.TRAIN_SETTING}), got {len(train_idx)}")
+    if not (stats.anomaly[test].any() and (~stats.anomaly[test]).any()):
+        raise DataError("the audit needs normal and anomalous test cycles")
+    rows = []
+    for name, features in single_statistic_detectors(stats).items():
+        rows.append(_row(name, max_abs_z(features(train_idx), features(test_idx)), stats, test))
+
+    feats = published_features(stats)
+    rng = np.random.default_rng(seed)
+    order = rng.permutation(train_idx)
+    n_fit = min(PUBLISHED_FIT, int(round(len(order) * PUBLISHED_FIT / (PUBLISHED_FIT + PUBLISHED_CALIBRATION))))
+    fit, calib = order[:n_fit], order[n_fit : n_fit + PUBLISHED_CALIBRATION]
+    if len(calib) < 2:
+        raise DataError("too few training normals for the published 570 / 190 split")
+    normal_test = test_idx[~stats.anomaly[test_idx]]
+    for name, detector in (("108-feature max |z|", max_abs_z), ("108-feature PCA", pca_residual)):
+        scored = detector(feats[fit], feats[np.r_[calib, test_idx]])
+        calib_scores, scores = scored[: len(calib)], scored[len(calib) :]
+        threshold = np.quantile(calib_scores, 0.95)
+        row = _row(name, scores, stats, test)
+        alarm = scores[~stats.anomaly[test_idx]] > threshold
+        row.false_alarms = float(alarm.mean())
+        settings = stats.setting[normal_test]
+        row.false_alarms_per_setting = {int(s): float(alarm[settings == s].mean()) for s in np.unique(settings)}
+        rows.append(row)
+    return Audit(rows, len(train_idx), int((~stats.anomaly[test]).sum()), int(stats.anomaly[test].sum()))
+
+
+def format_audit(audit: Audit) -> str:
+    """The audit as a text table (AUROC in %), with the real-file numbers of the published two."""
+    cats = [c for c in schema.ANOMALY_CATEGORIES if any(c in r.auroc for r in audit.rows)]
+    head = ["detector"] + [schema.CATEGORY_LABELS[c] for c in cats] + ["mean", "pooled"]
+    width = max(len(r.name) for r in audit.rows) + 2
+    lines = [
+        f"trivial-statistics audit: {audit.n_train} training normals, {audit.n_test_normal} test normals, {audit.n_anomalous} anomalies",
+        "".join([head[0].ljust(width)] + [f"{h[:9]:>10}" for h in head[1:]]),
+    ]
+    for r in audit.rows:
+        vals = [100 * r.auroc.get(c, float("nan")) for c in cats] + [100 * r.mean, 100 * r.pooled]
+        lines.append(r.name.ljust(width) + "".join(f"{v:10.1f}" for v in vals))
+    lines.append("")
+    lines.append("published 108-feature detectors (pooled ROC-AUC; false alarms of the PRE_A 5 % threshold on the test normals):")
+    for name, real in REAL_PUBLISHED.items():
+        r = audit.row(name)
+        per = ", ".join(f"{schema.SETTINGS[s]} {v:.2f}" for s, v in sorted(r.false_alarms_per_setting.items()))
+        real_per = ", ".join(f"{schema.SETTINGS[s]} {v:.2f}" for s, v in sorted(real["per_setting"].items()))
+        lines.append(f"  {name}: pooled {r.pooled:.3f} (real {real['pooled']:.3f}); false alarms {r.false_alarms:.3f} (real {real['false_alarms']:.3f})")
+        lines.append(f"    per setting: {per}" + (f" (real: {real_per})" if real_per else ""))
+    best = audit.single_statistic_max
+    lines.append(f"strongest single statistic: {best.name}, mean AUROC {100 * best.mean:.1f} %")
+    return "\n".join(lines)

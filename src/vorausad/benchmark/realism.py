@@ -1,0 +1,275 @@
+"""Realism report: simulated normal cycles against the real ones, statistic by statistic.
+
+The real reference is the fixture (``../shared/data/voraus-ad-fixture-4samples.parquet``): the
+first second of three real normal cycles, two of the training setting PRE_A and one of PRE_B.
+Every statistic is computed over the same window (the first ``WINDOW_ROWS`` rows, the fixture's
+first second) on the real trio and on many simulated trios drawn the same way (two PRE_A cycles
+and one PRE_B cycle of a simulated file); the report says at which percentile of the simulated
+distribution the real value falls, and counts a signal as matched when it lies in the 5-95 %
+band.
+
+Per signal (130 signals):
+- ``mean spread``: (max - min) over the trio of the window means, in units of the trio's mean
+  within-window std (how much normal cycles differ from each other, relative to their motion
+  and noise).
+- ``std spread``: the same for the window stds.
+- ``zero fraction``: fraction of exact zeros in the window (mean over the trio).
+- ``quantisation``: log10 of the smallest positive step between the sorted distinct values of a
+  window (median over the trio); NaN for a constant window.
+- ``residual lag-1 AC``: lag-1 autocorrelation of the high-pass residual ``x - moving average
+  over 5 rows`` (median over the trio): white noise gives -0.25, smooth or correlated noise more.
+
+Per axis, for ``torque_sensor_a_i``: the share of the residual's power spectrum (Welch, 32-row
+segments) in each of the bands of ``PSD_BANDS``.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+
+import numpy as np
+import pyarrow.compute as pc
+from scipy.ndimage import uniform_filter1d
+from scipy.signal import welch
+
+from vorausad import schema
+from vorausad.data._assemble import find_cycles
+from vorausad.data.files import open_parquet, require_columns
+from vorausad.errors import DataError
+
+#: Rows of the common window: the fixture's real cycles hold the first 99-100 rows of a cycle.
+WINDOW_ROWS = 99
+#: The fixture's normal cycles by setting: two of PRE_A (72) and one of PRE_B (73).
+TRIO_SETTINGS = (schema.TRAIN_SETTING, schema.TRAIN_SETTING, 73)
+#: Frequency bands (Hz) of the torque-sensor power spectrum at 100 Hz.
+PSD_BANDS: tuple[tuple[float, float], ...] = ((0.0, 5.0), (5.0, 15.0), (15.0, 30.0), (30.0, 51.0))
+SIGNAL_STATISTICS = ("mean spread", "std spread", "zero fraction", "quantisation", "residual lag-1 AC")
+PSD_SIGNALS = schema.axis_signals(("torque_sensor_a",))
+
+#: Signal groups of the report, by stem.
+GROUPS: dict[str, tuple[str, ...]] = {
+    "positions": ("target_position", "motor_position", "joint_position"),
+    "velocities": ("target_velocity", "motor_velocity", "joint_velocity"),
+    "accelerations": ("target_acceleration",),
+    "model": ("target_torque", "computed_inertia", "computed_torque"),
+    "torques": ("motor_torque", "torque_sensor_a", "torque_sensor_b"),
+    "currents": ("motor_iq", "motor_id", "robot_current", "io_current", "system_current"),
+    "powers": ("power_motor_el", "power_motor_mech", "power_load_mech"),
+    "voltages": ("motor_voltage", "supply_voltage", "brake_voltage", "robot_voltage"),
+}
+
+
+def group_of(signal: str) -> str:
+    """The report group of a machine signal."""
+    stem = signal.rsplit("_", 1)[0] if signal[-1].isdigit() else signal
+    return next(g for g, stems in GROUPS.items() if stem in stems)
+
+
+def read_windows(path: str | os.PathLike[str], *, settings: tuple[int, ...] = (72, 73), per_setting: int | None = None, seed: int = 0) -> dict[int, np.ndarray]:
+    """The first ``WINDOW_ROWS`` rows of the normal cycles of ``settings`` in a file.
+
+    Returns setting -> (K, WINDOW_ROWS, 130) float64 windows of the 130 machine signals; with
+    ``per_setting``, a seeded random choice of at most that many cycles of each setting.
+    """
+    pf = open_parquet(path)
+    source = str(path)
+    require_columns(list(pf.schema_arrow.names), ["sample", "setting", "category"] + list(schema.MACHINE_SIGNALS), source=source)
+    meta = pf.read(columns=["sample", "setting", "category"])
+    sample = meta.column("sample").to_numpy(zero_copy_only=False)
+    cyc = find_cycles(sample, {"setting": meta.column("setting").to_numpy(zero_copy_only=False)}, source=source, min_rows=1)
+    category = meta.column("category").to_numpy(zero_copy_only=False)[cyc.start]
+    rng = np.random.default_rng(seed)
+    chosen: dict[int, np.ndarray] = {}
+    for s in settings:
+        idx = np.flatnonzero((cyc.labels["setting"] == s) & (category == schema.NORMAL_CATEGORY) & (cyc.length >= WINDOW_ROWS))
+        if len(idx) == 0:
+            raise DataError(f"{source} has no normal cycle of setting {schema.SETTINGS.get(s, s)} with {WINDOW_ROWS} rows")
+        if per_setting is not None and len(idx) > per_setting:
+            idx = np.sort(rng.choice(idx, per_setting, replace=False))
+        chosen[s] = idx
+    rows = {s: (cyc.start[idx][:, None] + np.arange(WINDOW_ROWS)).ravel() for s, idx in chosen.items()}
+    out = {s: np.empty((len(idx), WINDOW_ROWS, len(schema.MACHINE_SIGNALS))) for s, idx in chosen.items()}
+    for lo in range(0, len(schema.MACHINE_SIGNALS), 16):
+        names = list(schema.MACHINE_SIGNALS[lo : lo + 16])
+        table = pf.read(columns=names)
+        for s, r in rows.items():
+            part = table.take(pc.cast(np.asarray(r), "int64"))
+            for j, name in enumerate(names):
+                out[s][:, :, lo + j] = part.column(name).to_numpy().reshape(len(chosen[s]), WINDOW_ROWS)
+    return out
+
+
+@dataclass(frozen=True)
+class WindowStats:
+    """Per-window statistics of K windows: each (K, 130) except ``psd`` (K, 6, len(PSD_BANDS))."""
+
+    mean: np.ndarray
+    std: np.ndarray
+    zeros: np.ndarray
+    quant: np.ndarray
+    ac1: np.ndarray
+    psd: np.ndarray
+
+
+def _min_step(x: np.ndarray) -> float:
+    u = np.unique(x)
+    if len(u) < 2:
+        return np.nan
+    return float(np.log10(np.diff(u).min()))
+
+
+def window_stats(windows: np.ndarray) -> WindowStats:
+    """Statistics of windows (K, W, S) of the 130 machine signals."""
+    k, _, s = windows.shape
+    quant = np.array([[_min_step(windows[i, :, j]) for j in range(s)] for i in range(k)])
+    resid = windows - uniform_filter1d(windows, 5, axis=1, mode="nearest")
+    resid = resid[:, 2:-2]
+    r0, r1 = resid[:, :-1], resid[:, 1:]
+    num = ((r0 - r0.mean(1, keepdims=True)) * (r1 - r1.mean(1, keepdims=True))).sum(1)
+    den = np.sqrt(((r0 - r0.mean(1, keepdims=True)) ** 2).sum(1) * ((r1 - r1.mean(1, keepdims=True)) ** 2).sum(1))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ac1 = np.where(den > 0, num / np.where(den > 0, den, 1.0), np.nan)
+    cols = [schema.MACHINE_SIGNALS.index(n) for n in PSD_SIGNALS]
+    freq, power = welch(resid[:, :, cols], fs=100.0, nperseg=32, axis=1)
+    total = power.sum(1)
+    bands = np.stack([power[:, (freq >= lo) & (freq < hi)].sum(1) for lo, hi in PSD_BANDS], -1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        psd = bands / total[:, :, None]
+    return WindowStats(windows.mean(1), windows.std(1), (windows == 0.0).mean(1), quant, ac1, psd)
+
+
+def _nanmedian(x: np.ndarray) -> np.ndarray:
+    """Median over axis 1 ignoring NaN (NaN where all are NaN), without the all-NaN warning."""
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return np.nanmedian(x, axis=1)
+
+
+def trio_values(stats: WindowStats, trio: np.ndarray) -> dict[str, np.ndarray]:
+    """The report's statistics of trios of windows: ``trio`` (D, 3) indices -> name -> (D, F)."""
+    m, sd = stats.mean[trio], stats.std[trio]
+    scale = sd.mean(1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mean_spread = np.where(scale > 0, np.ptp(m, axis=1) / np.where(scale > 0, scale, 1.0), np.where(np.ptp(m, axis=1) > 0, np.inf, 0.0))
+        std_spread = np.where(scale > 0, np.ptp(sd, axis=1) / np.where(scale > 0, scale, 1.0), 0.0)
+    out = {
+        "mean spread": mean_spread,
+        "std spread": std_spread,
+        "zero fraction": stats.zeros[trio].mean(1),
+        "quantisation": _nanmedian(stats.quant[trio]),
+        "residual lag-1 AC": _nanmedian(stats.ac1[trio]),
+    }
+    psd = _nanmedian(stats.psd[trio])  # (D, 6, B)
+    for b, (lo, hi) in enumerate(PSD_BANDS):
+        out[f"psd {lo:g}-{min(hi, 50):g} Hz"] = psd[:, :, b]
+    return out
+
+
+def percentile(real: np.ndarray, sim: np.ndarray) -> np.ndarray:
+    """Mid-rank percentile (0-100) of each real value (F,) among the simulated draws (D, F).
+
+    NaN (undefined, e.g. a constant window) is a value of its own: a NaN real value sits at 50
+    when at least half of the draws are NaN too, else at 0; NaN draws are ignored otherwise.
+    """
+    out = np.empty(real.shape)
+    for j, r in enumerate(real):
+        col = sim[:, j]
+        nan = np.isnan(col)
+        if np.isnan(r):
+            out[j] = 50.0 if nan.mean() >= 0.5 else 0.0
+            continue
+        col = col[~nan]
+        if len(col) == 0:
+            out[j] = 0.0
+            continue
+        below = (col < r).sum()
+        equal = (col == r).sum()
+        out[j] = 100.0 * (below + 0.5 * equal) / len(col)
+    return out
+
+
+@dataclass
+class RealismReport:
+    """Percentile of the real value per statistic and signal, with the real and simulated values.
+
+    ``percentiles`` / ``real`` / ``sim_median``: statistic -> (F,); ``names``: statistic -> (F,)
+    names of the signals (the 130 machine signals, or the six torque sensors for the spectrum).
+    """
+
+    percentiles: dict[str, np.ndarray]
+    real: dict[str, np.ndarray]
+    sim_median: dict[str, np.ndarray]
+    names: dict[str, tuple[str, ...]]
+    n_draws: int
+    n_sim_cycles: dict[int, int]
+
+    def inside(self, stat: str, lo: float = 5.0, hi: float = 95.0) -> np.ndarray:
+        p = self.percentiles[stat]
+        return (p >= lo) & (p <= hi)
+
+    def fraction_inside(self, stat: str) -> float:
+        return float(self.inside(stat).mean())
+
+
+def realism_report(real: dict[int, np.ndarray], sim: dict[int, np.ndarray], *, draws: int = 2000, seed: int = 0) -> RealismReport:
+    """Compare the real trio (setting -> windows, as ``read_windows``) with simulated trios."""
+    def trio_index(windows: dict[int, np.ndarray]) -> tuple[np.ndarray, dict[int, np.ndarray]]:
+        offsets, k = {}, 0
+        for s in sorted(windows):
+            offsets[s] = k + np.arange(len(windows[s]))
+            k += len(windows[s])
+        return np.concatenate([windows[s] for s in sorted(windows)]), offsets
+
+    real_all, real_off = trio_index(real)
+    sim_all, sim_off = trio_index(sim)
+    for s in TRIO_SETTINGS:
+        need = TRIO_SETTINGS.count(s)
+        if len(real_off.get(s, ())) < need or len(sim_off.get(s, ())) < need:
+            raise DataError(f"the realism report needs {need} normal cycles of setting {schema.SETTINGS[s]} in both the real and the simulated data")
+    real_trio = np.array([[real_off[72][0], real_off[72][1], real_off[73][0]]])
+    rng = np.random.default_rng(seed)
+    pre_a = np.array([rng.choice(sim_off[72], 2, replace=False) for _ in range(draws)])
+    pre_b = rng.choice(sim_off[73], draws)[:, None]
+    sim_trio = np.hstack([pre_a, pre_b])
+    real_vals = trio_values(window_stats(real_all), real_trio)
+    sim_vals = trio_values(window_stats(sim_all), sim_trio)
+    pct, rv, med, names = {}, {}, {}, {}
+    for stat in real_vals:
+        r, s = real_vals[stat][0], sim_vals[stat]
+        pct[stat] = percentile(r, s)
+        rv[stat] = r
+        with np.errstate(all="ignore"):
+            med[stat] = np.nanmedian(np.where(np.isinf(s), np.nan, s), axis=0) if np.isfinite(s).any() else np.full(r.shape, np.nan)
+        names[stat] = PSD_SIGNALS if stat.startswith("psd") else schema.MACHINE_SIGNALS
+    return RealismReport(pct, rv, med, names, draws, {s: len(v) for s, v in sim.items()})
+
+
+def format_report(report: RealismReport, *, per_signal: bool = False) -> str:
+    """Text summary: per statistic the share of signals inside the 5-95 % band, per group too."""
+    lines = [f"realism report: real fixture trio (2 PRE_A + 1 PRE_B, first {WINDOW_ROWS} rows) vs {report.n_draws} simulated trios "
+             f"from {report.n_sim_cycles.get(72, 0)} PRE_A and {report.n_sim_cycles.get(73, 0)} PRE_B cycles"]
+    groups = list(GROUPS)
+    lines.append(f"{'statistic':<22}{'inside':>8}  " + "".join(f"{g[:10]:>11}" for g in groups))
+    for stat in report.percentiles:
+        inside = report.inside(stat)
+        names = report.names[stat]
+        cells = []
+        for g in groups:
+            sel = np.array([group_of(n) == g for n in names])
+            cells.append(f"{inside[sel].mean() * 100:10.0f}%" if sel.any() else f"{'':>11}")
+        lines.append(f"{stat:<22}{inside.mean() * 100:7.0f}%  " + "".join(cells))
+    psd = [s for s in report.percentiles if s.startswith("psd")]
+    inside_psd = np.concatenate([report.inside(s) for s in psd])
+    lines.append(f"{'torque spectrum (all)':<22}{inside_psd.mean() * 100:7.0f}%")
+    worst = min(report.percentiles, key=report.fraction_inside)
+    lines.append(f"lowest: {worst} {report.fraction_inside(worst) * 100:.0f} % of signals inside the simulator's 5-95 % band")
+    if per_signal:
+        for stat in report.percentiles:
+            lines.append(f"\n{stat}: signal, real, simulated median, percentile of the real value")
+            for n, r, m, p in zip(report.names[stat], report.real[stat], report.sim_median[stat], report.percentiles[stat]):
+                flag = "" if 5 <= p <= 95 else "  <-- outside"
+                lines.append(f"  {n:<24}{r:12.4g}{m:12.4g}{p:7.1f}{flag}")
+    return "\n".join(lines)
