@@ -42,7 +42,10 @@ class Drive:
         resistance: winding resistance, Ohm. inductance: H (joint-side equivalent).
         mode_hz / mode_zeta: frequency and damping of the lightly damped elastic mode seen by
             the torque sensors.
-        kp / kd: joint PD gains, Nm/rad and Nm s/rad.
+        kp / kd / ki: joint PID gains, Nm/rad, Nm s/rad and Nm/(rad s). The integral part
+            (corner at 1.5 Hz) brings a standing joint onto its target whatever the payload, as
+            the real joints do (the fixture's joint positions at rest equal the targets to an
+            encoder step).
     """
 
     armature: np.ndarray
@@ -57,6 +60,7 @@ class Drive:
     mode_zeta: np.ndarray
     kp: np.ndarray
     kd: np.ndarray
+    ki: np.ndarray
     friction_eps: float = 0.05
 
 
@@ -85,6 +89,7 @@ def default_drive() -> Drive:
         mode_zeta=_a(0.12, 0.10, 0.12, 0.15, 0.15, 0.15),
         kp=_a(*(j_eff * w * w)),
         kd=_a(*(j_eff * 2 * 0.8 * w)),
+        ki=_a(*(j_eff * w * w * 2 * np.pi * 1.5)),
     )
 
 

@@ -9,9 +9,10 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from vorausad.schema import NORMAL_CATEGORY
-from vorausad.simulate.arm import Arm, load_arm
-from vorausad.simulate.dynamics import Feedforward, Motion, Scenario, feedforward, simulate_batch
+from vorausad.simulate.arm import CAN_MASS, Arm, load_arm
+from vorausad.simulate.dynamics import Feedforward, Motion, Scenario, feedforward, simulate_batch, standstill_hold
 from vorausad.simulate.sensors import machine_signals
+from vorausad.simulate.sessions import NOMINAL, Conditions
 from vorausad.simulate.trajectory import DT, OUTPUT_PERIOD_100HZ, SUBSTEPS, Plan, Planner, grasp_yaw
 
 if TYPE_CHECKING:
@@ -23,13 +24,16 @@ SUBSTEPS_FOR_HZ = {100: SUBSTEPS, 500: 1}
 
 @dataclass(frozen=True)
 class CycleSpec:
-    """What to simulate: ids of the cycle and its independent random stream."""
+    """What to simulate: ids of the cycle, its independent random stream, the state of the cell
+    when it was recorded (``sessions.Conditions``) and its position in the recording order."""
 
     sample: int
     category: int
     setting: int
     seed: np.random.SeedSequence
     hz: int = 100
+    conditions: Conditions = NOMINAL
+    order: int = -1
 
     @property
     def anomaly(self) -> bool:
@@ -73,6 +77,16 @@ def _workspace() -> _Workspace:
     return _Workspace()
 
 
+#: Time stamp of a recording's first row: 0 in two of the fixture's four cycles, 0.004 and
+#: 0.008 s in the others (the recorder starts at a random phase of its 10 ms period).
+FIRST_STAMP_ZERO_P = 0.5
+#: Jitter of the first move's start within the recording (s): the fixture's four first moves
+#: start within 10 ms of each other.
+START_JITTER_S = 0.008
+#: Spread of the can's mass around the nominal 241 g (E: +-2-5 g between cans and fillings).
+CAN_MASS_STD_KG = 0.003
+
+
 @dataclass
 class Draw:
     """The normal (continuous) variance of one cycle."""
@@ -80,8 +94,9 @@ class Draw:
     can_xy: np.ndarray
     yaw: float
     detect_extra: float
-    friction_scale: np.ndarray
     end_extra: float = 0.0
+    start_delay: float = 0.0
+    can_mass: float = CAN_MASS
 
 
 def _children(seed: np.random.SeedSequence, k: int) -> list[np.random.SeedSequence]:
@@ -90,10 +105,13 @@ def _children(seed: np.random.SeedSequence, k: int) -> list[np.random.SeedSequen
 
 
 def draw_normal(planner: Planner, rng: np.random.Generator) -> Draw:
-    """Random can position and grasp yaw, detection time, the cycle's friction level, and the
-    latency with which the recording stops after the last move."""
+    """Random can position and grasp yaw, detection time, the latency with which the recording
+    stops after the last move, the start of the first move within the recording, the can's mass."""
     xy, yaw = planner.random_can(rng)
-    return Draw(xy, yaw, float(rng.uniform(0.3, 0.95)), 1.0 + rng.normal(0, 0.02, 6), float(rng.uniform(0.0, 0.8)))
+    detect, end = float(rng.uniform(0.3, 0.95)), float(rng.uniform(0.0, 0.8))
+    start = float(rng.uniform(-START_JITTER_S, START_JITTER_S))
+    mass = CAN_MASS + float(np.clip(rng.normal(0.0, CAN_MASS_STD_KG), -3 * CAN_MASS_STD_KG, 3 * CAN_MASS_STD_KG))
+    return Draw(xy, yaw, detect, end, start, mass)
 
 
 @dataclass
@@ -111,9 +129,10 @@ def _prepare(spec: CycleSpec, anomaly: bool) -> _Prepared:
     ws = _workspace()
     arm, planner = ws.arm, ws.planner
     # independent streams: the normal draw, the anomaly parameters, the sensor noise, the clock
-    s_draw, s_anom, s_noise, s_time = _children(spec.seed, 4)
+    s_draw, s_anom, s_noise, s_time, s_hold = _children(spec.seed, 5)
     draw = draw_normal(planner, np.random.default_rng(s_draw))
-    scenario = Scenario(friction_scale=draw.friction_scale)
+    cond = spec.conditions
+    scenario = Scenario(can_mass=draw.can_mass, coulomb_scale=cond.coulomb_scale, viscous_scale=cond.viscous_scale)
     mod = None
     can_xy, detect = draw.can_xy, draw.detect_extra
     if anomaly and spec.anomaly:
@@ -122,9 +141,11 @@ def _prepare(spec: CycleSpec, anomaly: bool) -> _Prepared:
         mod = apply_anomaly(spec.category, spec.setting, arm, planner, draw, scenario, np.random.default_rng(s_anom))
         can_xy, detect = mod.can_xy, detect + mod.detect_delay
     yaw = draw.yaw if mod is None else grasp_yaw(can_xy)
-    plan = planner.plan(can_xy, yaw, detect_extra=detect, end_extra=draw.end_extra)
+    plan = planner.plan(can_xy, yaw, detect_extra=detect, end_extra=draw.end_extra, start_delay=draw.start_delay)
     if mod is not None:
         mod.finish(arm, plan, scenario)
+    coulomb = arm.drive.coulomb * scenario.coulomb_scale + scenario.extra_coulomb
+    scenario.hold = standstill_hold(plan, coulomb, np.random.default_rng(s_hold))
     substeps = SUBSTEPS_FOR_HZ[spec.hz]
     grip_step = int(round(plan.events["grip"] / DT))
     release_step = int(round(plan.events["release"] / DT))
@@ -135,15 +156,28 @@ def _prepare(spec: CycleSpec, anomaly: bool) -> _Prepared:
 def _finish(p: _Prepared, arm: Arm, motion: Motion) -> CycleResult:
     spec, plan = p.spec, p.plan
     substeps = SUBSTEPS_FOR_HZ[spec.hz]
-    signals = machine_signals(arm, plan, motion, p.ff, p.scenario, np.random.default_rng(p.noise_seed), substeps)
+    signals = machine_signals(arm, plan, motion, p.ff, p.scenario, spec.conditions, np.random.default_rng(p.noise_seed), substeps)
     m = len(signals["robot_voltage"])
-    period = OUTPUT_PERIOD_100HZ * substeps / SUBSTEPS
-    jitter = np.random.default_rng(p.time_seed).normal(0, 6e-6 * substeps / SUBSTEPS, m - 1)
-    time = np.arange(m) * period + np.r_[0.0, jitter]
+    time = recorder_time(m, substeps, np.random.default_rng(p.time_seed))
     onset, end = p.scenario.onset, p.scenario.end
     if p.mod is not None:
         onset, end = p.mod.ground_truth(plan, p.scenario, motion)
     return CycleResult(spec.sample, spec.category, spec.setting, time, plan.action[::substeps][:m], signals, onset, end)
+
+
+#: Time-stamp jitter of the recorder (s): a cumulative part and a part around the grid. The
+#: fixture's steps have a std of 1.5-1.8e-5 s and a lag-1 autocorrelation of -0.19 to -0.31.
+STAMP_WALK_S, STAMP_GRID_S = 1.0e-5, 0.8e-5
+
+
+def recorder_time(m: int, substeps: int, rng: np.random.Generator) -> np.ndarray:
+    """(m,) time stamps of a recording of ``m`` rows at the rate given by ``substeps``."""
+    period = OUTPUT_PERIOD_100HZ * substeps / SUBSTEPS
+    first = 0.0 if rng.random() < FIRST_STAMP_ZERO_P else float(rng.uniform(0.0, period))
+    scale = np.sqrt(substeps / SUBSTEPS)
+    walk = np.r_[0.0, np.cumsum(rng.normal(0.0, STAMP_WALK_S * scale, m - 1))]
+    grid = np.r_[0.0, rng.normal(0.0, STAMP_GRID_S * scale, m - 1)]
+    return first + np.arange(m) * period + walk + grid
 
 
 def simulate_cycles(specs: list[CycleSpec], *, anomaly: bool = True) -> list[CycleResult]:

@@ -1,8 +1,10 @@
 """The simulated dataset: cycle counts per scale, seeding, worker processes and the cache.
 
-Counts at ``scale``: round(948 s) train normals (setting 72, PRE_A), round(419 s) test normals
-(settings 73-76 in recording order), and max(3, round(n_c s)) anomalies of each category c with
-the paper's n_c, spread over the category's official settings. Every cycle draws from its own
+Counts at ``scale``: round(948 s) train normals (setting 72, PRE_A), the real file's test
+normals per setting scaled (PRE_B 319, BETWEEN_A 37, BETWEEN_B 44, BETWEEN_C 19), and
+max(3, round(n_c s)) anomalies of each category c with the paper's n_c, spread over the
+category's official settings. The recording order and the drift between sessions come from
+``sessions``. Every cycle draws from its own
 ``SeedSequence(seed, spawn_key=(sample,))``; cycles are simulated in fixed batches of
 ``BATCH_CYCLES`` in sample order (one row group each), so the file does not depend on the number
 of worker processes.
@@ -26,16 +28,16 @@ from vorausad.schema import (
     NORMAL_CATEGORY,
     NORMAL_TEST_SETTINGS,
     PAPER_TEST_COUNTS,
-    PAPER_TEST_NORMALS,
     PAPER_TRAIN_NORMALS,
     TRAIN_SETTING,
 )
 from vorausad.simulate.anomalies import CATEGORY_SETTINGS
 from vorausad.simulate.cycle import SUBSTEPS_FOR_HZ, CycleResult, CycleSpec, simulate_cycles
+from vorausad.simulate.sessions import recording_blocks, session_conditions
 from vorausad.simulate.writer import SIMULATOR_KEY, check_writable, write_cycles
 
 #: Bump when the simulated data changes; it is part of the cache file name.
-SIMULATOR_VERSION = "1"
+SIMULATOR_VERSION = "2"
 BATCH_CYCLES = 32
 SUPPORTED_HZ = tuple(SUBSTEPS_FOR_HZ)
 
@@ -50,13 +52,23 @@ class Counts(TypedDict):
     anomalies: dict[int, int]
 
 
+#: Test normals per setting in the real file (PRE_B, BETWEEN_A, BETWEEN_B, BETWEEN_C).
+REAL_TEST_NORMALS: dict[int, int] = {73: 319, 74: 37, 75: 44, 76: 19}
+
+
 def cycle_counts(scale: float) -> Counts:
     """Number of train normals, test normals and anomalies per category at ``scale``."""
     return {
         "train": max(3, int(round(PAPER_TRAIN_NORMALS * scale))),
-        "test_normal": max(3, int(round(PAPER_TEST_NORMALS * scale))),
+        "test_normal": sum(test_normal_counts(scale).values()),
         "anomalies": {c: max(3, int(round(PAPER_TEST_COUNTS[c] * scale))) for c in ANOMALY_CATEGORIES},
     }
+
+
+def test_normal_counts(scale: float) -> dict[int, int]:
+    """Test normals per normal setting at ``scale``: the real file's 319 / 37 / 44 / 19 scaled
+    (at least 3 PRE_B and 1 of each BETWEEN setting)."""
+    return {s: max(3 if s == NORMAL_TEST_SETTINGS[0] else 1, int(round(n * scale))) for s, n in REAL_TEST_NORMALS.items()}
 
 
 def total_cycles(scale: float) -> int:
@@ -68,27 +80,28 @@ def total_cycles(scale: float) -> int:
 def plan_cycles(scale: float = 1.0, *, hz: int = 100, seed: int = 0) -> list[CycleSpec]:
     """All cycles of the dataset, sorted by sample id (the file's row order).
 
-    Recording order follows the paper: all train normals first, then test normals and anomalies
-    alternating at random; sample ids are a random permutation of the recording order.
+    Recording order follows the paper: the train normals first, then the test normals and
+    anomaly variants in blocks (``sessions.recording_blocks``); each cycle carries the state of
+    the cell when it was recorded (``sessions.session_conditions``). Sample ids are a random
+    permutation of the recording order.
     """
     _check(scale, hz)
     counts = cycle_counts(scale)
     rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(2**31 - 1,)))
-    test: list[tuple[int, int]] = []
+    variants: list[tuple[int, int, int]] = []
     for c in ANOMALY_CATEGORIES:
-        settings = list(rng.permutation(CATEGORY_SETTINGS[c]))
-        test += [(c, int(settings[i % len(settings)])) for i in range(counts["anomalies"][c])]
-    test += [(NORMAL_CATEGORY, -1)] * counts["test_normal"]
-    test = [test[i] for i in rng.permutation(len(test))]
-    n_normal = counts["test_normal"]
-    k = 0
-    for i, (c, s) in enumerate(test):  # test normals: PRE_B, BETWEEN_A..C in recording order
-        if c == NORMAL_CATEGORY:
-            test[i] = (c, NORMAL_TEST_SETTINGS[min(len(NORMAL_TEST_SETTINGS) - 1, k * len(NORMAL_TEST_SETTINGS) // n_normal)])
-            k += 1
-    recording = [(NORMAL_CATEGORY, TRAIN_SETTING)] * counts["train"] + test
+        settings = [int(x) for x in rng.permutation(CATEGORY_SETTINGS[c])]
+        n = counts["anomalies"][c]
+        per = [len(range(i, n, len(settings))) for i in range(len(settings))]
+        variants += [(c, settings[i], per[i]) for i in range(len(settings)) if per[i] > 0]
+    blocks = recording_blocks(counts["train"], test_normal_counts(scale), variants, rng)
+    conditions = session_conditions(blocks, np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(2**31 - 2,))))
+    recording = [(b.category, b.setting, cond) for b, conds in zip(blocks, conditions) for cond in conds]
     ids = rng.permutation(len(recording))
-    specs = [CycleSpec(int(ids[i]), c, s, np.random.SeedSequence(seed, spawn_key=(int(ids[i]),)), hz) for i, (c, s) in enumerate(recording)]
+    specs = [
+        CycleSpec(int(ids[i]), c, s, np.random.SeedSequence(seed, spawn_key=(int(ids[i]),)), hz, cond, i)
+        for i, (c, s, cond) in enumerate(recording)
+    ]
     return sorted(specs, key=lambda spec: spec.sample)
 
 

@@ -4,8 +4,8 @@ Plant: pinocchio's articulated-body algorithm (``aba``) on the UR5 model with re
 inertia (armature), tanh-smoothed Coulomb plus viscous joint friction, the actual payload (which
 may differ from what the controller believes), contact forces at the suction cup, and the
 disturbances of an anomaly. Controller: model-based feed-forward (inverse dynamics of the target
-with the believed payload, plus a friction model) and a joint PD loop acting on the target delayed
-by the bus latency. Integration: semi-implicit Euler with dt = DT.
+with the believed payload, plus a friction model) and a joint PID loop acting on the target
+delayed by the bus latency. Integration: semi-implicit Euler with dt = DT.
 """
 
 from __future__ import annotations
@@ -29,6 +29,54 @@ CUP_DAMPING = 40.0
 TorqueHook = Callable[[int, np.ndarray, np.ndarray], "np.ndarray | None"]
 
 
+#: Torque the position loop keeps on a standing joint, as a fraction of its Coulomb friction
+#: (uniform): the loop stops with the friction of the last move still loaded, its integrator
+#: holds it and static friction carries it (fixture: motor_torque_1 at rest 6.0-7.4 Nm while
+#: both torque sensors read about 0).
+HELD_FRICTION = (0.4, 0.9)
+
+
+@dataclass
+class Hold:
+    """Static friction on standing joints.
+
+    level: (n, 6) torque the position loop holds against static friction on each standing joint
+    (0 while the joint's target moves). When the target starts again the integrator's wound-up
+    torque is released into the plant (``simulate_batch``). sign: (n, 6) its sign.
+    """
+
+    level: np.ndarray
+
+    @property
+    def releases(self) -> list[tuple[int, int, float]]:
+        """(step, axis, level) where a standstill ends: the target moves again at ``step``."""
+        out = []
+        for j in range(self.level.shape[1]):
+            held = self.level[:, j] != 0.0
+            for k in np.flatnonzero(held[:-1] & ~held[1:]) + 1:
+                out.append((int(k), j, float(self.level[k - 1, j])))
+        return out
+
+
+def standstill_hold(plan: Plan, coulomb: np.ndarray, rng: np.random.Generator) -> Hold:
+    """Each standstill of an axis (target velocity exactly 0) gets its own held torque, uniform
+    in ``HELD_FRICTION`` times the axis' Coulomb friction ``coulomb`` (6,), with the sign of the
+    move that ended before it (for the first: the cycle's last move, the kind of move that also
+    ends the unrecorded return to the start pose)."""
+    level = np.zeros((plan.n, 6))
+    for j in range(6):
+        qd = plan.qd[:, j]
+        still = qd == 0.0
+        moving = np.flatnonzero(~still)
+        last_sign = np.sign(qd[moving[-1]]) if len(moving) else (1.0 if rng.random() < 0.5 else -1.0)
+        edges = np.flatnonzero(np.diff(np.r_[0, still.astype(np.int8), 0]))
+        for lo, hi in zip(edges[::2], edges[1::2]):
+            before = moving[moving < lo]
+            sgn = np.sign(qd[before[-1]]) if len(before) else last_sign
+            level[lo:hi, j] = sgn * rng.uniform(*HELD_FRICTION) * coulomb[j]
+    return Hold(level)
+
+
 @dataclass
 class Scenario:
     """Everything that makes a cycle physically different from the nominal one.
@@ -46,7 +94,9 @@ class Scenario:
         base_accel: (n, 3) acceleration of the robot base in its own frame (m/s^2), or None.
         base_tilt: (n, 2) small tilt angles about x and y (rad), or None.
         commutation_error: (6,) electrical commutation offset (rad) per axis.
-        friction_scale: (6,) per-cycle scale of the nominal friction (temperature, lubrication).
+        coulomb_scale / viscous_scale: (6,) scale of the nominal Coulomb / viscous friction (joint
+            temperature, ``sessions.Conditions``).
+        hold: the torques held against static friction on standing joints, or None.
         events: ground-truth onset / end (s) filled by the simulation or the anomaly.
     """
 
@@ -62,7 +112,9 @@ class Scenario:
     base_accel: np.ndarray | None = None
     base_tilt: np.ndarray | None = None
     commutation_error: np.ndarray = field(default_factory=lambda: np.zeros(6))
-    friction_scale: np.ndarray = field(default_factory=lambda: np.ones(6))
+    coulomb_scale: np.ndarray = field(default_factory=lambda: np.ones(6))
+    viscous_scale: np.ndarray = field(default_factory=lambda: np.ones(6))
+    hold: Hold | None = None
     onset: float | None = None
     end: float | None = None
 
@@ -104,10 +156,10 @@ class Feedforward:
     inertia: np.ndarray
 
 
-def friction_torque(arm: Arm, v: np.ndarray, scale: np.ndarray | float = 1.0) -> np.ndarray:
-    """Nominal gear friction for velocities ``v`` (..., 6)."""
+def friction_torque(arm: Arm, v: np.ndarray, coulomb_scale: np.ndarray | float = 1.0, viscous_scale: np.ndarray | float = 1.0) -> np.ndarray:
+    """Gear friction for velocities ``v`` (..., 6), the nominal Coulomb / viscous parts scaled."""
     d = arm.drive
-    return scale * (d.coulomb * np.tanh(v / d.friction_eps) + d.viscous * v)
+    return coulomb_scale * d.coulomb * np.tanh(v / d.friction_eps) + viscous_scale * d.viscous * v
 
 
 _LOWER = np.tril_indices(6, -1)
@@ -255,7 +307,7 @@ class _Slot:
 
 
 def simulate_batch(arms: list[Arm], plans: list[Plan], scenarios: list[Scenario], ffs: list[Feedforward]) -> list[Motion]:
-    """Integrate several independent cycles in lock-step (vectorised PD and friction).
+    """Integrate several independent cycles in lock-step (vectorised PID and friction).
 
     Each cycle has its own arm (model, payload, hooks); all steps of all cycles use the same
     element-wise arithmetic, so the result of a cycle depends only on its own inputs and on
@@ -266,7 +318,9 @@ def simulate_batch(arms: list[Arm], plans: list[Plan], scenarios: list[Scenario]
     slots = [_Slot(arms[i], plans[i], scenarios[i]) for i in range(b)]
     lag = LATENCY_STEPS
     bias = np.empty((n_max, b, 6))
+    qref = np.empty((n_max, b, 6))
     kp = np.empty((b, 6))
+    ki = np.empty((b, 6))
     kdv = np.empty((b, 6))
     coulomb = np.empty((b, 6))
     for i, (arm, plan, sc, ff) in enumerate(zip(arms, plans, scenarios, ffs)):
@@ -276,14 +330,17 @@ def simulate_batch(arms: list[Arm], plans: list[Plan], scenarios: list[Scenario]
         v_ref = np.concatenate([np.zeros((lag, 6)), plan.qd[:-lag], np.zeros((pad, 6))])
         t_ff = np.concatenate([np.repeat(ff.tau[:1], lag, 0), ff.tau[:-lag], np.repeat(ff.tau[-1:], pad, 0)])
         bias[:, i] = t_ff + d.kp * q_ref + d.kd * v_ref
+        qref[:, i] = q_ref
         kp[i] = d.kp
-        kdv[i] = d.kd + sc.friction_scale * d.viscous + sc.extra_viscous
-        coulomb[i] = sc.friction_scale * d.coulomb + sc.extra_coulomb
+        ki[i] = d.ki
+        kdv[i] = d.kd + sc.viscous_scale * d.viscous + sc.extra_viscous
+        coulomb[i] = sc.coulomb_scale * d.coulomb + sc.extra_coulomb
     inv_eps = 1.0 / arms[0].drive.friction_eps
     dt = DT
 
     qs = np.stack([p.q[0] for p in plans])
     vs = np.zeros((b, 6))
+    integral = np.zeros((b, 6))
     tau = np.empty((b, 6))
     net = np.empty((b, 6))
     acc = np.zeros((b, 6))
@@ -294,6 +351,11 @@ def simulate_batch(arms: list[Arm], plans: list[Plan], scenarios: list[Scenario]
     rows = [(arms[i].model, arms[i].data, qs[i], vs[i], net[i]) for i in range(b)]
     g0 = np.array([0.0, 0.0, -GRAVITY])
     zero3 = np.zeros(3)
+    releases: dict[int, list[tuple[int, int, float]]] = {}
+    for i, sc in enumerate(scenarios):
+        if sc.hold is not None:
+            for k, j, level in sc.hold.releases:
+                releases.setdefault(k, []).append((i, j, level / ki[i, j]))
     event_steps = sorted({k for sl in slots for k in sl.events})
     next_events = {k: [i for i, sl in enumerate(slots) if k in sl.events] for k in event_steps}
     windows = [(lo, hi, i, hook, is_cup) for i, sl in enumerate(slots) for lo, hi, hook, is_cup in sl.windows if hi > lo]
@@ -318,6 +380,10 @@ def simulate_batch(arms: list[Arm], plans: list[Plan], scenarios: list[Scenario]
             arms[i].model.gravity = pin.Motion(g, zero3)
         np.subtract(bias[k], kp * qs, out=tau)
         tau -= kdv * vs
+        for i, j, wound in releases.get(k, ()):  # static friction lets go of the held torque
+            integral[i, j] += wound
+        integral += dt * (qref[k] - qs)
+        tau += ki * integral
         np.multiply(vs, inv_eps, out=net)
         np.tanh(net, out=net)
         net *= coulomb
@@ -345,7 +411,7 @@ def simulate_batch(arms: list[Arm], plans: list[Plan], scenarios: list[Scenario]
         n = sl.plan.n
         arms[i].reset_payloads()
         v_i = out_v[:n, i].copy()
-        fric = scenarios[i].friction_scale * friction_torque(arms[i], v_i)
+        fric = friction_torque(arms[i], v_i, scenarios[i].coulomb_scale, scenarios[i].viscous_scale)
         motions.append(Motion(out_q[:n, i].copy(), v_i, out_a[:n, i].copy(), out_tau[:n, i].copy(), fric, sl.cup, sl.ext, sl.vacuum, sl.holding))
     return motions
 
@@ -355,4 +421,4 @@ def simulate_motion(arm: Arm, plan: Plan, scenario: Scenario, ff: Feedforward) -
     return simulate_batch([arm], [plan], [scenario], [ff])[0]
 
 
-__all__ = ["Scenario", "Motion", "Feedforward", "feedforward", "simulate_batch", "simulate_motion", "friction_torque", "PRESS_DEPTH"]
+__all__ = ["Hold", "standstill_hold", "Scenario", "Motion", "Feedforward", "feedforward", "simulate_batch", "simulate_motion", "friction_torque", "PRESS_DEPTH"]

@@ -18,17 +18,47 @@ from scipy.signal import bilinear, lfilter, lfilter_zi
 
 from vorausad.schema import AXIS_SIGNAL_STEMS, MACHINE_SIGNALS
 from vorausad.simulate.arm import Arm
-from vorausad.simulate.dynamics import Feedforward, Motion, Scenario
+from vorausad.simulate.dynamics import Feedforward, Hold, Motion, Scenario
+from vorausad.simulate.sessions import Conditions
 from vorausad.simulate.trajectory import DT, Plan
 
 BUS_VOLTAGE = 48.58
-IO_STEP = 0.0146484375  # A, quantisation of io_current in the real files
-SUPPLY_STEP = 0.0201035  # V, quantisation of supply_voltage in the real files
+
+#: Quantisation steps of the real file's signals (the fixture; continuous signals are float32).
+IO_STEP = 0.0146484375  # A: io_current, robot_current, system_current
+SUPPLY_STEP = 0.0201035  # V: supply_voltage_i
+ROBOT_VOLTAGE_STEP = 0.0208  # V
+#: torque_sensor_a_i / _b_i steps (Nm), per axis.
+SENSOR_A_STEP = np.array([0.01122, 0.01101, 0.01095, 0.002856, 0.002934, 0.002763])
+SENSOR_B_STEP = np.array([0.01123, 0.01100, 0.01094, 0.002858, 0.002925, 0.002760])
+#: joint_position_i step (rad): a 20-bit output encoder (the fixture: 5.99e-6 rad).
+JOINT_STEP = 2 * np.pi / 2**20
+#: Motor encoder count referred to the joint (rad): 15-bit motor encoder behind a 101:1 gear.
+#: The real motor_velocity at rest jumps to ~1e-3 rad/s when a count changes, i.e. count / bus period.
+MOTOR_COUNT = 2 * np.pi / (2**15 * 101)
+#: motor_velocity is the count difference per bus period through a float32 first-order filter
+#: with this pole: after a count change the real value decays by 2.6e-10 per 10 ms row
+#: (0.0122 per bus period) through float32 subnormals to exactly 0.
+MOTOR_VEL_POLE = 0.01222
+#: Count changes per second while a joint stands: the motor creeps under its held torque
+#: (pre-sliding). Fixture: 4-5 decays per 0.5 s at rest on axes 1-3, none on axes 4-6.
+CREEP_RATE = np.array([8.0, 8.0, 8.0, 0.0, 0.0, 0.0])
+#: The held torque (``dynamics.standstill_hold``) fades in and out over this time in the
+#: measured motor torque.
+HELD_RAMP_S = 0.02
 
 
 @dataclass(frozen=True)
 class SensorConstants:
-    """Fixed properties of this particular robot's sensors (the same in every cycle)."""
+    """Fixed properties of this particular robot's sensors (the same in every cycle and session).
+
+    ``sensor_a_offset`` / ``sensor_b_offset``: calibration offsets of the torque sensors (the
+    fixture's sensors on the unloaded axes 1, 5, 6 read -0.43...+0.05 Nm at rest, i.e. fixed
+    offsets of up to a few tenths of a Nm, different for the two sensors of an axis).
+    ``phase``: signal -> offset of its quantisation grid in steps (the fixture's torque-sensor,
+    supply and bus-voltage levels sit at 0.61, 0.94, 0.895 and 0.961 of a step, so a reading
+    of exactly 0 does not occur).
+    """
 
     sensor_a_offset: np.ndarray
     sensor_b_offset: np.ndarray
@@ -37,31 +67,132 @@ class SensorConstants:
     supply_drop: np.ndarray
     supply_res: np.ndarray
     brake_offset: np.ndarray
+    phase: dict[str, np.ndarray]
 
 
 @lru_cache(maxsize=1)
 def robot_constants() -> SensorConstants:
     rng = np.random.default_rng(20230511)
+    weight = np.array([1, 1, 1, 0.25, 0.25, 0.25])
     return SensorConstants(
-        sensor_a_offset=rng.normal(0, 0.15, 6) * np.array([1, 1, 1, 0.3, 0.2, 0.1]),
-        sensor_b_offset=rng.normal(0, 0.25, 6) * np.array([1, 1, 1, 0.3, 0.2, 0.1]),
+        sensor_a_offset=rng.normal(0, 0.2, 6) * weight,
+        sensor_b_offset=rng.normal(0, 0.2, 6) * weight,
         sensor_b_gain=1 + rng.normal(0, 0.006, 6),
         joint_offset=rng.normal(0, 3e-5, 6),
         supply_drop=np.array([0.88, 1.09, 0.71, 0.76, 0.94, 0.78]),
         supply_res=np.array([0.030, 0.034, 0.026, 0.028, 0.032, 0.027]),
         brake_offset=rng.normal(0, 0.08, 6),
+        phase={name: rng.uniform(0.05, 0.95, 6) for name in ("torque_sensor_a", "torque_sensor_b", "joint_position", "supply_voltage")}
+        | {name: rng.uniform(0.05, 0.95, 1) for name in ("robot_voltage",)},
     )
 
 
 #: Noise standard deviations per axis of the measured signals.
 SENSOR_NOISE = np.array([0.055, 0.06, 0.045, 0.018, 0.012, 0.008])
 JOINT_VEL_NOISE = 0.0025
-JOINT_POS_NOISE = 1.5e-5
-MOTOR_VEL_NOISE = 1.5e-4
-MOTOR_VEL_DEADBAND = 4e-4
+#: Joint-position noise (rad): the fixture's joint positions at rest scatter by 5.7-11e-6,
+#: about one encoder step.
+JOINT_POS_NOISE = 4e-6
 IQ_NOISE = np.array([0.012, 0.012, 0.012, 0.006, 0.005, 0.004])
 ID_NOISE = np.array([0.010, 0.008, 0.009, 0.006, 0.005, 0.005])
 VOLT_NOISE = 0.03
+
+
+def quantise(x: np.ndarray, step: np.ndarray | float, phase: np.ndarray | float = 0.0) -> np.ndarray:
+    """``x`` rounded to the grid ``(k + phase) * step`` (broadcast over the last axis)."""
+    return (np.round(x / step - phase) + phase) * step
+
+
+def f32(x: np.ndarray) -> np.ndarray:
+    """The float32 value the controller logs (the real file holds float32 values as float64)."""
+    return np.asarray(x, dtype=np.float32)
+
+
+def measured_hold(hold: Hold | None, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """The held torque as the motor current shows it (n, 6), faded over ``HELD_RAMP_S``, and its
+    sign (n, 6); zeros without a hold."""
+    if hold is None:
+        return np.zeros((n, 6)), np.zeros((n, 6))
+    width = max(1, int(round(HELD_RAMP_S / DT)))
+    box = np.full(width, 1.0 / width)
+    # builds up as the joint comes to rest; at the release it passes into the plant at once
+    level = np.stack([np.convolve(hold.level[:, j], box)[:n] for j in range(6)], 1) * (hold.level != 0.0)
+    return level, np.sign(hold.level)
+
+
+#: Lost motion of the gears between motor and output (rad, full width): the fixture's motor
+#: positions at rest differ from the joint positions by amounts that vary from cycle to cycle
+#: by up to 3e-5, 2e-4, 1e-4, 7e-4, 2e-5 and 1.2e-4 rad on axes 1-6.
+LOST_MOTION = np.array([3e-5, 2e-4, 1e-4, 7e-4, 2e-5, 1.2e-4])
+LOST_MOTION_RAMP_S = 0.05
+
+
+def lost_motion(v: np.ndarray, still: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """(n, 6) offset of the motor angle against the output by the gears' lost motion: taken up
+    in the direction of motion while moving, somewhere within it at each standstill, with
+    transitions over ``LOST_MOTION_RAMP_S``."""
+    n = len(v)
+    out = 0.5 * LOST_MOTION * np.tanh(v / 0.01)
+    for j in range(6):
+        edges = np.flatnonzero(np.diff(np.r_[0, still[:, j].astype(np.int8), 0]))
+        for lo, hi in zip(edges[::2], edges[1::2]):
+            out[lo:hi, j] = LOST_MOTION[j] * (rng.random() - 0.5)
+    width = max(1, int(round(LOST_MOTION_RAMP_S / DT)))
+    box = np.full(width, 1.0 / width)
+    padded = np.concatenate([np.repeat(out[:1], width, 0), out, np.repeat(out[-1:], width, 0)])
+    smooth = np.stack([np.convolve(padded[:, j], box, mode="same") for j in range(6)], 1)
+    return smooth[width : width + n]
+
+
+#: Velocity below which a standing joint's static friction holds the motor (E): from then on
+#: until the next move the encoder count stays where it stopped (but for creep counts).
+V_LOCK = 2e-3
+
+
+def _locked_angle(q: np.ndarray, v: np.ndarray, still: np.ndarray) -> np.ndarray:
+    """(n,) motor angle of one axis with static friction: during each standstill, from the step
+    the motor slows below ``V_LOCK`` on, the angle stays at the locked value; after it the angle
+    continues from there (the difference to the simulated angle is lost motion of the gear)."""
+    out = q.copy()
+    offset = 0.0
+    edges = np.flatnonzero(np.diff(np.r_[0, still.astype(np.int8), 0]))
+    pos = 0
+    for lo, hi in zip(edges[::2], edges[1::2]):
+        out[pos:lo] = q[pos:lo] + offset
+        slow = np.flatnonzero(np.abs(v[lo:hi]) < V_LOCK)
+        lock = lo + (slow[0] if len(slow) else hi - lo)
+        out[lo:lock] = q[lo:lock] + offset
+        if lock < hi:
+            held = q[lock] + offset
+            out[lock:hi] = held
+            offset = held - q[hi - 1] if hi < len(q) else offset
+        pos = hi
+    out[pos:] = q[pos:] + offset
+    return out
+
+
+def motor_encoder(q: np.ndarray, v: np.ndarray, still: np.ndarray, creep_sign: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """Motor-side position and velocity as the drive measures them, at the simulation rate.
+
+    q, v: (n, 6) simulated motor angle and velocity (joint side). still: (n, 6) bool: the
+    target stands. creep_sign: (n, 6) direction of the held torque. Returns (position,
+    velocity), float32 (n, 6): the encoder count (static friction holds a standing motor;
+    ``_locked_angle``; ``CREEP_RATE`` single counts of creep) times ``MOTOR_COUNT``, and the
+    count difference per bus period through the ``MOTOR_VEL_POLE`` filter computed in float32
+    (so after a count change it decays through subnormals to exactly 0, as in the real file).
+    """
+    angle = np.stack([_locked_angle(q[:, j], v[:, j], still[:, j]) for j in range(6)], 1)
+    angle += lost_motion(v, still, rng)
+    for j in range(6):
+        if CREEP_RATE[j] > 0:
+            events = still[:, j] & (rng.random(len(q)) < CREEP_RATE[j] * DT)
+            angle[:, j] += np.cumsum(events * creep_sign[:, j]) * MOTOR_COUNT
+    counts = np.floor(angle / MOTOR_COUNT)
+    position = f32(counts * MOTOR_COUNT)
+    diff = np.diff(counts, axis=0, prepend=counts[:1]) * (MOTOR_COUNT / DT)
+    a = np.float32(MOTOR_VEL_POLE)
+    velocity = lfilter(np.array([1 - a], np.float32), np.array([1, -a], np.float32), diff.astype(np.float32), axis=0)
+    return position, velocity.astype(np.float32)
 
 
 @lru_cache(maxsize=16)
@@ -109,9 +240,14 @@ def vacuum_valve(command: np.ndarray, holding: np.ndarray) -> np.ndarray:
 
 
 def machine_signals(
-    arm: Arm, plan: Plan, motion: Motion, ff: Feedforward, scenario: Scenario, rng: np.random.Generator, substeps: int
+    arm: Arm, plan: Plan, motion: Motion, ff: Feedforward, scenario: Scenario, conditions: Conditions, rng: np.random.Generator, substeps: int
 ) -> dict[str, np.ndarray]:
-    """All 130 machine signals at the output rate (every ``substeps``-th simulation step)."""
+    """All 130 machine signals at the output rate (every ``substeps``-th simulation step).
+
+    Measured signals carry their sensor's noise, offset (``conditions``: zeroing at power-on,
+    temperature drift) and quantisation; derived signals (powers) are computed from the measured
+    values as the controller computes them; everything is logged as float32.
+    """
     d = arm.drive
     c = robot_constants()
     idx = np.arange(0, plan.n, substeps)
@@ -126,40 +262,49 @@ def machine_signals(
     deflection = tau_s / d.stiffness
     joint_pos = motion.q - deflection
     joint_vel = motion.v - np.gradient(deflection, DT, axis=0)
-    diq = np.gradient(motion.tau_motor, DT, axis=0)
+    # the motors' torque: what the closed loop produced plus what static friction holds at rest
+    held, held_sign = measured_hold(scenario.hold, plan.n)
+    tau_motor = motion.tau_motor + held
+    diq = np.gradient(tau_motor, DT, axis=0)
+    still = plan.qd == 0.0
+    motor_pos, motor_vel = motor_encoder(motion.q, motion.v, still, held_sign, rng)
 
     q, v = motion.q[idx], motion.v[idx]
-    tau_m = motion.tau_motor[idx]
+    tau_m = tau_motor[idx]
     ts = tau_s[idx]
     jv = joint_vel[idx]
     cos_d = np.cos(scenario.commutation_error)
     sin_d = np.sin(scenario.commutation_error)
+    k_t = d.k_torque * conditions.magnet_scale
+    resistance = d.resistance * conditions.resistance_scale
 
-    iq_true = tau_m / (d.k_torque * cos_d)
-    iq = iq_true + noise(IQ_NOISE)
-    i_d = 0.05 * v * iq_true + 0.2 * sin_d * v * np.sign(iq_true) + noise(ID_NOISE)
-    u = d.resistance * iq_true + d.inductance * diq[idx] / (d.k_torque * cos_d) + d.k_emf * cos_d * v
-    u = u + noise(VOLT_NOISE)
-    p_el = u * iq + d.resistance * i_d**2
-    motor_vel = v + noise(MOTOR_VEL_NOISE)
-    motor_vel[np.abs(motor_vel) < MOTOR_VEL_DEADBAND] = 0.0
-    sens_a = ts + c.sensor_a_offset + noise(SENSOR_NOISE)
-    sens_b = ts * c.sensor_b_gain + c.sensor_b_offset + noise(SENSOR_NOISE * 1.2)
+    iq_true = tau_m / (k_t * cos_d)
+    iq = f32(iq_true + conditions.current_offset + noise(IQ_NOISE))
+    i_d = f32(0.05 * v * iq_true + 0.2 * sin_d * v * np.sign(iq_true) + conditions.id_offset + noise(ID_NOISE))
+    u = resistance * iq_true + d.inductance * diq[idx] / (k_t * cos_d) + d.k_emf * conditions.magnet_scale * cos_d * v
+    u = f32(u + noise(VOLT_NOISE))
+    p_el = f32(u.astype(np.float64) * iq + resistance * i_d.astype(np.float64) ** 2)
+    motor_torque = f32(tau_m + noise(IQ_NOISE * d.k_torque * 0.3))
+    mv = motor_vel[idx]
+    sens_a = f32(quantise(ts + c.sensor_a_offset + conditions.zero_a + noise(SENSOR_NOISE), SENSOR_A_STEP, c.phase["torque_sensor_a"]))
+    sens_b = f32(quantise(ts * c.sensor_b_gain + c.sensor_b_offset + conditions.zero_b + noise(SENSOR_NOISE * 1.2), SENSOR_B_STEP, c.phase["torque_sensor_b"]))
+    joint_velocity = f32(jv + noise(JOINT_VEL_NOISE))
 
     # robot level
-    p_total = p_el.sum(1)
-    robot_current = 0.24 + np.maximum(p_total, -0.25 * np.abs(p_total)) / 46.0 + 0.006 * (iq**2).sum(1)
+    p_total = p_el.astype(np.float64).sum(1)
+    robot_current = 0.24 + np.maximum(p_total, -0.25 * np.abs(p_total)) / 46.0 + 0.006 * (iq.astype(np.float64) ** 2).sum(1)
     robot_current = np.maximum(robot_current + noise(0.02, (m,)), 0.12)
-    robot_voltage = BUS_VOLTAGE - 0.02 * robot_current + noise(0.003, (m,))
+    bus = BUS_VOLTAGE * conditions.supply_scale
+    robot_voltage = bus - 0.02 * robot_current + noise(0.003, (m,))
     supply = robot_voltage[:, None] - c.supply_drop - c.supply_res * robot_current[:, None] + noise(0.006)
-    supply = np.round(supply / SUPPLY_STEP) * SUPPLY_STEP
+    supply = quantise(supply, SUPPLY_STEP, c.phase["supply_voltage"])
     # brake holding voltage: a PWM stage on the axis supply that sags with the bus load
-    nominal_supply = BUS_VOLTAGE - c.supply_drop
+    nominal_supply = bus - c.supply_drop
     brake = 11.0 + c.brake_offset + 0.25 * (supply - nominal_supply) - 0.08 * robot_current[:, None] + noise(0.06)
     valve = vacuum_valve(motion.vacuum, motion.holding)[idx].astype(float)
     electronics = GRIPPER_ELECTRONICS if scenario.vacuum_on else 0.0  # a switched-off gripper draws nothing
-    io_current = np.round((0.058 + electronics + VALVE_CURRENT * valve + noise(0.0075, (m,))) / IO_STEP) * IO_STEP
-    system_current = np.maximum(0.25 + 0.012 * np.abs(iq).sum(1) + noise(0.03, (m,)), 0.1)
+    io_current = quantise(0.058 + electronics + VALVE_CURRENT * valve + noise(0.0075, (m,)), IO_STEP)
+    system_current = quantise(np.maximum(0.25 + 0.012 * np.abs(iq.astype(np.float64)).sum(1) + noise(0.03, (m,)), 0.1), IO_STEP)
 
     per_axis = {
         "target_position": plan.q[idx],
@@ -168,25 +313,26 @@ def machine_signals(
         "target_torque": ff.tau[idx] - ff.gravity[idx],
         "computed_inertia": ff.inertia[idx],
         "computed_torque": ff.rigid[idx],
-        "motor_position": q + noise(2e-6),
-        "motor_velocity": motor_vel,
-        "joint_position": joint_pos[idx] + c.joint_offset + noise(JOINT_POS_NOISE),
-        "joint_velocity": jv + noise(JOINT_VEL_NOISE),
-        "motor_torque": tau_m + noise(IQ_NOISE * d.k_torque * 0.3),
+        "motor_position": motor_pos[idx],
+        "motor_velocity": mv,
+        "joint_position": quantise(joint_pos[idx] + c.joint_offset + noise(JOINT_POS_NOISE), JOINT_STEP, c.phase["joint_position"]),
+        "joint_velocity": joint_velocity,
+        "motor_torque": motor_torque,
         "torque_sensor_a": sens_a,
         "torque_sensor_b": sens_b,
         "motor_iq": iq,
         "motor_id": i_d,
         "power_motor_el": p_el,
-        "power_motor_mech": tau_m * v,
-        "power_load_mech": ts * jv,
+        # the controller's products of its own measured values, in float32
+        "power_motor_mech": motor_torque * mv,
+        "power_load_mech": f32(0.5 * (sens_a.astype(np.float64) + sens_b) * joint_velocity),
         "motor_voltage": u,
         "supply_voltage": supply,
         "brake_voltage": brake,
     }
     out: dict[str, np.ndarray] = {
-        "robot_voltage": robot_voltage,
-        "robot_current": robot_current,
+        "robot_voltage": quantise(robot_voltage, ROBOT_VOLTAGE_STEP, c.phase["robot_voltage"][0]),
+        "robot_current": quantise(robot_current, IO_STEP),
         "io_current": io_current,
         "system_current": system_current,
     }
@@ -194,4 +340,4 @@ def machine_signals(
         for stem in AXIS_SIGNAL_STEMS:
             out[f"{stem}_{axis + 1}"] = per_axis[stem][:, axis]
     assert tuple(out) == MACHINE_SIGNALS
-    return out
+    return {k: f32(v).astype(np.float64) for k, v in out.items()}

@@ -8,6 +8,7 @@ LIN up. Joint targets come from a damped least-squares IK with limited steps and
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 import pinocchio as pin
@@ -36,8 +37,14 @@ SCAN_POSITION = np.array([0.40, -0.30, 0.50])
 SCAN_TILT = 0.28
 PRESS_DEPTH = 0.003
 
-# Timing (s).
-T_START_WAIT = 0.66
+#: Jerk limit of every move: the acceleration of the real file's moves ramps up and down over
+#: about 9 rows (0.09 s) in a piecewise-quadratic S (the fixture), i.e. the trapezoid filtered
+#: by a triangular window of that length (two boxes of half its length).
+T_JERK = 0.0906
+
+# Timing (s). The fixture's first moves start 0.52 s into the recording (the target velocity
+# of axis 1 leaves zero at 0.52-0.53 s; its linear ramp extrapolates to zero at 0.558-0.568 s).
+T_START_WAIT = 0.518
 T_DETECTED = 4.5
 T_GRIP = 0.30
 T_RELEASE = 0.28
@@ -108,6 +115,28 @@ def profile(t: np.ndarray, total: float, ta: float) -> tuple[np.ndarray, np.ndar
     return np.clip(s, 0, 1), sd, sdd
 
 
+@lru_cache(maxsize=1)
+def _jerk_kernel() -> np.ndarray:
+    box = np.full(max(1, int(round(T_JERK / 2 / DT))), 1.0)
+    tri = np.convolve(box, box)
+    return tri / tri.sum()
+
+
+def smooth_profile(total: float, ta: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Jerk-limited path s(t), s', s'' on the grid t = DT, 2 DT, ...: the trapezoid of ``total``
+    s (acceleration time ``ta``) filtered by the triangular jerk window, so the move lasts about
+    ``total + T_JERK`` and its acceleration ramps in a piecewise-quadratic S."""
+    k = int(np.ceil(total / DT))
+    t = np.arange(1, k + 1) * DT
+    raw = profile(np.minimum(t, total), total, ta)
+    w = _jerk_kernel()
+    m = len(w)
+    out = []
+    for x, end in zip(raw, (1.0, 0.0, 0.0)):
+        out.append(np.convolve(np.r_[x, np.full(m - 1, end)], w)[: k + m - 1])
+    return out[0], out[1], out[2]
+
+
 @dataclass
 class Plan:
     """Target trajectory of one cycle at the simulation rate (dt = DT).
@@ -162,9 +191,7 @@ class _Builder:
         q0 = self.last
         dq = q1 - q0
         total, ta = trapezoid(np.array(0.2), dq, V_MAX, A_MAX)
-        k = int(np.ceil(total / DT))
-        t = np.arange(1, k + 1) * DT
-        s, sd, sdd = profile(np.minimum(t, total), total, ta)
+        s, sd, sdd = smooth_profile(total, ta)
         self.events[action] = self.n * DT
         self._push(q0 + s[:, None] * dq, sd[:, None] * dq, sdd[:, None] * dq, ACTION_IDS[action])
 
@@ -181,9 +208,7 @@ class _Builder:
             pose = pin.SE3(target.rotation, start.translation + u * (target.translation - start.translation))
             qs.append(ik(arm, pose, qs[-1]))
         spline = CubicSpline(grid, np.array(qs), axis=0)
-        k = int(np.ceil(total / DT))
-        t = np.arange(1, k + 1) * DT
-        s, sd, sdd = profile(np.minimum(t, total), total, ta)
+        s, sd, sdd = smooth_profile(total, ta)
         d1 = spline(s, 1)
         self.events[action] = self.n * DT
         self._push(spline(s), d1 * sd[:, None], spline(s, 2) * sd[:, None] ** 2 + d1 * sdd[:, None], ACTION_IDS[action])
@@ -220,15 +245,18 @@ class Planner:
         self.q_scan = ik(arm, pin.SE3(_down(0.0, SCAN_TILT), SCAN_POSITION), seed)
         self.place_pose = pin.SE3(_down(0.0), np.r_[PLACE_XY, CAN_HEIGHT - PRESS_DEPTH])
 
-    def plan(self, can_xy: np.ndarray, yaw: float, *, detect_extra: float = 0.0, end_extra: float = 0.0, pick_dz: float = 0.0) -> Plan:
+    def plan(
+        self, can_xy: np.ndarray, yaw: float, *, detect_extra: float = 0.0, end_extra: float = 0.0, pick_dz: float = 0.0, start_delay: float = 0.0
+    ) -> Plan:
         """The target trajectory for a can at ``can_xy`` gripped with ``yaw``.
 
-        ``detect_extra`` (s) lengthens the detection wait, ``end_extra`` (s) the idle time before
-        the recording stops; ``pick_dz`` (m) shifts the pick height.
+        ``start_delay`` (s) shifts the first move within the recording, ``detect_extra`` (s)
+        lengthens the detection wait, ``end_extra`` (s) the idle time before the recording stops;
+        ``pick_dz`` (m) shifts the pick height.
         """
         arm = self.arm
         b = _Builder(self.q_init)
-        b.wait(T_START_WAIT, "VOID_1")
+        b.wait(T_START_WAIT + start_delay, "VOID_1")
         b.ptp(self.q_scan, "TO_SCAN_PTP")
         b.wait(T_DETECTED - b.n * DT + detect_extra, "VOID_2")
         b.mark("detected")

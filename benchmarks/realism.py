@@ -1,0 +1,72 @@
+"""Realism report and trivial-statistics audit of a simulated (or any official-layout) file.
+
+    python benchmarks/realism.py [--data FILE | --seed 1 --scale 1.0] [--per-signal] [--audit-only | --report-only]
+
+1. Realism report (``vorausad.benchmark.realism``): the fixture's three real normal cycles
+   against simulated trios (two PRE_A, one PRE_B), statistic by statistic over the fixture's
+   first second; per statistic the share of signals whose real value lies inside the
+   simulator's 5-95 % band, overall and per signal group (``--per-signal``: every signal).
+2. Trivial-statistics audit (``vorausad.benchmark.audit``): single per-cycle statistics as
+   detectors, and the published 108-feature max |z| / PCA detectors with their protocol.
+
+Without ``--data`` the simulated file of ``--seed`` / ``--scale`` is generated once into the
+temp folder (seed 0 is the benchmark's data; calibrate on another seed).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from vorausad.benchmark.audit import cycle_statistics, format_audit, run_audit
+from vorausad.benchmark.realism import format_report, read_windows, realism_report
+from vorausad.errors import VorausadError
+from vorausad.simulate import SIMULATOR_VERSION, simulate_dataset
+
+FIXTURE = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "voraus-ad-fixture-4samples.parquet"
+
+
+def simulated(seed: int, scale: float) -> Path:
+    folder = Path(tempfile.gettempdir()) / "vorausad-dev"
+    path = folder / f"sim-v{SIMULATOR_VERSION}-seed{seed}-scale{scale:g}.parquet"
+    if not path.is_file():
+        folder.mkdir(parents=True, exist_ok=True)
+        t = time.perf_counter()
+        simulate_dataset(path, scale=scale, seed=seed, workers=2, force=True)
+        print(f"simulated {path.name} in {time.perf_counter() - t:.0f} s")
+    return path
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--data", type=Path, default=None, help="an official-layout parquet file (default: simulate)")
+    parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument("--scale", type=float, default=1.0)
+    parser.add_argument("--fixture", type=Path, default=FIXTURE)
+    parser.add_argument("--per-signal", action="store_true")
+    parser.add_argument("--audit-only", action="store_true")
+    parser.add_argument("--report-only", action="store_true")
+    args = parser.parse_args()
+    try:
+        path = args.data or simulated(args.seed, args.scale)
+        print(f"data: {path}")
+        if not args.audit_only:
+            if not args.fixture.is_file():
+                print(f"error: the fixture {args.fixture} is missing (it lies in ../shared/data beside the clone)")
+                return 2
+            report = realism_report(read_windows(args.fixture), read_windows(path, per_setting=200))
+            print(format_report(report, per_signal=args.per_signal))
+            print()
+        if not args.report_only:
+            print(format_audit(run_audit(cycle_statistics(path))))
+    except VorausadError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

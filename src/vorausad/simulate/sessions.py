@@ -1,0 +1,226 @@
+"""Recording sessions: the order in which the cell was recorded and what drifts with it.
+
+The real file was recorded in sessions (paper, section on the dataset): the training normals
+(PRE_A) first, then the test recordings, normal data and anomalies alternately, each recording
+after a warm-up of half an hour. Between sessions and within them the cell is not the same: the
+joints warm up (friction, winding resistance and magnet strength follow their temperature), the
+sensors are zeroed anew at every power-on and their zero drifts with temperature, and the lab's
+temperature differs from day to day. docs/simulator.md ("Sessions and drift") lists every
+constant below with its source; E marks an assumption where no published number was found.
+
+Recording plan (``recording_blocks``): a block is one recording (session) of one setting, at
+most ``SESSION_CYCLES`` cycles long. PRE_A comes first, over ``TRAIN_DAYS`` days; the test
+campaign starts with a day of PRE_B normals, then the anomaly variants (one recording per
+setting, in random order) with the normal recordings BETWEEN_A, BETWEEN_B and BETWEEN_C after a
+quarter, half and three quarters of them, spread over ``TEST_ANOMALY_DAYS`` days. Every
+recording is preceded by a set-up pause (the anomaly is installed; the joints cool) and a
+30-minute warm-up, and starts the recording program anew: the drives calibrate their current
+offsets and the torque sensors are zeroed (E).
+
+``session_conditions`` turns the plan into per-cycle ``Conditions`` by running a first-order
+thermal model of each joint through the days: heating towards ambient + ``JOINT_RISE_K`` while
+the robot runs (warm-up and recording), cooling towards ambient in pauses, time constant
+``THERMAL_TAU_S``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from vorausad.schema import NORMAL_CATEGORY, NORMAL_TEST_SETTINGS, TRAIN_SETTING
+
+#: Days over which the training normals were recorded (E: 948 cycles at CYCLE_PERIOD_S are 6.6 h).
+TRAIN_DAYS = 2
+#: Longest recording (session) in cycles (E: about 40 minutes at CYCLE_PERIOD_S).
+SESSION_CYCLES = 100
+#: Days of the anomaly / BETWEEN recordings after the PRE_B day (E).
+TEST_ANOMALY_DAYS = 3
+#: Seconds from one recorded cycle to the next: the recorded cycle plus the unrecorded random
+#: placement and the conveyor's return of the can (E).
+CYCLE_PERIOD_S = 25.0
+#: Warm-up before every recording (paper: "half an hour").
+WARM_UP_S = 30 * 60.0
+#: Set-up pause between two recording blocks of a day, uniform in this range (E).
+PAUSE_S = (10 * 60.0, 40 * 60.0)
+#: Lab temperature: nominal and day-to-day standard deviation, random walk over days (E; UR uses
+#: 21 degC as the reference joint temperature).
+AMBIENT_C, AMBIENT_DAY_STD_K = 21.0, 1.5
+#: Joint temperature rise above ambient in continuous operation, per axis (E: +10-25 K).
+JOINT_RISE_K = np.array([22.0, 24.0, 20.0, 14.0, 12.0, 10.0])
+#: Thermal time constant of a joint (E: 20-60 min).
+THERMAL_TAU_S = 40 * 60.0
+#: Friction change per kelvin of joint temperature (E: viscous -1...-2 %/K, Coulomb -0.3...-1 %/K).
+VISCOUS_PER_K, COULOMB_PER_K = -0.015, -0.006
+#: Copper winding resistance +0.393 %/K; NdFeB magnets (torque and back-EMF constant) -0.12 %/K.
+COPPER_PER_K, MAGNET_PER_K = 0.00393, -0.0012
+#: Torque-sensor full scale (Nm): UR5-class joints, 150 Nm (axes 1-3) and 28 Nm (axes 4-6).
+SENSOR_FULL_SCALE = np.array([150.0, 150.0, 150.0, 28.0, 28.0, 28.0])
+#: Zero error left by the zeroing at the start of a recording, std as a fraction of full scale.
+#: Estimated from the fixture: the three real normal cycles' means at rest (first 0.45 s, same
+#: pose) spread by 0.006-0.2 % FS per sensor, i.e. a std of 0.01-0.12 %, median 0.03 % (the
+#: facts file's estimate for re-zeroing is 0.05-0.3 % FS).
+SENSOR_ZERO_STD_FS = 0.0004
+#: Zero-point temperature coefficient, bound as a fraction of full scale per kelvin (HBM: < 0.05 % FS / 10 K).
+SENSOR_ZERO_TC_FS = 0.00005
+#: Current-sensor offset left after the drives' start-up calibration (A, std) and its drift per
+#: kelvin (TI INA240: ~0.1 mA/K). Before calibration a shunt amplifier's offset is 5-25 mA; the
+#: fixture's motor_id means at rest agree within their noise (1-3 mA), which bounds the residual.
+CURRENT_OFFSET_STD_A, CURRENT_DRIFT_A_PER_K = 0.0005, 0.0001
+#: 48 V supply: temperature coefficient of the set point (datasheets: 0.02 %/K).
+SUPPLY_PER_K = 0.0002
+
+
+@dataclass(frozen=True)
+class Conditions:
+    """The state of the cell when one cycle is recorded.
+
+    Attributes:
+        day, block: indices of the recording day and block (session) in recording order.
+        ambient_c: lab temperature. joint_c: (6,) joint (gear, motor, sensor) temperatures.
+        zero_a, zero_b: (6,) zero errors of the two torque sensors at this temperature (Nm).
+        current_offset: (6,) offset of the iq measurement (A). id_offset: (6,) of the id one.
+    """
+
+    day: int = 0
+    block: int = 0
+    ambient_c: float = AMBIENT_C
+    joint_c: np.ndarray = None  # type: ignore[assignment]
+    zero_a: np.ndarray = None  # type: ignore[assignment]
+    zero_b: np.ndarray = None  # type: ignore[assignment]
+    current_offset: np.ndarray = None  # type: ignore[assignment]
+    id_offset: np.ndarray = None  # type: ignore[assignment]
+
+    def __post_init__(self) -> None:
+        defaults = {"joint_c": AMBIENT_C + JOINT_RISE_K, "zero_a": np.zeros(6), "zero_b": np.zeros(6), "current_offset": np.zeros(6), "id_offset": np.zeros(6)}
+        for name, value in defaults.items():
+            if getattr(self, name) is None:
+                object.__setattr__(self, name, np.array(value, dtype=np.float64))
+
+    @property
+    def warm_delta_k(self) -> np.ndarray:
+        """(6,) joint temperature minus the fully warm state at nominal ambient (the reference
+        at which the drive constants of ``arm.default_drive`` hold)."""
+        return self.joint_c - (AMBIENT_C + JOINT_RISE_K)
+
+    @property
+    def coulomb_scale(self) -> np.ndarray:
+        return np.maximum(1.0 + COULOMB_PER_K * self.warm_delta_k, 0.2)
+
+    @property
+    def viscous_scale(self) -> np.ndarray:
+        return np.maximum(1.0 + VISCOUS_PER_K * self.warm_delta_k, 0.2)
+
+    @property
+    def resistance_scale(self) -> np.ndarray:
+        return 1.0 + COPPER_PER_K * self.warm_delta_k
+
+    @property
+    def magnet_scale(self) -> np.ndarray:
+        return 1.0 + MAGNET_PER_K * self.warm_delta_k
+
+    @property
+    def supply_scale(self) -> float:
+        return 1.0 + SUPPLY_PER_K * (self.ambient_c - AMBIENT_C)
+
+
+NOMINAL = Conditions()
+
+
+@dataclass(frozen=True)
+class Block:
+    """One recording (session): ``n`` consecutive cycles of one setting on one day."""
+
+    category: int
+    setting: int
+    n: int
+    day: int
+
+
+def _split(category: int, setting: int, n: int, day: int) -> list[Block]:
+    k = -(-n // SESSION_CYCLES)
+    sizes = np.diff(np.round(np.linspace(0, n, k + 1)).astype(int))
+    return [Block(category, setting, int(m), day) for m in sizes if m > 0]
+
+
+def recording_blocks(train: int, normal_test: dict[int, int], anomalies: list[tuple[int, int, int]], rng: np.random.Generator) -> list[Block]:
+    """The recording order as recordings (sessions).
+
+    train: number of PRE_A cycles. normal_test: setting -> count of the test normal settings.
+    anomalies: (category, setting, count) per anomaly variant. Returns the recordings in order.
+    """
+    blocks: list[Block] = []
+    sizes = np.diff(np.round(np.linspace(0, train, TRAIN_DAYS + 1)).astype(int))
+    for day, n in enumerate(sizes):
+        blocks += _split(NORMAL_CATEGORY, TRAIN_SETTING, int(n), day)
+    day = TRAIN_DAYS
+    first, *between = NORMAL_TEST_SETTINGS
+    blocks += _split(NORMAL_CATEGORY, first, normal_test.get(first, 0), day)
+    day += 1
+    order = [anomalies[i] for i in rng.permutation(len(anomalies))]
+    campaign: list[tuple[int, int, int]] = []
+    for j, item in enumerate(order):
+        for k, setting in enumerate(between):
+            if j == round((k + 1) * len(order) / (len(between) + 1)) and normal_test.get(setting, 0):
+                campaign.append((NORMAL_CATEGORY, setting, normal_test[setting]))
+        campaign.append(item)
+    for setting in between:  # too few anomaly recordings to place them among: append
+        if normal_test.get(setting, 0) and all(s != setting for _, s, _ in campaign):
+            campaign.append((NORMAL_CATEGORY, setting, normal_test[setting]))
+    total = sum(n for _, _, n in campaign)
+    done = 0
+    for category, setting, n in campaign:
+        blocks += _split(category, setting, n, day + min(TEST_ANOMALY_DAYS - 1, int(TEST_ANOMALY_DAYS * done / max(total, 1))))
+        done += n
+    return blocks
+
+
+def _relax(temp: np.ndarray, target: np.ndarray, seconds: float) -> np.ndarray:
+    return target + (temp - target) * np.exp(-seconds / THERMAL_TAU_S)
+
+
+def session_conditions(blocks: list[Block], rng: np.random.Generator) -> list[list[Conditions]]:
+    """Per recording, the ``Conditions`` of each of its cycles, from the thermal model, the
+    lab temperature of its day and the zeroing at its start. Deterministic for ``rng``'s state."""
+    n_days = max(b.day for b in blocks) + 1 if blocks else 0
+    ambient = AMBIENT_C + np.cumsum(rng.normal(0.0, AMBIENT_DAY_STD_K, n_days))
+    ambient -= ambient.mean() - AMBIENT_C  # the walk wanders around the nominal lab temperature
+    # zero-point temperature coefficients of this robot's sensors (fixed for the robot)
+    tc_a = rng.uniform(-1.0, 1.0, 6) * SENSOR_ZERO_TC_FS * SENSOR_FULL_SCALE
+    tc_b = rng.uniform(-1.0, 1.0, 6) * SENSOR_ZERO_TC_FS * SENSOR_FULL_SCALE
+    out: list[list[Conditions]] = []
+    day = -1
+    temp = np.zeros(6)
+    for index, block in enumerate(blocks):
+        if block.day != day:  # a new day: the joints cooled to ambient over night
+            day = block.day
+            temp = np.full(6, ambient[day])
+        else:
+            temp = _relax(temp, np.full(6, ambient[day]), rng.uniform(*PAUSE_S))
+        hot = ambient[day] + JOINT_RISE_K
+        temp = _relax(temp, hot, WARM_UP_S)
+        # the recording program starts: current offsets calibrated, torque sensors zeroed
+        zero_a = rng.normal(0.0, SENSOR_ZERO_STD_FS, 6) * SENSOR_FULL_SCALE
+        zero_b = rng.normal(0.0, SENSOR_ZERO_STD_FS, 6) * SENSOR_FULL_SCALE
+        iq_off = rng.normal(0.0, CURRENT_OFFSET_STD_A, 6)
+        id_off = rng.normal(0.0, CURRENT_OFFSET_STD_A, 6)
+        zeroed_at = temp.copy()
+        cycles = []
+        for _ in range(block.n):
+            drift = temp - zeroed_at
+            cycles.append(
+                Conditions(
+                    day=day,
+                    block=index,
+                    ambient_c=float(ambient[day]),
+                    joint_c=temp.copy(),
+                    zero_a=zero_a + tc_a * drift,
+                    zero_b=zero_b + tc_b * drift,
+                    current_offset=iq_off + CURRENT_DRIFT_A_PER_K * drift,
+                    id_offset=id_off + CURRENT_DRIFT_A_PER_K * drift,
+                )
+            )
+            temp = _relax(temp, hot, CYCLE_PERIOD_S)
+        out.append(cycles)
+    return out
