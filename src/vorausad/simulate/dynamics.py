@@ -29,6 +29,17 @@ CUP_DAMPING = 40.0
 TorqueHook = Callable[[int, np.ndarray, np.ndarray], "np.ndarray | None"]
 
 
+#: Motor encoder count referred to the joint (rad): 15-bit motor encoder behind a 101:1 gear.
+MOTOR_COUNT = 2 * np.pi / (2**15 * 101)
+#: High-frequency gain of the drives' velocity loop on the encoder-difference velocity (joint
+#: side, Nm s/rad): while a joint moves, the count difference per bus period carries a
+#: quantisation error (up to one count per period, ~1e-3 rad/s) that the loop turns into torque
+#: noise; at rest the count does not change and the noise vanishes. Set so that the torque noise
+#: in motion matches the fixture (high-pass std of motor_torque during the first move 1.7, 0.8,
+#: 1.1, 0.39, 0.38, 0.38 Nm against 0.1-0.3 Nm at rest).
+VELOCITY_QUANT_GAIN = np.array([4900.0, 2350.0, 3250.0, 1120.0, 1100.0, 1100.0])
+
+
 #: Torque the position loop keeps on a standing joint, as a fraction of its Coulomb friction
 #: (uniform): the loop stops with the friction of the last move still loaded, its integrator
 #: holds it and static friction carries it (fixture: motor_torque_1 at rest 6.0-7.4 Nm while
@@ -321,6 +332,7 @@ def simulate_batch(arms: list[Arm], plans: list[Plan], scenarios: list[Scenario]
     qref = np.empty((n_max, b, 6))
     kp = np.empty((b, 6))
     ki = np.empty((b, 6))
+    moving = np.zeros((n_max, b, 6), dtype=bool)
     kdv = np.empty((b, 6))
     coulomb = np.empty((b, 6))
     for i, (arm, plan, sc, ff) in enumerate(zip(arms, plans, scenarios, ffs)):
@@ -331,6 +343,7 @@ def simulate_batch(arms: list[Arm], plans: list[Plan], scenarios: list[Scenario]
         t_ff = np.concatenate([np.repeat(ff.tau[:1], lag, 0), ff.tau[:-lag], np.repeat(ff.tau[-1:], pad, 0)])
         bias[:, i] = t_ff + d.kp * q_ref + d.kd * v_ref
         qref[:, i] = q_ref
+        moving[: plan.n, i] = np.concatenate([np.zeros((lag, 6), bool), plan.qd[:-lag] != 0.0])
         kp[i] = d.kp
         ki[i] = d.ki
         kdv[i] = d.kd + sc.viscous_scale * d.viscous + sc.extra_viscous
@@ -341,6 +354,8 @@ def simulate_batch(arms: list[Arm], plans: list[Plan], scenarios: list[Scenario]
     qs = np.stack([p.q[0] for p in plans])
     vs = np.zeros((b, 6))
     integral = np.zeros((b, 6))
+    counts = np.floor(qs / MOTOR_COUNT)
+    inv_count_dt = MOTOR_COUNT / DT
     tau = np.empty((b, 6))
     net = np.empty((b, 6))
     acc = np.zeros((b, 6))
@@ -384,6 +399,9 @@ def simulate_batch(arms: list[Arm], plans: list[Plan], scenarios: list[Scenario]
             integral[i, j] += wound
         integral += dt * (qref[k] - qs)
         tau += ki * integral
+        new_counts = np.floor(qs / MOTOR_COUNT)
+        tau -= VELOCITY_QUANT_GAIN * ((new_counts - counts) * inv_count_dt - vs) * moving[k]
+        counts = new_counts
         np.multiply(vs, inv_eps, out=net)
         np.tanh(net, out=net)
         net *= coulomb

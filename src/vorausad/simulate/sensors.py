@@ -18,7 +18,7 @@ from scipy.signal import bilinear, lfilter, lfilter_zi
 
 from vorausad.schema import AXIS_SIGNAL_STEMS, MACHINE_SIGNALS
 from vorausad.simulate.arm import Arm
-from vorausad.simulate.dynamics import Feedforward, Hold, Motion, Scenario
+from vorausad.simulate.dynamics import MOTOR_COUNT, Feedforward, Hold, Motion, Scenario
 from vorausad.simulate.sessions import Conditions
 from vorausad.simulate.trajectory import DT, Plan
 
@@ -33,9 +33,8 @@ SENSOR_A_STEP = np.array([0.01122, 0.01101, 0.01095, 0.002856, 0.002934, 0.00276
 SENSOR_B_STEP = np.array([0.01123, 0.01100, 0.01094, 0.002858, 0.002925, 0.002760])
 #: joint_position_i step (rad): a 20-bit output encoder (the fixture: 5.99e-6 rad).
 JOINT_STEP = 2 * np.pi / 2**20
-#: Motor encoder count referred to the joint (rad): 15-bit motor encoder behind a 101:1 gear.
-#: The real motor_velocity at rest jumps to ~1e-3 rad/s when a count changes, i.e. count / bus period.
-MOTOR_COUNT = 2 * np.pi / (2**15 * 101)
+#: (``dynamics.MOTOR_COUNT``, the motor encoder count: the real motor_velocity at rest jumps to
+#: ~1e-3 rad/s when a count changes, i.e. one count per bus period.)
 #: motor_velocity is the count difference per bus period through a float32 first-order filter
 #: with this pole: after a count change the real value decays by 2.6e-10 per 10 ms row
 #: (0.0122 per bus period) through float32 subnormals to exactly 0.
@@ -87,15 +86,18 @@ def robot_constants() -> SensorConstants:
     )
 
 
-#: Noise standard deviations per axis of the measured signals.
-SENSOR_NOISE = np.array([0.055, 0.06, 0.045, 0.018, 0.012, 0.008])
-JOINT_VEL_NOISE = 0.0025
+#: Noise standard deviations of the measured signals: the fixture's three normal cycles at rest
+#: (first 0.45 s, same pose), median within-window std per signal (quantisation included).
+SENSOR_NOISE = np.array([0.045, 0.05, 0.045, 0.012, 0.012, 0.009])
+JOINT_VEL_NOISE = 0.0019
 #: Joint-position noise (rad): the fixture's joint positions at rest scatter by 5.7-11e-6,
 #: about one encoder step.
 JOINT_POS_NOISE = 4e-6
-IQ_NOISE = np.array([0.012, 0.012, 0.012, 0.006, 0.005, 0.004])
-ID_NOISE = np.array([0.010, 0.008, 0.009, 0.006, 0.005, 0.005])
-VOLT_NOISE = 0.03
+IQ_NOISE = np.array([0.0127, 0.0213, 0.0252, 0.0106, 0.0091, 0.0102])
+ID_NOISE = np.array([0.0085, 0.009, 0.0085, 0.008, 0.007, 0.009])
+VOLT_NOISE = np.array([0.047, 0.062, 0.069, 0.10, 0.14, 0.10])
+ROBOT_CURRENT_NOISE, SYSTEM_CURRENT_NOISE, IO_CURRENT_NOISE = 0.17, 0.08, 0.0045
+ROBOT_VOLTAGE_NOISE, SUPPLY_NOISE, BRAKE_NOISE = 0.006, 0.011, 0.24
 
 
 def quantise(x: np.ndarray, step: np.ndarray | float, phase: np.ndarray | float = 0.0) -> np.ndarray:
@@ -115,8 +117,10 @@ def measured_hold(hold: Hold | None, n: int) -> tuple[np.ndarray, np.ndarray]:
         return np.zeros((n, 6)), np.zeros((n, 6))
     width = max(1, int(round(HELD_RAMP_S / DT)))
     box = np.full(width, 1.0 / width)
-    # builds up as the joint comes to rest; at the release it passes into the plant at once
-    level = np.stack([np.convolve(hold.level[:, j], box)[:n] for j in range(6)], 1) * (hold.level != 0.0)
+    # builds up as the joint comes to rest (held already before the recording started); at the
+    # release it passes into the plant at once
+    padded = np.concatenate([np.repeat(hold.level[:1], width, 0), hold.level])
+    level = np.stack([np.convolve(padded[:, j], box)[width : width + n] for j in range(6)], 1) * (hold.level != 0.0)
     return level, np.sign(hold.level)
 
 
@@ -284,27 +288,27 @@ def machine_signals(
     u = resistance * iq_true + d.inductance * diq[idx] / (k_t * cos_d) + d.k_emf * conditions.magnet_scale * cos_d * v
     u = f32(u + noise(VOLT_NOISE))
     p_el = f32(u.astype(np.float64) * iq + resistance * i_d.astype(np.float64) ** 2)
-    motor_torque = f32(tau_m + noise(IQ_NOISE * d.k_torque * 0.3))
+    motor_torque = f32(iq.astype(np.float64) * d.k_torque)  # the controller's torque estimate from its iq
     mv = motor_vel[idx]
     sens_a = f32(quantise(ts + c.sensor_a_offset + conditions.zero_a + noise(SENSOR_NOISE), SENSOR_A_STEP, c.phase["torque_sensor_a"]))
-    sens_b = f32(quantise(ts * c.sensor_b_gain + c.sensor_b_offset + conditions.zero_b + noise(SENSOR_NOISE * 1.2), SENSOR_B_STEP, c.phase["torque_sensor_b"]))
+    sens_b = f32(quantise(ts * c.sensor_b_gain + c.sensor_b_offset + conditions.zero_b + noise(SENSOR_NOISE * 1.05), SENSOR_B_STEP, c.phase["torque_sensor_b"]))
     joint_velocity = f32(jv + noise(JOINT_VEL_NOISE))
 
     # robot level
     p_total = p_el.astype(np.float64).sum(1)
     robot_current = 0.24 + np.maximum(p_total, -0.25 * np.abs(p_total)) / 46.0 + 0.006 * (iq.astype(np.float64) ** 2).sum(1)
-    robot_current = np.maximum(robot_current + noise(0.02, (m,)), 0.12)
+    robot_current = np.maximum(robot_current + noise(ROBOT_CURRENT_NOISE, (m,)), 0.12)
     bus = BUS_VOLTAGE * conditions.supply_scale
-    robot_voltage = bus - 0.02 * robot_current + noise(0.003, (m,))
-    supply = robot_voltage[:, None] - c.supply_drop - c.supply_res * robot_current[:, None] + noise(0.006)
+    robot_voltage = bus - 0.02 * robot_current + noise(ROBOT_VOLTAGE_NOISE, (m,))
+    supply = robot_voltage[:, None] - c.supply_drop - c.supply_res * robot_current[:, None] + noise(SUPPLY_NOISE)
     supply = quantise(supply, SUPPLY_STEP, c.phase["supply_voltage"])
     # brake holding voltage: a PWM stage on the axis supply that sags with the bus load
     nominal_supply = bus - c.supply_drop
-    brake = 11.0 + c.brake_offset + 0.25 * (supply - nominal_supply) - 0.08 * robot_current[:, None] + noise(0.06)
+    brake = 11.0 + c.brake_offset + 0.25 * (supply - nominal_supply) - 0.08 * robot_current[:, None] + noise(BRAKE_NOISE)
     valve = vacuum_valve(motion.vacuum, motion.holding)[idx].astype(float)
     electronics = GRIPPER_ELECTRONICS if scenario.vacuum_on else 0.0  # a switched-off gripper draws nothing
-    io_current = quantise(0.058 + electronics + VALVE_CURRENT * valve + noise(0.0075, (m,)), IO_STEP)
-    system_current = quantise(np.maximum(0.25 + 0.012 * np.abs(iq.astype(np.float64)).sum(1) + noise(0.03, (m,)), 0.1), IO_STEP)
+    io_current = quantise(0.058 + electronics + VALVE_CURRENT * valve + noise(IO_CURRENT_NOISE, (m,)), IO_STEP)
+    system_current = quantise(np.maximum(0.25 + 0.012 * np.abs(iq.astype(np.float64)).sum(1) + noise(SYSTEM_CURRENT_NOISE, (m,)), 0.1), IO_STEP)
 
     per_axis = {
         "target_position": plan.q[idx],
