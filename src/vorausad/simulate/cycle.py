@@ -156,13 +156,16 @@ def _prepare(spec: CycleSpec, anomaly: bool) -> _Prepared:
 def _finish(p: _Prepared, arm: Arm, motion: Motion) -> CycleResult:
     spec, plan = p.spec, p.plan
     substeps = SUBSTEPS_FOR_HZ[spec.hz]
-    signals = machine_signals(arm, plan, motion, p.ff, p.scenario, spec.conditions, np.random.default_rng(p.noise_seed), substeps)
+    clock = np.random.default_rng(p.time_seed)
+    first = first_stamp(substeps, clock)
+    start = min(substeps - 1, int(round(first / DT)))  # the first row is sampled ``first`` s in
+    signals = machine_signals(arm, plan, motion, p.ff, p.scenario, spec.conditions, np.random.default_rng(p.noise_seed), substeps, start)
     m = len(signals["robot_voltage"])
-    time = recorder_time(m, substeps, np.random.default_rng(p.time_seed))
+    time = recorder_time(m, substeps, first, clock)
     onset, end = p.scenario.onset, p.scenario.end
     if p.mod is not None:
         onset, end = p.mod.ground_truth(plan, p.scenario, motion)
-    return CycleResult(spec.sample, spec.category, spec.setting, time, plan.action[::substeps][:m], signals, onset, end)
+    return CycleResult(spec.sample, spec.category, spec.setting, time, plan.action[start::substeps][:m], signals, onset, end)
 
 
 #: Time-stamp jitter of the recorder (s): a cumulative part and a part around the grid. The
@@ -170,10 +173,17 @@ def _finish(p: _Prepared, arm: Arm, motion: Motion) -> CycleResult:
 STAMP_WALK_S, STAMP_GRID_S = 1.0e-5, 0.8e-5
 
 
-def recorder_time(m: int, substeps: int, rng: np.random.Generator) -> np.ndarray:
-    """(m,) time stamps of a recording of ``m`` rows at the rate given by ``substeps``."""
+def first_stamp(substeps: int, rng: np.random.Generator) -> float:
+    """Time (s) of a recording's first row after its trigger: 0, or a random phase of the
+    recorder's period (``FIRST_STAMP_ZERO_P``)."""
     period = OUTPUT_PERIOD_100HZ * substeps / SUBSTEPS
-    first = 0.0 if rng.random() < FIRST_STAMP_ZERO_P else float(rng.uniform(0.0, period))
+    return 0.0 if rng.random() < FIRST_STAMP_ZERO_P else float(rng.uniform(0.0, period))
+
+
+def recorder_time(m: int, substeps: int, first: float, rng: np.random.Generator) -> np.ndarray:
+    """(m,) time stamps of a recording of ``m`` rows at the rate given by ``substeps`` whose
+    first row is at ``first`` s (the rows sample the simulation at those instants)."""
+    period = OUTPUT_PERIOD_100HZ * substeps / SUBSTEPS
     scale = np.sqrt(substeps / SUBSTEPS)
     walk = np.r_[0.0, np.cumsum(rng.normal(0.0, STAMP_WALK_S * scale, m - 1))]
     grid = np.r_[0.0, rng.normal(0.0, STAMP_GRID_S * scale, m - 1)]

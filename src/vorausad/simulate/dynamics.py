@@ -42,9 +42,9 @@ VELOCITY_QUANT_GAIN = np.array([4900.0, 2350.0, 3250.0, 1120.0, 1100.0, 1100.0])
 
 #: Torque the position loop keeps on a standing joint, as a fraction of its Coulomb friction
 #: (uniform): the loop stops with the friction of the last move still loaded, its integrator
-#: holds it and static friction carries it (fixture: motor_torque_1 at rest 6.0-7.4 Nm while
-#: both torque sensors read about 0).
-HELD_FRICTION = (0.4, 0.9)
+#: holds it and static friction carries it. The fixture: motor_torque_1 at rest 6.0-7.4 Nm while
+#: both torque sensors read about 0; between its cycles the held torques vary by +-9-20 %.
+HELD_FRICTION = (0.6, 0.8)
 
 
 @dataclass

@@ -124,6 +124,13 @@ def measured_hold(hold: Hold | None, n: int) -> tuple[np.ndarray, np.ndarray]:
     return level, np.sign(hold.level)
 
 
+#: Share of the holding friction of a standing joint that acts on the link side of the torque
+#: sensors, so that the sensors see that share of the held torque. The fixture's sensor readings
+#: at rest vary between cycles by 6-10 % of the variation of the motor torque held (axes 1, 4, 6:
+#: 0.087 / 1.44, 0.057 / 0.59, 0.035 / 0.39 Nm).
+SENSOR_HELD_SHARE = 0.08
+
+
 #: Lost motion of the gears between motor and output (rad, full width): the fixture's motor
 #: positions at rest differ from the joint positions by amounts that vary from cycle to cycle
 #: by up to 3e-5, 2e-4, 1e-4, 7e-4, 2e-5 and 1.2e-4 rad on axes 1-6.
@@ -244,9 +251,18 @@ def vacuum_valve(command: np.ndarray, holding: np.ndarray) -> np.ndarray:
 
 
 def machine_signals(
-    arm: Arm, plan: Plan, motion: Motion, ff: Feedforward, scenario: Scenario, conditions: Conditions, rng: np.random.Generator, substeps: int
+    arm: Arm,
+    plan: Plan,
+    motion: Motion,
+    ff: Feedforward,
+    scenario: Scenario,
+    conditions: Conditions,
+    rng: np.random.Generator,
+    substeps: int,
+    start: int = 0,
 ) -> dict[str, np.ndarray]:
-    """All 130 machine signals at the output rate (every ``substeps``-th simulation step).
+    """All 130 machine signals at the output rate (every ``substeps``-th simulation step from
+    step ``start``: the recorder's first row falls at a random phase of its period).
 
     Measured signals carry their sensor's noise, offset (``conditions``: zeroing at power-on,
     temperature drift) and quantisation; derived signals (powers) are computed from the measured
@@ -254,7 +270,7 @@ def machine_signals(
     """
     d = arm.drive
     c = robot_constants()
-    idx = np.arange(0, plan.n, substeps)
+    idx = np.arange(start, plan.n, substeps)
     m = len(idx)
 
     def noise(scale: np.ndarray | float, shape: tuple[int, ...] = (m, 6)) -> np.ndarray:
@@ -275,7 +291,7 @@ def machine_signals(
 
     q, v = motion.q[idx], motion.v[idx]
     tau_m = tau_motor[idx]
-    ts = tau_s[idx]
+    ts = tau_s[idx] + SENSOR_HELD_SHARE * held[idx]
     jv = joint_vel[idx]
     cos_d = np.cos(scenario.commutation_error)
     sin_d = np.sin(scenario.commutation_error)

@@ -8,14 +8,21 @@ sensors are zeroed anew at every power-on and their zero drifts with temperature
 temperature differs from day to day. docs/simulator.md ("Sessions and drift") lists every
 constant below with its source; E marks an assumption where no published number was found.
 
-Recording plan (``recording_blocks``): a block is one recording (session) of one setting, at
-most ``SESSION_CYCLES`` cycles long. PRE_A comes first, over ``TRAIN_DAYS`` days; the test
-campaign starts with a day of PRE_B normals, then the anomaly variants (one recording per
-setting, in random order) with the normal recordings BETWEEN_A, BETWEEN_B and BETWEEN_C after a
-quarter, half and three quarters of them, spread over ``TEST_ANOMALY_DAYS`` days. Every
+Recording plan (``recording_blocks``): a block is one recording (session) of one setting.
+PRE_A comes first, one long recording on each of ``TRAIN_DAYS`` days. The test campaign runs
+over ``TEST_DAYS`` days: the anomaly variants (one recording per setting, in random order) with
+the normal recordings BETWEEN_A, BETWEEN_B and BETWEEN_C after a quarter, half and three
+quarters of them, each day starting with recordings of PRE_B normals (at most
+``PRE_B_RECORDING`` cycles each; E: the real file's setting names say only that PRE_B precedes
+the anomalies and BETWEEN_x lie between them). Every
 recording is preceded by a set-up pause (the anomaly is installed; the joints cool) and a
-30-minute warm-up, and starts the recording program anew: the drives calibrate their current
-offsets and the torque sensors are zeroed (E).
+30-minute warm-up. At the power-on of each day the drives calibrate their current offsets and
+the torque sensors are zeroed (E).
+
+A consequence of the protocol: with a thermal time constant of 20-60 min a 30-minute warm-up
+leaves the joints short of their operating temperature, so the long training recordings run
+mostly warm while the short test recordings, each after a set-up pause, run cooler, with more
+friction (the real file's test normals drift in their motor currents, not in their velocities).
 
 ``session_conditions`` turns the plan into per-cycle ``Conditions`` by running a first-order
 thermal model of each joint through the days: heating towards ambient + ``JOINT_RISE_K`` while
@@ -33,20 +40,22 @@ from vorausad.schema import NORMAL_CATEGORY, NORMAL_TEST_SETTINGS, TRAIN_SETTING
 
 #: Days over which the training normals were recorded (E: 948 cycles at CYCLE_PERIOD_S are 6.6 h).
 TRAIN_DAYS = 2
-#: Longest recording (session) in cycles (E: about 40 minutes at CYCLE_PERIOD_S).
-SESSION_CYCLES = 100
-#: Days of the anomaly / BETWEEN recordings after the PRE_B day (E).
-TEST_ANOMALY_DAYS = 3
+#: Days of the test campaign (E). Each starts with a recording of PRE_B normals (the reference
+#: run of the day), then the day's share of the anomaly and BETWEEN recordings.
+TEST_DAYS = 4
 #: Seconds from one recorded cycle to the next: the recorded cycle plus the unrecorded random
 #: placement and the conveyor's return of the can (E).
 CYCLE_PERIOD_S = 25.0
 #: Warm-up before every recording (paper: "half an hour").
 WARM_UP_S = 30 * 60.0
-#: Set-up pause between two recording blocks of a day, uniform in this range (E).
-PAUSE_S = (10 * 60.0, 40 * 60.0)
-#: Lab temperature: nominal and day-to-day standard deviation, random walk over days (E; UR uses
-#: 21 degC as the reference joint temperature).
-AMBIENT_C, AMBIENT_DAY_STD_K = 21.0, 1.5
+#: Set-up pause between two recordings of a day (the robot stands powered but idle while the
+#: next anomaly is installed or the cell is reset), uniform in this range (E).
+PAUSE_S = (20 * 60.0, 60 * 60.0)
+#: PRE_B is recorded in recordings of at most this many cycles, spread over the test days (E).
+PRE_B_RECORDING = 40
+#: Lab temperature: nominal and day-to-day standard deviation, random walk over days (E: a lab
+#: without climate control; UR uses 21 degC as the reference joint temperature).
+AMBIENT_C, AMBIENT_DAY_STD_K = 21.0, 2.5
 #: Joint temperature rise above ambient in continuous operation, per axis (E: +10-25 K).
 JOINT_RISE_K = np.array([22.0, 24.0, 20.0, 14.0, 12.0, 10.0])
 #: Thermal time constant of a joint (E: 20-60 min).
@@ -57,11 +66,12 @@ VISCOUS_PER_K, COULOMB_PER_K = -0.015, -0.006
 COPPER_PER_K, MAGNET_PER_K = 0.00393, -0.0012
 #: Torque-sensor full scale (Nm): UR5-class joints, 150 Nm (axes 1-3) and 28 Nm (axes 4-6).
 SENSOR_FULL_SCALE = np.array([150.0, 150.0, 150.0, 28.0, 28.0, 28.0])
-#: Zero error left by the zeroing at the start of a recording, std as a fraction of full scale.
-#: Estimated from the fixture: the three real normal cycles' means at rest (first 0.45 s, same
-#: pose) spread by 0.006-0.2 % FS per sensor, i.e. a std of 0.01-0.12 %, median 0.03 % (the
-#: facts file's estimate for re-zeroing is 0.05-0.3 % FS).
-SENSOR_ZERO_STD_FS = 0.0004
+#: Zero error left by the zeroing at power-on, std as a fraction of full scale. The fixture's
+#: three real normal cycles' means at rest (first 0.45 s, same pose) spread by 0.006-0.2 % FS per
+#: sensor (a std of 0.01-0.12 %, median 0.03 %); about half of that variance is the held torque
+#: the sensors see (``sensors.SENSOR_HELD_SHARE``), the rest is taken as zeroing error (the facts
+#: file's estimate for re-zeroing is 0.05-0.3 % FS).
+SENSOR_ZERO_STD_FS = 0.0002
 #: Zero-point temperature coefficient, bound as a fraction of full scale per kelvin (HBM: < 0.05 % FS / 10 K).
 SENSOR_ZERO_TC_FS = 0.00005
 #: Current-sensor offset left after the drives' start-up calibration (A, std) and its drift per
@@ -139,9 +149,7 @@ class Block:
 
 
 def _split(category: int, setting: int, n: int, day: int) -> list[Block]:
-    k = -(-n // SESSION_CYCLES)
-    sizes = np.diff(np.round(np.linspace(0, n, k + 1)).astype(int))
-    return [Block(category, setting, int(m), day) for m in sizes if m > 0]
+    return [Block(category, setting, int(n), day)] if n > 0 else []
 
 
 def recording_blocks(train: int, normal_test: dict[int, int], anomalies: list[tuple[int, int, int]], rng: np.random.Generator) -> list[Block]:
@@ -154,10 +162,7 @@ def recording_blocks(train: int, normal_test: dict[int, int], anomalies: list[tu
     sizes = np.diff(np.round(np.linspace(0, train, TRAIN_DAYS + 1)).astype(int))
     for day, n in enumerate(sizes):
         blocks += _split(NORMAL_CATEGORY, TRAIN_SETTING, int(n), day)
-    day = TRAIN_DAYS
     first, *between = NORMAL_TEST_SETTINGS
-    blocks += _split(NORMAL_CATEGORY, first, normal_test.get(first, 0), day)
-    day += 1
     order = [anomalies[i] for i in rng.permutation(len(anomalies))]
     campaign: list[tuple[int, int, int]] = []
     for j, item in enumerate(order):
@@ -168,11 +173,14 @@ def recording_blocks(train: int, normal_test: dict[int, int], anomalies: list[tu
     for setting in between:  # too few anomaly recordings to place them among: append
         if normal_test.get(setting, 0) and all(s != setting for _, s, _ in campaign):
             campaign.append((NORMAL_CATEGORY, setting, normal_test[setting]))
+    pre_b = np.diff(np.round(np.linspace(0, normal_test.get(first, 0), TEST_DAYS + 1)).astype(int))
     total = sum(n for _, _, n in campaign)
-    done = 0
-    for category, setting, n in campaign:
-        blocks += _split(category, setting, n, day + min(TEST_ANOMALY_DAYS - 1, int(TEST_ANOMALY_DAYS * done / max(total, 1))))
-        done += n
+    day_of = [min(TEST_DAYS - 1, int(TEST_DAYS * sum(n for _, _, n in campaign[:i]) / max(total, 1))) for i in range(len(campaign))]
+    for d in range(TEST_DAYS):
+        parts = -(-int(pre_b[d]) // PRE_B_RECORDING)
+        for n in np.diff(np.round(np.linspace(0, int(pre_b[d]), parts + 1)).astype(int)):
+            blocks += _split(NORMAL_CATEGORY, first, int(n), TRAIN_DAYS + d)
+        blocks += [b for (c, s, n), dd in zip(campaign, day_of) if dd == d for b in _split(c, s, n, TRAIN_DAYS + d)]
     return blocks
 
 
@@ -182,7 +190,8 @@ def _relax(temp: np.ndarray, target: np.ndarray, seconds: float) -> np.ndarray:
 
 def session_conditions(blocks: list[Block], rng: np.random.Generator) -> list[list[Conditions]]:
     """Per recording, the ``Conditions`` of each of its cycles, from the thermal model, the
-    lab temperature of its day and the zeroing at its start. Deterministic for ``rng``'s state."""
+    lab temperature of its day and the zeroing at the day's power-on. Deterministic for ``rng``'s
+    state."""
     n_days = max(b.day for b in blocks) + 1 if blocks else 0
     ambient = AMBIENT_C + np.cumsum(rng.normal(0.0, AMBIENT_DAY_STD_K, n_days))
     ambient -= ambient.mean() - AMBIENT_C  # the walk wanders around the nominal lab temperature
@@ -193,19 +202,18 @@ def session_conditions(blocks: list[Block], rng: np.random.Generator) -> list[li
     day = -1
     temp = np.zeros(6)
     for index, block in enumerate(blocks):
-        if block.day != day:  # a new day: the joints cooled to ambient over night
+        if block.day != day:  # power-on after a night: joints at ambient; zeroing, calibration
             day = block.day
             temp = np.full(6, ambient[day])
+            zeroed_at = temp.copy()
+            zero_a = rng.normal(0.0, SENSOR_ZERO_STD_FS, 6) * SENSOR_FULL_SCALE
+            zero_b = rng.normal(0.0, SENSOR_ZERO_STD_FS, 6) * SENSOR_FULL_SCALE
+            iq_off = rng.normal(0.0, CURRENT_OFFSET_STD_A, 6)
+            id_off = rng.normal(0.0, CURRENT_OFFSET_STD_A, 6)
         else:
             temp = _relax(temp, np.full(6, ambient[day]), rng.uniform(*PAUSE_S))
         hot = ambient[day] + JOINT_RISE_K
         temp = _relax(temp, hot, WARM_UP_S)
-        # the recording program starts: current offsets calibrated, torque sensors zeroed
-        zero_a = rng.normal(0.0, SENSOR_ZERO_STD_FS, 6) * SENSOR_FULL_SCALE
-        zero_b = rng.normal(0.0, SENSOR_ZERO_STD_FS, 6) * SENSOR_FULL_SCALE
-        iq_off = rng.normal(0.0, CURRENT_OFFSET_STD_A, 6)
-        id_off = rng.normal(0.0, CURRENT_OFFSET_STD_A, 6)
-        zeroed_at = temp.copy()
         cycles = []
         for _ in range(block.n):
             drift = temp - zeroed_at

@@ -33,8 +33,11 @@ PICK_HALF_RANGE = np.array([0.12, 0.04])
 PLACE_XY = np.array([0.30, 0.40])
 APPROACH_HEIGHT = 0.11
 PLACE_HEIGHT = 0.12
-SCAN_POSITION = np.array([0.40, -0.30, 0.50])
-SCAN_TILT = 0.28
+#: The scan move's joint travel: the fixture's first move runs the joints in the ratios
+#: 1 : -0.17 : -0.24 : -0.27 : -0.19 : 0.91 (velocities of axes 1-6 during its acceleration);
+#: axis 1 turns by SCAN_TURN towards the conveyor.
+SCAN_RATIOS = np.array([1.0, -0.17, -0.24, -0.27, -0.19, 0.91])
+SCAN_TURN = -1.63
 PRESS_DEPTH = 0.003
 
 #: Jerk limit of every move: the acceleration of the real file's moves ramps up and down over
@@ -240,9 +243,7 @@ class Planner:
         seed[0] = np.arctan2(PLACE_XY[1], PLACE_XY[0]) - np.pi / 2
         self.place_up_pose = pin.SE3(_down(0.0), np.r_[PLACE_XY, CAN_HEIGHT + PLACE_HEIGHT])
         self.q_init = ik(arm, self.place_up_pose, seed)
-        seed = _SEED.copy()
-        seed[0] = np.arctan2(SCAN_POSITION[1], SCAN_POSITION[0]) - np.pi / 2
-        self.q_scan = ik(arm, pin.SE3(_down(0.0, SCAN_TILT), SCAN_POSITION), seed)
+        self.q_scan = self.q_init + SCAN_TURN * SCAN_RATIOS
         self.place_pose = pin.SE3(_down(0.0), np.r_[PLACE_XY, CAN_HEIGHT - PRESS_DEPTH])
 
     def plan(
