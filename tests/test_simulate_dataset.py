@@ -98,7 +98,7 @@ def test_file_has_the_official_layout_and_events(tmp_path: Path, tiny) -> None:
     time = table.column("time").to_numpy()
     starts = np.r_[0, np.flatnonzero(np.diff(sample)) + 1]
     assert len(starts) == 4 and np.all(np.diff(sample) >= 0)
-    assert np.all(time[starts] == 0.0)
+    assert np.all((time[starts] >= 0.0) & (time[starts] < 0.0101))  # the recorder's phase
     active = table.column("active").to_numpy()
     action = table.column("action").to_numpy()
     np.testing.assert_array_equal(active, action % 2)

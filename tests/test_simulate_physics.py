@@ -87,8 +87,13 @@ def test_miscommutation_changes_currents_but_not_positions() -> None:
     twin, = simulate_cycles([spec], anomaly=False)
     sig_a, sig_n = anomalous.signals, twin.signals
     for axis in range(1, 7):
-        for stem in ("joint_position", "motor_position", "motor_velocity", "torque_sensor_a", "motor_torque"):
+        for stem in ("joint_position", "motor_position", "motor_velocity", "torque_sensor_a"):
             np.testing.assert_array_equal(sig_a[f"{stem}_{axis}"], sig_n[f"{stem}_{axis}"])
+        if axis > 1:
+            np.testing.assert_array_equal(sig_a[f"motor_torque_{axis}"], sig_n[f"motor_torque_{axis}"])
+    # the controller's torque estimate is k_t * iq: it does not know of the commutation error
+    k_t = load_arm().drive.k_torque[0]
+    np.testing.assert_allclose(sig_a["motor_torque_1"], sig_a["motor_iq_1"] * k_t, rtol=1e-6, atol=1e-5)
     iq_a, iq_n = sig_a["motor_iq_1"], sig_n["motor_iq_1"]
     big = np.abs(iq_n) > 0.5
     assert big.sum() > 50
@@ -137,7 +142,7 @@ def test_recorded_action_and_active_columns() -> None:
     result, = simulate_cycles([_spec(12, 72)])
     assert result.action[0] == 0 and result.action[-1] == 14
     assert set(np.unique(result.action)) == set(range(15))
-    assert result.time[0] == 0.0 and np.all(np.diff(result.time) > 0.0095)
+    assert 0.0 <= result.time[0] < 0.0101 and np.all(np.diff(result.time) > 0.0095)
     assert 980 <= result.n_rows <= 1170
     assert set(result.signals) == set(schema.MACHINE_SIGNALS)
     for name, values in result.signals.items():
@@ -147,7 +152,8 @@ def test_recorded_action_and_active_columns() -> None:
 def test_500hz_output_is_the_bus_rate_of_the_same_cycle() -> None:
     fast, = simulate_cycles([CycleSpec(3, 12, 72, np.random.SeedSequence(5, spawn_key=(3,)), hz=500)])
     slow, = simulate_cycles([CycleSpec(3, 12, 72, np.random.SeedSequence(5, spawn_key=(3,)), hz=100)])
-    assert abs(fast.n_rows - SUBSTEPS * slow.n_rows) < SUBSTEPS
-    np.testing.assert_array_equal(fast.signals["target_position_1"][::SUBSTEPS], slow.signals["target_position_1"])
+    start = int(round(slow.time[0] / DT))  # the 100 Hz recorder's first row falls at a random phase
+    assert abs(fast.n_rows - SUBSTEPS * slow.n_rows) < 2 * SUBSTEPS
+    np.testing.assert_array_equal(fast.signals["target_position_1"][start::SUBSTEPS][: slow.n_rows], slow.signals["target_position_1"])
     np.testing.assert_allclose(np.diff(fast.time).mean(), np.diff(slow.time).mean() / SUBSTEPS, rtol=1e-3)
-    np.testing.assert_array_equal(fast.action[::SUBSTEPS], slow.action)
+    np.testing.assert_array_equal(fast.action[start::SUBSTEPS][: slow.n_rows], slow.action)

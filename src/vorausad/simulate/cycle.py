@@ -83,6 +83,10 @@ FIRST_STAMP_ZERO_P = 0.5
 #: Jitter of the first move's start within the recording (s): the fixture's four first moves
 #: start within 10 ms of each other.
 START_JITTER_S = 0.008
+#: The recorder stops up to this long after the last move (uniform). With it, T_SETTLE and
+#: T_END_WAIT the cycle lengths follow the real file's (training cycles 1028-1164 rows at
+#: 100 Hz, median 1083; all cycles 986-1164).
+STOP_LATENCY_S = 0.7
 #: Spread of the can's mass around the nominal 241 g (E: +-2-5 g between cans and fillings).
 CAN_MASS_STD_KG = 0.003
 
@@ -108,7 +112,7 @@ def draw_normal(planner: Planner, rng: np.random.Generator) -> Draw:
     """Random can position and grasp yaw, detection time, the latency with which the recording
     stops after the last move, the start of the first move within the recording, the can's mass."""
     xy, yaw = planner.random_can(rng)
-    detect, end = float(rng.uniform(0.3, 0.95)), float(rng.uniform(0.0, 0.8))
+    detect, end = float(rng.uniform(0.3, 0.95)), float(rng.uniform(0.0, STOP_LATENCY_S))
     start = float(rng.uniform(-START_JITTER_S, START_JITTER_S))
     mass = CAN_MASS + float(np.clip(rng.normal(0.0, CAN_MASS_STD_KG), -3 * CAN_MASS_STD_KG, 3 * CAN_MASS_STD_KG))
     return Draw(xy, yaw, detect, end, start, mass)
