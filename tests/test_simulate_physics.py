@@ -91,14 +91,14 @@ def test_miscommutation_changes_currents_but_not_positions() -> None:
             np.testing.assert_array_equal(sig_a[f"{stem}_{axis}"], sig_n[f"{stem}_{axis}"])
         if axis > 1:
             np.testing.assert_array_equal(sig_a[f"motor_torque_{axis}"], sig_n[f"motor_torque_{axis}"])
-    # the controller's torque estimate is k_t * iq: it does not know of the commutation error
-    k_t = load_arm().drive.k_torque[0]
-    np.testing.assert_allclose(sig_a["motor_torque_1"], sig_a["motor_iq_1"] * k_t, rtol=1e-6, atol=1e-5)
     iq_a, iq_n = sig_a["motor_iq_1"], sig_n["motor_iq_1"]
     big = np.abs(iq_n) > 0.5
     assert big.sum() > 50
     ratio = np.median(iq_a[big] / iq_n[big])
     expected = 1 / np.cos(COMMUTATION["HIGH"])
+    assert abs(ratio - expected) < 0.15 * (expected - 1), (ratio, expected)
+    # the controller's torque estimate (k_t times its current reading) does not know of the error
+    ratio = np.median(sig_a["motor_torque_1"][big] / sig_n["motor_torque_1"][big])
     assert abs(ratio - expected) < 0.15 * (expected - 1), (ratio, expected)
     assert np.abs(sig_a["motor_id_1"] - sig_n["motor_id_1"]).max() > 0.05
     np.testing.assert_array_equal(sig_a["motor_iq_2"], sig_n["motor_iq_2"])  # other axes untouched

@@ -168,11 +168,20 @@ def trio_values(stats: WindowStats, trio: np.ndarray) -> dict[str, np.ndarray]:
     return out
 
 
-def percentile(real: np.ndarray, sim: np.ndarray) -> np.ndarray:
+#: Values closer than this count as equal (ties) when ranking the real value: the quantisation
+#: statistic is a log10 step, and 0.005 there is a 1 % difference of the step; an
+#: autocorrelation from 95 rows has a sampling error of about 0.1, of which 0.02 is a fifth; a
+#: band's share of the spectrum and a zero fraction are resolved to 0.01 and 0.005.
+TIE_TOLERANCE = {"quantisation": 0.005, "residual lag-1 AC": 0.02, "zero fraction": 0.005}
+PSD_TIE = 0.01
+
+
+def percentile(real: np.ndarray, sim: np.ndarray, tol: float = 0.0) -> np.ndarray:
     """Mid-rank percentile (0-100) of each real value (F,) among the simulated draws (D, F).
 
-    NaN (undefined, e.g. a constant window) is a value of its own: a NaN real value sits at 50
-    when at least half of the draws are NaN too, else at 0; NaN draws are ignored otherwise.
+    Draws within ``tol`` of the real value count as ties. NaN (undefined, e.g. a constant
+    window) is a value of its own: a NaN real value sits at 50 when at least half of the draws
+    are NaN too, else at 0; NaN draws are ignored otherwise.
     """
     out = np.empty(real.shape)
     for j, r in enumerate(real):
@@ -185,8 +194,8 @@ def percentile(real: np.ndarray, sim: np.ndarray) -> np.ndarray:
         if len(col) == 0:
             out[j] = 0.0
             continue
-        below = (col < r).sum()
-        equal = (col == r).sum()
+        equal = (np.abs(col - r) <= tol).sum()
+        below = (col < r - tol).sum()
         out[j] = 100.0 * (below + 0.5 * equal) / len(col)
     return out
 
@@ -239,7 +248,7 @@ def realism_report(real: dict[int, np.ndarray], sim: dict[int, np.ndarray], *, d
     pct, rv, med, names = {}, {}, {}, {}
     for stat in real_vals:
         r, s = real_vals[stat][0], sim_vals[stat]
-        pct[stat] = percentile(r, s)
+        pct[stat] = percentile(r, s, PSD_TIE if stat.startswith("psd") else TIE_TOLERANCE.get(stat, 0.0))
         rv[stat] = r
         with np.errstate(all="ignore"):
             med[stat] = np.nanmedian(np.where(np.isinf(s), np.nan, s), axis=0) if np.isfinite(s).any() else np.full(r.shape, np.nan)

@@ -40,8 +40,8 @@ class Drive:
         k_torque: torque per torque-forming current, Nm/A.
         k_emf: back-EMF per joint velocity, V s/rad.
         resistance: winding resistance, Ohm. inductance: H (joint-side equivalent).
-        mode_hz / mode_zeta: frequency and damping of the lightly damped elastic mode seen by
-            the torque sensors.
+        mode_hz / mode_zeta: frequency (gear stiffness against the axis' effective inertia) and
+            damping of the lightly damped elastic mode seen by the torque sensors.
         kp / kd / ki: joint PID gains, Nm/rad, Nm s/rad and Nm/(rad s). The integral part
             (corner at 1.5 Hz) brings a standing joint onto its target whatever the payload, as
             the real joints do (the fixture's joint positions at rest equal the targets to an
@@ -85,7 +85,8 @@ def default_drive() -> Drive:
         k_emf=_a(8.5, 8.5, 6.6, 5.2, 5.2, 4.7),
         resistance=_a(0.9, 0.9, 1.1, 1.6, 1.6, 1.8),
         inductance=_a(2.0e-3, 2.0e-3, 2.4e-3, 3.0e-3, 3.0e-3, 3.2e-3),
-        mode_hz=_a(14.0, 12.0, 16.0, 22.0, 24.0, 28.0),
+        # gear stiffness against the effective inertia: sqrt(k / J) / 2 pi = 19-60 Hz
+        mode_hz=_a(*(np.sqrt(np.array([4.5e4, 4.5e4, 3.5e4, 1.2e4, 1.2e4, 1.0e4]) / j_eff) / (2 * np.pi))),
         mode_zeta=_a(0.12, 0.10, 0.12, 0.15, 0.15, 0.15),
         kp=_a(*(j_eff * w * w)),
         kd=_a(*(j_eff * 2 * 0.8 * w)),

@@ -80,9 +80,10 @@ def _workspace() -> _Workspace:
 #: Time stamp of a recording's first row: 0 in two of the fixture's four cycles, 0.004 and
 #: 0.008 s in the others (the recorder starts at a random phase of its 10 ms period).
 FIRST_STAMP_ZERO_P = 0.5
-#: Jitter of the first move's start within the recording (s): the fixture's four first moves
-#: start within 10 ms of each other.
-START_JITTER_S = 0.008
+#: Jitter of the first move's start within the recording (s, uniform +-): the fixture's four
+#: first moves start within 10 ms of each other (std about 4 ms); the facts file's estimate of
+#: the start-timing jitter is +-10-50 ms.
+START_JITTER_S = 0.010
 #: The recorder stops up to this long after the last move (uniform). With it, T_SETTLE and
 #: T_END_WAIT the cycle lengths follow the real file's (training cycles 1028-1164 rows at
 #: 100 Hz, median 1083; all cycles 986-1164).

@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import pinocchio as pin
+from scipy.interpolate import CubicSpline
 
 from vorausad.simulate.arm import CAN_HEIGHT, CAN_MASS, GRAVITY, Arm
 from vorausad.simulate.trajectory import DT, PRESS_DEPTH, Plan
@@ -138,6 +139,8 @@ class Motion:
     side). friction: gear friction (before the torque sensor). ff: feed-forward torque.
     tau_ff_nominal, ...: see ``feedforward``. cup_force: (n,) suction-cup contact force (N).
     ext_force: (n,) magnitude of anomaly disturbance torques (Nm, for ground truth).
+    tau_quant: (n, 6) the part of the motor torque that the velocity loop makes of the encoder's
+    quantisation error (``VELOCITY_QUANT_GAIN``).
     vacuum: (n,) bool valve state. holding: (n,) bool can attached.
     """
 
@@ -150,6 +153,7 @@ class Motion:
     ext_torque: np.ndarray
     vacuum: np.ndarray
     holding: np.ndarray
+    tau_quant: np.ndarray | None = None
 
 
 @dataclass
@@ -187,8 +191,9 @@ def feedforward(arm: Arm, plan: Plan, grip_step: int, release_step: int, every: 
 
     The controller assumes a nominal can between the grip and the release instants. The mass
     matrix M(q), the bias h(q, qd) and the gravity torque are evaluated every 20 ms (``every``
-    steps if larger) and interpolated linearly in between; tau = M qdd + h then uses the exact
-    target acceleration of every step. ``rigid`` excludes the rotor inertia.
+    steps if larger) and interpolated by cubic splines in between (the grip and release change
+    the payload between two knots; the spline smooths that step over 40 ms); tau = M qdd + h
+    then uses the exact target acceleration of every step. ``rigid`` excludes the rotor inertia.
     """
     model, data = arm.model, arm.data
     n = plan.n
@@ -208,20 +213,15 @@ def feedforward(arm: Arm, plan: Plan, grip_step: int, release_step: int, every: 
         grav[j] = pin.computeGeneralizedGravity(model, data, plan.q[k])
     arm.reset_payloads()
     steps = np.arange(n)
-    pos = np.interp(steps, knots, np.arange(len(knots)))
-    lo = np.minimum(pos.astype(int), len(knots) - 2) if len(knots) > 1 else np.zeros(n, int)
-    w = (pos - lo)[:, None]
-    hi = np.minimum(lo + 1, len(knots) - 1)
-    # M interpolated linearly and applied to qdd = the interpolation of M_lo qdd and M_hi qdd
-    tau_lo = np.einsum("nij,nj->ni", mass[lo], plan.qdd) + bias[lo]
-    tau_hi = np.einsum("nij,nj->ni", mass[hi], plan.qdd) + bias[hi]
-    tau_rigid = tau_lo * (1 - w) + tau_hi * w
+    if len(knots) > 3:  # smooth (C2) interpolation between the knots, as the controller's model is
+        m_all, b_all, g_all = (CubicSpline(knots, x, axis=0)(steps) for x in (mass, bias, grav))
+    else:
+        m_all, b_all, g_all = (np.stack([np.interp(steps, knots, x.reshape(len(knots), -1)[:, c]) for c in range(x[0].size)], 1).reshape((n,) + x.shape[1:]) for x in (mass, bias, grav))
+    tau_rigid = np.einsum("nij,nj->ni", m_all, plan.qdd) + b_all
     tau = tau_rigid + friction_torque(arm, plan.qd)
     rigid = tau_rigid - model.armature * plan.qdd
-    diag = np.diagonal(mass, axis1=1, axis2=2)
-    inertia = diag[lo] * (1 - w) + diag[hi] * w - model.armature
-    gravity = grav[lo] * (1 - w) + grav[hi] * w
-    return Feedforward(tau, rigid, gravity, inertia)
+    inertia = np.diagonal(m_all, axis1=1, axis2=2) - model.armature
+    return Feedforward(tau, rigid, g_all, inertia)
 
 
 def _cup_contact(arm: Arm, plan: Plan, state: dict) -> TorqueHook:
@@ -363,6 +363,7 @@ def simulate_batch(arms: list[Arm], plans: list[Plan], scenarios: list[Scenario]
     out_v = np.empty((n_max, b, 6))
     out_a = np.empty((n_max, b, 6))
     out_tau = np.empty((n_max, b, 6))
+    out_quant = np.empty((n_max, b, 6))
     rows = [(arms[i].model, arms[i].data, qs[i], vs[i], net[i]) for i in range(b)]
     g0 = np.array([0.0, 0.0, -GRAVITY])
     zero3 = np.zeros(3)
@@ -400,7 +401,9 @@ def simulate_batch(arms: list[Arm], plans: list[Plan], scenarios: list[Scenario]
         integral += dt * (qref[k] - qs)
         tau += ki * integral
         new_counts = np.floor(qs / MOTOR_COUNT)
-        tau -= VELOCITY_QUANT_GAIN * ((new_counts - counts) * inv_count_dt - vs) * moving[k]
+        quant = -VELOCITY_QUANT_GAIN * ((new_counts - counts) * inv_count_dt - vs) * moving[k]
+        tau += quant
+        out_quant[k] = quant
         counts = new_counts
         np.multiply(vs, inv_eps, out=net)
         np.tanh(net, out=net)
@@ -430,7 +433,7 @@ def simulate_batch(arms: list[Arm], plans: list[Plan], scenarios: list[Scenario]
         arms[i].reset_payloads()
         v_i = out_v[:n, i].copy()
         fric = friction_torque(arms[i], v_i, scenarios[i].coulomb_scale, scenarios[i].viscous_scale)
-        motions.append(Motion(out_q[:n, i].copy(), v_i, out_a[:n, i].copy(), out_tau[:n, i].copy(), fric, sl.cup, sl.ext, sl.vacuum, sl.holding))
+        motions.append(Motion(out_q[:n, i].copy(), v_i, out_a[:n, i].copy(), out_tau[:n, i].copy(), fric, sl.cup, sl.ext, sl.vacuum, sl.holding, out_quant[:n, i].copy()))
     return motions
 
 

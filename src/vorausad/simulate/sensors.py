@@ -131,6 +131,19 @@ def measured_hold(hold: Hold | None, n: int) -> tuple[np.ndarray, np.ndarray]:
 SENSOR_HELD_SHARE = 0.08
 
 
+#: Share of the velocity loop's quantisation torque (``dynamics.VELOCITY_QUANT_GAIN``) that the
+#: torque sensors on the gear output see directly, broadband: from the fixture's first move, the
+#: sensors' high-pass residual has 0.29, 0.46, 0.38, 0.24, 0.34 and 0.19 times the motor torque's
+#: (0.5 against 1.7 Nm on axis 1), correlated with it negatively on axes 1-3 and 6, positively on
+#: axes 4 and 5.
+SENSOR_QUANT_SHARE = np.array([-0.29, -0.46, -0.38, 0.24, 0.34, -0.19])
+#: The same for target_torque (the cascade's torque command without its gravity and friction
+#: feed-forward): 0.65 times the motor torque's residual in motion, plus its own noise at rest
+#: (the fixture's target torques at rest scatter by 0.11-0.28 Nm).
+TARGET_QUANT_SHARE = 0.65
+TARGET_TORQUE_NOISE = np.array([0.147, 0.225, 0.281, 0.21, 0.109, 0.111])
+
+
 #: Lost motion of the gears between motor and output (rad, full width): the fixture's motor
 #: positions at rest differ from the joint positions by amounts that vary from cycle to cycle
 #: by up to 3e-5, 2e-4, 1e-4, 7e-4, 2e-5 and 1.2e-4 rad on axes 1-6.
@@ -291,7 +304,8 @@ def machine_signals(
 
     q, v = motion.q[idx], motion.v[idx]
     tau_m = tau_motor[idx]
-    ts = tau_s[idx] + SENSOR_HELD_SHARE * held[idx]
+    quant = motion.tau_quant[idx] if motion.tau_quant is not None else np.zeros((m, 6))
+    ts = tau_s[idx] + SENSOR_HELD_SHARE * held[idx] + SENSOR_QUANT_SHARE * quant
     jv = joint_vel[idx]
     cos_d = np.cos(scenario.commutation_error)
     sin_d = np.sin(scenario.commutation_error)
@@ -304,7 +318,8 @@ def machine_signals(
     u = resistance * iq_true + d.inductance * diq[idx] / (k_t * cos_d) + d.k_emf * conditions.magnet_scale * cos_d * v
     u = f32(u + noise(VOLT_NOISE))
     p_el = f32(u.astype(np.float64) * iq + resistance * i_d.astype(np.float64) ** 2)
-    motor_torque = f32(iq.astype(np.float64) * d.k_torque)  # the controller's torque estimate from its iq
+    # the controller's torque estimate: the nominal torque constant times its current reading
+    motor_torque = f32((iq_true + conditions.current_offset + noise(IQ_NOISE)) * d.k_torque)
     mv = motor_vel[idx]
     sens_a = f32(quantise(ts + c.sensor_a_offset + conditions.zero_a + noise(SENSOR_NOISE), SENSOR_A_STEP, c.phase["torque_sensor_a"]))
     sens_b = f32(quantise(ts * c.sensor_b_gain + c.sensor_b_offset + conditions.zero_b + noise(SENSOR_NOISE * 1.05), SENSOR_B_STEP, c.phase["torque_sensor_b"]))
@@ -330,7 +345,7 @@ def machine_signals(
         "target_position": plan.q[idx],
         "target_velocity": plan.qd[idx],
         "target_acceleration": plan.qdd[idx],
-        "target_torque": ff.tau[idx] - ff.gravity[idx],
+        "target_torque": ff.tau[idx] - ff.gravity[idx] + TARGET_QUANT_SHARE * quant + noise(TARGET_TORQUE_NOISE),
         "computed_inertia": ff.inertia[idx],
         "computed_torque": ff.rigid[idx],
         "motor_position": motor_pos[idx],
