@@ -221,7 +221,14 @@ def feedforward(arm: Arm, plan: Plan, grip_step: int, release_step: int, every: 
     tau = tau_rigid + friction_torque(arm, plan.qd)
     rigid = tau_rigid - model.armature * plan.qdd
     inertia = np.diagonal(m_all, axis1=1, axis2=2) - model.armature
-    return Feedforward(tau, rigid, g_all, inertia)
+    out = Feedforward(tau, rigid, g_all, inertia)
+    # while the whole arm stands the controller's model values stay exactly constant
+    still = np.all(plan.qd == 0.0, axis=1) & np.all(plan.qdd == 0.0, axis=1)
+    edges = np.flatnonzero(np.diff(np.r_[0, still.astype(np.int8), 0]))
+    for lo, hi in zip(edges[::2], edges[1::2]):
+        for arr in (out.tau, out.rigid, out.gravity, out.inertia):
+            arr[lo:hi] = arr[lo]
+    return out
 
 
 def _cup_contact(arm: Arm, plan: Plan, state: dict) -> TorqueHook:

@@ -81,7 +81,7 @@ def robot_constants() -> SensorConstants:
         supply_drop=np.array([0.88, 1.09, 0.71, 0.76, 0.94, 0.78]),
         supply_res=np.array([0.030, 0.034, 0.026, 0.028, 0.032, 0.027]),
         brake_offset=rng.normal(0, 0.08, 6),
-        phase={name: rng.uniform(0.05, 0.95, 6) for name in ("torque_sensor_a", "torque_sensor_b", "joint_position", "supply_voltage")}
+        phase={name: rng.uniform(0.05, 0.95, 6) for name in ("torque_sensor_a", "torque_sensor_b", "joint_position", "supply_voltage", "brake_voltage")}
         | {name: rng.uniform(0.05, 0.95, 1) for name in ("robot_voltage",)},
     )
 
@@ -98,6 +98,26 @@ ID_NOISE = np.array([0.0085, 0.009, 0.0085, 0.008, 0.007, 0.009])
 VOLT_NOISE = np.array([0.047, 0.062, 0.069, 0.10, 0.14, 0.10])
 ROBOT_CURRENT_NOISE, SYSTEM_CURRENT_NOISE, IO_CURRENT_NOISE = 0.17, 0.08, 0.0045
 ROBOT_VOLTAGE_NOISE, SUPPLY_NOISE, BRAKE_NOISE = 0.006, 0.011, 0.24
+
+
+#: Phase currents: the drives measure two phase currents with this ADC step (A; E, from the
+#: lattice of the fixture's iq values at rest, whose steps are 1.4-7.7 mA) and turn them into
+#: iq / id with the electrical angle (Park transform), so iq, id and motor_torque repeat values
+#: at rest as the real ones do (about a quarter of the fixture's values are repeats).
+PHASE_CURRENT_STEP = np.array([0.0025, 0.0025, 0.0025, 0.0035, 0.0035, 0.0035])
+POLE_PAIRS, GEAR_RATIO = 5, 101
+
+
+def measured_currents(iq: np.ndarray, i_d: np.ndarray, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """iq, id (n, 6) as the drive measures them: back to the phase currents a, b (c = -a-b) at
+    the electrical angle ``theta`` (n, 6), a and b quantised by ``PHASE_CURRENT_STEP``, then the
+    Park transform again, in float32."""
+    c, s = np.cos(theta), np.sin(theta)
+    alpha, beta = i_d * c - iq * s, i_d * s + iq * c
+    a = quantise(alpha, PHASE_CURRENT_STEP)
+    b = quantise(-0.5 * alpha + np.sqrt(3) / 2 * beta, PHASE_CURRENT_STEP)
+    alpha, beta = a, (a + 2 * b) / np.sqrt(3)
+    return f32(-alpha * s + beta * c), f32(alpha * c + beta * s)
 
 
 def quantise(x: np.ndarray, step: np.ndarray | float, phase: np.ndarray | float = 0.0) -> np.ndarray:
@@ -207,14 +227,19 @@ def motor_encoder(q: np.ndarray, v: np.ndarray, still: np.ndarray, creep_sign: n
     """
     angle = np.stack([_locked_angle(q[:, j], v[:, j], still[:, j]) for j in range(6)], 1)
     angle += lost_motion(v, still, rng)
+    creep = np.zeros(q.shape, dtype=bool)
     for j in range(6):
         if CREEP_RATE[j] > 0:
-            events = still[:, j] & (rng.random(len(q)) < CREEP_RATE[j] * DT)
-            angle[:, j] += np.cumsum(events * creep_sign[:, j]) * MOTOR_COUNT
+            creep[:, j] = still[:, j] & (rng.random(len(q)) < CREEP_RATE[j] * DT)
+            angle[:, j] += np.cumsum(creep[:, j] * creep_sign[:, j]) * MOTOR_COUNT
     counts = np.floor(angle / MOTOR_COUNT)
     position = f32(counts * MOTOR_COUNT)
     diff = np.diff(counts, axis=0, prepend=counts[:1]) * (MOTOR_COUNT / DT)
     a = np.float32(MOTOR_VEL_POLE)
+    # a creep count falls at a random instant of the bus period: the drive's faster filter has
+    # decayed it by a fraction of a period when the bus samples it (the real values at rest
+    # spread evenly over 1e-3 ... 1e-13 rad/s on a log scale)
+    diff[creep] *= a ** rng.random(int(creep.sum()))
     velocity = lfilter(np.array([1 - a], np.float32), np.array([1, -a], np.float32), diff.astype(np.float32), axis=0)
     return position, velocity.astype(np.float32)
 
@@ -313,13 +338,15 @@ def machine_signals(
     resistance = d.resistance * conditions.resistance_scale
 
     iq_true = tau_m / (k_t * cos_d)
-    iq = f32(iq_true + conditions.current_offset + noise(IQ_NOISE))
-    i_d = f32(0.05 * v * iq_true + 0.2 * sin_d * v * np.sign(iq_true) + conditions.id_offset + noise(ID_NOISE))
+    id_true = 0.05 * v * iq_true + 0.2 * sin_d * v * np.sign(iq_true)
+    iq, i_d = measured_currents(
+        iq_true + conditions.current_offset + noise(IQ_NOISE), id_true + conditions.id_offset + noise(ID_NOISE), POLE_PAIRS * GEAR_RATIO * q
+    )
     u = resistance * iq_true + d.inductance * diq[idx] / (k_t * cos_d) + d.k_emf * conditions.magnet_scale * cos_d * v
     u = f32(u + noise(VOLT_NOISE))
     p_el = f32(u.astype(np.float64) * iq + resistance * i_d.astype(np.float64) ** 2)
     # the controller's torque estimate: the nominal torque constant times its current reading
-    motor_torque = f32((iq_true + conditions.current_offset + noise(IQ_NOISE)) * d.k_torque)
+    motor_torque = f32(iq.astype(np.float64) * d.k_torque)  # the controller's estimate: k_t times its iq
     mv = motor_vel[idx]
     sens_a = f32(quantise(ts + c.sensor_a_offset + conditions.zero_a + noise(SENSOR_NOISE), SENSOR_A_STEP, c.phase["torque_sensor_a"]))
     sens_b = f32(quantise(ts * c.sensor_b_gain + c.sensor_b_offset + conditions.zero_b + noise(SENSOR_NOISE * 1.05), SENSOR_B_STEP, c.phase["torque_sensor_b"]))
@@ -336,6 +363,9 @@ def machine_signals(
     # brake holding voltage: a PWM stage on the axis supply that sags with the bus load
     nominal_supply = bus - c.supply_drop
     brake = 11.0 + c.brake_offset + 0.25 * (supply - nominal_supply) - 0.08 * robot_current[:, None] + noise(BRAKE_NOISE)
+    # the same 20.1 mV converter as the supply voltage; its float conversion leaves one-ulp
+    # differences between readings of the same level (the fixture's levels differ by 9.5e-7 V)
+    brake = quantise(brake, SUPPLY_STEP, c.phase["brake_voltage"]) + noise(6e-7)
     valve = vacuum_valve(motion.vacuum, motion.holding)[idx].astype(float)
     electronics = GRIPPER_ELECTRONICS if scenario.vacuum_on else 0.0  # a switched-off gripper draws nothing
     io_current = quantise(0.058 + electronics + VALVE_CURRENT * valve + noise(IO_CURRENT_NOISE, (m,)), IO_STEP)
