@@ -340,7 +340,8 @@ def simulate_batch(arms: list[Arm], plans: list[Plan], scenarios: list[Scenario]
     kp = np.empty((b, 6))
     ki = np.empty((b, 6))
     moving = np.zeros((n_max, b, 6), dtype=bool)
-    kdv = np.empty((b, 6))
+    kd = np.empty((b, 6))
+    viscous = np.empty((b, 6))
     coulomb = np.empty((b, 6))
     for i, (arm, plan, sc, ff) in enumerate(zip(arms, plans, scenarios, ffs)):
         d = arm.drive
@@ -353,7 +354,8 @@ def simulate_batch(arms: list[Arm], plans: list[Plan], scenarios: list[Scenario]
         moving[: plan.n, i] = np.concatenate([np.zeros((lag, 6), bool), plan.qd[:-lag] != 0.0])
         kp[i] = d.kp
         ki[i] = d.ki
-        kdv[i] = d.kd + sc.viscous_scale * d.viscous + sc.extra_viscous
+        kd[i] = d.kd
+        viscous[i] = sc.viscous_scale * d.viscous + sc.extra_viscous
         coulomb[i] = sc.coulomb_scale * d.coulomb + sc.extra_coulomb
     inv_eps = 1.0 / arms[0].drive.friction_eps
     dt = DT
@@ -402,7 +404,7 @@ def simulate_batch(arms: list[Arm], plans: list[Plan], scenarios: list[Scenario]
                 g = g + GRAVITY * np.array([-base_tilt[kk, 1], base_tilt[kk, 0], 0.0])
             arms[i].model.gravity = pin.Motion(g, zero3)
         np.subtract(bias[k], kp * qs, out=tau)
-        tau -= kdv * vs
+        tau -= kd * vs
         for i, j, wound in releases.get(k, ()):  # static friction lets go of the held torque
             integral[i, j] += wound
         integral += dt * (qref[k] - qs)
@@ -412,9 +414,11 @@ def simulate_batch(arms: list[Arm], plans: list[Plan], scenarios: list[Scenario]
         tau += quant
         out_quant[k] = quant
         counts = new_counts
+        # net joint torque: the motor torque (the controller's output) less the gear friction
         np.multiply(vs, inv_eps, out=net)
         np.tanh(net, out=net)
         net *= coulomb
+        net += viscous * vs
         np.subtract(tau, net, out=net)
         if k in changes:
             active = sorted((set(active) | set(opens.get(k, ()))) - set(closes.get(k, ())))

@@ -19,7 +19,7 @@ from scipy.signal import bilinear, lfilter, lfilter_zi
 from vorausad.schema import AXIS_SIGNAL_STEMS, MACHINE_SIGNALS
 from vorausad.simulate.arm import Arm
 from vorausad.simulate.dynamics import MOTOR_COUNT, Feedforward, Hold, Motion, Scenario
-from vorausad.simulate.sessions import Conditions
+from vorausad.simulate.sessions import SENSOR_FULL_SCALE, Conditions
 from vorausad.simulate.trajectory import DT, Plan
 
 BUS_VOLTAGE = 48.58
@@ -54,6 +54,10 @@ class SensorConstants:
     ``sensor_a_offset`` / ``sensor_b_offset``: calibration offsets of the torque sensors (the
     fixture's sensors on the unloaded axes 1, 5, 6 read -0.43...+0.05 Nm at rest, i.e. fixed
     offsets of up to a few tenths of a Nm, different for the two sensors of an axis).
+    ``hysteresis_a`` / ``hysteresis_b``: full width (Nm) of each torque sensor's hysteresis
+    (strain-gauge transducers: 0.05-0.2 % FS; drawn per sensor as a fraction of
+    ``sessions.SENSOR_FULL_SCALE``): a standing joint's reading sits somewhere within it, so the
+    fixture's sensor readings at rest differ between cycles by up to 0.2 % FS.
     ``phase``: signal -> offset of its quantisation grid in steps (the fixture's torque-sensor,
     supply and bus-voltage levels sit at 0.61, 0.94, 0.895 and 0.961 of a step, so a reading
     of exactly 0 does not occur).
@@ -62,6 +66,8 @@ class SensorConstants:
     sensor_a_offset: np.ndarray
     sensor_b_offset: np.ndarray
     sensor_b_gain: np.ndarray
+    hysteresis_a: np.ndarray
+    hysteresis_b: np.ndarray
     joint_offset: np.ndarray
     supply_drop: np.ndarray
     supply_res: np.ndarray
@@ -77,6 +83,8 @@ def robot_constants() -> SensorConstants:
         sensor_a_offset=rng.normal(0, 0.2, 6) * weight,
         sensor_b_offset=rng.normal(0, 0.2, 6) * weight,
         sensor_b_gain=1 + rng.normal(0, 0.006, 6),
+        hysteresis_a=rng.uniform(0.0005, 0.002, 6) * SENSOR_FULL_SCALE,
+        hysteresis_b=rng.uniform(0.0005, 0.002, 6) * SENSOR_FULL_SCALE,
         joint_offset=rng.normal(0, 3e-5, 6),
         supply_drop=np.array([0.88, 1.09, 0.71, 0.76, 0.94, 0.78]),
         supply_res=np.array([0.030, 0.034, 0.026, 0.028, 0.032, 0.027]),
@@ -172,15 +180,20 @@ LOST_MOTION_RAMP_S = 0.05
 
 
 def lost_motion(v: np.ndarray, still: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-    """(n, 6) offset of the motor angle against the output by the gears' lost motion: taken up
-    in the direction of motion while moving, somewhere within it at each standstill, with
-    transitions over ``LOST_MOTION_RAMP_S``."""
+    """(n, 6) offset of the motor angle against the output by the gears' lost motion."""
+    return play_offset(v, still, LOST_MOTION, rng)
+
+
+def play_offset(v: np.ndarray, still: np.ndarray, width: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """(n, 6) offset within a play (backlash or hysteresis) of full ``width`` (6,): taken up in
+    the direction of motion while a joint moves (velocity ``v`` (n, 6)), somewhere within it at
+    each standstill (``still`` (n, 6)), with transitions over ``LOST_MOTION_RAMP_S``."""
     n = len(v)
-    out = 0.5 * LOST_MOTION * np.tanh(v / 0.01)
+    out = 0.5 * width * np.tanh(v / 0.01)
     for j in range(6):
         edges = np.flatnonzero(np.diff(np.r_[0, still[:, j].astype(np.int8), 0]))
         for lo, hi in zip(edges[::2], edges[1::2]):
-            out[lo:hi, j] = LOST_MOTION[j] * (rng.random() - 0.5)
+            out[lo:hi, j] = width[j] * (rng.random() - 0.5)
     width = max(1, int(round(LOST_MOTION_RAMP_S / DT)))
     box = np.full(width, 1.0 / width)
     padded = np.concatenate([np.repeat(out[:1], width, 0), out, np.repeat(out[-1:], width, 0)])
@@ -348,8 +361,10 @@ def machine_signals(
     # the controller's torque estimate: the nominal torque constant times its current reading
     motor_torque = f32(iq.astype(np.float64) * d.k_torque)  # the controller's estimate: k_t times its iq
     mv = motor_vel[idx]
-    sens_a = f32(quantise(ts + c.sensor_a_offset + conditions.zero_a + noise(SENSOR_NOISE), SENSOR_A_STEP, c.phase["torque_sensor_a"]))
-    sens_b = f32(quantise(ts * c.sensor_b_gain + c.sensor_b_offset + conditions.zero_b + noise(SENSOR_NOISE * 1.05), SENSOR_B_STEP, c.phase["torque_sensor_b"]))
+    hyst_a = play_offset(motion.v, still, c.hysteresis_a, rng)[idx]
+    hyst_b = play_offset(motion.v, still, c.hysteresis_b, rng)[idx]
+    sens_a = f32(quantise(ts + hyst_a + c.sensor_a_offset + conditions.zero_a + noise(SENSOR_NOISE), SENSOR_A_STEP, c.phase["torque_sensor_a"]))
+    sens_b = f32(quantise(ts * c.sensor_b_gain + hyst_b + c.sensor_b_offset + conditions.zero_b + noise(SENSOR_NOISE * 1.05), SENSOR_B_STEP, c.phase["torque_sensor_b"]))
     joint_velocity = f32(jv + noise(JOINT_VEL_NOISE))
 
     # robot level
