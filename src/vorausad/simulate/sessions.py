@@ -68,10 +68,14 @@ COPPER_PER_K, MAGNET_PER_K = 0.00393, -0.0012
 SENSOR_FULL_SCALE = np.array([150.0, 150.0, 150.0, 28.0, 28.0, 28.0])
 #: Zero error left by the zeroing at power-on, std as a fraction of full scale. The fixture's
 #: three real normal cycles' means at rest (first 0.45 s, same pose) spread by 0.006-0.2 % FS per
-#: sensor (a std of 0.01-0.12 %, median 0.03 %); about half of that variance is the held torque
-#: the sensors see (``sensors.SENSOR_HELD_SHARE``), the rest is taken as zeroing error (the facts
-#: file's estimate for re-zeroing is 0.05-0.3 % FS).
-SENSOR_ZERO_STD_FS = 0.0002
+#: sensor (a std of 0.01-0.12 %, median 0.03-0.04 %), taken as the zeroing error (the facts
+#: file's estimate for re-zeroing is 0.05-0.3 % FS). On the development set (simulator seed 1,
+#: scale 1.0) 0.02 % and 0.03 % were also tried: with them the published 108-feature max |z|
+#: detector's false alarms on the test normals fall to 0.08 / 0.17 (real 0.25) and its pooled
+#: AUROC rises to 0.905 / 0.889 (real 0.829), while the PCA detector's false alarms fall from
+#: 0.68 to 0.32 / 0.52 (real 0.27): random zero errors of six independent sensors move a day's
+#: cycles out of the training cycles' principal subspace far more than they move any one feature.
+SENSOR_ZERO_STD_FS = 0.0004
 #: Zero-point temperature coefficient, bound as a fraction of full scale per kelvin (HBM: < 0.05 % FS / 10 K).
 SENSOR_ZERO_TC_FS = 0.00005
 #: Current-sensor offset left after the drives' start-up calibration (A, std) and its drift per
