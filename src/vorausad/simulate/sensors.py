@@ -187,7 +187,8 @@ def lost_motion(v: np.ndarray, still: np.ndarray, rng: np.random.Generator) -> n
 def play_offset(v: np.ndarray, still: np.ndarray, width: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     """(n, 6) offset within a play (backlash or hysteresis) of full ``width`` (6,): taken up in
     the direction of motion while a joint moves (velocity ``v`` (n, 6)), somewhere within it at
-    each standstill (``still`` (n, 6)), with transitions over ``LOST_MOTION_RAMP_S``."""
+    each standstill (``still`` (n, 6)), with transitions over ``LOST_MOTION_RAMP_S`` after the
+    change."""
     n = len(v)
     out = 0.5 * width * np.tanh(v / 0.01)
     for j in range(6):
@@ -196,9 +197,9 @@ def play_offset(v: np.ndarray, still: np.ndarray, width: np.ndarray, rng: np.ran
             out[lo:hi, j] = width[j] * (rng.random() - 0.5)
     width = max(1, int(round(LOST_MOTION_RAMP_S / DT)))
     box = np.full(width, 1.0 / width)
-    padded = np.concatenate([np.repeat(out[:1], width, 0), out, np.repeat(out[-1:], width, 0)])
-    smooth = np.stack([np.convolve(padded[:, j], box, mode="same") for j in range(6)], 1)
-    return smooth[width : width + n]
+    # causal: the play is taken up after the motion starts, not before
+    padded = np.concatenate([np.repeat(out[:1], width, 0), out])
+    return np.stack([np.convolve(padded[:, j], box)[width : width + n] for j in range(6)], 1)
 
 
 #: Velocity below which a standing joint's static friction holds the motor (E): from then on

@@ -12,9 +12,11 @@ Recording plan (``recording_blocks``): a block is one recording (session) of one
 PRE_A comes first, one long recording on each of ``TRAIN_DAYS`` days. The test campaign runs
 over ``TEST_DAYS`` days: the anomaly variants (one recording per setting, in random order) with
 the normal recordings BETWEEN_A, BETWEEN_B and BETWEEN_C after a quarter, half and three
-quarters of them, each day starting with recordings of PRE_B normals (at most
-``PRE_B_RECORDING`` cycles each; E: the real file's setting names say only that PRE_B precedes
-the anomalies and BETWEEN_x lie between them). Every
+quarters of them; each day also holds recordings of PRE_B normals (at most
+``PRE_B_RECORDING`` cycles each) at random places among its recordings (E: the real file's
+setting names say only that PRE_B precedes the anomalies and BETWEEN_x lie between them; a
+PRE_B recorded always first of a day would always be the coolest recording, unlike the real
+file, whose PRE_B and BETWEEN false-alarm rates are alike). Every
 recording is preceded by a set-up pause (the anomaly is installed; the joints cool) and a
 30-minute warm-up. At the power-on of each day the drives calibrate their current offsets and
 the torque sensors are zeroed (E).
@@ -40,8 +42,8 @@ from vorausad.schema import NORMAL_CATEGORY, NORMAL_TEST_SETTINGS, TRAIN_SETTING
 
 #: Days over which the training normals were recorded (E: 948 cycles at CYCLE_PERIOD_S are 6.6 h).
 TRAIN_DAYS = 2
-#: Days of the test campaign (E). Each starts with a recording of PRE_B normals (the reference
-#: run of the day), then the day's share of the anomaly and BETWEEN recordings.
+#: Days of the test campaign (E). Each holds its share of the anomaly and BETWEEN recordings and
+#: of the PRE_B normals, the latter in recordings at random places among the others.
 TEST_DAYS = 4
 #: Seconds from one recorded cycle to the next: the recorded cycle plus the unrecorded random
 #: placement and the conveyor's return of the can (E).
@@ -181,10 +183,13 @@ def recording_blocks(train: int, normal_test: dict[int, int], anomalies: list[tu
     total = sum(n for _, _, n in campaign)
     day_of = [min(TEST_DAYS - 1, int(TEST_DAYS * sum(n for _, _, n in campaign[:i]) / max(total, 1))) for i in range(len(campaign))]
     for d in range(TEST_DAYS):
+        day = [b for (c, s, n), dd in zip(campaign, day_of) if dd == d for b in _split(c, s, n, TRAIN_DAYS + d)]
         parts = -(-int(pre_b[d]) // PRE_B_RECORDING)
         for n in np.diff(np.round(np.linspace(0, int(pre_b[d]), parts + 1)).astype(int)):
-            blocks += _split(NORMAL_CATEGORY, first, int(n), TRAIN_DAYS + d)
-        blocks += [b for (c, s, n), dd in zip(campaign, day_of) if dd == d for b in _split(c, s, n, TRAIN_DAYS + d)]
+            # PRE_B recordings take random places among the day's recordings, so that they run
+            # at the same thermal states as the anomaly recordings of the day
+            day.insert(int(rng.integers(0, len(day) + 1)), Block(NORMAL_CATEGORY, first, int(n), TRAIN_DAYS + d))
+        blocks += day
     return blocks
 
 

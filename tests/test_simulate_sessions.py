@@ -1,0 +1,166 @@
+"""Simulator v2: recording sessions, drift, and the measurement chain against the real fixture."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+
+from vorausad import schema
+from vorausad.simulate import sessions as ses
+from vorausad.simulate.arm import load_arm
+from vorausad.simulate.cycle import CycleSpec, simulate_cycles
+from vorausad.simulate.dataset import REAL_TEST_NORMALS, plan_cycles
+from vorausad.simulate.sensors import IO_STEP, SENSOR_A_STEP, SENSOR_B_STEP, SUPPLY_STEP
+
+FIXTURE = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "voraus-ad-fixture-4samples.parquet"
+
+
+@pytest.fixture(scope="module")
+def full_plan() -> list[CycleSpec]:
+    return sorted(plan_cycles(1.0, seed=0), key=lambda s: s.order)
+
+
+@pytest.fixture(scope="module")
+def normals() -> list:
+    specs = [s for s in plan_cycles(0.1, seed=4) if s.category == schema.NORMAL_CATEGORY][:4]
+    return simulate_cycles(specs)
+
+
+def test_recording_order_follows_the_real_file(full_plan: list[CycleSpec]) -> None:
+    settings = np.array([s.setting for s in full_plan])
+    assert [s.order for s in full_plan] == list(range(len(full_plan)))
+    n_train = schema.PAPER_TRAIN_NORMALS
+    assert (settings[:n_train] == schema.TRAIN_SETTING).all() and (settings[n_train:] != schema.TRAIN_SETTING).all()
+    for setting, n in REAL_TEST_NORMALS.items():
+        assert (settings == setting).sum() == n
+    # every anomaly variant is one contiguous recording; BETWEEN_A/B/C lie between anomaly recordings
+    test = [s for s in full_plan[n_train:]]
+    blocks = [s.conditions.block for s in test]
+    for setting in set(settings[n_train:]) - {73}:
+        idx = np.flatnonzero(settings[n_train:] == setting)
+        assert np.all(np.diff(idx) == 1) and len({blocks[i] for i in idx}) == 1, setting
+    anomalous = np.array([s.category != schema.NORMAL_CATEGORY for s in test])
+    for setting in (74, 75, 76):
+        first = np.flatnonzero(settings[n_train:] == setting)[0]
+        assert anomalous[:first].any() and anomalous[first:].any()
+    order = [np.flatnonzero(settings[n_train:] == s)[0] for s in (74, 75, 76)]
+    assert order == sorted(order)
+    # every test day holds PRE_B recordings among its anomaly recordings; training days nothing else
+    days = np.array([s.conditions.day for s in full_plan])
+    assert set(days[:n_train]) == set(range(ses.TRAIN_DAYS))
+    for day in range(ses.TRAIN_DAYS, ses.TRAIN_DAYS + ses.TEST_DAYS):
+        assert (settings[days == day] == 73).sum() > 0 and (settings[days == day] < 62).sum() > 0
+
+
+def test_drift_stays_in_the_documented_ranges(full_plan: list[CycleSpec]) -> None:
+    cond = [s.conditions for s in full_plan]
+    ambient = np.array([c.ambient_c for c in cond])
+    joint = np.array([c.joint_c for c in cond])
+    rise = joint - ambient[:, None]
+    assert (rise > 0).all() and (rise <= ses.JOINT_RISE_K + 1e-9).all()
+    # a 30-minute warm-up with a 40-minute time constant reaches at least 1 - exp(-30/40) of the rise
+    assert (rise >= ses.JOINT_RISE_K * (1 - np.exp(-ses.WARM_UP_S / ses.THERMAL_TAU_S)) * 0.5).all()
+    visc = np.array([c.viscous_scale for c in cond])
+    coul = np.array([c.coulomb_scale for c in cond])
+    dt = np.array([c.warm_delta_k for c in cond])
+    np.testing.assert_allclose(visc, 1 + ses.VISCOUS_PER_K * dt)
+    np.testing.assert_allclose(coul, 1 + ses.COULOMB_PER_K * dt)
+    assert 1.0 < visc.max() < 1.5 and coul.max() < 1.2  # colder joints, more friction; bounded
+    # within a recording the joints only warm up; the next recording of a day starts cooler
+    blocks = np.array([c.block for c in cond])
+    for b in np.unique(blocks)[:20]:
+        t = joint[blocks == b, 0]
+        assert np.all(np.diff(t) > 0)
+    # zero errors: one draw per day, std of the documented fraction of full scale
+    days = np.array([c.day for c in cond])
+    first_of_day = [np.flatnonzero(days == d)[0] for d in np.unique(days)]
+    zero = np.array([cond[i].zero_a for i in first_of_day]) / ses.SENSOR_FULL_SCALE
+    assert np.abs(zero).max() < 5 * ses.SENSOR_ZERO_STD_FS
+    # within a day the zero moves only by the temperature coefficient times the warming
+    day0 = days == 0
+    spread = np.ptp(np.array([c.zero_a for c in np.array(cond)[day0]]), axis=0)
+    assert (spread <= ses.SENSOR_ZERO_TC_FS * ses.SENSOR_FULL_SCALE * ses.JOINT_RISE_K + 1e-9).all()
+
+
+def test_ambient_differs_between_days_but_not_within(full_plan: list[CycleSpec]) -> None:
+    by_day: dict[int, set[float]] = {}
+    for s in full_plan:
+        by_day.setdefault(s.conditions.day, set()).add(s.conditions.ambient_c)
+    assert all(len(v) == 1 for v in by_day.values())
+    assert len({next(iter(v)) for v in by_day.values()}) == len(by_day)
+
+
+def test_signals_are_float32_values(normals: list) -> None:
+    for name, x in normals[0].signals.items():
+        np.testing.assert_array_equal(x, x.astype(np.float32).astype(np.float64), err_msg=name)
+
+
+def test_derived_signals_are_products_of_the_measured_factors(normals: list) -> None:
+    for r in normals[:2]:
+        sig = r.signals
+        k_t = load_arm().drive.k_torque
+        for i in range(1, 7):
+            f = lambda n: sig[f"{n}_{i}"].astype(np.float32)  # noqa: E731
+            np.testing.assert_array_equal(sig[f"power_motor_mech_{i}"], (f("motor_torque") * f("motor_velocity")).astype(np.float64))
+            load = (0.5 * (f("torque_sensor_a").astype(np.float64) + f("torque_sensor_b")) * f("joint_velocity")).astype(np.float32)
+            np.testing.assert_array_equal(sig[f"power_load_mech_{i}"], load.astype(np.float64))
+            np.testing.assert_allclose(sig[f"motor_torque_{i}"], sig[f"motor_iq_{i}"] * k_t[i - 1], rtol=1e-6, atol=1e-5)
+            # the noise of the factors is in the products: not a smooth function of the states
+            assert np.std(np.diff(sig[f"power_load_mech_{i}"][:40])) > 0
+
+
+def test_quantisation_steps_and_grids_match_the_real_file(normals: list) -> None:
+    sig = normals[0].signals
+
+    def steps(x: np.ndarray) -> np.ndarray:
+        d = np.diff(np.unique(x))
+        return d[d > 1e-5]
+
+    for i in range(6):
+        for name, step in ((f"torque_sensor_a_{i + 1}", SENSOR_A_STEP[i]), (f"torque_sensor_b_{i + 1}", SENSOR_B_STEP[i])):
+            s = steps(sig[name])
+            np.testing.assert_allclose(s.min(), step, rtol=1e-3, err_msg=name)
+            assert not (sig[name] == 0.0).any(), name  # the grid is offset: no exact zero
+        np.testing.assert_allclose(steps(sig[f"supply_voltage_{i + 1}"]).min(), SUPPLY_STEP, rtol=1e-3)
+    for name in ("io_current", "robot_current", "system_current"):
+        np.testing.assert_allclose(steps(sig[name]).min(), IO_STEP, rtol=1e-3, err_msg=name)
+
+
+def test_motor_velocity_is_exactly_zero_at_rest_and_decays_through_subnormals(normals: list) -> None:
+    for r in normals:
+        v = r.signals["motor_velocity_1"][:99]
+        still = r.signals["target_velocity_1"][:99] == 0.0
+        zeros = (v == 0.0).mean()
+        assert 0.2 < zeros < still.mean() + 0.05  # creep counts at rest keep it below the standstill share
+        tiny = v[(v != 0) & still]
+        if len(tiny):
+            assert np.abs(tiny).min() < 1e-30  # float32 decay towards zero, as in the real file
+        wrist = r.signals["motor_velocity_4"][:99]
+        assert (wrist[still] == 0.0).mean() > 0.95  # no creep on the wrist axes
+
+
+@pytest.mark.skipif(not FIXTURE.is_file(), reason="the real fixture ../shared/data/voraus-ad-fixture-4samples.parquet is absent")
+def test_zero_fractions_and_steps_within_tolerance_of_the_fixture(normals: list) -> None:
+    real = pq.read_table(FIXTURE).to_pandas()
+    real = real[real["category"] == schema.NORMAL_CATEGORY]
+    for name, tol in (("motor_velocity_1", 0.2), ("motor_velocity_4", 0.1), ("power_motor_mech_2", 0.2), ("torque_sensor_a_5", 0.02), ("motor_iq_3", 0.02)):
+        r = np.mean([(g[name].values[:99] == 0.0).mean() for _, g in real.groupby("sample")])
+        s = np.mean([(c.signals[name][:99] == 0.0).mean() for c in normals])
+        assert abs(r - s) <= tol, (name, r, s)
+    for name in ("torque_sensor_a_1", "torque_sensor_b_4", "supply_voltage_2", "io_current", "robot_voltage"):
+        x = real[name].values
+        d = np.diff(np.unique(x))
+        real_step = np.median(d[(d > 1e-5) & (d < 2.5 * d[d > 1e-5].min())])
+        y = normals[0].signals[name]
+        e = np.diff(np.unique(y))
+        sim_step = np.median(e[(e > 1e-5) & (e < 2.5 * e[e > 1e-5].min())])
+        np.testing.assert_allclose(sim_step, real_step, rtol=0.01, err_msg=name)
+
+
+def test_recorder_phase_moves_the_first_row() -> None:
+    specs = [s for s in plan_cycles(0.1, seed=4) if s.category == schema.NORMAL_CATEGORY][:12]
+    firsts = [r.time[0] for r in simulate_cycles(specs)]
+    assert min(firsts) == 0.0 and 0.0 < max(firsts) < 0.0101
