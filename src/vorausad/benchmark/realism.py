@@ -17,7 +17,7 @@ Per signal (130 signals):
 - ``quantisation``: log10 of the smallest positive step between the sorted distinct values of a
   window (median over the trio); NaN for a constant window.
 - ``residual lag-1 AC``: lag-1 autocorrelation of the high-pass residual ``x - moving average
-  over 5 rows`` (median over the trio): white noise gives -0.25, smooth or correlated noise more.
+  over 5 rows`` (median over the trio): white noise gives -0.30, smooth or correlated noise more.
 
 Per axis, for ``torque_sensor_a_i``: the share of the residual's power spectrum (Welch, 32-row
 segments) in each of the bands of ``PSD_BANDS``.
@@ -250,8 +250,7 @@ def realism_report(real: dict[int, np.ndarray], sim: dict[int, np.ndarray], *, d
         r, s = real_vals[stat][0], sim_vals[stat]
         pct[stat] = percentile(r, s, PSD_TIE if stat.startswith("psd") else TIE_TOLERANCE.get(stat, 0.0))
         rv[stat] = r
-        with np.errstate(all="ignore"):
-            med[stat] = np.nanmedian(np.where(np.isinf(s), np.nan, s), axis=0) if np.isfinite(s).any() else np.full(r.shape, np.nan)
+        med[stat] = _nanmedian(np.where(np.isinf(s), np.nan, s).T)
         names[stat] = PSD_SIGNALS if stat.startswith("psd") else schema.MACHINE_SIGNALS
     return RealismReport(pct, rv, med, names, draws, {s: len(v) for s, v in sim.items()})
 

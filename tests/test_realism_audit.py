@@ -1,0 +1,157 @@
+"""The realism report and the trivial-statistics audit (benchmark.realism, benchmark.audit)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from vorausad import schema
+from vorausad.benchmark.audit import (
+    PUBLISHED_CHANNELS,
+    CycleStatistics,
+    cycle_statistics,
+    format_audit,
+    max_abs_z,
+    pca_residual,
+    published_features,
+    run_audit,
+)
+from vorausad.benchmark.realism import WINDOW_ROWS, format_report, percentile, read_windows, realism_report, trio_values, window_stats
+from vorausad.errors import DataError
+from vorausad.simulate import dataset as ds_mod
+from vorausad.simulate import simulate_dataset
+
+FIXTURE = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "voraus-ad-fixture-4samples.parquet"
+
+
+@pytest.fixture
+def few(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Cut the simulated dataset to three PRE_A, two PRE_B and two anomalous cycles."""
+    full = ds_mod.plan_cycles
+
+    def pick(scale: float = 1.0, *, hz: int = 100, seed: int = 0):
+        specs = full(0.05, hz=hz, seed=seed)
+        out = [s for s in specs if s.setting == 72][:3] + [s for s in specs if s.setting == 73][:2]
+        out += [next(s for s in specs if s.category == 1), next(s for s in specs if s.category == 7)]
+        return sorted(out, key=lambda s: s.sample)
+
+    monkeypatch.setattr(ds_mod, "plan_cycles", pick)
+
+
+def test_percentile_is_a_mid_rank_with_ties_and_nan() -> None:
+    sim = np.array([[1.0, np.nan, 0.0], [2.0, np.nan, 0.0], [3.0, 1.0, 0.0], [4.0, np.nan, 0.0]])
+    np.testing.assert_allclose(percentile(np.array([2.5, np.nan, 0.0]), sim), [50.0, 50.0, 50.0])
+    np.testing.assert_allclose(percentile(np.array([0.0, 5.0, 1.0]), sim), [0.0, 100.0, 100.0])
+    np.testing.assert_allclose(percentile(np.array([2.0, 1.0, 0.0]), sim), [37.5, 50.0, 50.0])
+    # within the tolerance a draw counts as a tie
+    np.testing.assert_allclose(percentile(np.array([2.001]), sim[:, :1], tol=0.01), [37.5])
+
+
+def test_window_stats_on_known_windows() -> None:
+    rng = np.random.default_rng(0)
+    k, w, s = 4, WINDOW_ROWS, len(schema.MACHINE_SIGNALS)
+    x = rng.standard_normal((k, w, s))
+    x[:, :, 0] = 0.0  # constant: no quantisation step, no autocorrelation
+    x[:, :10, 1] = 0.0  # a tenth exact zeros
+    x[:, :, 2] = np.round(x[:, :, 2] / 0.25) * 0.25  # quantised by 0.25
+    st = window_stats(x)
+    assert np.isnan(st.quant[:, 0]).all() and np.isnan(st.ac1[:, 0]).all()
+    np.testing.assert_allclose(st.zeros[:, 1], 10 / w)
+    np.testing.assert_allclose(st.quant[:, 2], np.log10(0.25))
+    # white noise through "x - moving average of 5" has a lag-1 autocorrelation of -6/20
+    assert abs(np.median(st.ac1[:, 3:]) + 0.30) < 0.03
+    np.testing.assert_allclose(st.psd.sum(-1), 1.0, rtol=1e-9)
+    vals = trio_values(st, np.array([[0, 1, 2]]))
+    m = x[:3].mean(1)
+    sd = x[:3].std(1)
+    np.testing.assert_allclose(vals["mean spread"][0, 3:], (m.max(0) - m.min(0))[3:] / sd.mean(0)[3:])
+
+
+def test_max_abs_z_and_pca_residual_by_hand() -> None:
+    train = np.array([[0.0, 1.0, 5.0], [2.0, 3.0, 5.0], [4.0, 5.0, 5.0]])
+    test = np.array([[2.0, 3.0, 7.0], [6.0, 3.0, 5.0]])
+    sd = train.std(0)
+    np.testing.assert_allclose(max_abs_z(train, test), [0.0, 4.0 / sd[0]])  # the constant feature is left out
+    rng = np.random.default_rng(1)
+    base = rng.standard_normal((200, 1))
+    tr = np.hstack([base, 2 * base + 0.01 * rng.standard_normal((200, 1))])
+    on_line, off_line = np.array([[1.0, 2.0]]), np.array([[1.0, -2.0]])
+    r = pca_residual(tr, np.vstack([on_line, off_line]), variance=0.95)
+    assert r[0] < 0.05 * r[1]
+
+
+def _synthetic_stats(n_train: int = 40, n_normal: int = 20, n_anom: int = 12, shift: float = 6.0) -> CycleStatistics:
+    rng = np.random.default_rng(3)
+    c = n_train + n_normal + n_anom
+    s = len(schema.MACHINE_SIGNALS)
+    setting = np.r_[np.full(n_train, 72), np.tile([73, 74, 75, 76], n_normal // 4 + 1)[:n_normal], np.arange(n_anom) % 14]
+    category = np.r_[np.full(n_train + n_normal, 12), np.arange(n_anom) % 12]
+    anomaly = category != 12
+    mean = rng.standard_normal((c, s))
+    mean[anomaly, 7] += shift  # one signal's mean moves on every anomaly
+    stats = {k: rng.standard_normal((c, s)) for k in ("std", "min", "max", "rms", "zeros")}
+    return CycleStatistics(
+        sample_id=np.arange(c), setting=setting, category=category, anomaly=anomaly, length=np.full(c, 1000) + rng.integers(0, 5, c),
+        signals=schema.MACHINE_SIGNALS, mean=mean, q95=rng.standard_normal((c, len(PUBLISHED_CHANNELS))), **stats,
+    )
+
+
+def test_audit_finds_a_shift_in_one_mean_and_nothing_in_noise() -> None:
+    audit = run_audit(_synthetic_stats())
+    assert audit.row("signal means").mean > 0.9
+    assert 0.2 < audit.row("signal stds").mean < 0.8 and 0.2 < audit.row("cycle length").mean < 0.8
+    assert audit.single_statistic_max.name in ("signal means", "means + stds")
+    for name in ("108-feature max |z|", "108-feature PCA"):
+        row = audit.row(name)
+        assert row.false_alarms is not None and set(row.false_alarms_per_setting) == {73, 74, 75, 76}
+    text = format_audit(audit)
+    assert "strongest single statistic" in text and "108-feature PCA" in text
+
+
+def test_audit_needs_training_normals_and_both_kinds_of_test_cycles() -> None:
+    stats = _synthetic_stats()
+    no_anomaly = CycleStatistics(**{**stats.__dict__, "anomaly": np.zeros_like(stats.anomaly)})
+    with pytest.raises(DataError, match="normal and anomalous"):
+        run_audit(no_anomaly)
+    no_train = CycleStatistics(**{**stats.__dict__, "setting": np.where(stats.setting == 72, 73, stats.setting)})
+    with pytest.raises(DataError, match="training normals"):
+        run_audit(no_train)
+
+
+def test_cycle_statistics_of_a_simulated_file(tmp_path: Path, few: None) -> None:
+    path = simulate_dataset(tmp_path / "sim.parquet", seed=7)
+    st = cycle_statistics(path)
+    import pyarrow.parquet as pq
+
+    table = pq.read_table(path, columns=["sample", "motor_iq_2", "motor_velocity_4"]).to_pandas()
+    first = table[table["sample"] == st.sample_id[0]]
+    j = schema.MACHINE_SIGNALS.index("motor_iq_2")
+    np.testing.assert_allclose(st.mean[0, j], first["motor_iq_2"].mean())
+    np.testing.assert_allclose(st.std[0, j], first["motor_iq_2"].std(ddof=0), rtol=1e-9)
+    np.testing.assert_allclose(st.zeros[0, schema.MACHINE_SIGNALS.index("motor_velocity_4")], (first["motor_velocity_4"] == 0).mean())
+    q = st.column("q95", "motor_iq_2")[0]
+    np.testing.assert_allclose(q, np.quantile(np.abs(first["motor_iq_2"]), 0.95))
+    assert published_features(st).shape == (len(st.sample_id), 108)
+
+
+@pytest.mark.skipif(not FIXTURE.is_file(), reason="the real fixture ../shared/data/voraus-ad-fixture-4samples.parquet is absent")
+def test_report_reads_the_fixture_and_ranks_it_against_simulated_trios(tmp_path: Path, few: None) -> None:
+    real = read_windows(FIXTURE)
+    assert real[72].shape == (2, WINDOW_ROWS, 130) and real[73].shape == (1, WINDOW_ROWS, 130)
+    path = simulate_dataset(tmp_path / "sim.parquet", seed=9)
+    sim = read_windows(path)
+    report = realism_report(real, sim, draws=50)
+    for stat, p in report.percentiles.items():
+        assert p.shape == (len(report.names[stat]),) and ((p >= 0) & (p <= 100)).all()
+    assert "mean spread" in format_report(report)
+    # the real trio against itself sits inside its own band
+    self_report = realism_report(real, {72: np.concatenate([real[72]] * 3), 73: np.concatenate([real[73]] * 3)}, draws=50)
+    assert self_report.fraction_inside("zero fraction") == 1.0
+
+
+def test_read_windows_names_a_missing_setting(tmp_path: Path, few: None) -> None:
+    path = simulate_dataset(tmp_path / "sim.parquet", seed=7)
+    with pytest.raises(DataError, match="no normal cycle of setting"):
+        read_windows(path, settings=(72, 73, 75, 99))
