@@ -7,7 +7,8 @@ from pathlib import Path
 
 from vorausad.data import load_voraus
 from vorausad.data.episodes import Dataset
-from vorausad.simulate import simulate_dataset
+from vorausad.simulate import SIMULATOR_VERSION, simulate_dataset
+from vorausad.simulate.dataset import source_fingerprint
 
 
 def development_set(seed: int, scale: float) -> Dataset:
@@ -18,7 +19,8 @@ def development_set(seed: int, scale: float) -> Dataset:
     if seed == 0:
         raise SystemExit("error: seed 0 is the benchmark's data; pick another seed for a development set")
     folder = Path(tempfile.gettempdir()) / "vorausad-dev"
-    path = folder / f"sim-seed{seed}-scale{scale:g}.parquet"
+    # the simulator's version and code fingerprint in the name: a changed simulator never reuses it
+    path = folder / f"sim-v{SIMULATOR_VERSION}-{source_fingerprint()}-seed{seed}-scale{scale:g}.parquet"
     if not path.is_file():
         folder.mkdir(parents=True, exist_ok=True)
         simulate_dataset(path, scale=scale, seed=seed, workers=2)

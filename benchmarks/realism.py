@@ -25,13 +25,14 @@ from vorausad.benchmark.audit import cycle_statistics, format_audit, run_audit
 from vorausad.benchmark.realism import format_report, read_windows, realism_report
 from vorausad.errors import VorausadError
 from vorausad.simulate import SIMULATOR_VERSION, simulate_dataset
+from vorausad.simulate.dataset import source_fingerprint
 
 FIXTURE = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "voraus-ad-fixture-4samples.parquet"
 
 
 def simulated(seed: int, scale: float) -> Path:
     folder = Path(tempfile.gettempdir()) / "vorausad-dev"
-    path = folder / f"sim-v{SIMULATOR_VERSION}-seed{seed}-scale{scale:g}.parquet"
+    path = folder / f"sim-v{SIMULATOR_VERSION}-{source_fingerprint()}-seed{seed}-scale{scale:g}.parquet"
     if not path.is_file():
         folder.mkdir(parents=True, exist_ok=True)
         t = time.perf_counter()

@@ -49,12 +49,12 @@ def test_training_reduces_loss_and_detects_anomalies(make_episodes):
     assert s[test.anomaly].min() > 2 * s[~test.anomaly].max()
     ts = det.score_timesteps(test)
     assert ts.shape == (len(test), 48)
-    np.testing.assert_allclose(ts.sum(1), s, rtol=1e-10)
+    np.testing.assert_allclose(ts.sum(1) / test.mask.sum(1), s, rtol=1e-10)  # per real step
     # a large offset on normal cycles raises every score
     x = test.x.copy()
     x[:, 12:24, 1] += 10.0
     s2 = det.score(replace(test, x=x))
-    assert np.all(s2[~test.anomaly] > s[~test.anomaly] + 100)
+    assert np.all(s2[~test.anomaly] > s[~test.anomaly] + 100 / test.mask.sum(1)[~test.anomaly])
 
 
 def test_padding_changes_no_score(make_episodes, padding_contract):

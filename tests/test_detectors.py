@@ -147,3 +147,51 @@ def test_conventions_written_in_models_base(name: str) -> None:
     if "progress" in fit:
         assert fit["progress"].kind is inspect.Parameter.KEYWORD_ONLY and fit["progress"].default is None
     assert cls.has_timestep_scores == (cls.score_timesteps is not Detector.score_timesteps)
+
+
+def _stationary(n: int, n_steps: int, n_signals: int, seed: int) -> Any:
+    """Cycles of stationary AR(1) noise whose real lengths spread over 80-100 % of ``n_steps``
+    (the real file's cycles: 986-1164 rows, 85-100 %)."""
+    from vorausad import schema
+    from vorausad.data.episodes import Episodes
+
+    rng = np.random.default_rng(seed)
+    e = rng.standard_normal((n, n_steps, n_signals))
+    x = np.empty_like(e)
+    x[:, 0] = e[:, 0]
+    for t in range(1, n_steps):
+        x[:, t] = 0.6 * x[:, t - 1] + 0.8 * e[:, t]
+    lengths = rng.integers(int(0.8 * n_steps), n_steps + 1, size=n)
+    mask = np.arange(n_steps)[None, :] < lengths[:, None]
+    x = np.where(mask[..., None], x, 0.0).astype(np.float32)
+    return Episodes(
+        x=x, mask=mask, anomaly=np.zeros(n, bool), category=np.full(n, schema.NORMAL_CATEGORY), variant=np.full(n, 72),
+        sample_id=np.arange(n), signal_names=tuple(f"s{i}" for i in range(n_signals)), hz=100.0,
+    )
+
+
+def _length_free_variants(name: str) -> list[dict[str, Any]]:
+    """The default setting, plus every length-free option a detector offers."""
+    return [{}, {"steps": "common", "score_reduce": "mean"}] if name == "1nn" else [{}]
+
+
+@pytest.mark.parametrize("name", DETECTORS)
+def test_scores_do_not_follow_the_cycle_length(name: str) -> None:
+    """Label-free: on held-out stationary normal cycles, |Spearman(score, length)| <= 0.2 for the
+    default score (1-NN: the paper's summed distance is allowed to follow the length; its
+    length-free option must not), and the summed variant of the others shows why it matters."""
+    from vorausad.evaluate.length import LENGTH_BIAS_LIMIT, length_correlation
+
+    torch.set_num_threads(1)
+    train = _stationary(32, 48, 4, seed=11)
+    held_out = _stationary(80, 48, 4, seed=12)
+    lengths = held_out.mask.sum(1)
+    for extra in _length_free_variants(name):
+        det = _build(name, seed=3)
+        for k, v in extra.items():
+            setattr(det, k, v)
+        det.fit(train)
+        rho = length_correlation(det.score(held_out), lengths)
+        if name == "1nn" and not extra:
+            continue  # the paper's distance: measured, not bounded (README: length bias)
+        assert abs(rho) <= LENGTH_BIAS_LIMIT, f"{name} {extra or 'default'}: rho(score, length) = {rho:+.2f}"

@@ -107,7 +107,7 @@ def test_fit_scores_shapes_and_consistency(fitted, make_episodes):
     ts = fitted.score_timesteps(test)
     assert s.shape == (7,) and s.dtype == np.float64 and np.isfinite(s).all()
     assert ts.shape == (7, 40) and np.isfinite(ts).all()
-    np.testing.assert_allclose(ts.sum(axis=1), s, rtol=1e-9)
+    np.testing.assert_allclose(ts.sum(axis=1) / test.mask.sum(axis=1), s, rtol=1e-9)  # per real step
 
 
 def test_adjacency_zero_diagonal_and_constraint_decreases(fitted):

@@ -13,7 +13,7 @@ from vorausad.models.knn import NearestNeighborDetector
 from vorausad.models.registry import make_detector
 
 
-def _brute_force(train, test, steps):
+def _brute_force(train, test, steps, reduce="sum"):
     """(N, M) L1 distances with explicit loops over the cycles (numpy, float64)."""
     xt = np.where(train.mask[..., None], train.x, 0.0).astype(np.float64)
     xq = np.where(test.mask[..., None], test.x, 0.0).astype(np.float64)
@@ -22,19 +22,24 @@ def _brute_force(train, test, steps):
         for b in range(len(train)):
             if steps == "union":
                 keep = test.mask[a] | train.mask[b]
+            elif steps == "common":
+                keep = test.mask[a] & train.mask[b]
             else:
                 keep = test.mask[a]
             d[a, b] = np.abs(xq[a] - xt[b])[keep].sum()
+            if reduce == "mean":
+                d[a, b] /= max(1, keep.sum())
     return d
 
 
-@pytest.mark.parametrize("steps", ["union", "test"])
+@pytest.mark.parametrize("reduce", ["sum", "mean"])
+@pytest.mark.parametrize("steps", ["union", "test", "common"])
 @pytest.mark.parametrize("chunks", [(64, 1024), (3, 4)])
-def test_exact_against_brute_force(make_episodes, steps, chunks):
+def test_exact_against_brute_force(make_episodes, steps, chunks, reduce):
     train = make_episodes(n_normal=11, n_anomalous=0, n_steps=30, n_signals=5, seed=1, ragged=True)
     test = make_episodes(n_normal=5, n_anomalous=4, n_steps=30, n_signals=5, seed=2, ragged=True)
-    det = NearestNeighborDetector(steps=steps, chunk_size=chunks[0], train_chunk_size=chunks[1]).fit(train)
-    brute = _brute_force(train, test, steps)
+    det = NearestNeighborDetector(steps=steps, chunk_size=chunks[0], train_chunk_size=chunks[1], score_reduce=reduce).fit(train)
+    brute = _brute_force(train, test, steps, reduce)
     idx, dist = det.neighbors(test)
     np.testing.assert_array_equal(idx, brute.argmin(axis=1))
     np.testing.assert_allclose(dist, brute.min(axis=1), rtol=1e-5)
@@ -46,7 +51,7 @@ def test_exact_against_brute_force(make_episodes, steps, chunks):
     expected = np.abs(xq - xn).sum(-1) * test.mask
     np.testing.assert_allclose(ts, expected, rtol=1e-6, atol=1e-6)
     assert np.all(ts[~test.mask] == 0)
-    if steps == "test":
+    if steps == "test" and reduce == "sum":
         np.testing.assert_allclose(ts.sum(axis=1), det.score(test), rtol=1e-5)
 
 

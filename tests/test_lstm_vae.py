@@ -66,11 +66,11 @@ def test_training_reduces_loss_and_detects_anomalies(make_episodes):
     assert s[test.anomaly].min() > s[~test.anomaly].max()
     ts = det.score_timesteps(test)
     assert ts.shape == (len(test), 40)
-    np.testing.assert_allclose(ts.sum(1), s, rtol=1e-10)
+    np.testing.assert_allclose(ts.sum(1) / test.mask.sum(1), s, rtol=1e-10)  # per real step
     x = test.x.copy()
     x[:, 10:20, 3] += 10.0
     s2 = det.score(replace(test, x=x))
-    assert np.all(s2[~test.anomaly] > s[~test.anomaly] + 50)
+    assert np.all(s2[~test.anomaly] > s[~test.anomaly] + 50 / test.mask.sum(1)[~test.anomaly])
 
 
 def test_padding_changes_no_score(make_episodes, padding_contract):

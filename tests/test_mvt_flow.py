@@ -177,7 +177,7 @@ def test_detector_scores_and_timesteps_consistent(fitted, tiny_data) -> None:
     steps = fitted.score_timesteps(test)
     assert scores.shape == (len(test),) and steps.shape == test.mask.shape
     assert np.all(np.isfinite(scores))
-    assert np.allclose(steps.sum(axis=1), scores)
+    assert np.allclose(steps.sum(axis=1) / test.mask.sum(axis=1), scores)  # per real step (score_reduce="mean")
     assert np.all(steps[~test.mask] == 0)
     from sklearn.metrics import roc_auc_score
 

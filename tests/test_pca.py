@@ -35,6 +35,8 @@ def test_matches_sklearn(make_episodes, shape):
     recon = ref.inverse_transform(ref.transform(xq))
     err = ((xq - recon) ** 2).reshape(len(test), t, s).sum(-1) * test.mask
     np.testing.assert_allclose(det.score_timesteps(test), err, rtol=1e-3, atol=1e-5)
+    np.testing.assert_allclose(det.score(test), err.sum(1) / test.mask.sum(1), rtol=1e-3, atol=1e-5)
+    det.score_reduce = "sum"
     np.testing.assert_allclose(det.score(test), err.sum(1), rtol=1e-3, atol=1e-5)
 
 
@@ -96,7 +98,7 @@ def test_deterministic_and_round_trip(make_episodes, tmp_path):
     det.save(tmp_path / "m")
     loaded = Detector.load(tmp_path / "m")
     assert isinstance(loaded, PCADetector) and loaded.n_components_ == det.n_components_
-    assert loaded.get_params() == {"n_components": 0.9, "batch_size": 256}
+    assert loaded.get_params() == {"n_components": 0.9, "batch_size": 256, "score_reduce": "mean"}
     np.testing.assert_array_equal(loaded.score(test), det.score(test))
     np.testing.assert_array_equal(loaded.score_timesteps(test), det.score_timesteps(test))
 

@@ -255,7 +255,7 @@ def run_benchmark(
             prior = done.get((name, seed))
             if prior is None:
                 todo.append(seed)
-            elif same_params(prior, expect):
+            elif same_params({**cls().get_params(), **prior}, expect):  # a parameter added since: its default
                 index += 1
             else:
                 raise ConfigError(f"cannot resume: {name}{'' if seed is None else f' seed {seed}'} ran with other parameters before")

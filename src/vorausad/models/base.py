@@ -30,6 +30,10 @@ on them):
   when training diverges, ``ModelFileError`` for model files / incompatible data).
 - Padding (``mask`` False) never changes a score; cycles are padded or cut to the training
   length (``_fit_length``) unless the method is exact for any length.
+- Detectors whose cycle score aggregates per-step scores take ``score_reduce`` (``"mean"``, the
+  default, or ``"sum"``; ``reduce_steps``): with the mean, a cycle's length alone does not move
+  its score (label-free check: ``evaluate.length.length_correlation`` on held-out training
+  normals, |rho| <= 0.2). 1-NN keeps the paper's sum as its default and offers the mean.
 
 Model folder layout (no pickle anywhere, safe to load from strangers)::
 
@@ -141,7 +145,10 @@ class Detector(ABC):
         """The checkpoint of this detector's training on ``train`` at ``path`` (None without a path)."""
         from vorausad.models._checkpoint import TrainingCheckpoint  # torch: only for the neural detectors
 
-        return None if path is None else TrainingCheckpoint(path, self.name, self.get_params(), train)
+        if path is None:
+            return None
+        params = {k: v for k, v in self.get_params().items() if k not in SCORING_PARAMS}
+        return TrainingCheckpoint(path, self.name, params, train)
 
     # -- fitted-data bookkeeping ----------------------------------------------------------------
     def _remember_data(self, train: Episodes) -> None:
@@ -307,6 +314,37 @@ def read_model_folder(path: str | os.PathLike[str]) -> tuple[dict[str, Any], dic
     except (SafetensorError, OSError, ValueError) as exc:
         raise ModelFileError(f"{weights} is corrupt: {exc}") from None
     return meta, arrays
+
+
+#: Parameters that change only how a trained model scores, not its training: a training
+#: checkpoint stays valid when they change.
+SCORING_PARAMS = ("score_reduce",)
+
+#: How per-step scores become a cycle's score (``score_reduce``): ``"mean"`` over the cycle's real
+#: steps (length-free: a longer cycle is not more or less anomalous for being longer) or their
+#: ``"sum"`` (grows or shrinks with the length wherever the per-step score is not centred at 0).
+SCORE_REDUCTIONS = ("mean", "sum")
+
+
+def check_score_reduce(name: str, how: str) -> None:
+    """ConfigError naming ``name`` unless ``how`` is one of ``SCORE_REDUCTIONS``."""
+    if how not in SCORE_REDUCTIONS:
+        raise ConfigError(f"{name}: score_reduce must be one of {', '.join(SCORE_REDUCTIONS)}, got '{how}'")
+
+
+def reduce_steps(steps: np.ndarray, mask: np.ndarray, how: str) -> np.ndarray:
+    """(N,) cycle scores from per-step scores ``steps`` (N, T') that are 0 on padding.
+
+    ``mask`` (N, T) marks the real steps of the scored episodes (cut or padded to T' as the
+    detector did); ``how`` is ``"sum"`` or ``"mean"`` (over the real steps; a cycle without
+    real steps gets 0).
+    """
+    total = steps.sum(axis=1)
+    if how == "sum":
+        return total
+    t = steps.shape[1]
+    count = mask[:, :t].sum(axis=1)
+    return total / np.maximum(count, 1)
 
 
 def fit_length(episodes: Episodes, n_steps: int) -> Episodes:

@@ -14,6 +14,14 @@ How cycles with different lengths compare (``steps``):
   changes a score.
 * ``"test"``: only over the steps where the *test* cycle is real; the neighbour's values
   past the end of the test cycle are ignored.
+* ``"common"``: only over the steps where *both* cycles are real.
+
+``score_reduce``: ``"sum"`` (default, the paper's) takes the distance as it is, so a length
+mismatch adds to it and longer cycles tend to lie farther from their neighbours; ``"mean"``
+divides each pair's distance by the number of steps it compares and takes the neighbour with
+the smallest mean distance. The length-free option is ``steps="common", score_reduce="mean"``:
+the mean L1 distance per step over the steps both cycles have (with ``"union"`` or ``"test"``
+the steps compared with a padded 0 still tie the score to the lengths).
 
 ``score_timesteps`` is the per-step L1 distance (summed over signals) to that nearest
 neighbour on the test cycle's real steps (0 on its padding). With ``steps="test"`` it sums to
@@ -36,9 +44,9 @@ import torch
 from vorausad.data.episodes import Episodes
 from vorausad.errors import ConfigError
 from vorausad.models._torch import as_tensors
-from vorausad.models.base import Detector
+from vorausad.models.base import Detector, check_score_reduce
 
-_STEPS = ("union", "test")
+_STEPS = ("union", "test", "common")
 
 
 class NearestNeighborDetector(Detector):
@@ -46,9 +54,12 @@ class NearestNeighborDetector(Detector):
 
     Args:
         steps: which steps two cycles are compared on: ``"union"`` (either is real; the
-            paper's zero-padded comparison) or ``"test"`` (the test cycle's real steps).
+            paper's zero-padded comparison), ``"test"`` (the test cycle's real steps) or
+            ``"common"`` (both are real).
         chunk_size: test cycles per distance block (memory / speed trade-off only).
         train_chunk_size: training cycles per distance block.
+        score_reduce: "sum" (default, the paper's distance) or "mean" (the distance per
+            compared step; see the module docstring).
 
     Learned state: ``x_train_`` (M, T, S) float32 with 0 on padding, ``mask_train_`` (M, T).
     """
@@ -58,15 +69,17 @@ class NearestNeighborDetector(Detector):
     deterministic: ClassVar[bool] = True
     presets: ClassVar[dict[str, dict[str, Any]]] = {"quick": {}, "paper": {}}
 
-    def __init__(self, *, steps: str = "union", chunk_size: int = 64, train_chunk_size: int = 1024) -> None:
+    def __init__(self, *, steps: str = "union", chunk_size: int = 64, train_chunk_size: int = 1024, score_reduce: str = "sum") -> None:
         self.steps = steps
         self.chunk_size = chunk_size
         self.train_chunk_size = train_chunk_size
+        self.score_reduce = score_reduce
 
     def _check_params(self) -> None:
         if self.steps not in _STEPS:
             raise ConfigError(f"1nn: steps must be one of {', '.join(_STEPS)}, got {self.steps!r}")
         self._require_at_least(1, "chunk_size", "train_chunk_size")
+        check_score_reduce("1nn", str(self.score_reduce))
 
     # -- fit / score ----------------------------------------------------------------------------
     def fit(self, train: Episodes) -> NearestNeighborDetector:
@@ -98,7 +111,10 @@ class NearestNeighborDetector(Detector):
         m_train = xt.shape[0]
         flat_train = xt.reshape(m_train, -1)
         # per training cycle and step: sum_s |x_b[t, s]|, for the "test" correction
-        abs_steps = xt.abs().sum(-1, dtype=torch.float64) if self.steps == "test" else None
+        abs_steps = xt.abs().sum(-1, dtype=torch.float64) if self.steps != "union" else None
+        per_step = self.score_reduce == "mean"
+        m_train_f = torch.from_numpy(self.mask_train_).to(torch.float64)
+        q_abs = x.abs().sum(-1, dtype=torch.float64) if self.steps == "common" else None
         best_d = torch.full((n,), float("inf"), dtype=torch.float64)
         best_i = torch.zeros(n, dtype=torch.int64)
         cs, tcs = int(self.chunk_size), int(self.train_chunk_size)
@@ -107,9 +123,20 @@ class NearestNeighborDetector(Detector):
                 q = x[a : a + cs].reshape(min(cs, n - a), -1)
                 for b in range(0, m_train, tcs):
                     d = torch.cdist(q, flat_train[b : b + tcs], p=1.0).to(torch.float64)
-                    if abs_steps is not None:
-                        pad = (~mask[a : a + cs]).to(torch.float64)  # (c, T)
-                        d = d - pad @ abs_steps[b : b + tcs].T
+                    mq = mask[a : a + cs].to(torch.float64)
+                    mt = m_train_f[b : b + tcs]
+                    if abs_steps is not None:  # drop the training cycle's steps where the test cycle is padded
+                        d = d - (1.0 - mq) @ abs_steps[b : b + tcs].T
+                    if q_abs is not None:  # "common": and the test cycle's steps where the training one is
+                        d = d - q_abs[a : a + cs] @ (1.0 - mt).T
+                    if per_step:  # divide by the number of compared steps of each pair
+                        if self.steps == "test":
+                            count = mq.sum(1, keepdim=True).expand(-1, d.shape[1])
+                        elif self.steps == "common":
+                            count = mq @ mt.T
+                        else:
+                            count = mq.sum(1, keepdim=True) + mt.sum(1)[None, :] - mq @ mt.T
+                        d = d / count.clamp_min(1.0)
                     dmin, imin = d.min(dim=1)
                     better = dmin < best_d[a : a + cs]
                     best_d[a : a + cs] = torch.where(better, dmin, best_d[a : a + cs])
@@ -117,7 +144,7 @@ class NearestNeighborDetector(Detector):
         return best_i.numpy(), best_d.clamp_min(0.0).numpy()
 
     def score(self, episodes: Episodes) -> np.ndarray:
-        """(N,) L1 distance to the nearest training cycle."""
+        """(N,) L1 distance to the nearest training cycle (per compared step with ``score_reduce="mean"``)."""
         return self.neighbors(episodes)[1]
 
     def score_timesteps(self, episodes: Episodes) -> np.ndarray:

@@ -31,7 +31,7 @@ import torch
 from vorausad.data.episodes import Episodes
 from vorausad.errors import ConfigError, DataError
 from vorausad.models._training import masked_step_scores
-from vorausad.models.base import Detector
+from vorausad.models.base import Detector, check_score_reduce, reduce_steps
 
 _FEATURE_CHUNK = 16384
 
@@ -43,6 +43,8 @@ class PCADetector(Detector):
         n_components: number of principal components (``int`` >= 1) or the fraction of the
             training variance to keep (``float`` in (0, 1)).
         batch_size: test cycles projected at a time (memory only).
+        score_reduce: "mean" (default) = the per-step score averaged over the cycle's real
+            steps (length-free), "sum" = summed over them (``models.base.reduce_steps``).
 
     Learned state: ``mean_`` (T·S,), ``components_`` (k, T·S) orthonormal rows,
     ``explained_variance_`` (k,), ``explained_variance_ratio_`` (k,), ``n_components_``.
@@ -54,9 +56,10 @@ class PCADetector(Detector):
     #: "quick" keeps the paper's variance fraction so that it also suits small training sets.
     presets: ClassVar[dict[str, dict[str, Any]]] = {"quick": {"n_components": 0.811}, "paper": {}}
 
-    def __init__(self, *, n_components: int | float = 90, batch_size: int = 256) -> None:
+    def __init__(self, *, n_components: int | float = 90, batch_size: int = 256, score_reduce: str = "mean") -> None:
         self.n_components = n_components
         self.batch_size = batch_size
+        self.score_reduce = score_reduce
 
     def _check_params(self) -> None:
         k = self.n_components
@@ -67,6 +70,7 @@ class PCADetector(Detector):
         if isinstance(k, int) and k < 1:
             raise ConfigError(f"pca: n_components must be >= 1, got {k}")
         self._require_at_least(1, "batch_size")
+        check_score_reduce("pca", str(self.score_reduce))
 
     # -- fit ------------------------------------------------------------------------------------
     def fit(self, train: Episodes) -> PCADetector:
@@ -151,8 +155,8 @@ class PCADetector(Detector):
         return masked_step_scores(episodes, int(self.batch_size), step_error)
 
     def score(self, episodes: Episodes) -> np.ndarray:
-        """(N,) sum of squared reconstruction errors over the real steps."""
-        return self._errors(episodes).sum(axis=1)
+        """(N,) squared reconstruction error per real step (or summed: ``score_reduce``)."""
+        return reduce_steps(self._errors(episodes), episodes.mask, str(self.score_reduce))
 
     def score_timesteps(self, episodes: Episodes) -> np.ndarray:
         """(N, T) squared reconstruction error per step (summed over signals); 0 on padding."""

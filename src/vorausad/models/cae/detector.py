@@ -32,7 +32,7 @@ from vorausad.data.episodes import Episodes
 from vorausad.errors import ConfigError
 from vorausad.models._torch import as_tensors, numpy_state, seed_everything
 from vorausad.models._training import ProgressFn, masked_step_scores, restore_network, train_epochs
-from vorausad.models.base import Detector
+from vorausad.models.base import Detector, check_score_reduce, reduce_steps
 from vorausad.models.cae.network import ConvAutoencoder
 
 
@@ -51,6 +51,8 @@ class CAEDetector(Detector):
         lr_decay: the decay factor (paper: 0.1).
         batch_size: cycles per training batch.
         seed: random seed of initialisation and batch order.
+        score_reduce: "mean" (default) = the per-step score averaged over the cycle's real
+            steps (length-free), "sum" = summed over them (``models.base.reduce_steps``).
 
     Learned state: ``network_`` (a ``ConvAutoencoder``), ``loss_history_`` (mean loss per epoch).
     """
@@ -79,6 +81,7 @@ class CAEDetector(Detector):
         lr_decay: float = 0.1,
         batch_size: int = 32,
         seed: int = 0,
+        score_reduce: str = "mean",
     ) -> None:
         self.hidden_channels = hidden_channels
         self.latent_channels = latent_channels
@@ -90,9 +93,11 @@ class CAEDetector(Detector):
         self.lr_decay = lr_decay
         self.batch_size = batch_size
         self.seed = seed
+        self.score_reduce = score_reduce
 
     def _check_params(self) -> None:
         self._require_at_least(1, "hidden_channels", "latent_channels", "n_layers", "epochs", "batch_size")
+        check_score_reduce("cae", str(self.score_reduce))
         try:
             odd = int(self.kernel_size) >= 1 and int(self.kernel_size) % 2 == 1
         except (TypeError, ValueError):
@@ -155,8 +160,9 @@ class CAEDetector(Detector):
         return masked_step_scores(episodes, max(int(self.batch_size), 1), step_error)
 
     def score(self, episodes: Episodes) -> np.ndarray:
-        """(N,) sum of squared reconstruction errors over the real steps and signals."""
-        return self._errors(episodes).sum(axis=1)
+        """(N,) squared reconstruction error per real step, summed over signals (or summed over
+        the steps too: ``score_reduce``)."""
+        return reduce_steps(self._errors(episodes), episodes.mask, str(self.score_reduce))
 
     def score_timesteps(self, episodes: Episodes) -> np.ndarray:
         """(N, T) squared reconstruction error per step (summed over signals); 0 on padding."""

@@ -77,7 +77,7 @@ from vorausad.errors import ConfigError
 from vorausad.models._checkpoint import rng_state, set_rng_state
 from vorausad.models._torch import as_tensors, batches, deterministic_cpu, numpy_state, seed_everything
 from vorausad.models._training import ProgressFn, check_finite_loss, restore_network
-from vorausad.models.base import Detector
+from vorausad.models.base import Detector, check_score_reduce, reduce_steps
 from vorausad.models.ganf.network import GANFNet
 
 # ``progress(done_epochs, planned_epochs, {"loss": mean NLL, "h": h(A)})`` after every epoch;
@@ -106,6 +106,8 @@ class GANFDetector(Detector):
         progress_rate: ``rho`` grows ×10 while ``h`` > ``progress_rate`` × previous ``h``.
         grad_clip: clip network gradients to [-grad_clip, grad_clip] (0 = off).
         seed: seeds initialisation and batch order.
+        score_reduce: "mean" (default) = the per-step score averaged over the cycle's real
+            steps (length-free), "sum" = summed over them (``models.base.reduce_steps``).
 
     Learned state: ``net_`` (``GANFNet``), ``history_`` (per outer iteration: rho, alpha, h,
     mean NLL), ``h_`` (final acyclicity value), ``n_epochs_`` (epochs run).
@@ -142,6 +144,7 @@ class GANFDetector(Detector):
         progress_rate: float = 0.5,
         grad_clip: float = 1.0,
         seed: int = 0,
+        score_reduce: str = "mean",
     ) -> None:
         self.hidden_size = hidden_size
         self.n_blocks = n_blocks
@@ -161,6 +164,7 @@ class GANFDetector(Detector):
         self.progress_rate = progress_rate
         self.grad_clip = grad_clip
         self.seed = seed
+        self.score_reduce = score_reduce
 
     def _check_params(self) -> None:
         self._require_at_least(1, "hidden_size", "n_blocks", "n_hidden", "patch_len", "batch_size", "epochs_per_solve")
@@ -168,6 +172,7 @@ class GANFDetector(Detector):
         self._require_positive("clamp", "lr", "rho_init", "rho_max")
         if not 0 < float(self.progress_rate) <= 1:
             raise ConfigError(f"ganf: progress_rate must be in (0, 1], got {self.progress_rate}")
+        check_score_reduce("ganf", str(self.score_reduce))
 
     def _make_net(self, n_signals: int, adjacency_init: torch.Tensor | None = None) -> GANFNet:
         return GANFNet(
@@ -318,8 +323,9 @@ class GANFDetector(Detector):
         return out
 
     def score(self, episodes: Episodes) -> np.ndarray:
-        """(N,) negative log-likelihood of each cycle (sum over real steps and signals)."""
-        return -self._log_density(episodes).sum(axis=(1, 2))
+        """(N,) negative log-likelihood per real step, summed over signals (or summed over the
+        steps too: ``score_reduce``)."""
+        return reduce_steps(self.score_timesteps(episodes), episodes.mask, str(self.score_reduce))
 
     def score_timesteps(self, episodes: Episodes) -> np.ndarray:
         """(N, T) negative log-density per step, summed over signals (0 on padding)."""

@@ -32,7 +32,7 @@ import torch
 from vorausad.data.episodes import Episodes
 from vorausad.models._torch import as_tensors, numpy_state, seed_everything
 from vorausad.models._training import ProgressFn, masked_step_scores, restore_network, train_epochs
-from vorausad.models.base import Detector
+from vorausad.models.base import Detector, check_score_reduce, reduce_steps
 from vorausad.models.lstm_vae.network import LSTMVAE
 
 
@@ -48,6 +48,8 @@ class LSTMVAEDetector(Detector):
         lr: Adam learning rate (paper: 1e-3).
         batch_size: cycles per training batch.
         seed: random seed of initialisation, batch order and latent samples.
+        score_reduce: "mean" (default) = the per-step score averaged over the cycle's real
+            steps (length-free), "sum" = summed over them (``models.base.reduce_steps``).
 
     Learned state: ``network_`` (an ``LSTMVAE``), ``loss_history_`` (mean loss per epoch).
     """
@@ -73,6 +75,7 @@ class LSTMVAEDetector(Detector):
         lr: float = 1e-3,
         batch_size: int = 32,
         seed: int = 0,
+        score_reduce: str = "mean",
     ) -> None:
         self.hidden_size = hidden_size
         self.latent_size = latent_size
@@ -82,10 +85,12 @@ class LSTMVAEDetector(Detector):
         self.lr = lr
         self.batch_size = batch_size
         self.seed = seed
+        self.score_reduce = score_reduce
 
     def _check_params(self) -> None:
         self._require_at_least(1, "hidden_size", "latent_size", "n_layers", "epochs", "batch_size")
         self._require_positive("std_floor", "lr")
+        check_score_reduce("lstm-vae", str(self.score_reduce))
 
     def _build(self, n_signals: int) -> LSTMVAE:
         return LSTMVAE(
@@ -139,8 +144,8 @@ class LSTMVAEDetector(Detector):
         return masked_step_scores(episodes, max(int(self.batch_size), 1), step_neg_elbo)
 
     def score(self, episodes: Episodes) -> np.ndarray:
-        """(N,) negative ELBO summed over the real steps."""
-        return self.score_timesteps(episodes).sum(axis=1)
+        """(N,) negative ELBO per real step (or summed over the steps: ``score_reduce``)."""
+        return reduce_steps(self.score_timesteps(episodes), episodes.mask, str(self.score_reduce))
 
     # -- persistence ----------------------------------------------------------------------------
     def _get_state(self) -> tuple[dict[str, np.ndarray], dict[str, Any]]:

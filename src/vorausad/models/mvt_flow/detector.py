@@ -1,8 +1,12 @@
 """MVT-Flow as a registered detector (registry name ``"mvt-flow"``).
 
-Score of a cycle = its negative log-likelihood under the flow, summed over real time steps only:
-``0.5 * sum z**2 - sum log|det|`` (no constant). ``score_timesteps`` is the same sum over signals
-per step (0 on padding). The training loss is the same NLL (with the 1/2, unlike the reference
+Score of a cycle = its negative log-likelihood under the flow per real time step
+(``score_reduce="mean"``, the default): ``(0.5 * sum z**2 - sum log|det|) / T_real`` (no
+constant). The sum over the real steps (``score_reduce="sum"``) makes longer cycles look more
+normal, because the per-step NLL of a trained flow is negative (about -310 nats at the quick
+preset): on a simulated development set the summed score's Spearman correlation with the cycle
+length was -0.97 among test normals. ``score_timesteps`` is the per-step NLL summed over signals
+(0 on padding). The training loss is the same NLL (with the 1/2, unlike the reference
 code), summed over the batch and divided by the number of real elements (steps x signals) of the
 batch, i.e. the mean per-element NLL: a well-scaled number whose minimiser is the score's.
 
@@ -28,7 +32,7 @@ from vorausad.errors import ConfigError, DataError, TrainingError
 from vorausad.models import _torch
 from vorausad.models._checkpoint import rng_state, set_rng_state
 from vorausad.models._training import ProgressFn, restore_network
-from vorausad.models.base import Detector
+from vorausad.models.base import Detector, check_score_reduce, reduce_steps
 from vorausad.models.mvt_flow.network import MVTFlow
 
 _PRECISIONS = ("fp32", "bf16", "auto")
@@ -66,6 +70,9 @@ class MVTFlowDetector(Detector):
             rounding (~1e-6 relative; equal AUROC in ``benchmarks/mvt_flow_conv_paths.py``);
             FFT trains 1.4x faster on this project's 2-core CPU for kernel 13 / dilation 2
             (``benchmarks/bench_mvt_flow.py``). Ignored under bf16 autocast.
+        score_reduce: "mean" (default) = the cycle's NLL per real step, independent of its length;
+            "sum" = summed over the real steps (the score before version 0.2; see the module
+            docstring). Training is the same for both.
     """
 
     name: ClassVar[str] = "mvt-flow"
@@ -109,6 +116,7 @@ class MVTFlowDetector(Detector):
         patience: int | None = None,
         precision: str = "fp32",
         conv: str = "fft",
+        score_reduce: str = "mean",
     ) -> None:
         self.n_blocks = int(n_blocks)
         self.scale = int(scale)
@@ -126,6 +134,7 @@ class MVTFlowDetector(Detector):
         self.patience = None if patience is None else int(patience)
         self.precision = str(precision)
         self.conv = str(conv)
+        self.score_reduce = str(score_reduce)
         self._check_params()
 
     def _check_params(self) -> None:
@@ -146,6 +155,7 @@ class MVTFlowDetector(Detector):
             raise ConfigError(f"mvt-flow: conv must be one of {', '.join(_CONVS)}, got '{self.conv}'")
         if self.precision not in _PRECISIONS:
             raise ConfigError(f"mvt-flow: precision must be one of {', '.join(_PRECISIONS)}, got '{self.precision}'")
+        check_score_reduce("mvt-flow", self.score_reduce)
 
     # -- network ------------------------------------------------------------------------------
     def _build(self, n_signals: int) -> MVTFlow:
@@ -291,8 +301,8 @@ class MVTFlowDetector(Detector):
         return out
 
     def score(self, episodes: Episodes) -> np.ndarray:
-        """(N,) per-cycle NLL over real steps; higher = more anomalous."""
-        return self._steps(episodes).sum(axis=1)
+        """(N,) per-cycle NLL (per real step, or summed: ``score_reduce``); higher = more anomalous."""
+        return reduce_steps(self._steps(episodes), episodes.mask, self.score_reduce)
 
     def score_timesteps(self, episodes: Episodes) -> np.ndarray:
         """(N, T) per-step NLL summed over signals; 0 on padding."""

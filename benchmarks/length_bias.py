@@ -1,0 +1,76 @@
+"""Length bias of every detector's score on a simulated *development* set (label-free check).
+
+For each detector (quick preset, its frequency divider): fit on 80 % of the training normals,
+score the 20 % held out, and print the Spearman rank correlation of their scores with their
+lengths (real steps) for the default score and every alternative aggregation the detector
+offers (``score_reduce``; 1-NN: also ``steps``), next to the same correlation among the test
+normals and the development test split's mean AUROC. The criterion (``evaluate.length``) is
+|rho| <= 0.2 on the held-out *training* normals; the AUROC is shown, never used to choose.
+
+    .venv/bin/python benchmarks/length_bias.py [--seed 1] [--scale 0.2] [--methods all]
+
+The benchmark's data uses simulator seed 0; this script uses another seed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+import torch
+
+from _devset import development_set
+from vorausad.benchmark.runner import downsample
+from vorausad.evaluate import per_category_auroc
+from vorausad.evaluate.length import LENGTH_BIAS_LIMIT, length_correlation
+from vorausad.models.registry import available_detectors, get_detector_class
+
+#: Scoring-only alternatives per detector: (label, attributes to set on the fitted detector).
+VARIANTS: dict[str, list[tuple[str, dict[str, str]]]] = {
+    "1nn": [("union sum (paper, default)", {}), ("common mean", {"steps": "common", "score_reduce": "mean"}), ("test sum", {"steps": "test", "score_reduce": "sum"})],
+    "hmm": [("default", {})],
+}
+DEFAULT_VARIANTS = [("mean (default)", {}), ("sum", {"score_reduce": "sum"})]
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--seed", type=int, default=1, help="simulator seed of the development set (default 1)")
+    ap.add_argument("--scale", type=float, default=0.2, help="scale of the development set (default 0.2)")
+    ap.add_argument("--methods", default="all")
+    ap.add_argument("--threads", type=int, default=2)
+    args = ap.parse_args()
+    torch.set_num_threads(args.threads)
+    ds = development_set(args.seed, args.scale)
+    rng = np.random.default_rng(0)
+    order = rng.permutation(len(ds.train))
+    cut = int(round(0.8 * len(order)))
+    fit_idx, held_idx = np.sort(order[:cut]), np.sort(order[cut:])
+    methods = available_detectors() if args.methods == "all" else args.methods.split(",")
+    print(f"held-out training normals: {len(held_idx)}, test normals: {int((~ds.test.anomaly).sum())}; limit |rho| <= {LENGTH_BIAS_LIMIT}")
+    print(f"{'method':<10} {'score':<28} {'rho held-out':>12} {'rho test normals':>17} {'mean AUROC %':>13}")
+    for name in methods:
+        cls = get_detector_class(name)
+        params = dict(cls.presets["quick"])
+        divider = int(params.pop("frequency_divider", 1))
+        train = downsample(ds.train, divider)
+        test = downsample(ds.test, divider)
+        start = time.perf_counter()
+        det = cls(**params).fit(train[fit_idx])
+        fit_s = time.perf_counter() - start
+        held = train[held_idx]
+        normals = test[~test.anomaly]
+        for label, attrs in VARIANTS.get(name, DEFAULT_VARIANTS):
+            for k, v in attrs.items():
+                setattr(det, k, v)
+            rho_h = length_correlation(det.score(held), held.mask.sum(1))
+            rho_t = length_correlation(det.score(normals), normals.mask.sum(1))
+            res = per_category_auroc(det.score(test), test.anomaly, test.category)
+            flag = "" if abs(rho_h) <= LENGTH_BIAS_LIMIT else "  <-- above the limit"
+            print(f"{name:<10} {label:<28} {rho_h:>+12.2f} {rho_t:>+17.2f} {100 * res.mean:>13.1f}{flag}")
+        print(f"{'':<10} (fit {fit_s:.0f} s)")
+
+
+if __name__ == "__main__":
+    main()
