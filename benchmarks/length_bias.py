@@ -30,6 +30,7 @@ from vorausad.models.registry import available_detectors, get_detector_class
 VARIANTS: dict[str, list[tuple[str, dict[str, str]]]] = {
     "1nn": [("union sum (paper, default)", {}), ("common mean", {"steps": "common", "score_reduce": "mean"}), ("test sum", {"steps": "test", "score_reduce": "sum"})],
     "hmm": [("default", {})],
+    "mvt-flow": [("window_max 2 s (default)", {}), ("mean", {"score_reduce": "mean"}), ("sum", {"score_reduce": "sum"})],
 }
 DEFAULT_VARIANTS = [("mean (default)", {}), ("sum", {"score_reduce": "sum"})]
 

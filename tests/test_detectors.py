@@ -166,7 +166,7 @@ def _stationary(n: int, n_steps: int, n_signals: int, seed: int) -> Any:
     x = np.where(mask[..., None], x, 0.0).astype(np.float32)
     return Episodes(
         x=x, mask=mask, anomaly=np.zeros(n, bool), category=np.full(n, schema.NORMAL_CATEGORY), variant=np.full(n, 72),
-        sample_id=np.arange(n), signal_names=tuple(f"s{i}" for i in range(n_signals)), hz=100.0,
+        sample_id=np.arange(n), signal_names=tuple(f"s{i}" for i in range(n_signals)), hz=10.0,  # MVT-Flow window: 20 steps
     )
 
 
@@ -195,3 +195,16 @@ def test_scores_do_not_follow_the_cycle_length(name: str) -> None:
         if name == "1nn" and not extra:
             continue  # the paper's distance: measured, not bounded (README: length bias)
         assert abs(rho) <= LENGTH_BIAS_LIMIT, f"{name} {extra or 'default'}: rho(score, length) = {rho:+.2f}"
+
+
+def test_reduce_steps_by_hand() -> None:
+    from vorausad.models.base import reduce_steps
+
+    steps = np.array([[1.0, 2.0, 9.0, 3.0, 0.0], [4.0, 4.0, 0.0, 0.0, 0.0]])
+    mask = np.array([[1, 1, 1, 1, 0], [1, 1, 0, 0, 0]], dtype=bool)
+    np.testing.assert_allclose(reduce_steps(steps, mask, "sum"), [15.0, 8.0])
+    np.testing.assert_allclose(reduce_steps(steps, mask, "mean"), [3.75, 4.0])
+    np.testing.assert_allclose(reduce_steps(steps, mask, "window_max", 2), [6.0, 4.0])
+    np.testing.assert_allclose(reduce_steps(steps, mask, "window_max", 3), [14 / 3, 4.0])  # too short: mean
+    np.testing.assert_allclose(reduce_steps(steps, mask, "window_max", 9), [3.75, 4.0])
+    np.testing.assert_allclose(reduce_steps(steps[:, :3], mask, "mean"), [4.0, 4.0])  # cut to 3 steps

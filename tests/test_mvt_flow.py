@@ -177,7 +177,15 @@ def test_detector_scores_and_timesteps_consistent(fitted, tiny_data) -> None:
     steps = fitted.score_timesteps(test)
     assert scores.shape == (len(test),) and steps.shape == test.mask.shape
     assert np.all(np.isfinite(scores))
-    assert np.allclose(steps.sum(axis=1) / test.mask.sum(axis=1), scores)  # per real step (score_reduce="mean")
+    # default: the largest mean over score_window_s seconds of real steps (brute force here)
+    w = max(1, int(round(fitted.score_window_s * test.hz)))
+    for i in range(len(test)):
+        n = int(test.mask[i].sum())
+        best = max(steps[i, a : a + w].mean() for a in range(n - w + 1)) if n >= w else steps[i, :n].mean()
+        assert np.isclose(scores[i], best)
+    fitted.score_reduce = "mean"
+    assert np.allclose(fitted.score(test), steps.sum(axis=1) / test.mask.sum(axis=1))
+    fitted.score_reduce = "window_max"
     assert np.all(steps[~test.mask] == 0)
     from sklearn.metrics import roc_auc_score
 

@@ -318,12 +318,15 @@ def read_model_folder(path: str | os.PathLike[str]) -> tuple[dict[str, Any], dic
 
 #: Parameters that change only how a trained model scores, not its training: a training
 #: checkpoint stays valid when they change.
-SCORING_PARAMS = ("score_reduce",)
+SCORING_PARAMS = ("score_reduce", "score_window_s")
 
 #: How per-step scores become a cycle's score (``score_reduce``): ``"mean"`` over the cycle's real
-#: steps (length-free: a longer cycle is not more or less anomalous for being longer) or their
-#: ``"sum"`` (grows or shrinks with the length wherever the per-step score is not centred at 0).
-SCORE_REDUCTIONS = ("mean", "sum")
+#: steps (length-free where every part of a cycle scores alike), their ``"sum"`` (grows or
+#: shrinks with the length wherever the per-step score is not centred at 0), or
+#: ``"window_max"``: the largest mean over a window of consecutive real steps (the least normal
+#: stretch of the cycle; length-free also where rest and motion score differently, as the flow's
+#: NLL does, because more rest adds windows that are not the worst).
+SCORE_REDUCTIONS = ("mean", "sum", "window_max")
 
 
 def check_score_reduce(name: str, how: str) -> None:
@@ -332,19 +335,34 @@ def check_score_reduce(name: str, how: str) -> None:
         raise ConfigError(f"{name}: score_reduce must be one of {', '.join(SCORE_REDUCTIONS)}, got '{how}'")
 
 
-def reduce_steps(steps: np.ndarray, mask: np.ndarray, how: str) -> np.ndarray:
+def reduce_steps(steps: np.ndarray, mask: np.ndarray, how: str, window: int = 1) -> np.ndarray:
     """(N,) cycle scores from per-step scores ``steps`` (N, T') that are 0 on padding.
 
     ``mask`` (N, T) marks the real steps of the scored episodes (cut or padded to T' as the
-    detector did); ``how`` is ``"sum"`` or ``"mean"`` (over the real steps; a cycle without
-    real steps gets 0).
+    detector did); ``how`` is ``"sum"``, ``"mean"`` (over the real steps; a cycle without real
+    steps gets 0) or ``"window_max"`` (the largest mean over ``window`` consecutive steps that
+    are all real; a cycle shorter than ``window`` gets its mean).
     """
     total = steps.sum(axis=1)
     if how == "sum":
         return total
     t = steps.shape[1]
-    count = mask[:, :t].sum(axis=1)
-    return total / np.maximum(count, 1)
+    m = np.zeros(steps.shape, dtype=bool)
+    m[:, : min(t, mask.shape[1])] = mask[:, :t]
+    count = m.sum(axis=1)
+    mean = total / np.maximum(count, 1)
+    if how == "mean":
+        return mean
+    w = int(window)
+    if w < 1:
+        raise ValueError(f"window must be >= 1, got {window}")
+    if w >= t:
+        return mean
+    c = np.concatenate([np.zeros((len(steps), 1)), np.cumsum(steps, axis=1)], axis=1)
+    cm = np.concatenate([np.zeros((len(steps), 1)), np.cumsum(m, axis=1)], axis=1)
+    full = (cm[:, w:] - cm[:, :-w]) == w
+    win = np.where(full, (c[:, w:] - c[:, :-w]) / w, -np.inf).max(axis=1)
+    return np.where(np.isfinite(win), win, mean)
 
 
 def fit_length(episodes: Episodes, n_steps: int) -> Episodes:

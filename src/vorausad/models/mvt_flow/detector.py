@@ -1,12 +1,18 @@
 """MVT-Flow as a registered detector (registry name ``"mvt-flow"``).
 
-Score of a cycle = its negative log-likelihood under the flow per real time step
-(``score_reduce="mean"``, the default): ``(0.5 * sum z**2 - sum log|det|) / T_real`` (no
-constant). The sum over the real steps (``score_reduce="sum"``) makes longer cycles look more
-normal, because the per-step NLL of a trained flow is negative (about -310 nats at the quick
-preset): on a simulated development set the summed score's Spearman correlation with the cycle
-length was -0.97 among test normals. ``score_timesteps`` is the per-step NLL summed over signals
-(0 on padding). The training loss is the same NLL (with the 1/2, unlike the reference
+Score of a cycle (``score_reduce="window_max"``, the default): the largest mean per-step
+negative log-likelihood ``0.5 * sum z**2 - sum log|det|`` (no constant) over ``score_window_s``
+seconds of consecutive real steps, i.e. the least likely two seconds of the cycle. Chosen by the
+label-free length criterion (``evaluate.length``) on a simulated development set (simulator
+seed 1, scale 0.5, 3-fold cross-fitting on the training normals, quick preset): the Spearman
+correlation of the held-out training normals' scores with their lengths was -0.89 / -0.96 for
+the sum over the real steps (the per-step NLL of a trained flow is negative, about -310 nats:
+longer cycles looked more normal), -0.52 / -0.57 for the mean per step (rest steps score far
+lower than motion steps, and longer cycles hold more rest), -0.47 / -0.41 for the mean over the
+first steps up to the shortest training cycle, -0.12 / -0.14 for the 95 % quantile of the
+per-step NLL, and -0.04 / 0.00 for the 2-second window maximum (folds 1 / 2;
+``benchmarks/length_bias.py`` prints the same per detector). ``"mean"`` and ``"sum"`` stay
+available. ``score_timesteps`` is the per-step NLL summed over signals (0 on padding). The training loss is the same NLL (with the 1/2, unlike the reference
 code), summed over the batch and divided by the number of real elements (steps x signals) of the
 batch, i.e. the mean per-element NLL: a well-scaled number whose minimiser is the score's.
 
@@ -70,9 +76,10 @@ class MVTFlowDetector(Detector):
             rounding (~1e-6 relative; equal AUROC in ``benchmarks/mvt_flow_conv_paths.py``);
             FFT trains 1.4x faster on this project's 2-core CPU for kernel 13 / dilation 2
             (``benchmarks/bench_mvt_flow.py``). Ignored under bf16 autocast.
-        score_reduce: "mean" (default) = the cycle's NLL per real step, independent of its length;
-            "sum" = summed over the real steps (the score before version 0.2; see the module
-            docstring). Training is the same for both.
+        score_reduce: "window_max" (default) = the largest mean NLL per step over
+            ``score_window_s`` seconds; "mean" = the cycle's NLL per real step; "sum" = summed over
+            the real steps (the score before; see the module docstring). Training is the same.
+        score_window_s: window of ``"window_max"`` in seconds (2.0; ``round(seconds * hz)`` steps).
     """
 
     name: ClassVar[str] = "mvt-flow"
@@ -116,7 +123,8 @@ class MVTFlowDetector(Detector):
         patience: int | None = None,
         precision: str = "fp32",
         conv: str = "fft",
-        score_reduce: str = "mean",
+        score_reduce: str = "window_max",
+        score_window_s: float = 2.0,
     ) -> None:
         self.n_blocks = int(n_blocks)
         self.scale = int(scale)
@@ -135,6 +143,7 @@ class MVTFlowDetector(Detector):
         self.precision = str(precision)
         self.conv = str(conv)
         self.score_reduce = str(score_reduce)
+        self.score_window_s = float(score_window_s)
         self._check_params()
 
     def _check_params(self) -> None:
@@ -156,6 +165,8 @@ class MVTFlowDetector(Detector):
         if self.precision not in _PRECISIONS:
             raise ConfigError(f"mvt-flow: precision must be one of {', '.join(_PRECISIONS)}, got '{self.precision}'")
         check_score_reduce("mvt-flow", self.score_reduce)
+        if not self.score_window_s > 0:
+            raise ConfigError(f"mvt-flow: score_window_s must be > 0, got {self.score_window_s}")
 
     # -- network ------------------------------------------------------------------------------
     def _build(self, n_signals: int) -> MVTFlow:
@@ -301,8 +312,9 @@ class MVTFlowDetector(Detector):
         return out
 
     def score(self, episodes: Episodes) -> np.ndarray:
-        """(N,) per-cycle NLL (per real step, or summed: ``score_reduce``); higher = more anomalous."""
-        return reduce_steps(self._steps(episodes), episodes.mask, self.score_reduce)
+        """(N,) per-cycle NLL (``score_reduce``: worst window, per step or summed); higher = more anomalous."""
+        window = max(1, int(round(self.score_window_s * float(self.hz_))))
+        return reduce_steps(self._steps(episodes), episodes.mask, self.score_reduce, window)
 
     def score_timesteps(self, episodes: Episodes) -> np.ndarray:
         """(N, T) per-step NLL summed over signals; 0 on padding."""
