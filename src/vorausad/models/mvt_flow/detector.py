@@ -5,13 +5,15 @@ negative log-likelihood ``0.5 * sum z**2 - sum log|det|`` (no constant) over ``s
 seconds of consecutive real steps, i.e. the least likely two seconds of the cycle. Chosen by the
 label-free length criterion (``evaluate.length``) on a simulated development set (simulator
 seed 1, scale 0.5, 3-fold cross-fitting on the training normals, quick preset): the Spearman
-correlation of the held-out training normals' scores with their lengths was -0.89 / -0.96 for
-the sum over the real steps (the per-step NLL of a trained flow is negative, about -310 nats:
-longer cycles looked more normal), -0.52 / -0.57 for the mean per step (rest steps score far
-lower than motion steps, and longer cycles hold more rest), -0.47 / -0.41 for the mean over the
-first steps up to the shortest training cycle, -0.12 / -0.14 for the 95 % quantile of the
-per-step NLL, and -0.04 / 0.00 for the 2-second window maximum (folds 1 / 2;
-``benchmarks/length_bias.py`` prints the same per detector). ``"mean"`` and ``"sum"`` stay
+correlation of the held-out training normals' scores with their lengths (folds 1 / 2 / 3) was
+-0.89 / -0.96 / -0.98 for the sum over the real steps (the per-step NLL of a trained flow is
+negative, about -310 nats: longer cycles looked more normal), -0.52 / -0.57 / -0.39 for the mean
+per step (rest steps score far lower than motion steps, and longer cycles hold more rest),
+-0.47 / -0.41 / -0.14 for the mean over the first steps up to the shortest training cycle,
+-0.12 / -0.14 / +0.04 for the 95 % quantile of the per-step NLL, and -0.04 / 0.00 / +0.22 for the
+2-second window maximum (pooled over the folds: -0.56, -0.30, -0.20, -0.06, +0.02); of the two
+that meet |rho| <= 0.2 on average the window maximum is the closer to 0 when pooled
+(``benchmarks/length_bias.py`` prints the correlations per detector). ``"mean"`` and ``"sum"`` stay
 available. ``score_timesteps`` is the per-step NLL summed over signals (0 on padding). The training loss is the same NLL (with the 1/2, unlike the reference
 code), summed over the batch and divided by the number of real elements (steps x signals) of the
 batch, i.e. the mean per-element NLL: a well-scaled number whose minimiser is the score's.
