@@ -70,9 +70,12 @@ class MVTFlowDetector(Detector):
             NLL per epoch (0 = none). The test split is never used for any choice.
         patience: with a validation split, stop after this many epochs without improvement and
             keep the best weights (None = train all epochs, keep the last weights).
-        precision: "fp32"; "bf16" = bf16 autocast for the convolutions with s, t, the affine
-            steps and the log-det in fp32, used only where the CPU has native bf16 units
-            (``_torch.bf16_fast()``), else fp32; "auto" = bf16 where fast, fp32 elsewhere.
+        precision: "auto" (default) = bf16 where the CPU has native bf16 units
+            (``_torch.bf16_fast()``: AVX-512 BF16 / AMX), fp32 elsewhere; "bf16" = bf16 autocast
+            for the convolutions with s, t, the affine steps and the log-det in fp32 (also only
+            where fast); "fp32". On a development set (simulator seed 1, scale 0.2, quick
+            preset, seeds 177 / 178, 2-core Intel Xeon with AMX) bf16 gave mean AUROC 87.2 / 88.3
+            against fp32's 87.9 / 88.5, training 2.1-2.4x faster.
         conv: "fft" (default) = the wide first convolution by overlap-save FFTs
             (``network.fft_conv1d``); "direct" = torch's Conv1d. The same function up to float
             rounding (~1e-6 relative; equal AUROC in ``benchmarks/mvt_flow_conv_paths.py``);
@@ -123,7 +126,7 @@ class MVTFlowDetector(Detector):
         seed: int = 177,
         validation_fraction: float = 0.0,
         patience: int | None = None,
-        precision: str = "fp32",
+        precision: str = "auto",
         conv: str = "fft",
         score_reduce: str = "window_max",
         score_window_s: float = 2.0,
