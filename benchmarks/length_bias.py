@@ -28,7 +28,7 @@ from vorausad.models.registry import available_detectors, get_detector_class
 
 #: Scoring-only alternatives per detector: (label, attributes to set on the fitted detector).
 VARIANTS: dict[str, list[tuple[str, dict[str, str]]]] = {
-    "1nn": [("union sum (paper, default)", {}), ("common mean", {"steps": "common", "score_reduce": "mean"}), ("test sum", {"steps": "test", "score_reduce": "sum"})],
+    "1nn": [("union sum (paper, default)", {}), ("common mean", {"steps": "common", "score_reduce": "mean"}), ("test sum", {"steps": "test", "score_reduce": "sum"}), ("window_max 2 s", {"steps": "union", "score_reduce": "window_max"})],
     "hmm": [("default", {})],
     "mvt-flow": [("window_max 2 s (default)", {}), ("mean", {"score_reduce": "mean"}), ("sum", {"score_reduce": "sum"})],
 }

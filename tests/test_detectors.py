@@ -172,7 +172,7 @@ def _stationary(n: int, n_steps: int, n_signals: int, seed: int) -> Any:
 
 def _length_free_variants(name: str) -> list[dict[str, Any]]:
     """The default setting, plus every length-free option a detector offers."""
-    return [{}, {"steps": "common", "score_reduce": "mean"}] if name == "1nn" else [{}]
+    return [{}, {"steps": "common", "score_reduce": "mean"}, {"score_reduce": "window_max"}] if name == "1nn" else [{}]
 
 
 @pytest.mark.parametrize("name", DETECTORS)

@@ -132,3 +132,14 @@ def test_contract_and_errors(make_episodes):
         det.score(other)
     with pytest.raises(ModelFileError):
         NearestNeighborDetector().score(train)
+
+
+def test_window_max_scores_the_worst_window_of_the_papers_neighbour(make_episodes):
+    from vorausad.models.base import reduce_steps
+
+    train = make_episodes(n_normal=11, n_anomalous=0, n_steps=30, n_signals=5, seed=1, ragged=True, hz=4.0)
+    test = make_episodes(n_normal=5, n_anomalous=4, n_steps=30, n_signals=5, seed=2, ragged=True, hz=4.0)
+    det = NearestNeighborDetector(score_reduce="window_max", score_window_s=2.0).fit(train)
+    steps = det.score_timesteps(test)  # per-step distance to the summed-distance neighbour
+    np.testing.assert_array_equal(det.neighbors(test)[0], NearestNeighborDetector().fit(train).neighbors(test)[0])
+    np.testing.assert_allclose(det.score(test), reduce_steps(steps, test.mask, "window_max", 8))

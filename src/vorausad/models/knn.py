@@ -19,9 +19,12 @@ How cycles with different lengths compare (``steps``):
 ``score_reduce``: ``"sum"`` (default, the paper's) takes the distance as it is, so a length
 mismatch adds to it and longer cycles tend to lie farther from their neighbours; ``"mean"``
 divides each pair's distance by the number of steps it compares and takes the neighbour with
-the smallest mean distance. The length-free option is ``steps="common", score_reduce="mean"``:
-the mean L1 distance per step over the steps both cycles have (with ``"union"`` or ``"test"``
-the steps compared with a padded 0 still tie the score to the lengths).
+the smallest mean distance (with ``steps="common"``: over the steps both cycles have);
+``"window_max"`` keeps the paper's neighbour (smallest summed distance) and scores the worst
+``score_window_s`` seconds of the per-step distance to it. On a simulated development set
+(``benchmarks/length_bias.py``) the summed distance's correlation with the length is small
+(+0.12), the common-steps mean's is -0.25 (longer cycles hold more rest, which is easy to match)
+and the window maximum's is listed there too.
 
 ``score_timesteps`` is the per-step L1 distance (summed over signals) to that nearest
 neighbour on the test cycle's real steps (0 on its padding). With ``steps="test"`` it sums to
@@ -44,7 +47,7 @@ import torch
 from vorausad.data.episodes import Episodes
 from vorausad.errors import ConfigError
 from vorausad.models._torch import as_tensors
-from vorausad.models.base import Detector, check_score_reduce
+from vorausad.models.base import Detector, check_score_reduce, reduce_steps
 
 _STEPS = ("union", "test", "common")
 
@@ -58,8 +61,10 @@ class NearestNeighborDetector(Detector):
             ``"common"`` (both are real).
         chunk_size: test cycles per distance block (memory / speed trade-off only).
         train_chunk_size: training cycles per distance block.
-        score_reduce: "sum" (default, the paper's distance) or "mean" (the distance per
-            compared step; see the module docstring).
+        score_reduce: "sum" (default, the paper's distance), "mean" (the distance per
+            compared step) or "window_max" (the worst window of the per-step distance to the
+            paper's neighbour; see the module docstring).
+        score_window_s: the window of ``"window_max"`` in seconds (2.0).
 
     Learned state: ``x_train_`` (M, T, S) float32 with 0 on padding, ``mask_train_`` (M, T).
     """
@@ -69,17 +74,21 @@ class NearestNeighborDetector(Detector):
     deterministic: ClassVar[bool] = True
     presets: ClassVar[dict[str, dict[str, Any]]] = {"quick": {}, "paper": {}}
 
-    def __init__(self, *, steps: str = "union", chunk_size: int = 64, train_chunk_size: int = 1024, score_reduce: str = "sum") -> None:
+    def __init__(
+        self, *, steps: str = "union", chunk_size: int = 64, train_chunk_size: int = 1024, score_reduce: str = "sum", score_window_s: float = 2.0
+    ) -> None:
         self.steps = steps
         self.chunk_size = chunk_size
         self.train_chunk_size = train_chunk_size
         self.score_reduce = score_reduce
+        self.score_window_s = score_window_s
 
     def _check_params(self) -> None:
         if self.steps not in _STEPS:
             raise ConfigError(f"1nn: steps must be one of {', '.join(_STEPS)}, got {self.steps!r}")
         self._require_at_least(1, "chunk_size", "train_chunk_size")
         check_score_reduce("1nn", str(self.score_reduce))
+        self._require_positive("score_window_s")
 
     # -- fit / score ----------------------------------------------------------------------------
     def fit(self, train: Episodes) -> NearestNeighborDetector:
@@ -112,7 +121,7 @@ class NearestNeighborDetector(Detector):
         flat_train = xt.reshape(m_train, -1)
         # per training cycle and step: sum_s |x_b[t, s]|, for the "test" correction
         abs_steps = xt.abs().sum(-1, dtype=torch.float64) if self.steps != "union" else None
-        per_step = self.score_reduce == "mean"
+        per_step = self.score_reduce == "mean"  # window_max: the paper's neighbour, scored below
         m_train_f = torch.from_numpy(self.mask_train_).to(torch.float64)
         q_abs = x.abs().sum(-1, dtype=torch.float64) if self.steps == "common" else None
         best_d = torch.full((n,), float("inf"), dtype=torch.float64)
@@ -144,7 +153,12 @@ class NearestNeighborDetector(Detector):
         return best_i.numpy(), best_d.clamp_min(0.0).numpy()
 
     def score(self, episodes: Episodes) -> np.ndarray:
-        """(N,) L1 distance to the nearest training cycle (per compared step with ``score_reduce="mean"``)."""
+        """(N,) L1 distance to the nearest training cycle (``score_reduce``: summed, per compared
+        step, or its worst window)."""
+        if self.score_reduce == "window_max":
+            steps = self.score_timesteps(episodes)
+            window = max(1, int(round(float(self.score_window_s) * float(self.hz_))))
+            return reduce_steps(steps, episodes.mask, "window_max", window)
         return self.neighbors(episodes)[1]
 
     def score_timesteps(self, episodes: Episodes) -> np.ndarray:
