@@ -1,0 +1,95 @@
+"""Which part of the simulator's normal variation costs the sequence methods most?
+
+Simulates a development set (simulator seed 1, default scale 0.3) with one nuisance source
+switched off at a time and prints 1-NN's and PCA's mean AUROC (paper settings) on each:
+
+- ``none``: simulator version 2 as it is;
+- ``noise``: no velocity-loop quantisation noise (``dynamics.VELOCITY_QUANT_GAIN = 0``);
+- ``drift``: nominal session conditions for every cycle (no thermal drift, no zero errors);
+- ``jitter``: no start jitter of the first move, the recorder's first row always at 0;
+- ``held``: no torque held at standstill;
+- ``play``: no lost motion and no torque-sensor hysteresis.
+
+    .venv/bin/python benchmarks/sim_ablation.py [--scale 0.3] [--off none,noise,drift,...]
+
+The patched constants live only in this process (the simulation runs with worker processes
+forked from it); nothing is written into the package.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from vorausad.benchmark.runner import run_benchmark
+from vorausad.data import load_voraus
+from vorausad.simulate import dataset as ds_mod
+from vorausad.simulate import cycle as cyc
+from vorausad.simulate import dynamics as dyn
+from vorausad.simulate import sensors as sen
+from vorausad.simulate import sessions as ses
+from vorausad.simulate import simulate_dataset
+
+OFF = ("none", "noise", "drift", "jitter", "held", "play")
+
+
+def switch_off(what: str) -> None:
+    """Patch the simulator's module constants so that source ``what`` is absent."""
+    if what == "noise":
+        dyn.VELOCITY_QUANT_GAIN = np.zeros(6)
+    elif what == "drift":
+        original = ses.session_conditions
+
+        def nominal(blocks, rng):  # type: ignore[no-untyped-def]
+            return [[ses.NOMINAL for _ in cycles] for cycles in original(blocks, rng)]
+
+        ds_mod.session_conditions = nominal
+    elif what == "jitter":
+        cyc.START_JITTER_S = 0.0
+        cyc.FIRST_STAMP_ZERO_P = 1.0
+    elif what == "held":
+        dyn.HELD_FRICTION = (0.0, 0.0)
+    elif what == "play":
+        sen.LOST_MOTION = np.zeros(6)
+        constants = dataclasses.replace(sen.robot_constants(), hysteresis_a=np.zeros(6), hysteresis_b=np.zeros(6))
+        sen.robot_constants = lambda: constants
+    elif what != "none":
+        raise SystemExit(f"error: unknown source '{what}'; choose from {', '.join(OFF)}")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--scale", type=float, default=0.3)
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--off", default=",".join(OFF))
+    args = ap.parse_args()
+    if args.seed == 0:
+        raise SystemExit("error: seed 0 is the benchmark's data; pick another seed")
+    import multiprocessing as mp
+
+    for what in args.off.split(","):
+        # a fresh process per variant, so that one variant's patches never reach the next
+        ctx = mp.get_context("fork")
+        proc = ctx.Process(target=_one, args=(what, args.scale, args.seed))
+        proc.start()
+        proc.join()
+
+
+def _one(what: str, scale: float, seed: int) -> None:
+    switch_off(what)
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "sim.parquet"
+        simulate_dataset(path, scale=scale, seed=seed, workers=2)
+        data = load_voraus(path)
+        outcome = run_benchmark(data, ["1nn", "pca"], preset="paper", n_seeds=1)
+    res = outcome.results
+    means = {m: 100 * res.summary(m).overall_mean for m in res.methods}
+    print(f"off: {what:<7} " + "  ".join(f"{m} {v:.1f}" for m, v in means.items()), flush=True)
+
+
+if __name__ == "__main__":
+    main()
