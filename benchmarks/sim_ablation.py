@@ -87,7 +87,7 @@ def _one(what: str, scale: float, seed: int) -> None:
         data = load_voraus(path)
         outcome = run_benchmark(data, ["1nn", "pca"], preset="paper", n_seeds=1)
     res = outcome.results
-    means = {m: 100 * res.summary(m).overall_mean for m in res.methods}
+    means = {m: 100 * res.summary(m).overall_mean for m in res.methods()}
     print(f"off: {what:<7} " + "  ".join(f"{m} {v:.1f}" for m, v in means.items()), flush=True)
 
 
