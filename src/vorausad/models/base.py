@@ -41,6 +41,9 @@ Model folder layout (no pickle anywhere, safe to load from strangers)::
                            "params": {...}, "signal_names": [...], "hz": float, "n_steps": int,
                            "state": {...JSON state...}, "vorausad_version": "..."}
     weights.safetensors   named float/int arrays (network weights, PCA components, ...)
+    calibration.json      optional, written by ``vorausad.deploy`` (``vorausad calibrate``): the
+                          alarm threshold (``threshold``, ``alpha``, ...); ``load`` sets
+                          ``threshold_`` / ``alpha_`` from it and ``predict`` uses them
 """
 
 from __future__ import annotations
@@ -66,6 +69,8 @@ MODEL_FORMAT = "vorausad-model"
 MODEL_FORMAT_VERSION = 1
 _CONFIG_FILE = "model.json"
 _WEIGHTS_FILE = "weights.safetensors"
+#: Written by ``vorausad.deploy.conformal`` next to the model; read here for ``predict``.
+CALIBRATION_FILE = "calibration.json"
 
 D = TypeVar("D", bound="Detector")
 
@@ -103,6 +108,17 @@ class Detector(ABC):
     def score_timesteps(self, episodes: Episodes) -> np.ndarray:
         """(N, T) float64 anomaly score per time step (0 on padding)."""
         raise NotImplementedError(f"{self.name} has no per-time-step score")
+
+    def predict(self, episodes: Episodes) -> np.ndarray:
+        """(N,) bool alarm per cycle: ``score > threshold_``.
+
+        ``threshold_`` comes from a calibration (``vorausad.deploy.conformal``; a loaded model
+        folder's ``calibration.json``); without one this is a ``ModelFileError``.
+        """
+        threshold = getattr(self, "threshold_", None)
+        if threshold is None:
+            raise ModelFileError(f"{self.name}: the model has no calibrated threshold; run `vorausad calibrate` first")
+        return np.asarray(self.score(episodes), dtype=np.float64) > float(threshold)
 
     # -- parameters -----------------------------------------------------------------------------
     @classmethod
@@ -269,7 +285,19 @@ class Detector(ABC):
             det._set_state(arrays, meta.get("state", {}))
         except (KeyError, ValueError, RuntimeError) as exc:
             raise ModelFileError(f"{path}: weights do not fit a {klass.name} model: {exc}") from None
+        det.threshold_, det.alpha_ = _read_threshold(Path(path) / CALIBRATION_FILE)
         return det  # type: ignore[return-value]
+
+
+def _read_threshold(path: Path) -> tuple[float | None, float | None]:
+    """(threshold, alpha) of a ``calibration.json`` (None, None where there is none)."""
+    if not path.is_file():
+        return None, None
+    try:
+        cal = json.loads(path.read_text())
+        return float(cal["threshold"]), float(cal["alpha"])
+    except (json.JSONDecodeError, UnicodeDecodeError, KeyError, TypeError, ValueError) as exc:
+        raise ModelFileError(f"{path} is corrupt: {exc}") from None
 
 
 def check_save_target(path: str | os.PathLike[str]) -> Path:

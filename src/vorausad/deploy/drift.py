@@ -1,0 +1,92 @@
+"""Recalibration for a new recording session from its first few normal cycles.
+
+A calibrated threshold holds for normals like the calibration ones; a cell that was powered on
+again (new sensor zeros, new current offsets) or runs at another temperature is not like them,
+and a 1 % threshold can flag most of its normal cycles. Two corrections, from the first ``k``
+cycles of the new session, which the engineer confirms as normal:
+
+* ``offsets``: the per-signal mean of those cycles' standardised rows is the session's offset
+  from the training data (whose standardised rows have mean 0 by construction); subtracting it
+  moves a zero error or a current offset back. In the model folder it becomes a shifted scaler
+  mean (``scaler.mean + offset * scaler.std``), so every later command uses it.
+* ``shift``: the threshold moves by the median score of those cycles minus the median
+  calibration score (a location shift of the normal score distribution).
+
+Neither is a conformal guarantee (``k`` is far below the ``1 / alpha`` cycles it would need); the
+false-alarm rates they give after ``k`` cycles are measured on the simulator's sessions by
+``benchmarks/drift_recalibration.py``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from vorausad.data.episodes import Episodes, Scaler
+from vorausad.deploy.conformal import Calibration
+from vorausad.errors import DataError
+from vorausad.models.base import Detector
+
+
+@dataclass(frozen=True)
+class Recalibration:
+    """What ``recalibrate`` found in a session's first cycles.
+
+    Attributes:
+        k: cycles used. offset: (S,) per-signal offset in standardised units (zeros without
+        ``offsets``). threshold: the new threshold. shift: new minus old threshold.
+    """
+
+    k: int
+    offset: np.ndarray
+    threshold: float
+    shift: float
+
+
+def session_offset(first: Episodes) -> np.ndarray:
+    """(S,) mean of the real standardised rows of ``first`` per signal."""
+    if len(first) == 0 or not first.mask.any():
+        raise DataError("recalibration needs at least one cycle with real rows")
+    rows = first.x[first.mask]  # (rows, S)
+    return rows.mean(axis=0, dtype=np.float64)
+
+
+def remove_offset(episodes: Episodes, offset: np.ndarray) -> Episodes:
+    """``episodes`` with ``offset`` (S,) subtracted from the real rows (padding stays 0)."""
+    x = episodes.x - offset.astype(np.float32)[None, None, :]
+    x[~episodes.mask] = 0.0
+    return replace(episodes, x=np.ascontiguousarray(x, dtype=np.float32))
+
+
+def recalibrate(detector: Detector, calibration: Calibration, first: Episodes, *, offsets: bool = True,
+                shift: bool = True) -> Recalibration:
+    """The session corrections from its first cycles ``first`` (normal, in recording order)."""
+    k = len(first)
+    if k == 0:
+        raise DataError("recalibration needs at least one normal cycle of the new session")
+    if first.anomaly.any():
+        raise DataError("the cycles used for recalibration must be normal")
+    offset = session_offset(first) if offsets else np.zeros(first.n_signals)
+    scored = remove_offset(first, offset) if offsets else first
+    delta = float(np.median(detector.score(scored)) - np.median(calibration.scores)) if shift else 0.0
+    return Recalibration(k, offset, calibration.threshold + delta, delta)
+
+
+def shifted_scaler(scaler: Scaler, offset: np.ndarray) -> Scaler:
+    """The scaler that standardises a session's raw rows with its offset removed."""
+    return Scaler(mean=scaler.mean + offset * scaler.std, std=scaler.std.copy(), signal_names=scaler.signal_names)
+
+
+def apply_recalibration(calibration: Calibration, rec: Recalibration, source: dict[str, object] | None = None) -> Calibration:
+    """A copy of ``calibration`` with the new threshold and a record of the recalibration.
+
+    The online threshold (if any) moves by the same shift.
+    """
+    online = None
+    if calibration.online is not None:
+        online = dict(calibration.online)
+        online["mu"] = [None if v is None else float(v) + rec.shift for v in online["mu"]]
+    record = {"k": rec.k, "shift": rec.shift, "threshold_before": calibration.threshold,
+              "offset": rec.offset.tolist(), **(source or {})}
+    return Calibration(calibration.alpha, rec.threshold, calibration.scores + rec.shift, dict(calibration.source), online, record)
