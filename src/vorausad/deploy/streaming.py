@@ -446,7 +446,7 @@ def _flow_trajectories(det: Detector, episodes: Episodes, delay: int) -> Traject
     stats = prefix_stats(steps, lengths, how, window)  # column p - 1: after p finalised steps
     n, t = steps.shape
     rows = np.arange(1, t + 1)[None, :]
-    p = rows - delay
+    p = np.broadcast_to(rows - delay, (n, t))
     live = np.full((n, t), np.nan)
     ok = (p >= 1) & (rows <= lengths[:, None])
     live[ok] = stats[np.nonzero(ok)[0], (p - 1)[ok]]
