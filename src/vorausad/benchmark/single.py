@@ -5,7 +5,8 @@ plus ``scaler.json``: the training file's per-signal mean / std. Scoring another
 re-standardises that file's cycles with the model's statistics, so the numbers do not depend on
 the other file's own train split.
 
-Scores CSV columns: ``sample,split,anomaly,category,category_name,score``.
+Scores CSV columns: ``sample,split,anomaly,category,category_name,score``, and ``alarm``
+(score above the calibrated threshold, ``vorausad calibrate``) where the model is calibrated.
 """
 
 from __future__ import annotations
@@ -87,6 +88,23 @@ def load_model(folder: str | os.PathLike[str]) -> tuple[Detector, Scaler | None,
     return det, scaler, dict(payload.get("trained_on", {}))
 
 
+def update_scaler(folder: str | os.PathLike[str], scaler: Scaler) -> Path:
+    """Replace the scaler in a model folder's ``scaler.json`` (atomically), keeping the training info
+    and the previous scaler (``previous_scaler``), e.g. after a session recalibration."""
+    path = Path(folder) / SCALER_FILE
+    if not path.is_file():
+        raise ModelFileError(f"{folder} has no {SCALER_FILE}")
+    try:
+        payload = json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise ModelFileError(f"{path} is corrupt: {exc}") from None
+    payload.setdefault("previous_scaler", payload.get("scaler"))
+    payload["scaler"] = scaler.to_json()
+    with atomic_path(path) as tmp:
+        tmp.write_text(json.dumps(payload, indent=2, default=str))
+    return path
+
+
 def restandardise(episodes: Episodes, current: Scaler, target: Scaler) -> Episodes:
     """Undo ``current``'s standardisation and apply ``target``'s (padding stays 0)."""
     if current.signal_names != episodes.signal_names:
@@ -118,12 +136,14 @@ def prepare_for_model(detector: Detector, dataset: Dataset, scaler: Scaler | Non
 def score_rows(detector: Detector, dataset: Dataset) -> list[dict[str, Any]]:
     """Per-cycle scores of both splits, as rows of the scores CSV."""
     rows: list[dict[str, Any]] = []
+    threshold = getattr(detector, "threshold_", None)
     for split, ep in (("train", dataset.train), ("test", dataset.test)):
         if len(ep) == 0:
             continue
         scores = np.asarray(detector.score(ep), dtype=np.float64)
         for i in range(len(ep)):
-            rows.append({
+            alarm = {} if threshold is None else {"alarm": bool(scores[i] > threshold)}
+            rows.append({**alarm,
                 "sample": int(ep.sample_id[i]),
                 "split": split,
                 "anomaly": bool(ep.anomaly[i]),
@@ -137,8 +157,9 @@ def score_rows(detector: Detector, dataset: Dataset) -> list[dict[str, Any]]:
 def write_scores(rows: list[dict[str, Any]], path: str | os.PathLike[str]) -> Path:
     """Write the scores CSV atomically (an interrupted run leaves no half-written file)."""
     out = Path(path)
+    fields = list(SCORE_COLUMNS) + (["alarm"] if rows and "alarm" in rows[0] else [])  # calibrated models
     with atomic_path(out) as tmp, tmp.open("w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=list(SCORE_COLUMNS))
+        w = csv.DictWriter(fh, fieldnames=fields)
         w.writeheader()
         for r in rows:
             w.writerow({**r, "score": repr(r["score"])})

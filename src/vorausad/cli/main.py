@@ -34,6 +34,11 @@ def _register() -> None:
     for command in models_cmd.COMMANDS:
         cli.add_command(command)
 
+    from vorausad.cli import deploy as deploy_cmd
+
+    for command in deploy_cmd.COMMANDS:
+        cli.add_command(command)
+
 
 _register()
 
