@@ -272,15 +272,15 @@ class _Conv:
             if src.final:
                 out.final = True
             return
-        tau = np.arange(out.n, ready)
+        b = ready - out.n
         if self.k == 1:
-            cols = src.buf[:, out.n : ready]
+            cols = src.buf[:, out.n : ready] if self.rows is None else src.buf[self.rows, out.n : ready]
         else:
-            idx = np.clip(tau[None, :] + self.offsets[:, None], 0, src.n - 1)  # (k, B): replicate padding
-            cols = src.buf[:, idx.ravel()]  # (C_all, k * B)
-        if self.rows is not None:
-            cols = cols[self.rows]
-        cols = cols.reshape(-1, len(tau))  # (C * k, B), c-major as the weight
+            idx = (np.arange(out.n, ready)[None, :] + self.offsets[:, None]).ravel()  # (k * B,), c-major below
+            if out.n < self.left or ready + self.right > src.n:  # replicate padding at either end
+                idx = np.clip(idx, 0, src.n - 1)
+            cols = src.buf[:, idx] if self.rows is None else src.buf[self.rows[:, None], idx[None, :]]
+            cols = cols.reshape(-1, b)  # (C * k, B), c-major as the weight
         y = self.w @ cols + self.b
         if self.relu:
             np.maximum(y, 0.0, out=y)

@@ -1,0 +1,171 @@
+"""Calibrated alarms on the simulated set: false alarms per normal setting, recall per category,
+and (for detectors that stream) online alarms with their time to detect.
+
+    python benchmarks/deploy_calibration.py --method pca [--preset paper] [--scale 1.0] [--sim-seed 0]
+        [--alphas 0.01,0.05] [--holdout 0.2] [--seed 0] [--train-fraction 1.0] [--threads 1] [--out DIR]
+
+The cached simulated file of ``--scale`` / ``--sim-seed`` (generated when missing). A seeded
+``--holdout`` share of the training normals (after ``--train-fraction``, a seeded subset) is
+held out, the detector is fitted on the rest, and its thresholds at each alpha come from the
+held-out scores by split conformal prediction (``vorausad.deploy.conformal``). Reported on the
+test split, which nothing was chosen on: the false-alarm rate on the test normals per normal
+setting (PRE_B, BETWEEN_A/B/C: later recording sessions, so the guarantee does not cover them;
+see ``deploy.drift``) and the recall per anomaly category. For 1-NN and MVT-Flow also the online
+alarms (``deploy.online``: threshold per elapsed time, 30 % of the held-out cycles for its shape):
+their false-alarm rate, recall, and the time from the ground-truth onset (the file's events) to
+the first online alarm, median and interquartile range over the detected anomalies with an
+onset (a negative time = an alarm before the onset). ``--out`` gets ``calibration.md`` and
+``calibration.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from bench_online_latency import cpu_name
+from vorausad import schema
+from vorausad._io import atomic_write_text
+from vorausad.benchmark.single import build_detector
+from vorausad.data import load_voraus
+from vorausad.deploy.calibrate import has_online, online_threshold
+from vorausad.deploy.conformal import conformal_threshold, holdout_calibrate
+from vorausad.deploy.online import detection_times
+from vorausad.deploy.streaming import trajectories
+from vorausad.evaluate import category_label, row_order
+from vorausad.simulate import default_dataset
+
+
+def pct(x: float) -> str:
+    return "-" if not np.isfinite(x) else f"{100 * x:.1f}"
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--method", default="pca")
+    ap.add_argument("--preset", default="paper", choices=["quick", "paper"])
+    ap.add_argument("--data", default=None, help="official-layout file (default: the cached simulated one)")
+    ap.add_argument("--scale", type=float, default=1.0)
+    ap.add_argument("--sim-seed", type=int, default=0)
+    ap.add_argument("--alphas", default="0.01,0.05")
+    ap.add_argument("--holdout", type=float, default=0.2)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--train-fraction", type=float, default=1.0)
+    ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--no-online", action="store_true")
+    ap.add_argument("--out", default=None)
+    args = ap.parse_args()
+    torch.set_num_threads(args.threads)
+    alphas = [float(a) for a in args.alphas.split(",")]
+    path = Path(args.data) if args.data else default_dataset(scale=args.scale, hz=100, seed=args.sim_seed)
+    t0 = time.perf_counter()
+    ds = load_voraus(path, with_events=True, train_fraction=args.train_fraction, seed=args.seed)
+    det, divider = build_detector(args.method, preset=args.preset)
+    if divider != 1:
+        raise SystemExit("error: detectors at a reduced rate are not covered by this script")
+    fresh, cal, held = holdout_calibrate(det, ds.train, min(alphas), fraction=args.holdout, seed=args.seed)
+    fit_s = time.perf_counter() - t0
+    test = ds.test
+    scores = fresh.score(test)
+    names = dict(test.category_names)
+    normal_settings = [s for s in schema.NORMAL_TEST_SETTINGS if (test.variant[test.normal] == s).any()]
+    cats = row_order(int(c) for c in np.unique(test.category[test.anomaly]))
+    online_on = has_online(fresh) and not args.no_online
+    result: dict = {"data": str(path), "method": args.method, "preset": args.preset, "holdout": args.holdout,
+                    "seed": args.seed, "train_fraction": args.train_fraction, "n_fit": int(len(ds.train) - len(held)),
+                    "n_calibration": int(len(held)), "n_test_normal": int(test.normal.sum()),
+                    "n_test_anomalous": int(test.anomaly.sum()), "cpu": cpu_name(), "threads": args.threads, "alphas": {}}
+    traj_test = traj_held = None
+    if online_on:
+        traj_held = trajectories(fresh, held)
+        traj_test = trajectories(fresh, test)
+    for a in alphas:
+        thr = conformal_threshold(cal.scores, a)
+        alarm = scores > thr
+        entry: dict = {"threshold": thr,
+                       "fpr": {schema.SETTINGS[s]: float(alarm[test.normal & (test.variant == s)].mean()) for s in normal_settings},
+                       "fpr_all": float(alarm[test.normal].mean()),
+                       "recall": {category_label(c, names): float(alarm[test.category == c].mean()) for c in cats},
+                       "recall_all": float(alarm[test.anomaly].mean())}
+        if online_on:
+            assert traj_held is not None and traj_test is not None
+            try:
+                on = online_threshold(fresh, held, a, seed=args.seed)
+            except Exception as exc:  # too few held-out cycles for this alpha
+                entry["online"] = {"skipped": str(exc)}
+            else:
+                times = detection_times(on, traj_test, test.onset, scores, thr)
+                oa = times.online_alarm
+                ttd = {}
+                for c in cats:
+                    sel = (test.category == c) & oa & np.isfinite(times.delay_s)
+                    d = times.delay_s[sel]
+                    ttd[category_label(c, names)] = {
+                        "n": int(sel.sum()), "online_recall": float(oa[test.category == c].mean()),
+                        "median_s": float(np.median(d)) if d.size else float("nan"),
+                        "q25_s": float(np.percentile(d, 25)) if d.size else float("nan"),
+                        "q75_s": float(np.percentile(d, 75)) if d.size else float("nan"),
+                        "before_onset": float((d < 0).mean()) if d.size else float("nan")}
+                entry["online"] = {
+                    "delay_rows": on.delay, "n_shape": on.n_shape, "n_conformal": on.n_conformal,
+                    "fpr": {schema.SETTINGS[s]: float(oa[test.normal & (test.variant == s)].mean()) for s in normal_settings},
+                    "fpr_all": float(oa[test.normal].mean()), "recall_all": float(oa[test.anomaly].mean()),
+                    "held_out_fpr": float((on.alarm_step(traj_held) >= 0).mean()), "time_to_detect": ttd}
+        result["alphas"][str(a)] = entry
+    result["seconds"] = time.perf_counter() - t0
+    result["fit_seconds"] = fit_s
+    md = report(result, normal_settings, cats, names)
+    print(md)
+    if args.out:
+        out = Path(args.out)
+        atomic_write_text(out / "calibration.json", json.dumps(result, indent=1))
+        atomic_write_text(out / "calibration.md", md)
+
+
+def report(r: dict, settings: list[int], cats: list[int], names: dict) -> str:
+    alphas = list(r["alphas"])
+    lines = [f"# Calibrated alarms: {r['method']} ({r['preset']} preset) on {Path(r['data']).name}", "",
+             f"fitted on {r['n_fit']} training normals, calibrated on {r['n_calibration']} held-out ones "
+             f"(seed {r['seed']}, train fraction {r['train_fraction']:g}); test: {r['n_test_normal']} normals, "
+             f"{r['n_test_anomalous']} anomalies; {r['cpu']}, {r['threads']} thread(s), {r['seconds']:.0f} s", "",
+             "| | " + " | ".join(f"alpha {100 * float(a):g} %" for a in alphas) + " |",
+             "|---|" + "---:|" * len(alphas)]
+    for s in settings:
+        n = schema.SETTINGS[s]
+        lines.append(f"| false alarms {n} % | " + " | ".join(pct(r["alphas"][a]["fpr"][n]) for a in alphas) + " |")
+    lines.append("| **false alarms, all test normals %** | " + " | ".join(pct(r["alphas"][a]["fpr_all"]) for a in alphas) + " |")
+    for c in cats:
+        lab = category_label(c, names)
+        lines.append(f"| recall {lab} % | " + " | ".join(pct(r["alphas"][a]["recall"][lab]) for a in alphas) + " |")
+    lines.append("| **recall, all anomalies %** | " + " | ".join(pct(r["alphas"][a]["recall_all"]) for a in alphas) + " |")
+    for a in alphas:
+        on = r["alphas"][a].get("online")
+        if not on:
+            continue
+        lines += ["", f"## Online alarms at alpha {100 * float(a):g} %", ""]
+        if "skipped" in on:
+            lines.append(f"skipped: {on['skipped']}")
+            continue
+        lines += [f"look-ahead {on['delay_rows']} rows; threshold shape from {on['n_shape']}, quantile from "
+                  f"{on['n_conformal']} held-out cycles; online false alarms: held-out training normals "
+                  f"{pct(on['held_out_fpr'])} %, test normals {pct(on['fpr_all'])} % ("
+                  + ", ".join(f"{k} {pct(v)} %" for k, v in on["fpr"].items()) + ")", "",
+                  "| category | whole-cycle recall % | online recall % | time to detect, median s | IQR s | alarms before onset % |",
+                  "|---|---:|---:|---:|---:|---:|"]
+        for c in cats:
+            lab = category_label(c, names)
+            t = on["time_to_detect"][lab]
+            iqr = "-" if not np.isfinite(t["q25_s"]) else f"{t['q25_s']:.2f} - {t['q75_s']:.2f}"
+            med = "-" if not np.isfinite(t["median_s"]) else f"{t['median_s']:.2f}"
+            lines.append(f"| {lab} | {pct(r['alphas'][a]['recall'][lab])} | {pct(t['online_recall'])} | {med} | {iqr} | {pct(t['before_onset'])} |")
+        lines.append(f"| **all** | {pct(r['alphas'][a]['recall_all'])} | {pct(on['recall_all'])} | | | |")
+    return "\n".join(lines) + "\n"
+
+
+if __name__ == "__main__":
+    main()
