@@ -13,8 +13,9 @@ setting (PRE_B, BETWEEN_A/B/C: later recording sessions, so the guarantee does n
 see ``deploy.drift``) and the recall per anomaly category. For 1-NN and MVT-Flow also the online
 alarms (``deploy.online``: threshold per elapsed time, 30 % of the held-out cycles for its shape):
 their false-alarm rate, recall, and the time from the ground-truth onset (the file's events) to
-the first online alarm, median and interquartile range over the detected anomalies with an
-onset (a negative time = an alarm before the onset). ``--out`` gets ``calibration.md`` and
+the first online alarm, median and interquartile range over the detected anomalies (a
+negative time = an alarm before the onset; anomalies of the whole cycle, whose onset is null in
+the file, count from the cycle's first row). ``--out`` gets ``calibration.md`` and
 ``calibration.json``.
 """
 
@@ -84,6 +85,7 @@ def main() -> None:
     if online_on:
         traj_held = trajectories(fresh, held)
         traj_test = trajectories(fresh, test)
+        result["auroc_online"] = auroc_over_time(traj_test, test, fresh.hz_)
     for a in alphas:
         thr = conformal_threshold(cal.scores, a)
         alarm = scores > thr
@@ -99,7 +101,9 @@ def main() -> None:
             except Exception as exc:  # too few held-out cycles for this alpha
                 entry["online"] = {"skipped": str(exc)}
             else:
-                times = detection_times(on, traj_test, test.onset, scores, thr)
+                # onset null = an anomaly of the whole cycle (friction, weight, ...): present from row 1
+                onset = np.where(test.anomaly & ~np.isfinite(test.onset), 0.0, test.onset)
+                times = detection_times(on, traj_test, onset, scores, thr)
                 oa = times.online_alarm
                 ttd = {}
                 for c in cats:
@@ -127,6 +131,22 @@ def main() -> None:
         atomic_write_text(out / "calibration.md", md)
 
 
+def auroc_over_time(tr, test, hz: float) -> dict[str, float]:
+    """Mean per-category AUROC of the online score after 2.5, 5 and 7.5 s (a cycle that has
+    ended by then counts with its final score) and at the cycles' ends."""
+    from vorausad.evaluate.auroc import per_category_auroc
+
+    out = {}
+    for sec in (2.5, 5.0, 7.5):
+        col = int(round(sec * hz)) - 1
+        live = tr.live[:, min(col, tr.live.shape[1] - 1)]
+        s = np.where(tr.lengths - 1 <= col, tr.final, live)
+        ok = np.isfinite(s)
+        out[f"{sec:g} s"] = float(per_category_auroc(s[ok], test.anomaly[ok], test.category[ok]).mean)
+    out["end"] = float(per_category_auroc(tr.final, test.anomaly, test.category).mean)
+    return out
+
+
 def report(r: dict, settings: list[int], cats: list[int], names: dict) -> str:
     alphas = list(r["alphas"])
     lines = [f"# Calibrated alarms: {r['method']} ({r['preset']} preset) on {Path(r['data']).name}", "",
@@ -143,6 +163,9 @@ def report(r: dict, settings: list[int], cats: list[int], names: dict) -> str:
         lab = category_label(c, names)
         lines.append(f"| recall {lab} % | " + " | ".join(pct(r["alphas"][a]["recall"][lab]) for a in alphas) + " |")
     lines.append("| **recall, all anomalies %** | " + " | ".join(pct(r["alphas"][a]["recall_all"]) for a in alphas) + " |")
+    if "auroc_online" in r:
+        lines += ["", "Mean AUROC % of the online score after " + ", ".join(
+            f"{k}: {100 * v:.1f}" for k, v in r["auroc_online"].items()) + " (end = the whole-cycle score)"]
     for a in alphas:
         on = r["alphas"][a].get("online")
         if not on:
