@@ -28,8 +28,8 @@ from pathlib import Path
 
 import numpy as np
 import torch
-
 from bench_online_latency import cpu_name
+
 from vorausad import schema
 from vorausad._io import atomic_write_text
 from vorausad.benchmark.single import build_detector
@@ -79,7 +79,7 @@ def main() -> None:
     online_on = has_online(fresh) and not args.no_online
     result: dict = {"data": str(path), "method": args.method, "preset": args.preset, "holdout": args.holdout,
                     "seed": args.seed, "train_fraction": args.train_fraction, "n_fit": int(len(ds.train) - len(held)),
-                    "n_calibration": int(len(held)), "n_test_normal": int(test.normal.sum()),
+                    "n_calibration": len(held), "n_test_normal": int(test.normal.sum()),
                     "n_test_anomalous": int(test.anomaly.sum()), "cpu": cpu_name(), "threads": args.threads, "alphas": {}}
     traj_test = traj_held = None
     if online_on:

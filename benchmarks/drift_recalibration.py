@@ -29,8 +29,8 @@ from pathlib import Path
 
 import numpy as np
 import torch
-
 from bench_online_latency import cpu_name
+
 from vorausad._io import atomic_write_text
 from vorausad.benchmark.single import build_detector
 from vorausad.data import load_voraus

@@ -6,12 +6,17 @@ import json
 
 import numpy as np
 from click.testing import CliRunner
-
 from conftest import write_official_parquet
+
 from vorausad.cli.main import cli
 from vorausad.data.episodes import Scaler
 from vorausad.deploy.conformal import Calibration, apply
-from vorausad.deploy.drift import recalibrate, remove_offset, session_offset, shifted_scaler
+from vorausad.deploy.drift import (
+    recalibrate,
+    remove_offset,
+    session_offset,
+    shifted_scaler,
+)
 from vorausad.deploy.monitor import CycleMonitor
 from vorausad.models.knn import NearestNeighborDetector
 from vorausad.models.pca import PCADetector

@@ -7,15 +7,15 @@ import json
 import socket
 import threading
 import time
-from datetime import datetime, timedelta, timezone
+from datetime import UTC, datetime, timedelta
 from pathlib import Path
 
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
 from click.testing import CliRunner
-
 from conftest import write_official_parquet
+
 from vorausad.cli.main import cli
 
 asyncua = pytest.importorskip("asyncua")
@@ -114,7 +114,7 @@ class Cell:
         self.thread = threading.Thread(target=self.loop.run_forever, daemon=True)
         self.thread.start()
         self.server = None
-        self.stamp = datetime(2026, 1, 1, tzinfo=timezone.utc)
+        self.stamp = datetime(2026, 1, 1, tzinfo=UTC)
 
     def call(self, coro, timeout: float = 30.0):
         return asyncio.run_coroutine_threadsafe(coro, self.loop).result(timeout)

@@ -8,8 +8,17 @@ import pytest
 import torch
 
 from vorausad.deploy.calibrate import calibrate
-from vorausad.deploy.online import OnlineThreshold, detection_times, fit_online_threshold
-from vorausad.deploy.streaming import PrefixReducer, prefix_stats, stream_scorer, trajectories
+from vorausad.deploy.online import (
+    OnlineThreshold,
+    detection_times,
+    fit_online_threshold,
+)
+from vorausad.deploy.streaming import (
+    PrefixReducer,
+    prefix_stats,
+    stream_scorer,
+    trajectories,
+)
 from vorausad.errors import ConfigError
 from vorausad.models.base import reduce_steps
 from vorausad.models.knn import NearestNeighborDetector

@@ -203,7 +203,7 @@ def holdout_calibrate(
     held = train[cal_idx]
     cal = Calibration.from_scores(
         fresh.score(held), alpha,
-        {"kind": "holdout", "fraction": float(fraction), "seed": int(seed), "n_fit": int(len(fit_idx))},
+        {"kind": "holdout", "fraction": float(fraction), "seed": int(seed), "n_fit": len(fit_idx)},
     )
     return apply(fresh, cal), cal, held
 

@@ -182,7 +182,7 @@ async def monitor_opcua(url: str, node_map: NodeMap, monitor: CycleMonitor, emit
         assembler = RowAssembler(len(node_map.signals), on_row)
         try:
             await client.connect()
-        except (OSError, asyncio.TimeoutError, ua.UaError) as exc:
+        except (TimeoutError, OSError, ua.UaError) as exc:
             if first:
                 raise DataError(f"cannot connect to {url}: {exc or type(exc).__name__}") from None
             await asyncio.sleep(reconnect_s)
@@ -195,7 +195,7 @@ async def monitor_opcua(url: str, node_map: NodeMap, monitor: CycleMonitor, emit
             await _check_nodes(client, nodes, names, url)
             index = {n.nodeid.to_string(): i for i, n in enumerate(nodes)}
             sub = await client.create_subscription(publish_ms, _Handler(index, assembler))
-            await sub.subscribe_data_change(nodes, queuesize=queue, sampling_interval=0.0)
+            await sub.subscribe_data_change(nodes, queuesize=queue, sampling_interval=0.0)  # type: ignore[call-overload]
             if not first:
                 counters["reconnects"] += 1
                 emit({"event": "reconnected", "url": url, "reconnects": counters["reconnects"]})
@@ -208,7 +208,7 @@ async def monitor_opcua(url: str, node_map: NodeMap, monitor: CycleMonitor, emit
                 await asyncio.wait_for(client.nodes.server_state.read_value(), timeout=timeout_s)
         except DataError:
             raise
-        except (OSError, ConnectionError, asyncio.TimeoutError, ua.UaError) as exc:
+        except (TimeoutError, OSError, ConnectionError, ua.UaError) as exc:
             if first:
                 raise DataError(f"lost {url} while subscribing: {exc or type(exc).__name__}") from None
             assembler.drop()

@@ -64,7 +64,7 @@ class Trajectories:
         return int(self.live.shape[0])
 
     def __getitem__(self, index: object) -> Trajectories:
-        return Trajectories(self.live[index], self.final[index], self.lengths[index])  # type: ignore[index]
+        return Trajectories(self.live[index], self.final[index], self.lengths[index])  # type: ignore[call-overload]
 
 
 class StreamScorer(Protocol):
@@ -367,7 +367,8 @@ class MVTFlowStream:
     def _subnet(self, subnet: object, src: _Lazy, rows: np.ndarray, capacity: int) -> tuple[_Lazy, int]:
         convs = list(subnet.convs)  # type: ignore[attr-defined]
         ahead = 0
-        lazy, sel = src, rows
+        lazy: _Lazy = src
+        sel: np.ndarray | None = rows
         for i, conv in enumerate(convs):
             w = conv.weight.detach().float().numpy()
             b = conv.bias.detach().float().numpy()
