@@ -81,7 +81,9 @@ def shifted_scaler(scaler: Scaler, offset: np.ndarray) -> Scaler:
 def apply_recalibration(calibration: Calibration, rec: Recalibration, source: dict[str, object] | None = None) -> Calibration:
     """A copy of ``calibration`` with the new threshold and a record of the recalibration.
 
-    The online threshold (if any) moves by the same shift.
+    The online threshold (if any) moves by the same shift at every elapsed time: exact for a
+    location shift of the per-step score (the flow's window), conservative early in the cycle
+    for the growing prefix distance of 1-NN (whose drift accumulates over the cycle).
     """
     online = None
     if calibration.online is not None:

@@ -117,6 +117,8 @@ class RowAssembler:
     def _emit(self, stamp: Any, vals: list[Any]) -> None:
         self.last_emitted = stamp
         cycle = vals[0] if vals[0] is not None else self.last_cycle
+        if isinstance(cycle, float) and cycle.is_integer():
+            cycle = int(cycle)  # a counter published as a Double
         self.last_cycle = cycle
         row = np.array([math.nan if v is None else _number(v) for v in vals[1:]], dtype=np.float64)
         self.on_row(cycle, row)
