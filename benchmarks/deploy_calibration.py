@@ -24,6 +24,7 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -35,11 +36,13 @@ from vorausad._io import atomic_write_text
 from vorausad.benchmark.single import build_detector
 from vorausad.data import load_voraus
 from vorausad.deploy.calibrate import has_online, online_threshold
-from vorausad.deploy.conformal import conformal_threshold, holdout_calibrate
-from vorausad.deploy.online import detection_times
+from vorausad.deploy.conformal import Calibration, holdout_calibrate, holdout_split
+from vorausad.deploy.drift import recalibrate, remove_offset
+from vorausad.deploy.online import DetectionTimes, detection_times
 from vorausad.deploy.streaming import trajectories
 from vorausad.evaluate import category_label, row_order
-from vorausad.simulate import default_dataset
+from vorausad.models.base import Detector
+from vorausad.simulate import default_dataset, plan_cycles
 
 
 def pct(x: float) -> str:
@@ -59,6 +62,10 @@ def main() -> None:
     ap.add_argument("--train-fraction", type=float, default=1.0)
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--no-online", action="store_true")
+    ap.add_argument("--recalibrate-day", type=int, default=0, metavar="K",
+                    help="recalibrate each test day from the first K cycles of its first normal session "
+                         "(deploy.drift, offsets + shift) and evaluate the day's later cycles")
+    ap.add_argument("--model-dir", default=None, help="save the fitted model here, or reuse the one saved there")
     ap.add_argument("--out", default=None)
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
@@ -69,7 +76,15 @@ def main() -> None:
     det, divider = build_detector(args.method, preset=args.preset)
     if divider != 1:
         raise SystemExit("error: detectors at a reduced rate are not covered by this script")
-    fresh, cal, held = holdout_calibrate(det, ds.train, min(alphas), fraction=args.holdout, seed=args.seed)
+    if args.model_dir and (Path(args.model_dir) / "model.json").is_file():  # the same split, the saved fit
+        fresh = Detector.load(args.model_dir)
+        _, cal_idx = holdout_split(len(ds.train), args.holdout, args.seed)
+        held = ds.train[cal_idx]
+        cal = Calibration.from_scores(fresh.score(held), min(alphas))
+    else:
+        fresh, cal, held = holdout_calibrate(det, ds.train, min(alphas), fraction=args.holdout, seed=args.seed)
+        if args.model_dir:
+            fresh.save(args.model_dir)
     fit_s = time.perf_counter() - t0
     test = ds.test
     scores = fresh.score(test)
@@ -86,41 +101,41 @@ def main() -> None:
         traj_held = trajectories(fresh, held)
         traj_test = trajectories(fresh, test)
         result["auroc_online"] = auroc_over_time(traj_test, test, fresh.hz_)
+    days = day_plan(test, args) if args.recalibrate_day else None
+    if days is not None:
+        result["recalibrate_day"] = args.recalibrate_day
+        result["n_test_normal"] = int(sum(test.normal[ev].sum() for _, ev in days))
+        result["n_test_anomalous"] = int(sum(test.anomaly[ev].sum() for _, ev in days))
     for a in alphas:
-        thr = conformal_threshold(cal.scores, a)
-        alarm = scores > thr
-        entry: dict = {"threshold": thr,
-                       "fpr": {schema.SETTINGS[s]: float(alarm[test.normal & (test.variant == s)].mean()) for s in normal_settings},
-                       "fpr_all": float(alarm[test.normal].mean()),
-                       "recall": {category_label(c, names): float(alarm[test.category == c].mean()) for c in cats},
-                       "recall_all": float(alarm[test.anomaly].mean())}
+        cal_a = Calibration.from_scores(cal.scores, a)
+        on = None
         if online_on:
-            assert traj_held is not None and traj_test is not None
             try:
                 on = online_threshold(fresh, held, a, seed=args.seed)
             except Exception as exc:  # too few held-out cycles for this alpha
-                entry["online"] = {"skipped": str(exc)}
-            else:
-                # onset null = an anomaly of the whole cycle (friction, weight, ...): present from row 1
-                onset = np.where(test.anomaly & ~np.isfinite(test.onset), 0.0, test.onset)
-                times = detection_times(on, traj_test, onset, scores, thr)
-                oa = times.online_alarm
-                ttd = {}
-                for c in cats:
-                    sel = (test.category == c) & oa & np.isfinite(times.delay_s)
-                    d = times.delay_s[sel]
-                    ttd[category_label(c, names)] = {
-                        "n": int(sel.sum()), "online_recall": float(oa[test.category == c].mean()),
-                        "median_s": float(np.median(d)) if d.size else float("nan"),
-                        "q25_s": float(np.percentile(d, 25)) if d.size else float("nan"),
-                        "q75_s": float(np.percentile(d, 75)) if d.size else float("nan"),
-                        "before_onset": float((d < 0).mean()) if d.size else float("nan")}
-                entry["online"] = {
-                    "delay_rows": on.delay, "n_shape": on.n_shape, "n_conformal": on.n_conformal,
-                    "fpr": {schema.SETTINGS[s]: float(oa[test.normal & (test.variant == s)].mean()) for s in normal_settings},
-                    "fpr_all": float(oa[test.normal].mean()), "recall_all": float(oa[test.anomaly].mean()),
-                    "held_out_fpr": float((on.alarm_step(traj_held) >= 0).mean()), "time_to_detect": ttd}
-        result["alphas"][str(a)] = entry
+                result["alphas"][str(a)] = {"online": {"skipped": str(exc)}}
+        # onset null = an anomaly of the whole cycle (friction, weight, ...): present from row 1
+        onset = np.where(test.anomaly & ~np.isfinite(test.onset), 0.0, test.onset)
+        if days is None:
+            idx = np.arange(len(test))
+            alarm = scores > cal_a.threshold
+            times = None if on is None else detection_times(on, traj_test, onset, scores, cal_a.threshold)
+        else:
+            parts = []
+            for first, ev in days:
+                rec = recalibrate(fresh, cal_a, test[first])
+                fixed = remove_offset(test[ev], rec.offset)
+                sc = fresh.score(fixed)
+                t = None
+                if on is not None:
+                    on_d = replace(on, mu=on.mu + rec.shift)
+                    t = detection_times(on_d, trajectories(fresh, fixed), onset[ev], sc, rec.threshold)
+                parts.append((ev, sc > rec.threshold, t))
+            idx = np.concatenate([p[0] for p in parts])
+            alarm = np.concatenate([p[1] for p in parts])
+            times = None if on is None else DetectionTimes(*(np.concatenate([getattr(p[2], f) for p in parts])
+                                                             for f in ("alarm_s", "delay_s", "online_alarm", "whole_alarm")))
+        result["alphas"][str(a)] = summarise(test[idx], alarm, cal_a.threshold, times, on, traj_held, normal_settings, cats, names)
     result["seconds"] = time.perf_counter() - t0
     result["fit_seconds"] = fit_s
     md = report(result, normal_settings, cats, names)
@@ -129,6 +144,54 @@ def main() -> None:
         out = Path(args.out)
         atomic_write_text(out / "calibration.json", json.dumps(result, indent=1))
         atomic_write_text(out / "calibration.md", md)
+
+
+def summarise(test, alarm, thr, times, on, traj_held, settings, cats, names) -> dict:
+    """False alarms per normal setting and recall per category (whole cycle and online) of ``test``."""
+    entry: dict = {"threshold": thr,
+                   "fpr": {schema.SETTINGS[s]: float(alarm[test.normal & (test.variant == s)].mean()) for s in settings},
+                   "fpr_all": float(alarm[test.normal].mean()),
+                   "recall": {category_label(c, names): float(alarm[test.category == c].mean()) for c in cats},
+                   "recall_all": float(alarm[test.anomaly].mean())}
+    if times is None or on is None:
+        return entry
+    oa = times.online_alarm
+    ttd = {}
+    for c in cats:
+        sel = (test.category == c) & oa & np.isfinite(times.delay_s)
+        d = times.delay_s[sel]
+        ttd[category_label(c, names)] = {
+            "n": int(sel.sum()), "online_recall": float(oa[test.category == c].mean()),
+            "median_s": float(np.median(d)) if d.size else float("nan"),
+            "q25_s": float(np.percentile(d, 25)) if d.size else float("nan"),
+            "q75_s": float(np.percentile(d, 75)) if d.size else float("nan"),
+            "before_onset": float((d < 0).mean()) if d.size else float("nan")}
+    entry["online"] = {
+        "delay_rows": on.delay, "n_shape": on.n_shape, "n_conformal": on.n_conformal,
+        "fpr": {schema.SETTINGS[s]: float(oa[test.normal & (test.variant == s)].mean()) for s in settings},
+        "fpr_all": float(oa[test.normal].mean()), "recall_all": float(oa[test.anomaly].mean()),
+        "held_out_fpr": float((on.alarm_step(traj_held) >= 0).mean()), "time_to_detect": ttd}
+    return entry
+
+
+def day_plan(test, args) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Per test day: (the first ``--recalibrate-day`` cycles of its first normal session, the
+    day's cycles recorded after them), from the file's recording plan (``simulate.plan_cycles``)."""
+    plan = {sp.sample: sp for sp in plan_cycles(args.scale, hz=100, seed=args.sim_seed)}
+    order = np.array([plan[int(s)].order for s in test.sample_id])
+    block = np.array([plan[int(s)].conditions.block for s in test.sample_id])
+    day = np.array([plan[int(s)].conditions.day for s in test.sample_id])
+    out = []
+    for d in np.unique(day):
+        normal = np.flatnonzero((day == d) & test.normal)
+        if normal.size == 0:
+            continue
+        first_block = block[normal[np.argmin(order[normal])]]
+        sess = normal[block[normal] == first_block]
+        sess = sess[np.argsort(order[sess])][: args.recalibrate_day]
+        ev = np.flatnonzero((day == d) & (order > order[sess[-1]]))
+        out.append((sess, ev))
+    return out
 
 
 def auroc_over_time(tr, test, hz: float) -> dict[str, float]:
@@ -149,7 +212,9 @@ def auroc_over_time(tr, test, hz: float) -> dict[str, float]:
 
 def report(r: dict, settings: list[int], cats: list[int], names: dict) -> str:
     alphas = list(r["alphas"])
-    lines = [f"# Calibrated alarms: {r['method']} ({r['preset']} preset) on {Path(r['data']).name}", "",
+    recal = (f"; each test day recalibrated from the first {r['recalibrate_day']} cycles of its first normal session "
+             "(offsets + shift), evaluated on the day's later cycles") if r.get("recalibrate_day") else ""
+    lines = [f"# Calibrated alarms: {r['method']} ({r['preset']} preset) on {Path(r['data']).name}{recal}", "",
              f"fitted on {r['n_fit']} training normals, calibrated on {r['n_calibration']} held-out ones "
              f"(seed {r['seed']}, train fraction {r['train_fraction']:g}); test: {r['n_test_normal']} normals, "
              f"{r['n_test_anomalous']} anomalies; {r['cpu']}, {r['threads']} thread(s), {r['seconds']:.0f} s", "",
