@@ -65,6 +65,7 @@ def main() -> None:
     ap.add_argument("--recalibrate-day", type=int, default=0, metavar="K",
                     help="recalibrate each test day from the first K cycles of its first normal session "
                          "(deploy.drift, offsets + shift) and evaluate the day's later cycles")
+    ap.add_argument("--recal-offsets", action="store_true", help="with --recalibrate-day: also remove the signal offsets")
     ap.add_argument("--model-dir", default=None, help="save the fitted model here, or reuse the one saved there")
     ap.add_argument("--out", default=None)
     args = ap.parse_args()
@@ -104,6 +105,7 @@ def main() -> None:
     days = day_plan(test, args) if args.recalibrate_day else None
     if days is not None:
         result["recalibrate_day"] = args.recalibrate_day
+        result["recal_offsets"] = bool(args.recal_offsets)
         result["n_test_normal"] = int(sum(test.normal[ev].sum() for _, ev in days))
         result["n_test_anomalous"] = int(sum(test.anomaly[ev].sum() for _, ev in days))
     for a in alphas:
@@ -123,7 +125,7 @@ def main() -> None:
         else:
             parts = []
             for first, ev in days:
-                rec = recalibrate(fresh, cal_a, test[first])
+                rec = recalibrate(fresh, cal_a, test[first], offsets=args.recal_offsets)
                 fixed = remove_offset(test[ev], rec.offset)
                 sc = fresh.score(fixed)
                 t = None
@@ -212,8 +214,9 @@ def auroc_over_time(tr, test, hz: float) -> dict[str, float]:
 
 def report(r: dict, settings: list[int], cats: list[int], names: dict) -> str:
     alphas = list(r["alphas"])
+    how = "offsets + shift" if r.get("recal_offsets") else "threshold shift"
     recal = (f"; each test day recalibrated from the first {r['recalibrate_day']} cycles of its first normal session "
-             "(offsets + shift), evaluated on the day's later cycles") if r.get("recalibrate_day") else ""
+             f"({how}), evaluated on the day's later cycles") if r.get("recalibrate_day") else ""
     lines = [f"# Calibrated alarms: {r['method']} ({r['preset']} preset) on {Path(r['data']).name}{recal}", "",
              f"fitted on {r['n_fit']} training normals, calibrated on {r['n_calibration']} held-out ones "
              f"(seed {r['seed']}, train fraction {r['train_fraction']:g}); test: {r['n_test_normal']} normals, "

@@ -51,7 +51,7 @@ def test_cli_session_recalibration_rewrites_scaler_and_threshold(tmp_path) -> No
     cal = json.loads((tmp_path / "m" / "calibration.json").read_text())
     assert cal["n_calibration"] == 12 and cal["source"]["splits"] == "test" and cal["online"] is None
     before = json.loads((tmp_path / "m" / "scaler.json").read_text())["scaler"]["mean"]
-    res = run.invoke(cli, ["calibrate", "--model", str(tmp_path / "m"), "--session", str(f), "--first", "3"])
+    res = run.invoke(cli, ["calibrate", "--model", str(tmp_path / "m"), "--session", str(f), "--first", "3", "--offsets"])
     assert res.exit_code == 0, res.output
     after = json.loads((tmp_path / "m" / "scaler.json").read_text())
     assert after["previous_scaler"]["mean"] == before and after["scaler"]["mean"] != before

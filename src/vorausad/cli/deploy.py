@@ -41,7 +41,8 @@ def _same_file(a: str | None, b: str | None) -> bool:
               help="Recalibrate for a new recording session from this file's first --first normal cycles.")
 @click.option("--first", "first_k", type=click.IntRange(min=1), default=5, show_default=True,
               help="With --session: normal cycles used, in file order.")
-@click.option("--offsets/--no-offsets", default=True, show_default=True, help="With --session: remove the session's signal offsets.")
+@click.option("--offsets/--no-offsets", default=False, show_default=True,
+              help="With --session: also remove the session's signal offsets (helps PCA little, hurts MVT-Flow).")
 @click.option("--shift/--no-shift", default=True, show_default=True, help="With --session: shift the threshold.")
 @click.option("--format", "fmt", type=FORMAT_CHOICE, default="auto", show_default=True, help="Layout of the data file.")
 @click.option("--threads", type=click.IntRange(min=1), default=None, help="torch CPU threads.")

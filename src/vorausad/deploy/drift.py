@@ -12,7 +12,11 @@ cycles of the new session, which the engineer confirms as normal:
 * ``shift``: the threshold moves by the median score of those cycles minus the median
   calibration score (a location shift of the normal score distribution).
 
-Neither is a conformal guarantee (``k`` is far below the ``1 / alpha`` cycles it would need); the
+The offsets assume the session differs by constant offsets; MVT-Flow, whose likelihood rests
+on exact values at rest (zero velocities, quantised levels), scores offset-corrected cycles far
+*worse* (on the simulated set its NLL rose by about 230 nats), so ``vorausad calibrate
+--session`` shifts only the threshold unless ``--offsets`` is given. Neither is a conformal
+guarantee (``k`` is far below the ``1 / alpha`` cycles it would need); the
 false-alarm rates they give after ``k`` cycles are measured on the simulator's sessions by
 ``benchmarks/drift_recalibration.py``.
 """
