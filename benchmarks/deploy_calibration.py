@@ -125,12 +125,14 @@ def main() -> None:
         else:
             parts = []
             for first, ev in days:
+                cal_a.online = None if on is None else on.to_json()
                 rec = recalibrate(fresh, cal_a, test[first], offsets=args.recal_offsets)
                 fixed = remove_offset(test[ev], rec.offset)
                 sc = fresh.score(fixed)
                 t = None
                 if on is not None:
-                    on_d = replace(on, mu=on.mu + rec.shift)
+                    shift = rec.online_shift if rec.online_shift is not None else rec.shift
+                    on_d = replace(on, mu=on.mu + shift)
                     t = detection_times(on_d, trajectories(fresh, fixed), onset[ev], sc, rec.threshold)
                 parts.append((ev, sc > rec.threshold, t))
             idx = np.concatenate([p[0] for p in parts])

@@ -83,3 +83,26 @@ def test_nan_policy_holds_the_last_value(make_episodes) -> None:
     assert out["holed"]["filled"] == 2 and out["expect"]["filled"] == 0
     assert out["holed"]["score"] == out["expect"]["score"]
     assert out["holed"]["unreliable"] is True  # 2 of 120 values > 1 %
+
+
+def test_online_threshold_follows_the_session_per_elapsed_time(make_episodes) -> None:
+    from vorausad.deploy.calibrate import calibrate
+    from vorausad.deploy.drift import apply_recalibration
+    from vorausad.deploy.online import OnlineThreshold
+    from vorausad.deploy.streaming import trajectories
+
+    ep = make_episodes(n_normal=140, n_anomalous=0, n_steps=24, n_signals=4, seed=5)
+    det = NearestNeighborDetector().fit(ep[np.arange(20)])
+    cal = calibrate(det, 0.1, normals=ep[np.arange(20, 80)]).calibration
+    drifted = remove_offset(ep[np.arange(80, 140)], -np.array([0.6, 0.0, -0.4, 0.2], dtype=np.float32))
+    before = OnlineThreshold.from_json(cal.online)
+    assert (before.alarm_step(trajectories(det, drifted[np.arange(5, 60)])) >= 0).mean() > 0.5
+    rec = recalibrate(det, cal, drifted[np.arange(5)], offsets=False)
+    assert rec.online_shift is not None and rec.online_shift.shape == (24,) and np.isfinite(rec.online_shift).all()
+    assert rec.online_shift[-1] > rec.online_shift[0] > 0  # the prefix distance's drift accumulates
+    after = OnlineThreshold.from_json(apply_recalibration(cal, rec).online)
+    np.testing.assert_allclose(after.mu, before.mu + rec.online_shift)
+    rate_after = (after.alarm_step(trajectories(det, drifted[np.arange(5, 60)])) >= 0).mean()
+    # all alarm before; a location shift from 5 cycles halves that but cannot undo the wider
+    # spread the offsets give the nearest-neighbour distance (100 % -> 47 % here)
+    assert rate_after <= 0.6

@@ -10,7 +10,9 @@ cycles of the new session, which the engineer confirms as normal:
   moves a zero error or a current offset back. In the model folder it becomes a shifted scaler
   mean (``scaler.mean + offset * scaler.std``), so every later command uses it.
 * ``shift``: the threshold moves by the median score of those cycles minus the median
-  calibration score (a location shift of the normal score distribution).
+  calibration score (a location shift of the normal score distribution); the online threshold
+  moves at every elapsed time ``t`` by the median of those cycles' online scores at ``t`` minus
+  its ``mu(t)`` (a drift need not move the online score alike at rest and in motion).
 
 The offsets assume the session differs by constant offsets; MVT-Flow, whose likelihood rests
 on exact values at rest (zero velocities, quantised levels), scores offset-corrected cycles far
@@ -23,12 +25,15 @@ false-alarm rates they give after ``k`` cycles are measured on the simulator's s
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, replace
 
 import numpy as np
 
 from vorausad.data.episodes import Episodes, Scaler
 from vorausad.deploy.conformal import Calibration
+from vorausad.deploy.online import OnlineThreshold
+from vorausad.deploy.streaming import trajectories
 from vorausad.errors import DataError
 from vorausad.models.base import Detector
 
@@ -40,12 +45,15 @@ class Recalibration:
     Attributes:
         k: cycles used. offset: (S,) per-signal offset in standardised units (zeros without
         ``offsets``). threshold: the new threshold. shift: new minus old threshold.
+        online_shift: (T,) shift of the online threshold per elapsed step (None without an
+        online calibration or without ``shift``).
     """
 
     k: int
     offset: np.ndarray
     threshold: float
     shift: float
+    online_shift: np.ndarray | None = None
 
 
 def session_offset(first: Episodes) -> np.ndarray:
@@ -74,7 +82,24 @@ def recalibrate(detector: Detector, calibration: Calibration, first: Episodes, *
     offset = session_offset(first) if offsets else np.zeros(first.n_signals)
     scored = remove_offset(first, offset) if offsets else first
     delta = float(np.median(detector.score(scored)) - np.median(calibration.scores)) if shift else 0.0
-    return Recalibration(k, offset, calibration.threshold + delta, delta)
+    online_shift = None
+    if shift and calibration.online is not None:
+        online_shift = _online_shift(detector, OnlineThreshold.from_json(calibration.online), scored, delta)
+    return Recalibration(k, offset, calibration.threshold + delta, delta, online_shift)
+
+
+def _online_shift(detector: Detector, online: OnlineThreshold, first: Episodes, fallback: float) -> np.ndarray:
+    """(T,) median over ``first`` of (online score at t - mu(t)); ``fallback`` where undefined."""
+    tr = trajectories(detector, first)
+    t = np.arange(tr.live.shape[1])[None, :]
+    traj = np.where(t >= tr.lengths[:, None], tr.final[:, None], tr.live)
+    n = min(traj.shape[1], online.n_steps)
+    full = np.full(online.n_steps, np.nan)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN steps (the look-ahead)
+        full[:n] = np.nanmedian(traj[:, :n] - online.mu[:n], axis=0)
+    full[n:] = full[n - 1] if n else fallback
+    return np.where(np.isfinite(full), full, fallback)
 
 
 def shifted_scaler(scaler: Scaler, offset: np.ndarray) -> Scaler:
@@ -85,14 +110,14 @@ def shifted_scaler(scaler: Scaler, offset: np.ndarray) -> Scaler:
 def apply_recalibration(calibration: Calibration, rec: Recalibration, source: dict[str, object] | None = None) -> Calibration:
     """A copy of ``calibration`` with the new threshold and a record of the recalibration.
 
-    The online threshold (if any) moves by the same shift at every elapsed time: exact for a
-    location shift of the per-step score (the flow's window), conservative early in the cycle
-    for the growing prefix distance of 1-NN (whose drift accumulates over the cycle).
+    The online threshold (if any) moves by ``rec.online_shift`` (or by ``rec.shift`` where that
+    is missing).
     """
     online = None
     if calibration.online is not None:
         online = dict(calibration.online)
-        online["mu"] = [None if v is None else float(v) + rec.shift for v in online["mu"]]
+        per_t = rec.online_shift if rec.online_shift is not None else np.full(len(online["mu"]), rec.shift)
+        online["mu"] = [None if v is None else float(v) + float(d) for v, d in zip(online["mu"], per_t)]
     record = {"k": rec.k, "shift": rec.shift, "threshold_before": calibration.threshold,
               "offset": rec.offset.tolist(), **(source or {})}
     return Calibration(calibration.alpha, rec.threshold, calibration.scores + rec.shift, dict(calibration.source), online, record)
