@@ -11,7 +11,8 @@ ended by ``finish``, whose time is reported apart). One core: torch and the BLAS
 ``--threads`` threads. ``--paced`` waits for the next 10 ms tick between rows (100 Hz, as the
 cell delivers them) instead of pushing back to back; with the CPU shared, pacing measures the
 wake-up cost too. Prints p50 / p99 / max per row in ms and whether p99 < 1 ms (the target) and
-< 10 ms (keeps up with 100 Hz).
+< 10 ms (keeps up with 100 Hz); next to the wall time, the CPU time of the scoring thread per
+row (``time.thread_time``), which leaves out the waits for a CPU shared with other jobs.
 """
 
 from __future__ import annotations
@@ -37,8 +38,9 @@ def cpu_name() -> str:
         return platform.processor() or "unknown CPU"
 
 
-def run(scorer, rows: np.ndarray, steps: int, paced: bool) -> tuple[np.ndarray, np.ndarray]:
-    push, fin = [], []
+def run(scorer, rows: np.ndarray, steps: int, paced: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(wall ms per row, CPU ms per row of this thread, wall ms per end of cycle)."""
+    push, cpu, fin = [], [], []
     tick = time.perf_counter()
     for i, row in enumerate(rows):
         if i % steps == 0:
@@ -52,13 +54,14 @@ def run(scorer, rows: np.ndarray, steps: int, paced: bool) -> tuple[np.ndarray, 
             wait = tick - time.perf_counter()
             if wait > 0:
                 time.sleep(wait)
-        t0 = time.perf_counter()
+        c0, t0 = time.thread_time(), time.perf_counter()
         scorer.push(row)
         push.append(time.perf_counter() - t0)
+        cpu.append(time.thread_time() - c0)
     t0 = time.perf_counter()
     scorer.finish()
     fin.append(time.perf_counter() - t0)
-    return np.array(push) * 1e3, np.array(fin) * 1e3
+    return np.array(push) * 1e3, np.array(cpu) * 1e3, np.array(fin) * 1e3
 
 
 def main() -> None:
@@ -86,9 +89,11 @@ def main() -> None:
         for name, scorer in (("mvt-flow (paper network)", MVTFlowStream(net, "window_max", 200, capacity=args.steps + 16)),
                              (f"1nn ({args.train} training cycles)", NearestNeighborStream(x_train, "union"))):
             run(scorer, rows[: min(200, len(rows))], args.steps, False)  # warm-up
-            push, fin = run(scorer, rows, args.steps, args.paced)
+            push, cpu, fin = run(scorer, rows, args.steps, args.paced)
             p50, p99 = np.percentile(push, [50, 99])
-            print(f"{name}: per row p50 {p50:.3f} ms, p99 {p99:.3f} ms, max {push.max():.2f} ms; "
+            c50, c99 = np.percentile(cpu, [50, 99])
+            print(f"{name}: per row p50 {p50:.3f} ms, p99 {p99:.3f} ms, max {push.max():.2f} ms "
+                  f"(CPU time of the thread: p50 {c50:.3f} ms, p99 {c99:.3f} ms); "
                   f"end of cycle (flush) {np.median(fin):.1f} ms; look-ahead {scorer.delay} rows; "
                   f"p99 < 1 ms: {'yes' if p99 < 1 else 'no'}; keeps up with 100 Hz (p99 < 10 ms): {'yes' if p99 < 10 else 'no'}")
 
