@@ -221,7 +221,7 @@ def test_opcua_monitor_alarms_as_the_replay_does_and_reconnects(cell, tmp_path) 
     assert "disconnected" in kinds and "reconnected" in kinds
     live = {e["cycle"]: e for e in events if e["event"] == "cycle"}
     replayed = {e["cycle"]: e for e in _replay(cell) if e["event"] == "cycle"}
-    assert set(first) <= set(live) and len(set(second) & set(live)) >= 6
+    assert set(first) <= set(live) and kinds.count("cycle") == 14
     for s, e in live.items():  # the same rows give the same scores and verdicts
         assert e["rows"] == replayed[s]["rows"] and e["filled"] == 0
         assert e["score"] == pytest.approx(replayed[s]["score"], rel=1e-9)

@@ -154,10 +154,21 @@ async def _check_nodes(client: Any, nodes: list[Any], names: list[str], url: str
 async def monitor_opcua(url: str, node_map: NodeMap, monitor: CycleMonitor, emit: Callable[[Event], None], *,
                         max_cycles: int | None = None, duration_s: float | None = None, reconnect_s: float = 1.0,
                         publish_ms: float = 20.0, queue: int = 100_000, timeout_s: float = 4.0,
-                        check_s: float = 0.25) -> dict[str, int]:
+                        check_s: float = 0.25, misses: int = 3, quiet: bool = True) -> dict[str, int]:
     """Subscribe to ``node_map`` on ``url`` and feed the rows to ``monitor`` until ``max_cycles``
-    cycles ended or ``duration_s`` passed (None: forever). Returns counters (reconnects, late)."""
+    cycles ended or ``duration_s`` passed (None: forever). Returns counters (reconnects, late).
+
+    The connection counts as lost after ``misses`` health checks in a row (a read of the server's
+    state every ``check_s`` seconds) failed or took longer than ``timeout_s``: one slow answer on
+    a busy machine is not a lost connection. ``quiet`` keeps asyncua's own log lines (its
+    reconnection tracebacks) off stderr: the ``disconnected`` / ``reconnected`` events say it.
+    """
+    import logging
+
     from asyncua import Client, ua
+
+    if quiet:
+        logging.getLogger("asyncua").setLevel(logging.CRITICAL)
 
     if max_cycles is not None and max_cycles < 1:
         raise ConfigError("max_cycles must be >= 1")
@@ -202,12 +213,19 @@ async def monitor_opcua(url: str, node_map: NodeMap, monitor: CycleMonitor, emit
                 counters["reconnects"] += 1
                 emit({"event": "reconnected", "url": url, "reconnects": counters["reconnects"]})
             first = False
+            missed = 0
             while not done.is_set():
                 if deadline is not None and loop.time() >= deadline:
                     done.set()
                     break
                 await asyncio.sleep(check_s)
-                await asyncio.wait_for(client.nodes.server_state.read_value(), timeout=timeout_s)
+                try:
+                    await asyncio.wait_for(client.nodes.server_state.read_value(), timeout=timeout_s)
+                    missed = 0
+                except (OSError, ConnectionError, TimeoutError, ua.UaError):
+                    missed += 1
+                    if missed >= misses:
+                        raise
         except DataError:
             raise
         except (TimeoutError, OSError, ConnectionError, ua.UaError) as exc:
