@@ -160,7 +160,7 @@ class CycleMonitor:
             assert self.online is not None
             final = self.scorer.finish()
             alarm = cur.first_alarm is not None or self.online.alarm_at_end(final, cur.rows)
-            level = self.online.threshold_at(cur.rows - 1)
+            level = float(self.online.end_level(np.array([cur.rows]))[0])
         else:
             final = float(self._score_buffer(cur)[0])
             level = self.calibration.threshold

@@ -79,7 +79,7 @@ class OnlineThreshold:
         z = (live[:, :t] - self.mu[:t]) / self.sigma[:t]
         return np.where(np.isfinite(z), z, -np.inf)
 
-    def _end_level(self, lengths: np.ndarray) -> np.ndarray:
+    def end_level(self, lengths: np.ndarray) -> np.ndarray:
         """(N,) ``min_{t >= length - 1} h(t)``: the level a finished cycle's final score is held to."""
         level = np.where(np.isfinite(self.level()), self.level(), np.inf)
         suffix_min = np.minimum.accumulate(level[::-1])[::-1]
@@ -100,13 +100,13 @@ class OnlineThreshold:
         t = min(live.shape[1], self.n_steps)
         hit = live[:, :t] > self.level()[:t]  # NaN compares False
         first = np.where(hit.any(axis=1), hit.argmax(axis=1), -1)
-        at_end = tr.final > self._end_level(tr.lengths)
+        at_end = tr.final > self.end_level(tr.lengths)
         return np.where(first >= 0, first, np.where(at_end, np.asarray(tr.lengths) - 1, -1))
 
     def alarm_at_end(self, final: float, length: int) -> bool:
         """Whether a finished cycle of ``length`` rows alarms by its whole-cycle score ``final``
         (it stands for the online score from its last row on; ``excursion`` looks there too)."""
-        return bool(math.isfinite(final) and final > float(self._end_level(np.array([length]))[0]))
+        return bool(math.isfinite(final) and final > float(self.end_level(np.array([length]))[0]))
 
     def threshold_at(self, step: int) -> float:
         """``h`` after ``step + 1`` rows; past the calibrated length, the last value."""
