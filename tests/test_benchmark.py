@@ -19,6 +19,7 @@ from vorausad.benchmark import (
 )
 from vorausad.errors import ConfigError
 from vorausad.models.mvt_flow.detector import MVTFlowDetector
+from vorausad.models.params import Preset
 from vorausad.models.registry import available_detectors
 
 TINY_FLOW = {"n_blocks": 2, "scale": 1, "kernels": (5, 1, 1), "n_hidden_layers": 0, "epochs": 2, "batch_size": 4}
@@ -104,7 +105,7 @@ def test_frequency_divider_loads_once_per_divider(make_dataset, monkeypatch) -> 
         return replace(ds, train=downsample(ds.train, divider), test=downsample(ds.test, divider))
 
     class Slow(MVTFlowDetector):
-        presets: ClassVar[dict[str, dict[str, Any]]] = {"quick": {**TINY_FLOW, "frequency_divider": 2}, "paper": {}}
+        presets: ClassVar[dict[str, Preset]] = {"quick": Preset(TINY_FLOW, frequency_divider=2), "paper": Preset()}
 
     import vorausad.benchmark.runner as runner
 

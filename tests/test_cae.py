@@ -43,7 +43,7 @@ def test_training_reduces_loss_and_detects_anomalies(make_episodes):
     test = make_episodes(n_normal=8, n_anomalous=6, n_steps=48, n_signals=6, seed=1)
     det = make_detector("cae", hidden_channels=32, latent_channels=16, epochs=12, lr=3e-3, lr_decay_epoch=9, batch_size=8, seed=1)
     det.fit(train)
-    assert len(det.loss_history_) == 12 and det.loss_history_[-1] < 0.2 * det.loss_history_[0]
+    assert len(det.history_["loss"]) == 12 and det.history_["loss"][-1] < 0.2 * det.history_["loss"][0]
     s = det.score(test)
     assert s.shape == (len(test),) and s.dtype == np.float64 and np.isfinite(s).all()
     assert s[test.anomaly].min() > 2 * s[~test.anomaly].max()
@@ -83,12 +83,12 @@ def test_seed_determinism_and_round_trip(make_episodes, tmp_path):
     assert isinstance(loaded, CAEDetector) and loaded.get_params() == a.get_params()
     np.testing.assert_array_equal(loaded.score(test), a.score(test))
     np.testing.assert_array_equal(loaded.score_timesteps(test), a.score_timesteps(test))
-    assert loaded.loss_history_ == a.loss_history_
+    assert loaded.history_ == a.history_
 
 
 def test_contract_and_errors(make_episodes, tmp_path):
     assert not CAEDetector.deterministic and CAEDetector.has_timestep_scores
-    assert set(CAEDetector.presets) >= {"quick", "paper"} and CAEDetector.presets["paper"] == {}
+    assert set(CAEDetector.presets) >= {"quick", "paper"} and CAEDetector.presets["paper"].params == {}
     d = CAEDetector()
     assert (d.hidden_channels, d.latent_channels, d.n_layers, d.kernel_size) == (220, 200, 3, 7)
     assert (d.epochs, d.lr, d.lr_decay_epoch, d.lr_decay, d.batch_size) == (60, 5.2e-4, 55, 0.1, 32)
@@ -115,4 +115,4 @@ def test_progress_callback_per_epoch(make_episodes):
     calls = []
     det = CAEDetector(**{**SMALL, "epochs": 3}).fit(train, progress=lambda done, total, info: calls.append((done, total, info["loss"])))
     assert [c[:2] for c in calls] == [(1, 3), (2, 3), (3, 3)]
-    assert [c[2] for c in calls] == det.loss_history_
+    assert [c[2] for c in calls] == det.history_["loss"]

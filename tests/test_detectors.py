@@ -8,6 +8,8 @@ save/load with identical scores, and repeat its scores for the same seed.
 
 from __future__ import annotations
 
+import json
+
 from typing import Any
 
 import numpy as np
@@ -32,8 +34,7 @@ DETECTORS = available_detectors()
 
 def _build(name: str, seed: int | None = None) -> Detector:
     cls = get_detector_class(name)
-    params = {**cls.presets.get("quick", {}), **TINY.get(name, {})}  # type: ignore[attr-defined]
-    params.pop("frequency_divider", None)
+    params = {**cls.presets["quick"].params, **TINY.get(name, {})}
     params = {k: v for k, v in params.items() if k in cls.param_names()}
     if seed is not None and "seed" in cls.param_names():
         params["seed"] = seed
@@ -64,7 +65,7 @@ def test_detector_contract(name: str, data, tmp_path) -> None:
     cls = get_detector_class(name)
     assert cls.name == name
     assert {"quick", "paper"} <= set(cls.presets)  # type: ignore[attr-defined]
-    cls(**{k: v for k, v in cls.presets["paper"].items() if k != "frequency_divider"})  # type: ignore[attr-defined]
+    assert type(cls.from_preset("paper")) is cls
     det = _build(name, seed=5)
     assert det.fit(train) is det
     scores = det.score(test)
@@ -96,9 +97,9 @@ def test_non_numeric_params_are_config_errors(name: str) -> None:
     ]
     assert numeric
     for key in numeric:
-        with pytest.raises(ConfigError, match=f"{key} must be a number( or null)?, got 'abc'"):
+        with pytest.raises(ConfigError, match=f"{key} must be (an integer|a finite number|a positive odd integer).*, got 'abc'"):
             build_detector(name, params={key: "abc"})
-        with pytest.raises(ConfigError, match=f"{key} must be a number"):
+        with pytest.raises(ConfigError, match=f"{key} must be (an integer|a finite number|a positive odd integer).*, got True"):
             build_detector(name, params={key: True})
     build_detector(name, params={numeric[0]: cls().get_params()[numeric[0]]})
     for preset in cls.presets:  # every preset passes the check (e.g. cae quick: lr_decay_epoch None)
@@ -109,25 +110,42 @@ def test_non_numeric_params_are_config_errors(name: str) -> None:
 @pytest.mark.parametrize(
     ("name", "params", "message"),
     [
-        ("cae", {"hidden_channels": "abc"}, "cae: hidden_channels must be >= 1, got abc"),
-        ("cae", {"kernel_size": "abc"}, "cae: kernel_size must be a positive odd number, got abc"),
-        ("cae", {"lr": None}, "cae: lr must be > 0, got None"),
-        ("lstm-vae", {"std_floor": "x"}, "lstm-vae: std_floor must be > 0, got x"),
-        ("ganf", {"max_outer": -1}, "ganf: max_outer must be >= 0, got -1"),
-        ("ganf", {"patch_len": "abc"}, "ganf: patch_len must be >= 1, got abc"),
-        ("hmm", {"window": None}, "hmm: window must be >= 1, got None"),
-        ("1nn", {"chunk_size": 0}, "1nn: chunk_size must be >= 1, got 0"),
-        ("pca", {"batch_size": "abc"}, "pca: batch_size must be >= 1, got abc"),
+        ("cae", {"hidden_channels": "abc"}, "cae: hidden_channels must be an integer >= 1, got 'abc'"),
+        ("cae", {"kernel_size": 4}, "cae: kernel_size must be a positive odd integer, got 4"),
+        ("cae", {"lr": None}, "cae: lr must be a finite number > 0, got None"),
+        ("cae", {"epochs": 1.5}, "cae: epochs must be an integer >= 1, got 1.5"),
+        ("lstm-vae", {"std_floor": "x"}, "lstm-vae: std_floor must be a finite number > 0, got 'x'"),
+        ("lstm-vae", {"lr": float("nan")}, "lstm-vae: lr must be a finite number > 0, got nan (not finite)"),
+        ("ganf", {"max_outer": -1}, "ganf: max_outer must be an integer >= 0, got -1"),
+        ("ganf", {"patch_len": True}, "ganf: patch_len must be an integer >= 1, got True"),
+        ("hmm", {"window": None}, "hmm: window must be an integer >= 1, got None"),
+        ("hmm", {"n_states": "aic"}, "hmm: n_states must be an integer >= 1 or one of bic, got 'aic'"),
+        ("1nn", {"chunk_size": 0}, "1nn: chunk_size must be an integer >= 1, got 0"),
+        ("pca", {"batch_size": "abc"}, "pca: batch_size must be an integer >= 1, got 'abc'"),
+        ("pca", {"n_components": 1.0}, "pca: n_components must be an integer >= 1 or a finite number > 0 and < 1, got 1.0"),
+        ("mvt-flow", {"kernels": (13, 1)}, "mvt-flow: kernels must be a list of 3 integers >= 1, got (13, 1)"),
+        ("mvt-flow", {"device": "gpu"}, "mvt-flow: device must be auto, cpu, cuda, cuda:N or mps, got 'gpu'"),
     ],
 )
-def test_bad_params_fail_fit_with_config_error(name: str, params: dict[str, Any], message: str, data) -> None:
-    """Python-API users who skip ``build_detector`` still get ConfigError from ``fit``."""
+def test_bad_params_are_refused_when_the_detector_is_made(name: str, params: dict[str, Any], message: str) -> None:
+    """Every constructor argument goes through the detector's spec table once (``models.params``)."""
     from vorausad.errors import ConfigError
 
-    det = get_detector_class(name)(**params)
     with pytest.raises(ConfigError) as info:
-        det.fit(data[0])
+        get_detector_class(name)(**params)
     assert str(info.value) == message
+
+
+@pytest.mark.parametrize("name", DETECTORS)
+def test_params_are_converted_once(name: str) -> None:
+    """JSON forms (lists, integral floats) become the declared types; ``get_params`` round-trips."""
+    cls = get_detector_class(name)
+    det = cls()
+    params = det.get_params()
+    again = cls(**json.loads(json.dumps(params)))
+    assert again.get_params() == params
+    for key, value in params.items():
+        assert type(getattr(again, key)) is type(value), key
 
 
 @pytest.mark.parametrize("name", DETECTORS)
@@ -137,11 +155,13 @@ def test_conventions_written_in_models_base(name: str) -> None:
 
     cls = get_detector_class(name)
     assert set(cls.presets) >= {"quick", "paper"}
-    paper = {k: v for k, v in cls.presets["paper"].items() if k != "frequency_divider"}
+    paper = dict(cls.presets["paper"].params)
     defaults = cls().get_params()
     assert all(defaults[k] == v for k, v in paper.items()), f"{name}: the paper preset is not the defaults"
+    assert set(cls.hyperparameters) == set(cls.param_names()), f"{name}: one spec per constructor argument"
     for preset in cls.presets.values():
-        assert set(preset) - {"frequency_divider"} <= set(cls.param_names())
+        assert set(preset.params) <= set(cls.param_names())
+        assert preset.frequency_divider >= 1
     assert cls.deterministic == ("seed" not in cls.param_names())
     fit = inspect.signature(cls.fit).parameters
     if "progress" in fit:

@@ -43,7 +43,7 @@ def _brute_log_density(fn, x: torch.Tensor) -> torch.Tensor:
 def test_registry_points_here():
     assert get_detector_class("ganf") is GANFDetector
     assert set(GANFDetector.presets) >= {"quick", "paper"}
-    assert GANFDetector.presets["paper"] == {}
+    assert GANFDetector.presets["paper"].params == {}
     assert GANFDetector.has_timestep_scores and not GANFDetector.deterministic
 
 
@@ -116,11 +116,11 @@ def test_adjacency_zero_diagonal_and_constraint_decreases(fitted):
     assert np.all(np.diag(a) == 0)
     assert a.min() >= 0 and a.max() <= 1
     assert a.max() > 0  # the graph was not simply zeroed
-    hs = [h["h"] for h in fitted.history_]
+    hs = [h["h"] for h in fitted.outer_history_]
     assert fitted.h_init_ > 0.1
     assert hs[-1] < hs[0] and fitted.h_ < 0.1 * fitted.h_init_
     # the penalty grows or stays as the augmented Lagrangian goes on
-    rhos = [h["rho"] for h in fitted.history_]
+    rhos = [h["rho"] for h in fitted.outer_history_]
     assert rhos == sorted(rhos)
 
 

@@ -48,7 +48,7 @@ def _as_episodes(seqs: list[np.ndarray], hz: float = 100.0) -> Episodes:
 def test_registry_points_here():
     assert get_detector_class("hmm") is HMMDetector
     assert set(HMMDetector.presets) >= {"quick", "paper"}
-    assert HMMDetector.presets["paper"] == {}
+    assert HMMDetector.presets["paper"].params == {}
     paper = HMMDetector()
     assert paper.n_states == "bic" and paper.bic_range == (1, 12) and paper.covariance_type == "diag"
 
@@ -211,9 +211,9 @@ def test_bad_input(fitted, make_episodes):
         HMMDetector(n_states="aic").fit(train)
     with pytest.raises(ConfigError):
         HMMDetector(bic_range=(5, 2)).fit(train)
-    with pytest.raises(ConfigError, match="signal_reduce and window_reduce must be one of max, mean"):
+    with pytest.raises(ConfigError, match="signal_reduce must be one of max, mean"):
         HMMDetector(signal_reduce="median").fit(train)
-    with pytest.raises(ConfigError, match="calibration_cycles must be >= 0"):
+    with pytest.raises(ConfigError, match="calibration_cycles must be an integer >= 0"):
         HMMDetector(calibration_cycles=-1).fit(train)
     with pytest.raises(ModelFileError):
         fitted.score(make_episodes(n_normal=2, n_anomalous=0, n_steps=60, n_signals=5))

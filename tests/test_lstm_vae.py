@@ -60,7 +60,7 @@ def test_training_reduces_loss_and_detects_anomalies(make_episodes):
     train = make_episodes(n_normal=24, n_anomalous=0, n_steps=40, n_signals=6, seed=0)
     test = make_episodes(n_normal=8, n_anomalous=6, n_steps=40, n_signals=6, seed=1)
     det = make_detector("lstm-vae", hidden_size=32, latent_size=8, epochs=15, lr=5e-3, batch_size=8, seed=0).fit(train)
-    assert len(det.loss_history_) == 15 and det.loss_history_[-1] < det.loss_history_[0] - 1.0
+    assert len(det.history_["loss"]) == 15 and det.history_["loss"][-1] < det.history_["loss"][0] - 1.0
     s = det.score(test)
     assert s.shape == (len(test),) and s.dtype == np.float64 and np.isfinite(s).all()
     assert s[test.anomaly].min() > s[~test.anomaly].max()
@@ -101,8 +101,8 @@ def test_seed_determinism_and_round_trip(make_episodes, tmp_path):
 
 def test_contract_and_errors(make_episodes):
     assert not LSTMVAEDetector.deterministic and LSTMVAEDetector.has_timestep_scores
-    assert LSTMVAEDetector.presets["paper"] == {"frequency_divider": 10}
-    assert LSTMVAEDetector.presets["quick"]["frequency_divider"] == 10
+    assert LSTMVAEDetector.presets["paper"].params == {} and LSTMVAEDetector.presets["paper"].frequency_divider == 10
+    assert LSTMVAEDetector.presets["quick"].frequency_divider == 10
     d = LSTMVAEDetector()
     assert (d.hidden_size, d.latent_size, d.std_floor, d.epochs, d.lr) == (128, 32, 0.05, 90, 1e-3)
     train = make_episodes(n_normal=4, n_anomalous=0, n_steps=12, n_signals=3, seed=0)
@@ -124,4 +124,4 @@ def test_progress_callback_per_epoch(make_episodes):
     calls = []
     det = LSTMVAEDetector(**{**SMALL, "epochs": 3}).fit(train, progress=lambda done, total, info: calls.append((done, total, info["loss"])))
     assert [c[:2] for c in calls] == [(1, 3), (2, 3), (3, 3)]
-    assert [c[2] for c in calls] == det.loss_history_
+    assert [c[2] for c in calls] == det.history_["loss"]

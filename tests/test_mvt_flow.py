@@ -281,12 +281,12 @@ def test_bad_params(bad) -> None:
 
 def test_presets_are_constructor_kwargs() -> None:
     assert set(MVTFlowDetector.presets) >= {"quick", "paper"}
-    assert MVTFlowDetector.presets["paper"] == {}
+    assert MVTFlowDetector.presets["paper"].params == {}
     d = MVTFlowDetector()
     assert (d.n_blocks, d.scale, d.kernels, d.dilations, d.clamp, d.lr, d.decay_epochs, d.epochs, d.batch_size, d.seed) == (
         4, 2, (13, 1, 1), (2, 1, 1), 1.2, 8e-4, (11, 61), 70, 32, 177
     )
-    MVTFlowDetector(**MVTFlowDetector.presets["quick"])
+    MVTFlowDetector(**MVTFlowDetector.presets["quick"].params)
 
 
 # -- FFT path ---------------------------------------------------------------------------------

@@ -3,8 +3,8 @@
 Conventions the runner relies on (every detector follows them; the full list is in the
 docstring of ``vorausad.models.base``):
 
-- ``cls.presets[preset]`` (``"quick"`` / ``"paper"``) are constructor kwargs; the reserved key
-  ``"frequency_divider"`` is popped here and selects the data rate (loaded once per divider).
+- ``cls.presets[preset]`` (``"quick"`` / ``"paper"``) is a ``models.params.Preset``: constructor
+  arguments and the data rate (``frequency_divider``; the data is loaded once per divider).
 - Detectors with a ``seed`` parameter run ``n_seeds`` times with ``seed = default + i``
   (MVT-Flow: 177, 178, ...); ``deterministic = True`` detectors run once (std 0).
 - ``fit(train, progress=...)`` gets the per-epoch callback when its signature has it.
@@ -95,9 +95,7 @@ def method_plan(name: str, preset: str) -> tuple[type[Detector], dict[str, Any],
     presets = cls.presets
     if preset not in presets:
         raise ConfigError(f"{name} has no '{preset}' preset")
-    kwargs = dict(presets[preset])
-    divider = int(kwargs.pop("frequency_divider", 1))
-    return cls, kwargs, divider
+    return cls, dict(presets[preset].params), presets[preset].frequency_divider
 
 
 def seeds_for(cls: type[Detector], kwargs: dict[str, Any], n_seeds: int) -> list[int | None]:

@@ -13,8 +13,6 @@ from __future__ import annotations
 import csv
 import json
 import os
-import types
-import typing
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -38,31 +36,18 @@ def build_detector(method: str, *, preset: str = "paper", params: dict[str, Any]
 
     cls, kwargs, divider = method_plan(method, preset)
     kwargs.update(params or {})
-    divider = int(kwargs.pop("frequency_divider", divider))
+    if "frequency_divider" in kwargs:  # the data rate, a field of the preset; may be changed with --param too
+        value = kwargs.pop("frequency_divider")
+        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            raise ConfigError(f"{method}: frequency_divider must be an integer >= 1, got {value!r}")
+        divider = value
     unknown = sorted(set(kwargs) - set(cls.param_names()))
     if unknown:
         raise ConfigError(f"{method}: unknown parameter(s) {', '.join(unknown)} (known: {', '.join(cls.param_names())})")
-    _check_numbers(method, cls, kwargs)
-    try:
+    try:  # every value is checked and converted by the detector's hyperparameter table
         return cls(**kwargs), divider
     except (TypeError, ValueError) as exc:
         raise ConfigError(f"{method}: {exc}") from None
-
-
-def _check_numbers(method: str, cls: type[Detector], kwargs: dict[str, Any]) -> None:
-    """``ConfigError`` for a non-number given to a numeric hyperparameter (``int``/``float``, maybe ``None``)."""
-    hints = typing.get_type_hints(cls.__init__)
-    for key, value in kwargs.items():
-        hint = hints.get(key)
-        is_union = typing.get_origin(hint) in (typing.Union, types.UnionType)
-        allowed = set(typing.get_args(hint)) if is_union else {hint}
-        if not allowed & {int, float} or allowed - {int, float, type(None)}:
-            continue  # not a purely numeric parameter
-        if value is None and type(None) in allowed:
-            continue
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            what = "a number or null" if type(None) in allowed else "a number"
-            raise ConfigError(f"{method}: {key} must be {what}, got {value!r}")
 
 
 def save_model(detector: Detector, folder: str | os.PathLike[str], scaler: Scaler, info: dict[str, Any] | None = None) -> Path:

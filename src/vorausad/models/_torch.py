@@ -6,7 +6,7 @@ import contextlib
 import functools
 import os
 import random
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 
 import numpy as np
 import torch
@@ -41,6 +41,24 @@ def batches(n: int, batch_size: int, *, shuffle: bool, generator: torch.Generato
         yield order[start : start + batch_size]
 
 
+def masked_step_scores(
+    episodes: Episodes, batch_size: int, step_score: Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
+) -> np.ndarray:
+    """(N, T) float64 per-step scores, batch by batch, without gradients.
+
+    ``step_score(x, m)`` gets x: (B, T, S) with padded steps zeroed and m: (B, T) bool, and
+    returns (B, T) scores (it must zero the padded steps itself).
+    """
+    x_all, m_all = as_tensors(episodes)
+    out = np.zeros(m_all.shape, dtype=np.float64)
+    with torch.no_grad():
+        for idx in batches(len(episodes), batch_size, shuffle=False):
+            m = m_all[idx]
+            x = x_all[idx] * m.unsqueeze(-1)
+            out[idx.numpy()] = step_score(x, m).numpy()
+    return out
+
+
 @functools.cache
 def bf16_fast() -> bool:
     """True where the CPU has native bf16 matrix units (AMX or AVX512-BF16).
@@ -57,11 +75,60 @@ def bf16_fast() -> bool:
     return ("amx_bf16" in flags) or ("avx512_bf16" in flags)
 
 
-def autocast(enabled: bool) -> contextlib.AbstractContextManager[object]:
-    """bf16 autocast on CPU when ``enabled``; a no-op context otherwise."""
-    if enabled:
-        return torch.autocast("cpu", dtype=torch.bfloat16)
-    return contextlib.nullcontext()
+def autocast(enabled: bool | torch.dtype | None, device: torch.device | str = "cpu") -> contextlib.AbstractContextManager[object]:
+    """Autocast on ``device`` to ``enabled`` (a dtype; ``True`` = bf16); a no-op context for None / False."""
+    if enabled is None or enabled is False:
+        return contextlib.nullcontext()
+    dtype = torch.bfloat16 if enabled is True else enabled
+    return torch.autocast(torch.device(device).type, dtype=dtype)
+
+
+def resolve_device(spec: str) -> torch.device:
+    """The torch device of a detector's ``device`` parameter; ``ConfigError`` if it is not here.
+
+    ``"auto"`` = the first CUDA GPU if there is one, else Apple's MPS if available, else the CPU.
+    """
+    from vorausad.errors import ConfigError
+
+    spec = spec.strip().lower()
+    if spec == "auto":
+        if torch.cuda.is_available():
+            return torch.device("cuda")
+        mps = getattr(torch.backends, "mps", None)
+        if mps is not None and mps.is_available():
+            return torch.device("mps")
+        return torch.device("cpu")
+    if spec == "cpu":
+        return torch.device("cpu")
+    if spec.startswith("cuda"):
+        if not torch.cuda.is_available():
+            raise ConfigError(f"device '{spec}' is not available: this torch build or machine has no CUDA GPU (use --device cpu or auto)")
+        index = int(spec.split(":", 1)[1]) if ":" in spec else 0
+        if index >= torch.cuda.device_count():
+            raise ConfigError(f"device '{spec}' is not available: this machine has {torch.cuda.device_count()} CUDA GPU(s)")
+        return torch.device("cuda", index)
+    if spec == "mps":
+        mps = getattr(torch.backends, "mps", None)
+        if mps is None or not mps.is_available():
+            raise ConfigError("device 'mps' is not available on this machine (use --device cpu or auto)")
+        return torch.device("mps")
+    raise ConfigError(f"unknown device '{spec}' (choose auto, cpu, cuda, cuda:N or mps)")
+
+
+def amp_dtype(precision: str, device: torch.device) -> torch.dtype | None:
+    """The autocast dtype of ``precision`` ("fp32" / "bf16" / "auto") on ``device`` (None = fp32).
+
+    On the CPU bf16 is used only where it is fast (``bf16_fast``): elsewhere it is emulated and
+    slower than fp32. On CUDA, "auto" and "bf16" take bf16 where the GPU supports it (Ampere and
+    later), fp32 otherwise; on MPS fp32.
+    """
+    if precision == "fp32":
+        return None
+    if device.type == "cpu":
+        return torch.bfloat16 if bf16_fast() else None
+    if device.type == "cuda":
+        return torch.bfloat16 if torch.cuda.is_bf16_supported() else None
+    return None
 
 
 def numpy_state(module: torch.nn.Module) -> dict[str, np.ndarray]:

@@ -8,11 +8,15 @@ Conventions every detector follows (the benchmark runner, ``vorausad train`` and
 on them):
 
 - ``name``: the registry key (``models.registry``), also stored in the model file.
-- ``presets: ClassVar[dict[str, dict[str, Any]]]`` with the keys ``"quick"`` and ``"paper"``:
-  constructor kwargs. ``"paper"`` is the paper's setting and equals the constructor defaults
-  (usually ``{}``); ``"quick"`` is a small setting for laptops / CI. The reserved key
-  ``"frequency_divider"`` is not a constructor argument: the runner pops it and loads the data
-  at ``hz / divider`` (LSTM-VAE: 10, as in the paper).
+- ``hyperparameters: ClassVar[dict[str, params.Spec]]``: one spec per constructor argument;
+  the constructor hands its arguments to ``_init_params``, which checks and converts each once
+  (``ConfigError`` naming the parameter otherwise), so Python, presets, ``--param`` and saved
+  model files all go through the same table.
+- ``presets: ClassVar[dict[str, params.Preset]]`` with the keys ``"quick"`` and ``"paper"``:
+  constructor arguments plus the data rate (``frequency_divider``, LSTM-VAE: 10 as in the
+  paper). ``"paper"`` is the paper's setting and equals the constructor defaults; ``"quick"`` is
+  a small setting for laptops / CI. ``Detector.from_preset`` builds the detector of a preset,
+  the same one ``vorausad train`` and ``vorausad benchmark`` build.
 - Seeded detectors take ``seed: int``; the runner runs seeds ``default + i`` for i < n_seeds
   (MVT-Flow: 177, 178, ...). ``deterministic = True`` detectors (no seed) run once and report a
   standard deviation of 0.
@@ -58,6 +62,7 @@ import numpy as np
 
 from vorausad.data.episodes import Episodes
 from vorausad.errors import ConfigError, DataError, ModelFileError
+from vorausad.models.params import Preset, Spec, check_params
 
 if TYPE_CHECKING:
     from vorausad.models._checkpoint import TrainingCheckpoint
@@ -83,8 +88,10 @@ class Detector(ABC):
     deterministic: ClassVar[bool] = False
     #: True where ``fit`` takes ``checkpoint=PATH`` (resumable training, see the module docstring).
     supports_checkpoint: ClassVar[bool] = False
-    #: constructor kwargs per preset ("quick" / "paper"); see the module docstring.
-    presets: ClassVar[dict[str, dict[str, Any]]] = {"quick": {}, "paper": {}}
+    #: the presets ("quick" / "paper"); see the module docstring.
+    presets: ClassVar[dict[str, Preset]] = {"quick": Preset(), "paper": Preset()}
+    #: one spec per constructor argument (``params``); see the module docstring.
+    hyperparameters: ClassVar[dict[str, Spec]] = {}
 
     # Set by fit() through _remember_data().
     signal_names_: tuple[str, ...]
@@ -110,6 +117,23 @@ class Detector(ABC):
         """Names of the constructor's hyperparameters (keyword arguments)."""
         params = inspect.signature(cls.__init__).parameters.values()
         return [p.name for p in params if p.name != "self" and p.kind in (p.KEYWORD_ONLY, p.POSITIONAL_OR_KEYWORD)]
+
+    def _init_params(self, values: dict[str, Any]) -> None:
+        """Check and convert the constructor's arguments (``locals()``) through ``hyperparameters`` and store them."""
+        names = self.param_names()
+        missing = sorted(set(names) - set(self.hyperparameters))
+        if missing:  # a programming error: every argument needs its spec
+            raise TypeError(f"{type(self).__name__}: no spec for {', '.join(missing)}")
+        checked = check_params(self.name, self.hyperparameters, {k: values[k] for k in names})
+        for key, value in checked.items():
+            setattr(self, key, value)
+
+    @classmethod
+    def from_preset(cls: type[D], preset: str = "paper", **params: Any) -> D:
+        """The detector of ``preset`` with ``params`` on top (``ConfigError`` for an unknown preset)."""
+        if preset not in cls.presets:
+            raise ConfigError(f"{cls.name} has no preset '{preset}' (choose {', '.join(cls.presets)})")
+        return cls(**{**cls.presets[preset].params, **params})
 
     def get_params(self) -> dict[str, Any]:
         """The constructor arguments of this detector (JSON-compatible)."""
@@ -147,7 +171,7 @@ class Detector(ABC):
 
         if path is None:
             return None
-        params = {k: v for k, v in self.get_params().items() if k not in SCORING_PARAMS}
+        params = {k: v for k, v in self.get_params().items() if k not in SCORING_PARAMS + RUNTIME_PARAMS}
         return TrainingCheckpoint(path, self.name, params, train)
 
     # -- fitted-data bookkeeping ----------------------------------------------------------------
@@ -319,6 +343,10 @@ def read_model_folder(path: str | os.PathLike[str]) -> tuple[dict[str, Any], dic
 #: Parameters that change only how a trained model scores, not its training: a training
 #: checkpoint stays valid when they change.
 SCORING_PARAMS = ("score_reduce", "score_window_s")
+
+#: Parameters that choose where and how fast a model runs, not what it computes (up to float
+#: rounding): a run may be resumed on another device.
+RUNTIME_PARAMS = ("device", "compile")
 
 #: How per-step scores become a cycle's score (``score_reduce``): ``"mean"`` over the cycle's real
 #: steps (length-free where every part of a cycle scores alike), their ``"sum"`` (grows or

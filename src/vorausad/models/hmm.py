@@ -82,6 +82,7 @@ import numpy as np
 
 from vorausad.data.episodes import Episodes
 from vorausad.errors import ConfigError, DataError, TrainingError
+from vorausad.models.params import AnyOf, Choice, Float, Int, IntTuple, Preset, Spec
 from vorausad.models.base import Detector
 
 _COVARIANCE_TYPES = ("diag", "spherical")
@@ -151,10 +152,18 @@ class HMMDetector(Detector):
     name: ClassVar[str] = "hmm"
     has_timestep_scores: ClassVar[bool] = True
     deterministic: ClassVar[bool] = False
-    presets: ClassVar[dict[str, dict[str, Any]]] = {
+    presets: ClassVar[dict[str, Preset]] = {
         # the paper's BIC search is 12 fits; quick uses the paper's k = 7 and a small fit set
-        "quick": {"n_states": 7, "max_fit_cycles": 30, "n_iter": 10},
-        "paper": {},
+        "quick": Preset({"n_states": 7, "max_fit_cycles": 30, "n_iter": 10}, note="laptop / CI setting"),
+        "paper": Preset(note="the paper's setting (the constructor defaults)"),
+    }
+    hyperparameters: ClassVar[dict[str, Spec]] = {
+        "n_states": AnyOf((Int(low=1), Choice(("bic",)))), "bic_range": IntTuple(low=1, length=2),
+        "covariance_type": Choice(_COVARIANCE_TYPES), "n_iter": Int(low=1), "tol": Float(gt=0),
+        "min_covar": Float(gt=0), "window": Int(low=1), "stride": Int(low=1), "shrinkage": Float(ge=0),
+        "hellinger": Choice(_HELLINGER), "max_fit_cycles": Int(low=1, optional=True),
+        "calibration_cycles": Int(low=0), "signal_reduce": Choice(_REDUCE), "window_reduce": Choice(_REDUCE),
+        "seed": Int(),
     }
 
     def __init__(
@@ -176,44 +185,13 @@ class HMMDetector(Detector):
         window_reduce: str = "mean",
         seed: int = 0,
     ) -> None:
-        self.n_states = n_states
-        self.bic_range = tuple(int(v) for v in bic_range)
-        self.covariance_type = covariance_type
-        self.n_iter = n_iter
-        self.tol = tol
-        self.min_covar = min_covar
-        self.window = window
-        self.stride = stride
-        self.shrinkage = shrinkage
-        self.hellinger = hellinger
-        self.max_fit_cycles = max_fit_cycles
-        self.calibration_cycles = calibration_cycles
-        self.signal_reduce = signal_reduce
-        self.window_reduce = window_reduce
-        self.seed = seed
+        self._init_params(locals())
+        self._check_params()
 
     def _check_params(self) -> None:
-        if isinstance(self.n_states, str):
-            if self.n_states != "bic":
-                raise ConfigError(f"hmm: n_states must be an int or 'bic', got {self.n_states!r}")
-        elif int(self.n_states) < 1:
-            raise ConfigError(f"hmm: n_states must be >= 1, got {self.n_states}")
-        if len(self.bic_range) != 2 or not 1 <= self.bic_range[0] <= self.bic_range[1]:
+        """What the specs cannot say alone: the BIC range is ordered."""
+        if not self.bic_range[0] <= self.bic_range[1]:
             raise ConfigError(f"hmm: bic_range must be (lo, hi) with 1 <= lo <= hi, got {self.bic_range}")
-        if self.covariance_type not in _COVARIANCE_TYPES:
-            raise ConfigError(f"hmm: covariance_type must be one of {', '.join(_COVARIANCE_TYPES)}, got {self.covariance_type!r}")
-        if self.hellinger not in _HELLINGER:
-            raise ConfigError(f"hmm: hellinger must be one of {', '.join(_HELLINGER)}, got {self.hellinger!r}")
-        self._require_at_least(1, "n_iter", "window", "stride")
-        if self.max_fit_cycles is not None and int(self.max_fit_cycles) < 1:
-            raise ConfigError(f"hmm: max_fit_cycles must be >= 1 or None, got {self.max_fit_cycles}")
-        if self.signal_reduce not in _REDUCE or self.window_reduce not in _REDUCE:
-            raise ConfigError(f"hmm: signal_reduce and window_reduce must be one of {', '.join(_REDUCE)}, "
-                              f"got {self.signal_reduce!r} / {self.window_reduce!r}")
-        if int(self.calibration_cycles) < 0:
-            raise ConfigError(f"hmm: calibration_cycles must be >= 0, got {self.calibration_cycles}")
-        if float(self.shrinkage) < 0 or not float(self.min_covar) > 0:
-            raise ConfigError("hmm: shrinkage must be >= 0 and min_covar > 0")
 
     # -- fit ------------------------------------------------------------------------------------
     def _new_hmm(self, k: int, means_init: np.ndarray | None = None) -> Any:

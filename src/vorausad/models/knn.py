@@ -47,7 +47,8 @@ import torch
 from vorausad.data.episodes import Episodes
 from vorausad.errors import ConfigError
 from vorausad.models._torch import as_tensors
-from vorausad.models.base import Detector, check_score_reduce, reduce_steps
+from vorausad.models.params import Choice, Float, Int, Preset, Spec
+from vorausad.models.base import SCORE_REDUCTIONS, Detector, check_score_reduce, reduce_steps
 
 _STEPS = ("union", "test", "common")
 
@@ -72,23 +73,22 @@ class NearestNeighborDetector(Detector):
     name: ClassVar[str] = "1nn"
     has_timestep_scores: ClassVar[bool] = True
     deterministic: ClassVar[bool] = True
-    presets: ClassVar[dict[str, dict[str, Any]]] = {"quick": {}, "paper": {}}
+    presets: ClassVar[dict[str, Preset]] = {
+        "quick": Preset(note="1-NN has nothing to make smaller: the paper's setting"),
+        "paper": Preset(note="the paper's setting (the constructor defaults)"),
+    }
+    hyperparameters: ClassVar[dict[str, Spec]] = {
+        "steps": Choice(_STEPS), "chunk_size": Int(low=1), "train_chunk_size": Int(low=1),
+        "score_reduce": Choice(SCORE_REDUCTIONS), "score_window_s": Float(gt=0),
+    }
 
     def __init__(
         self, *, steps: str = "union", chunk_size: int = 64, train_chunk_size: int = 1024, score_reduce: str = "sum", score_window_s: float = 2.0
     ) -> None:
-        self.steps = steps
-        self.chunk_size = chunk_size
-        self.train_chunk_size = train_chunk_size
-        self.score_reduce = score_reduce
-        self.score_window_s = score_window_s
+        self._init_params(locals())
 
     def _check_params(self) -> None:
-        if self.steps not in _STEPS:
-            raise ConfigError(f"1nn: steps must be one of {', '.join(_STEPS)}, got {self.steps!r}")
-        self._require_at_least(1, "chunk_size", "train_chunk_size")
-        check_score_reduce("1nn", str(self.score_reduce))
-        self._require_positive("score_window_s")
+        """Every parameter is checked by its spec when the detector is made (``hyperparameters``)."""
 
     # -- fit / score ----------------------------------------------------------------------------
     def fit(self, train: Episodes) -> NearestNeighborDetector:

@@ -30,8 +30,9 @@ import torch
 
 from vorausad.data.episodes import Episodes
 from vorausad.errors import ConfigError, DataError
-from vorausad.models._training import masked_step_scores
-from vorausad.models.base import Detector, check_score_reduce, reduce_steps
+from vorausad.models._torch import masked_step_scores
+from vorausad.models.params import AnyOf, Choice, Float, Int, Preset, Spec
+from vorausad.models.base import SCORE_REDUCTIONS, Detector, check_score_reduce, reduce_steps
 
 _FEATURE_CHUNK = 16384
 
@@ -54,23 +55,21 @@ class PCADetector(Detector):
     has_timestep_scores: ClassVar[bool] = True
     deterministic: ClassVar[bool] = True
     #: "quick" keeps the paper's variance fraction so that it also suits small training sets.
-    presets: ClassVar[dict[str, dict[str, Any]]] = {"quick": {"n_components": 0.811}, "paper": {}}
+    presets: ClassVar[dict[str, Preset]] = {
+        "quick": Preset({"n_components": 0.811}, note="a share of the variance for the small quick data"),
+        "paper": Preset(note="the paper's 90 components (the constructor defaults)"),
+    }
+    hyperparameters: ClassVar[dict[str, Spec]] = {
+        "n_components": AnyOf((Int(low=1, strict=True), Float(gt=0, lt=1))),
+        "batch_size": Int(low=1),
+        "score_reduce": Choice(SCORE_REDUCTIONS),
+    }
 
     def __init__(self, *, n_components: int | float = 90, batch_size: int = 256, score_reduce: str = "mean") -> None:
-        self.n_components = n_components
-        self.batch_size = batch_size
-        self.score_reduce = score_reduce
+        self._init_params(locals())
 
     def _check_params(self) -> None:
-        k = self.n_components
-        if isinstance(k, bool) or not isinstance(k, (int, float)):
-            raise ConfigError(f"pca: n_components must be an int >= 1 or a float in (0, 1), got {k!r}")
-        if isinstance(k, float) and not 0.0 < k < 1.0:
-            raise ConfigError(f"pca: a fractional n_components must lie in (0, 1), got {k}")
-        if isinstance(k, int) and k < 1:
-            raise ConfigError(f"pca: n_components must be >= 1, got {k}")
-        self._require_at_least(1, "batch_size")
-        check_score_reduce("pca", str(self.score_reduce))
+        """Every parameter is checked by its spec when the detector is made (``hyperparameters``)."""
 
     # -- fit ------------------------------------------------------------------------------------
     def fit(self, train: Episodes) -> PCADetector:

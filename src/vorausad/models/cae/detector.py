@@ -22,21 +22,17 @@ Choices made here (not fixed by the paper):
 
 from __future__ import annotations
 
-import os
-from typing import Any, ClassVar
+from typing import ClassVar
 
-import numpy as np
 import torch
 
-from vorausad.data.episodes import Episodes
-from vorausad.errors import ConfigError
-from vorausad.models._torch import as_tensors, numpy_state, seed_everything
-from vorausad.models._training import ProgressFn, masked_step_scores, restore_network, train_epochs
-from vorausad.models.base import Detector, check_score_reduce, reduce_steps
+from vorausad.models._engine import TorchDetector
+from vorausad.models.base import SCORE_REDUCTIONS
 from vorausad.models.cae.network import ConvAutoencoder
+from vorausad.models.params import Choice, Device, Float, Int, Preset, Spec, check_odd
 
 
-class CAEDetector(Detector):
+class CAEDetector(TorchDetector):
     """Convolutional autoencoder; score = squared L2 reconstruction error over real steps.
 
     Args:
@@ -53,19 +49,30 @@ class CAEDetector(Detector):
         seed: random seed of initialisation and batch order.
         score_reduce: "mean" (default) = the per-step score averaged over the cycle's real
             steps (length-free), "sum" = summed over them (``models.base.reduce_steps``).
+        precision: "fp32" (default), "bf16" or "auto" (bf16 autocast where the device has fast
+            bf16 units; ``models._engine``).
+        device: "auto" (a CUDA GPU if there is one, else MPS, else the CPU), "cpu", "cuda",
+            "cuda:N" or "mps".
 
-    Learned state: ``network_`` (a ``ConvAutoencoder``), ``loss_history_`` (mean loss per epoch).
+    Learned state: ``network_`` (a ``ConvAutoencoder``) and the rest of
+    ``models._engine.TorchDetector`` (``history_["loss"]``: mean loss per epoch).
     """
 
     name: ClassVar[str] = "cae"
-    has_timestep_scores: ClassVar[bool] = True
     deterministic: ClassVar[bool] = False
-    supports_checkpoint: ClassVar[bool] = True
     #: "quick": a narrow network, 3 epochs at a higher learning rate, no decay (seconds on the
     #: small simulated set).
-    presets: ClassVar[dict[str, dict[str, Any]]] = {
-        "quick": {"hidden_channels": 64, "latent_channels": 64, "epochs": 3, "lr": 2e-3, "lr_decay_epoch": None},
-        "paper": {},
+    presets: ClassVar[dict[str, Preset]] = {
+        "quick": Preset({"hidden_channels": 64, "latent_channels": 64, "epochs": 3, "lr": 2e-3, "lr_decay_epoch": None},
+                        note="laptop / CI setting"),
+        "paper": Preset(note="the paper's setting (the constructor defaults)"),
+    }
+    hyperparameters: ClassVar[dict[str, Spec]] = {
+        "hidden_channels": Int(low=1), "latent_channels": Int(low=1), "n_layers": Int(low=1),
+        "kernel_size": check_odd(Int(low=1)), "epochs": Int(low=1), "lr": Float(gt=0),
+        "lr_decay_epoch": Int(low=0, optional=True), "lr_decay": Float(gt=0), "batch_size": Int(low=1),
+        "seed": Int(), "score_reduce": Choice(SCORE_REDUCTIONS), "precision": Choice(("fp32", "bf16", "auto")),
+        "device": Device(),
     }
 
     def __init__(
@@ -82,96 +89,30 @@ class CAEDetector(Detector):
         batch_size: int = 32,
         seed: int = 0,
         score_reduce: str = "mean",
+        precision: str = "fp32",
+        device: str = "auto",
     ) -> None:
-        self.hidden_channels = hidden_channels
-        self.latent_channels = latent_channels
-        self.n_layers = n_layers
-        self.kernel_size = kernel_size
-        self.epochs = epochs
-        self.lr = lr
-        self.lr_decay_epoch = lr_decay_epoch
-        self.lr_decay = lr_decay
-        self.batch_size = batch_size
-        self.seed = seed
-        self.score_reduce = score_reduce
-
-    def _check_params(self) -> None:
-        self._require_at_least(1, "hidden_channels", "latent_channels", "n_layers", "epochs", "batch_size")
-        check_score_reduce("cae", str(self.score_reduce))
-        try:
-            odd = int(self.kernel_size) >= 1 and int(self.kernel_size) % 2 == 1
-        except (TypeError, ValueError):
-            odd = False
-        if not odd:
-            raise ConfigError(f"cae: kernel_size must be a positive odd number, got {self.kernel_size}")
-        self._require_positive("lr")
+        self._init_params(locals())
 
     def _build(self, n_signals: int) -> ConvAutoencoder:
         return ConvAutoencoder(
             n_signals,
-            hidden_channels=int(self.hidden_channels),
-            latent_channels=int(self.latent_channels),
-            n_layers=int(self.n_layers),
-            kernel_size=int(self.kernel_size),
+            hidden_channels=self.hidden_channels,
+            latent_channels=self.latent_channels,
+            n_layers=self.n_layers,
+            kernel_size=self.kernel_size,
         )
 
-    # -- fit ------------------------------------------------------------------------------------
-    def fit(
-        self, train: Episodes, *, progress: ProgressFn | None = None, checkpoint: str | os.PathLike[str] | None = None
-    ) -> CAEDetector:
-        """Train the autoencoder on the normal cycles of ``train``."""
-        self._check_params()
-        self._remember_data(train)
-        gen = seed_everything(int(self.seed))
-        net = self._build(train.n_signals)
-        opt = torch.optim.Adam(net.parameters(), lr=float(self.lr))
-        milestones = [] if self.lr_decay_epoch is None else [int(self.lr_decay_epoch)]
-        sched = torch.optim.lr_scheduler.MultiStepLR(opt, milestones=milestones, gamma=float(self.lr_decay))
-        x_all, m_all = as_tensors(train)
-        n_sig = train.n_signals
+    def _scheduler(self, opt: torch.optim.Optimizer) -> torch.optim.lr_scheduler.LRScheduler:
+        milestones = [] if self.lr_decay_epoch is None else [self.lr_decay_epoch]
+        return torch.optim.lr_scheduler.MultiStepLR(opt, milestones=milestones, gamma=self.lr_decay)
 
-        def batch_loss(idx: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-            x, m = x_all[idx], m_all[idx].unsqueeze(-1)
-            x = x * m
-            n_real = m.sum() * n_sig
-            return ((net(x) - x).square() * m).sum() / n_real.clamp_min(1), n_real
+    def _loss(self, net: torch.nn.Module, x: torch.Tensor, m: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Mean squared error over the real steps and all signals."""
+        mm = m.unsqueeze(-1)
+        n_real = mm.sum() * x.shape[2]
+        return ((net(x) - x).square() * mm).sum() / n_real.clamp_min(1), n_real
 
-        ckpt = self._training_checkpoint(checkpoint, train)
-        self.loss_history_: list[float] = train_epochs(
-            "cae", net, opt, len(train), batch_loss,
-            epochs=int(self.epochs), batch_size=int(self.batch_size), generator=gen, scheduler=sched, progress=progress,
-            checkpoint=ckpt,
-        )
-        self.resumed_seconds_ = 0.0 if ckpt is None else ckpt.prior_seconds
-        self.network_ = net
-        return self
-
-    # -- score ----------------------------------------------------------------------------------
-    def _errors(self, episodes: Episodes) -> np.ndarray:
-        """(N, T) squared reconstruction error per real step, summed over signals."""
-        self.check_compatible(episodes)
-        episodes = self._fit_length(episodes)
-        net = self.network_
-        net.eval()
-
-        def step_error(x: torch.Tensor, m: torch.Tensor) -> torch.Tensor:
-            return (net(x) - x).to(torch.float64).square().sum(-1) * m
-
-        return masked_step_scores(episodes, max(int(self.batch_size), 1), step_error)
-
-    def score(self, episodes: Episodes) -> np.ndarray:
-        """(N,) squared reconstruction error per real step, summed over signals (or summed over
-        the steps too: ``score_reduce``)."""
-        return reduce_steps(self._errors(episodes), episodes.mask, str(self.score_reduce))
-
-    def score_timesteps(self, episodes: Episodes) -> np.ndarray:
-        """(N, T) squared reconstruction error per step (summed over signals); 0 on padding."""
-        return self._errors(episodes)
-
-    # -- persistence ----------------------------------------------------------------------------
-    def _get_state(self) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
-        return numpy_state(self.network_), {"loss_history": list(self.loss_history_)}
-
-    def _set_state(self, arrays: dict[str, np.ndarray], extra: dict[str, Any]) -> None:
-        self.network_ = restore_network(self._build, len(self.signal_names_), arrays)
-        self.loss_history_ = [float(v) for v in extra.get("loss_history", [])]
+    def _step_scores(self, net: torch.nn.Module, x: torch.Tensor, m: torch.Tensor) -> torch.Tensor:
+        """(B, T) squared reconstruction error per step, summed over signals."""
+        return (net(x) - x).to(torch.float64).square().sum(-1) * m

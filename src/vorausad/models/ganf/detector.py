@@ -69,22 +69,20 @@ import math
 import os
 from typing import Any, ClassVar
 
-import numpy as np
 import torch
 
 from vorausad.data.episodes import Episodes
-from vorausad.errors import ConfigError
-from vorausad.models._checkpoint import rng_state, set_rng_state
-from vorausad.models._torch import as_tensors, batches, deterministic_cpu, numpy_state, seed_everything
-from vorausad.models._training import ProgressFn, check_finite_loss, restore_network
-from vorausad.models.base import Detector, check_score_reduce, reduce_steps
+from vorausad.models._engine import ProgressFn, TorchDetector
+from vorausad.models._torch import deterministic_cpu
+from vorausad.models.base import SCORE_REDUCTIONS
 from vorausad.models.ganf.network import GANFNet
+from vorausad.models.params import Choice, Device, Float, Int, Preset, Spec
 
 # ``progress(done_epochs, planned_epochs, {"loss": mean NLL, "h": h(A)})`` after every epoch;
 # ``planned_epochs`` = max_outer × epochs_per_solve + final_epochs, raised when ``rho`` grows.
 
 
-class GANFDetector(Detector):
+class GANFDetector(TorchDetector):
     """Graph-augmented normalizing flow; score = negative log-likelihood of the cycle.
 
     Args:
@@ -108,19 +106,29 @@ class GANFDetector(Detector):
         seed: seeds initialisation and batch order.
         score_reduce: "mean" (default) = the per-step score averaged over the cycle's real
             steps (length-free), "sum" = summed over them (``models.base.reduce_steps``).
+        precision: "fp32" (default), "bf16" or "auto" (``models._engine``).
+        device: "auto", "cpu", "cuda", "cuda:N" or "mps".
 
-    Learned state: ``net_`` (``GANFNet``), ``history_`` (per outer iteration: rho, alpha, h,
-    mean NLL), ``h_`` (final acyclicity value), ``n_epochs_`` (epochs run).
+    Learned state: ``network_`` (``GANFNet``), ``outer_history_`` (per outer iteration: rho,
+    alpha, h, mean NLL), ``h_`` (final acyclicity value), ``n_epochs_`` (epochs run), and the
+    rest of ``models._engine.TorchDetector``.
     """
 
     name: ClassVar[str] = "ganf"
-    has_timestep_scores: ClassVar[bool] = True
     deterministic: ClassVar[bool] = False
-    supports_checkpoint: ClassVar[bool] = True
-    presets: ClassVar[dict[str, dict[str, Any]]] = {
+    presets: ClassVar[dict[str, Preset]] = {
         # ~100 cycles × 1100 steps × 130 signals in well under a minute on 2 cores.
-        "quick": {"hidden_size": 16, "patch_len": 20, "max_outer": 2, "final_epochs": 1, "batch_size": 16},
-        "paper": {},
+        "quick": Preset({"hidden_size": 16, "patch_len": 20, "max_outer": 2, "final_epochs": 1, "batch_size": 16},
+                        note="laptop / CI setting"),
+        "paper": Preset(note="GANF's published SWaT settings (the constructor defaults)"),
+    }
+    hyperparameters: ClassVar[dict[str, Spec]] = {
+        "hidden_size": Int(low=1), "n_blocks": Int(low=1), "n_hidden": Int(low=1), "patch_len": Int(low=1),
+        "clamp": Float(gt=0), "lr": Float(gt=0), "weight_decay": Float(ge=0), "batch_size": Int(low=1),
+        "max_outer": Int(low=0), "epochs_per_solve": Int(low=1), "final_epochs": Int(low=0),
+        "rho_init": Float(gt=0), "alpha_init": Float(), "rho_max": Float(gt=0), "h_tol": Float(ge=0),
+        "progress_rate": Float(gt=0, le=1), "grad_clip": Float(ge=0), "seed": Int(),
+        "score_reduce": Choice(SCORE_REDUCTIONS), "precision": Choice(("fp32", "bf16", "auto")), "device": Device(),
     }
 
     def __init__(
@@ -145,206 +153,127 @@ class GANFDetector(Detector):
         grad_clip: float = 1.0,
         seed: int = 0,
         score_reduce: str = "mean",
+        precision: str = "fp32",
+        device: str = "auto",
     ) -> None:
-        self.hidden_size = hidden_size
-        self.n_blocks = n_blocks
-        self.n_hidden = n_hidden
-        self.patch_len = patch_len
-        self.clamp = clamp
-        self.lr = lr
-        self.weight_decay = weight_decay
-        self.batch_size = batch_size
-        self.max_outer = max_outer
-        self.epochs_per_solve = epochs_per_solve
-        self.final_epochs = final_epochs
-        self.rho_init = rho_init
-        self.alpha_init = alpha_init
-        self.rho_max = rho_max
-        self.h_tol = h_tol
-        self.progress_rate = progress_rate
-        self.grad_clip = grad_clip
-        self.seed = seed
-        self.score_reduce = score_reduce
+        self._init_params(locals())
 
-    def _check_params(self) -> None:
-        self._require_at_least(1, "hidden_size", "n_blocks", "n_hidden", "patch_len", "batch_size", "epochs_per_solve")
-        self._require_at_least(0, "max_outer", "final_epochs")
-        self._require_positive("clamp", "lr", "rho_init", "rho_max")
-        if not 0 < float(self.progress_rate) <= 1:
-            raise ConfigError(f"ganf: progress_rate must be in (0, 1], got {self.progress_rate}")
-        check_score_reduce("ganf", str(self.score_reduce))
+    def _build(self, n_signals: int, adjacency_init: torch.Tensor | None = None) -> GANFNet:
+        return GANFNet(n_signals, self.patch_len, self.hidden_size, self.n_blocks, self.n_hidden, self.clamp, adjacency_init)
 
-    def _make_net(self, n_signals: int, adjacency_init: torch.Tensor | None = None) -> GANFNet:
-        return GANFNet(
-            n_signals,
-            int(self.patch_len),
-            int(self.hidden_size),
-            int(self.n_blocks),
-            int(self.n_hidden),
-            float(self.clamp),
-            adjacency_init,
+    # -- the augmented Lagrangian as hooks of the training engine -----------------------------
+    # "solve" phases (a fresh optimiser per sub-problem, epochs_per_solve epochs, rho x10 while
+    # h did not shrink enough), then the "final" epochs with one more fresh optimiser. The state
+    # ``_al`` goes into every checkpoint, so a stop anywhere in it resumes exactly.
+    def _deterministic(self) -> None:
+        deterministic_cpu()
+
+    def _init_network(self, n_signals: int, generator: torch.Generator) -> GANFNet:
+        init = torch.empty(n_signals, n_signals)
+        torch.nn.init.xavier_uniform_(init, generator=generator)
+        net = self._build(n_signals, init.abs())
+        net.project()
+        self.h_init_ = float(net.acyclicity().detach())
+        return net
+
+    def _begin_training(self, net: torch.nn.Module) -> None:
+        self._al: dict[str, Any] = {
+            "phase": "solve" if self.max_outer > 0 else "final", "outer": 0, "rho": self.rho_init,
+            "alpha": self.alpha_init, "h_prev": math.inf, "solve_epoch": 0, "final_epoch": 0,
+            "planned": self.max_outer * self.epochs_per_solve + self.final_epochs,
+        }
+        self.outer_history_: list[dict[str, float]] = []
+
+    def _optimizer(self, net: torch.nn.Module) -> torch.optim.Optimizer:
+        others = [p for n, p in net.named_parameters() if n != "adjacency"]
+        return torch.optim.Adam(
+            [{"params": others, "weight_decay": self.weight_decay}, {"params": [net.adjacency], "weight_decay": 0.0}],
+            lr=self.lr,
         )
 
-    # -- fit ------------------------------------------------------------------------------------
+    def _loss(self, net: torch.nn.Module, x: torch.Tensor, m: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Mean negative log-density per real step and signal."""
+        n_real = m.sum() * x.shape[2]
+        return -net(x, m).sum() / n_real.clamp_min(1), n_real
+
+    def _objective(self, net: torch.nn.Module, loss: torch.Tensor) -> torch.Tensor:
+        h = net.acyclicity()
+        return loss + self._al["alpha"] * h + 0.5 * self._al["rho"] * h * h
+
+    def _after_backward(self, net: torch.nn.Module) -> None:
+        if self.grad_clip > 0:
+            others = [p for n, p in net.named_parameters() if n != "adjacency"]
+            torch.nn.utils.clip_grad_value_(others, self.grad_clip)
+
+    def _after_step(self, net: torch.nn.Module) -> None:
+        net.project()
+
+    def _end_epoch(self, net: torch.nn.Module, loss: float, info: dict[str, float]) -> bool:
+        st = self._al
+        fresh_optimizer = False
+        if st["phase"] == "solve":
+            st["solve_epoch"] += 1
+            if st["solve_epoch"] >= self.epochs_per_solve:
+                st["solve_epoch"], fresh_optimizer = 0, True
+                h = float(net.acyclicity().detach())
+                if h > self.progress_rate * st["h_prev"] and st["rho"] < self.rho_max:
+                    st["rho"] *= 10.0  # solve the same sub-problem again with a stiffer penalty
+                    st["planned"] += self.epochs_per_solve
+                else:
+                    st["h_prev"] = h
+                    st["alpha"] += st["rho"] * h
+                    self.outer_history_.append({"outer": st["outer"], "rho": st["rho"], "alpha": st["alpha"], "h": h, "nll": loss})
+                    st["outer"] += 1
+                    if h <= self.h_tol or st["rho"] >= self.rho_max or st["outer"] >= self.max_outer:
+                        st["phase"] = "final"
+        else:
+            st["final_epoch"] += 1
+        info["h"] = float(net.acyclicity().detach())
+        return fresh_optimizer
+
+    def _training_done(self, epochs_done: int) -> bool:
+        return self._al["phase"] == "final" and self._al["final_epoch"] >= self.final_epochs
+
+    def _planned_epochs(self, epochs_done: int) -> int:
+        return int(self._al["planned"])
+
+    def _regime_state(self) -> dict[str, Any]:
+        return {"al": dict(self._al), "outer_history": list(self.outer_history_)}
+
+    def _load_regime_state(self, state: dict[str, Any]) -> None:
+        self._al = dict(state["al"])
+        self.outer_history_ = list(state["outer_history"])
+
     def fit(
         self, train: Episodes, *, progress: ProgressFn | None = None, checkpoint: str | os.PathLike[str] | None = None
     ) -> GANFDetector:
-        """Train the flow and the graph on the normal cycles ``train``.
-
-        ``checkpoint``: a file for the training state after every epoch (network, optimiser,
-        augmented-Lagrangian state, random generators); a fit called again with the same file,
-        parameters and data continues where it stopped (``vorausad.models._checkpoint``).
-        """
-        self._check_params()
-        self._remember_data(train)
-        gen = seed_everything(int(self.seed))
-        deterministic_cpu()
-        s = train.n_signals
-        init = torch.empty(s, s)
-        torch.nn.init.xavier_uniform_(init, generator=gen)
-        net = self._make_net(s, init.abs())
-        net.project()
-        x, mask = as_tensors(train)
-        self.net_ = net
-        self.n_epochs_ = 0
-        self.history_: list[dict[str, float]] = []
-        planned = int(self.max_outer) * int(self.epochs_per_solve) + int(self.final_epochs)
-        self.h_init_ = float(net.acyclicity().detach())
-        # The augmented Lagrangian as a resumable state machine: "solve" phases (a fresh optimiser
-        # per sub-problem, epochs_per_solve epochs, rho x10 while h did not shrink enough), then
-        # the "final" epochs with one more fresh optimiser.
-        st: dict[str, Any] = {"phase": "solve" if int(self.max_outer) > 0 else "final", "outer": 0,
-                              "rho": float(self.rho_init), "alpha": float(self.alpha_init), "h_prev": math.inf,
-                              "solve_epoch": 0, "final_epoch": 0, "loss": math.nan}
-        opt: torch.optim.Optimizer | None = None
-        ckpt = self._training_checkpoint(checkpoint, train)
-        saved = None if ckpt is None else ckpt.load()
-        if saved is not None:
-            net.load_state_dict(saved["network"])
-            if saved["optimizer"] is not None:
-                opt = self._optimizer(net)
-                opt.load_state_dict(saved["optimizer"])
-            set_rng_state(gen, saved["rng"])
-            st, self.history_ = saved["state"], saved["history"]
-            self.n_epochs_, planned = int(saved["epoch"]), int(saved["planned"])
-            if progress is not None and self.n_epochs_:
-                progress(self.n_epochs_, max(planned, self.n_epochs_), {"loss": st["loss"], "h": float(net.acyclicity().detach())})
-        self.resumed_seconds_ = 0.0 if ckpt is None else ckpt.prior_seconds
-        while st["phase"] != "done":
-            if st["phase"] == "solve":
-                opt = opt or self._optimizer(net)
-                st["loss"] = self._epoch(net, opt, x, mask, st["rho"], st["alpha"], gen)
-                st["solve_epoch"] += 1
-                if st["solve_epoch"] >= int(self.epochs_per_solve):
-                    st["solve_epoch"], opt = 0, None
-                    h = float(net.acyclicity().detach())
-                    if h > float(self.progress_rate) * st["h_prev"] and st["rho"] < float(self.rho_max):
-                        st["rho"] *= 10.0  # solve the same sub-problem again with a stiffer penalty
-                        planned += int(self.epochs_per_solve)
-                    else:
-                        st["h_prev"] = h
-                        st["alpha"] += st["rho"] * h
-                        self.history_.append({"outer": st["outer"], "rho": st["rho"], "alpha": st["alpha"], "h": h, "nll": st["loss"]})
-                        st["outer"] += 1
-                        if h <= float(self.h_tol) or st["rho"] >= float(self.rho_max) or st["outer"] >= int(self.max_outer):
-                            st["phase"] = "final"
-            elif st["final_epoch"] < int(self.final_epochs):
-                opt = opt or self._optimizer(net)
-                st["loss"] = self._epoch(net, opt, x, mask, st["rho"], st["alpha"], gen)
-                st["final_epoch"] += 1
-            else:
-                st["phase"] = "done"
-                continue
-            if ckpt is not None:
-                ckpt.save({
-                    "network": net.state_dict(), "optimizer": None if opt is None else opt.state_dict(),
-                    "rng": rng_state(gen), "state": st, "history": self.history_, "epoch": self.n_epochs_, "planned": planned,
-                })
-            if progress is not None:
-                progress(self.n_epochs_, max(planned, self.n_epochs_), {"loss": st["loss"], "h": float(net.acyclicity().detach())})
-        net.eval()
-        self.h_ = float(net.acyclicity().detach())
-        if ckpt is not None:
-            ckpt.remove()
+        """Train the flow and the graph on the normal cycles ``train`` (the engine's ``fit``)."""
+        super().fit(train, progress=progress, checkpoint=checkpoint)
+        self.h_ = float(self.network_.acyclicity().detach())
+        self.n_epochs_ = len(self.history_["loss"])
         return self
 
-    def _optimizer(self, net: GANFNet) -> torch.optim.Optimizer:
-        others = [p for n, p in net.named_parameters() if n != "adjacency"]
-        return torch.optim.Adam(
-            [{"params": others, "weight_decay": float(self.weight_decay)}, {"params": [net.adjacency], "weight_decay": 0.0}],
-            lr=float(self.lr),
-        )
-
-    def _epoch(
-        self,
-        net: GANFNet,
-        opt: torch.optim.Optimizer,
-        x: torch.Tensor,
-        mask: torch.Tensor,
-        rho: float,
-        alpha: float,
-        gen: torch.Generator,
-    ) -> float:
-        """One pass over the training cycles; returns the mean NLL per step and signal."""
-        net.train()
-        clip = float(self.grad_clip)
-        total, count = 0.0, 0.0
-        others = [p for n, p in net.named_parameters() if n != "adjacency"]
-        for idx in batches(len(x), int(self.batch_size), shuffle=True, generator=gen):
-            xb, mb = x[idx], mask[idx]
-            n_real = mb.sum() * x.shape[2]
-            nll = -net(xb, mb).sum() / n_real.clamp_min(1)
-            h = net.acyclicity()
-            loss = nll + alpha * h + 0.5 * rho * h * h
-            opt.zero_grad(set_to_none=True)
-            loss.backward()
-            if clip > 0:
-                torch.nn.utils.clip_grad_value_(others, clip)
-            opt.step()
-            net.project()
-            value = float(nll.detach())
-            check_finite_loss("ganf", value, self.n_epochs_)
-            total += value * float(n_real)
-            count += float(n_real)
-        self.n_epochs_ += 1
-        return total / max(count, 1.0)
-
-    # -- score ----------------------------------------------------------------------------------
-    @torch.no_grad()
-    def _log_density(self, episodes: Episodes) -> np.ndarray:
-        """(N, T, S) float64 log-density per step and signal (0 on padding)."""
-        self.check_compatible(episodes)
-        episodes = self._fit_length(episodes)
-        x, mask = as_tensors(episodes)
-        self.net_.eval()
-        out = np.zeros(x.shape, dtype=np.float64)
-        for idx in batches(len(x), int(self.batch_size), shuffle=False):
-            out[idx.numpy()] = self.net_(x[idx], mask[idx]).double().numpy()
-        return out
-
-    def score(self, episodes: Episodes) -> np.ndarray:
-        """(N,) negative log-likelihood per real step, summed over signals (or summed over the
-        steps too: ``score_reduce``)."""
-        return reduce_steps(self.score_timesteps(episodes), episodes.mask, str(self.score_reduce))
-
-    def score_timesteps(self, episodes: Episodes) -> np.ndarray:
-        """(N, T) negative log-density per step, summed over signals (0 on padding)."""
-        return -self._log_density(episodes).sum(axis=2)
+    # -- scores ---------------------------------------------------------------------------------
+    def _step_scores(self, net: torch.nn.Module, x: torch.Tensor, m: torch.Tensor) -> torch.Tensor:
+        """(B, T) negative log-density per step, summed over signals (in float64)."""
+        return -net(x, m).double().sum(dim=2)
 
     @property
-    def adjacency_(self) -> np.ndarray:
+    def adjacency_(self) -> Any:
         """(S, S) learned adjacency, ``A[i, j]`` = weight of the edge ``j -> i``."""
-        return self.net_.adjacency_matrix().detach().numpy().copy()
+        return self.network_.adjacency_matrix().detach().cpu().numpy().copy()
 
     # -- state ----------------------------------------------------------------------------------
-    def _get_state(self) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
-        extra = {"history": self.history_, "h": self.h_, "h_init": self.h_init_, "n_epochs": self.n_epochs_}
-        return numpy_state(self.net_), extra
+    def _get_state(self) -> tuple[dict[str, Any], dict[str, Any]]:
+        arrays, extra = super()._get_state()
+        extra.update({"outer_history": self.outer_history_, "h": self.h_, "h_init": self.h_init_, "n_epochs": self.n_epochs_})
+        return arrays, extra
 
-    def _set_state(self, arrays: dict[str, np.ndarray], extra: dict[str, Any]) -> None:
-        net = restore_network(self._make_net, len(self.signal_names_), arrays)
-        self.net_ = net
-        self.history_ = list(extra.get("history", []))
-        self.h_ = float(extra.get("h", float(net.acyclicity().detach())))
+    def _set_state(self, arrays: dict[str, Any], extra: dict[str, Any]) -> None:
+        if not isinstance(extra.get("history"), dict):  # model files before the engine: "history" was per outer iteration
+            extra = {**extra, "outer_history": extra.get("history", []), "history": {"loss": [], "val_loss": []}}
+        super()._set_state(arrays, extra)
+        self.outer_history_ = list(extra.get("outer_history", []))
+        self.h_ = float(extra.get("h", float(self.network_.acyclicity().detach())))
         self.h_init_ = float(extra.get("h_init", math.nan))
-        self.n_epochs_ = int(extra.get("n_epochs", 0))
+        self.n_epochs_ = int(extra.get("n_epochs", len(self.history_["loss"])))

@@ -61,7 +61,7 @@ class LSTMVAE(nn.Module):
         """
         mu_z, logvar_z = self.encode(x)
         if sample:
-            eps = torch.randn(mu_z.shape, generator=generator, dtype=mu_z.dtype)
+            eps = torch.randn(mu_z.shape, generator=generator, dtype=mu_z.dtype).to(mu_z.device)  # a CPU generator: the same draws on every device
             z = mu_z + eps * torch.exp(0.5 * logvar_z)
         else:
             z = mu_z

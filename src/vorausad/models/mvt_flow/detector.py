@@ -27,21 +27,16 @@ down in ``vorausad.models.base``.
 
 from __future__ import annotations
 
-import math
-import os
-import time
-from typing import Any, ClassVar
+from typing import ClassVar
 
-import numpy as np
 import torch
 
 from vorausad.data.episodes import Episodes
-from vorausad.errors import ConfigError, DataError, TrainingError
-from vorausad.models import _torch
-from vorausad.models._checkpoint import rng_state, set_rng_state
-from vorausad.models._training import ProgressFn, restore_network
-from vorausad.models.base import Detector, check_score_reduce, reduce_steps
+from vorausad.errors import DataError
+from vorausad.models._engine import TorchDetector
+from vorausad.models.base import SCORE_REDUCTIONS
 from vorausad.models.mvt_flow.network import MVTFlow
+from vorausad.models.params import Choice, Device, Float, Int, IntTuple, Preset, Spec
 
 _PRECISIONS = ("fp32", "bf16", "auto")
 _CONVS = ("direct", "fft")
@@ -49,7 +44,7 @@ _CONVS = ("direct", "fft")
 FFT_BLOCK = 128
 
 
-class MVTFlowDetector(Detector):
+class MVTFlowDetector(TorchDetector):
     """The paper's normalizing flow for multivariate time series.
 
     Args:
@@ -85,19 +80,26 @@ class MVTFlowDetector(Detector):
             ``score_window_s`` seconds; "mean" = the cycle's NLL per real step; "sum" = summed over
             the real steps (the score before; see the module docstring). Training is the same.
         score_window_s: window of ``"window_max"`` in seconds (2.0; ``round(seconds * hz)`` steps).
+        device: "auto" (default: a CUDA GPU if there is one, else MPS, else the CPU), "cpu",
+            "cuda", "cuda:N" or "mps" (``models._engine``). On a GPU, "auto" / "bf16" precision
+            is bf16 autocast where the GPU supports it, with s, t, the affine steps and the
+            log-det in fp32 as on the CPU.
+
+    Learned state: see ``models._engine.TorchDetector``.
     """
 
     name: ClassVar[str] = "mvt-flow"
     has_timestep_scores: ClassVar[bool] = True
     deterministic: ClassVar[bool] = False
     supports_checkpoint: ClassVar[bool] = True
-    presets: ClassVar[dict[str, dict[str, Any]]] = {
-        "paper": {},
+    any_length: ClassVar[bool] = True
+    presets: ClassVar[dict[str, Preset]] = {
+        "paper": Preset(note="the paper's setting (the constructor defaults)"),
         # Laptop / CI setting for the quick benchmark (~95 simulated training cycles at 100 Hz):
         # 3 blocks, hidden width 1 x S, two convolutions, batch 4 for more optimiser steps, 8
         # epochs, the FFT path. About 100 s on one core. Chosen among a handful of variants by
         # the NLL of a validation split of the *training* normals (never by test AUROC).
-        "quick": {
+        "quick": Preset({
             "n_blocks": 3,
             "scale": 1,
             "n_hidden_layers": 0,
@@ -106,7 +108,15 @@ class MVTFlowDetector(Detector):
             "lr": 2e-3,
             "decay_epochs": (6,),
             "conv": "fft",
-        },
+        }, note="laptop / CI setting"),
+    }
+    hyperparameters: ClassVar[dict[str, Spec]] = {
+        "n_blocks": Int(low=1), "scale": Int(low=1), "kernels": IntTuple(low=1, length=3),
+        "dilations": IntTuple(low=1, length=3), "n_hidden_layers": Int(low=0), "clamp": Float(gt=0),
+        "epochs": Int(low=1), "batch_size": Int(low=1), "lr": Float(gt=0), "lr_decay": Float(gt=0),
+        "decay_epochs": IntTuple(low=0), "seed": Int(), "validation_fraction": Float(ge=0, lt=1),
+        "patience": Int(low=1, optional=True), "precision": Choice(_PRECISIONS), "conv": Choice(_CONVS),
+        "score_reduce": Choice(SCORE_REDUCTIONS), "score_window_s": Float(gt=0), "device": Device(),
     }
 
     def __init__(
@@ -130,48 +140,9 @@ class MVTFlowDetector(Detector):
         conv: str = "fft",
         score_reduce: str = "window_max",
         score_window_s: float = 2.0,
+        device: str = "auto",
     ) -> None:
-        self.n_blocks = int(n_blocks)
-        self.scale = int(scale)
-        self.kernels = tuple(int(k) for k in kernels)
-        self.dilations = tuple(int(d) for d in dilations)
-        self.n_hidden_layers = int(n_hidden_layers)
-        self.clamp = float(clamp)
-        self.epochs = int(epochs)
-        self.batch_size = int(batch_size)
-        self.lr = float(lr)
-        self.lr_decay = float(lr_decay)
-        self.decay_epochs = tuple(int(e) for e in decay_epochs)
-        self.seed = int(seed)
-        self.validation_fraction = float(validation_fraction)
-        self.patience = None if patience is None else int(patience)
-        self.precision = str(precision)
-        self.conv = str(conv)
-        self.score_reduce = str(score_reduce)
-        self.score_window_s = float(score_window_s)
-        self._check_params()
-
-    def _check_params(self) -> None:
-        if len(self.kernels) != 3 or len(self.dilations) != 3:
-            raise ConfigError("mvt-flow: kernels and dilations need three values (first, hidden, last)")
-        if min(self.kernels) < 1 or min(self.dilations) < 1:
-            raise ConfigError("mvt-flow: kernel sizes and dilations must be >= 1")
-        self._require_at_least(1, "n_blocks", "scale", "epochs", "batch_size")
-        if self.n_hidden_layers < 0:
-            raise ConfigError(f"mvt-flow: n_hidden_layers must be >= 0, got {self.n_hidden_layers}")
-        if not self.clamp > 0 or not self.lr > 0:
-            raise ConfigError("mvt-flow: clamp and lr must be positive")
-        if not 0.0 <= self.validation_fraction < 1.0:
-            raise ConfigError(f"mvt-flow: validation_fraction must be in [0, 1), got {self.validation_fraction}")
-        if self.patience is not None and self.patience < 1:
-            raise ConfigError(f"mvt-flow: patience must be >= 1, got {self.patience}")
-        if self.conv not in _CONVS:
-            raise ConfigError(f"mvt-flow: conv must be one of {', '.join(_CONVS)}, got '{self.conv}'")
-        if self.precision not in _PRECISIONS:
-            raise ConfigError(f"mvt-flow: precision must be one of {', '.join(_PRECISIONS)}, got '{self.precision}'")
-        check_score_reduce("mvt-flow", self.score_reduce)
-        if not self.score_window_s > 0:
-            raise ConfigError(f"mvt-flow: score_window_s must be > 0, got {self.score_window_s}")
+        self._init_params(locals())
 
     # -- network ------------------------------------------------------------------------------
     def _build(self, n_signals: int) -> MVTFlow:
@@ -186,176 +157,21 @@ class MVTFlowDetector(Detector):
             perm_seed=self.seed,
         ).set_fft(FFT_BLOCK if self.conv == "fft" else None)
 
-    def _use_bf16(self) -> bool:
-        return self.precision in ("bf16", "auto") and _torch.bf16_fast()
-
-    # -- training -------------------------------------------------------------------------------
-    def fit(
-        self, train: Episodes, *, progress: ProgressFn | None = None, checkpoint: str | os.PathLike[str] | None = None
-    ) -> MVTFlowDetector:
-        """Train on normal cycles ``train`` (x: (N, T, S)); returns self.
-
-        ``checkpoint``: a file for the training state after every epoch; an interrupted fit
-        called again with the same file, parameters and data continues where it stopped
-        (see ``vorausad.models._checkpoint``). The file is removed when training ends.
-        """
-        self._remember_data(train)
+    # -- what the engine needs ----------------------------------------------------------------
+    def _check_data(self, train: Episodes) -> None:
         if train.n_signals < 2:
             raise DataError(f"mvt-flow needs at least 2 signals, the data has {train.n_signals}")
-        _check_prefix_mask(train)
-        gen = _torch.seed_everything(self.seed)
-        net = self._build(train.n_signals)
-        x_all, m_all = _torch.as_tensors(train)
-        n = len(train)
-        order = torch.randperm(n, generator=gen)
-        n_val = int(round(self.validation_fraction * n)) if self.validation_fraction > 0 else 0
-        if n_val == n:
-            n_val = n - 1
-        val_idx, tr_idx = order[:n_val], order[n_val:]
-        bf16 = self._use_bf16()
-        opt = torch.optim.Adam(net.parameters(), lr=self.lr)
-        sched = torch.optim.lr_scheduler.MultiStepLR(opt, milestones=list(self.decay_epochs), gamma=self.lr_decay)
-        history: dict[str, list[float]] = {"loss": [], "val_loss": []}
-        best_val, best_state, since_best = math.inf, None, 0
-        ckpt = self._training_checkpoint(checkpoint, train)
-        saved = None if ckpt is None else ckpt.load()
-        first_epoch, stopped = 0, False
-        if saved is not None:
-            net.load_state_dict(saved["network"])
-            opt.load_state_dict(saved["optimizer"])
-            sched.load_state_dict(saved["scheduler"])
-            set_rng_state(gen, saved["rng"])
-            history = {k: [float(v) for v in vals] for k, vals in saved["history"].items()}
-            best_val, best_state, since_best = float(saved["best_val"]), saved["best_state"], int(saved["since_best"])
-            first_epoch, stopped = int(saved["epoch"]), bool(saved["stopped"])
-            if progress is not None and first_epoch:
-                progress(first_epoch, self.epochs, {k: v[-1] for k, v in history.items() if v})
-        self.resumed_seconds_ = 0.0 if ckpt is None else ckpt.prior_seconds
-        start = time.perf_counter() - self.resumed_seconds_
-        net.train()
-        for epoch in range(first_epoch, self.epochs):
-            if stopped:
-                break
-            total, count = 0.0, 0
-            for bidx in _torch.batches(len(tr_idx), self.batch_size, shuffle=True, generator=gen):
-                idx = tr_idx[bidx]
-                x, m = _crop(x_all[idx], m_all[idx])
-                with _torch.autocast(bf16):
-                    nll = net.nll_steps(x, m)
-                n_el = float(m.sum()) * x.shape[2]
-                loss = nll.float().sum() / n_el
-                if not bool(torch.isfinite(loss.detach())):
-                    raise TrainingError(
-                        f"mvt-flow training diverged: the loss became {float(loss.detach())} in epoch {epoch + 1}/{self.epochs}"
-                        f" (lr {opt.param_groups[0]['lr']:g}); try a smaller lr or clamp"
-                    )
-                opt.zero_grad(set_to_none=True)
-                loss.backward()
-                opt.step()
-                total += float(loss.detach()) * n_el
-                count += int(n_el)
-            sched.step()
-            history["loss"].append(total / max(count, 1))
-            info = {"loss": history["loss"][-1]}
-            if n_val:
-                val = self._mean_nll(net, x_all[val_idx], m_all[val_idx], bf16)
-                history["val_loss"].append(val)
-                info["val_loss"] = val
-                if val < best_val:
-                    best_val, since_best = val, 0
-                    best_state = {k: v.detach().clone() for k, v in net.state_dict().items()}
-                else:
-                    since_best += 1
-                net.train()
-            stopped = self.patience is not None and bool(n_val) and since_best >= self.patience
-            if ckpt is not None:
-                ckpt.save({
-                    "network": net.state_dict(), "optimizer": opt.state_dict(), "scheduler": sched.state_dict(),
-                    "rng": rng_state(gen), "history": history, "best_val": best_val, "best_state": best_state,
-                    "since_best": since_best, "epoch": epoch + 1, "stopped": stopped,
-                })
-            if progress is not None:
-                progress(epoch + 1, self.epochs, info)
-        if self.patience is not None and best_state is not None:
-            net.load_state_dict(best_state)
-        net.eval()
-        self.network_ = net
-        self.history_ = history
-        self.train_seconds_ = time.perf_counter() - start
-        self.precision_used_ = "bf16" if bf16 else "fp32"
-        if ckpt is not None:
-            ckpt.remove()
-        return self
 
-    def _mean_nll(self, net: MVTFlow, x: torch.Tensor, m: torch.Tensor, bf16: bool) -> float:
-        net.eval()
-        total, count = 0.0, 0
-        with torch.no_grad():
-            for bidx in _torch.batches(len(x), self.batch_size, shuffle=False):
-                xb, mb = _crop(x[bidx], m[bidx])
-                with _torch.autocast(bf16):
-                    total += float(net.nll_steps(xb, mb).float().sum())
-                count += int(mb.sum()) * xb.shape[2]
-        return total / max(count, 1)
+    def _scheduler(self, opt: torch.optim.Optimizer) -> torch.optim.lr_scheduler.LRScheduler:
+        return torch.optim.lr_scheduler.MultiStepLR(opt, milestones=list(self.decay_epochs), gamma=self.lr_decay)
 
-    # -- scoring --------------------------------------------------------------------------------
-    def _steps(self, episodes: Episodes) -> np.ndarray:
-        """(N, T) float64 per-step NLL of ``episodes``, 0 on padding."""
-        self.check_compatible(episodes)
-        _check_prefix_mask(episodes)
-        x_all, m_all = _torch.as_tensors(episodes)
-        out = np.zeros(episodes.mask.shape, dtype=np.float64)
-        bf16 = self._use_bf16()
-        net = self.network_
-        net.eval()
-        with torch.no_grad():
-            for bidx in _torch.batches(len(episodes), self.batch_size, shuffle=False):
-                x, m = _crop(x_all[bidx], m_all[bidx])
-                with _torch.autocast(bf16):
-                    nll = net.nll_steps(x, m).float()
-                out[bidx.numpy(), : x.shape[1]] = nll.numpy()
-        return out
+    def _loss(self, net: torch.nn.Module, x: torch.Tensor, m: torch.Tensor) -> tuple[torch.Tensor, float]:
+        """Mean NLL per real element (steps x signals) of the batch."""
+        n_el = float(m.sum()) * x.shape[2]
+        return net.nll_steps(x, m).float().sum() / n_el, n_el
 
-    def score(self, episodes: Episodes) -> np.ndarray:
-        """(N,) per-cycle NLL (``score_reduce``: worst window, per step or summed); higher = more anomalous."""
-        window = max(1, int(round(self.score_window_s * float(self.hz_))))
-        return reduce_steps(self._steps(episodes), episodes.mask, self.score_reduce, window)
+    def _step_scores(self, net: torch.nn.Module, x: torch.Tensor, m: torch.Tensor) -> torch.Tensor:
+        return net.nll_steps(x, m).float()
 
-    def score_timesteps(self, episodes: Episodes) -> np.ndarray:
-        """(N, T) per-step NLL summed over signals; 0 on padding."""
-        return self._steps(episodes)
-
-    # -- persistence ----------------------------------------------------------------------------
-    def _get_state(self) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
-        extra = {
-            "history": self.history_,
-            "train_seconds": self.train_seconds_,
-            "precision_used": self.precision_used_,
-        }
-        return _torch.numpy_state(self.network_), extra
-
-    def _set_state(self, arrays: dict[str, np.ndarray], extra: dict[str, Any]) -> None:
-        self.network_ = restore_network(self._build, len(self.signal_names_), arrays)
-        self.history_ = dict(extra.get("history", {"loss": [], "val_loss": []}))
-        self.train_seconds_ = float(extra.get("train_seconds", float("nan")))
-        self.precision_used_ = str(extra.get("precision_used", "fp32"))
-
-
-def _crop(x: torch.Tensor, m: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """Drop trailing steps that are padding in every cycle of the batch (exact: see network)."""
-    longest = int(m.sum(dim=1).max()) if m.numel() else 0
-    if 0 < longest < m.shape[1]:
-        return x[:, :longest], m[:, :longest]
-    return x, m
-
-
-def _check_prefix_mask(episodes: Episodes) -> None:
-    """The flow treats each cycle as real steps followed by padding; reject masks with holes."""
-    lengths = episodes.mask.sum(axis=1)
-    prefix = np.arange(episodes.n_steps)[None, :] < lengths[:, None]
-    bad = np.flatnonzero((prefix != episodes.mask).any(axis=1))
-    if bad.size:
-        raise DataError(
-            f"cycle {int(episodes.sample_id[bad[0]])} has padding between real time steps; "
-            "mvt-flow needs each cycle's real steps first, then padding"
-        )
+    def _score_window(self) -> int:
+        return max(1, int(round(self.score_window_s * float(self.hz_))))
