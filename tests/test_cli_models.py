@@ -123,7 +123,7 @@ def test_bad_inputs_one_line_exit_2(model, files, tmp_path) -> None:
     cases.append((run("evaluate"), "either --scores"))
     cases.append((run("train", "--data", data, "--method", "mvt-flow", "--out", tmp_path / "m", "--param", "depth=2"), "unknown parameter"))
     cases.append((run("train", "--data", data, "--method", "cae", "--out", tmp_path / "m", "--param", "hidden_channels=abc"),
-                  "hidden_channels must be a number"))
+                  "hidden_channels must be an integer >= 1"))
     # training into a folder that is not a model: refused before training, the folder kept
     cases.append((run("train", "--data", data, "--method", "pca", "--out", foreign), "holds no vorausad model"))
     for res, msg in cases:

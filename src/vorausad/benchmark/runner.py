@@ -31,6 +31,7 @@ from vorausad.data.episodes import Dataset, Episodes
 from vorausad.errors import ConfigError, VorausadError
 from vorausad.evaluate.auroc import per_category_auroc
 from vorausad.evaluate.results import Results, RunRecord, same_params
+from vorausad.models.base import RUNTIME_PARAMS
 from vorausad.models.base import Detector
 from vorausad.models.registry import available_detectors, get_detector_class
 
@@ -85,6 +86,11 @@ def resolve_methods(spec: str | list[str] | None) -> list[str]:
     if dup:
         raise ConfigError(f"method(s) listed twice: {', '.join(dup)}")
     return names
+
+
+def _what_counts(params: dict[str, Any]) -> dict[str, Any]:
+    """``params`` without those that choose only where a model runs (``RUNTIME_PARAMS``)."""
+    return {k: v for k, v in params.items() if k not in RUNTIME_PARAMS}
 
 
 def method_plan(name: str, preset: str) -> tuple[type[Detector], dict[str, Any], int]:
@@ -253,7 +259,7 @@ def run_benchmark(
             prior = done.get((name, seed))
             if prior is None:
                 todo.append(seed)
-            elif same_params({**cls().get_params(), **prior}, expect):  # a parameter added since: its default
+            elif same_params(_what_counts({**cls().get_params(), **prior}), _what_counts(expect)):  # a parameter added since: its default
                 index += 1
             else:
                 raise ConfigError(f"cannot resume: {name}{'' if seed is None else f' seed {seed}'} ran with other parameters before")

@@ -50,6 +50,35 @@ def build_detector(method: str, *, preset: str = "paper", params: dict[str, Any]
         raise ConfigError(f"{method}: {exc}") from None
 
 
+def device_params(cls: type[Detector], device: str | None, *, strict: bool = True) -> dict[str, Any]:
+    """``{"device": ...}`` for a detector class with a ``device`` parameter (``--device``).
+
+    The device is checked here, before any data is loaded or a model trained: an unknown name or
+    a device this machine lacks is a ``ConfigError``. Detectors without a device parameter run on
+    the CPU; asking one of them for another device is an error when ``strict`` (``train``), and
+    ignored otherwise (``benchmark`` runs the torch methods on the device, the others on the CPU).
+    """
+    if device is None:
+        return {}
+    from vorausad.models._torch import resolve_device
+    from vorausad.models.params import Device
+
+    name = Device()("--device", "the value", device)
+    resolve_device(name)
+    if "device" in cls.param_names():
+        return {"device": name}
+    if strict and name not in ("auto", "cpu"):
+        raise ConfigError(f"{cls.name} runs on the CPU only; --device {device} applies to mvt-flow, cae, lstm-vae and ganf")
+    return {}
+
+
+def set_device(detector: Detector, device: str | None) -> Detector:
+    """``detector`` set to run on ``device`` (for scoring a loaded model elsewhere than it was trained)."""
+    for key, value in device_params(type(detector), device).items():
+        setattr(detector, key, value)
+    return detector
+
+
 def save_model(detector: Detector, folder: str | os.PathLike[str], scaler: Scaler, info: dict[str, Any] | None = None) -> Path:
     """Save ``detector`` and the training scaler (and what it was trained on) into ``folder``."""
     payload = {"scaler": scaler.to_json(), "trained_on": info or {}}

@@ -16,6 +16,10 @@ from vorausad.errors import ConfigError, DataError
 PRESET_CHOICE = click.Choice(["quick", "paper"])
 FORMAT_OPTION = click.option("--format", "fmt", type=FORMAT_CHOICE, default="auto", show_default=True, help="Layout of --data.")
 THREADS_OPTION = click.option("--threads", type=click.IntRange(min=1), default=None, help="torch CPU threads.")
+DEVICE_OPTION = click.option(
+    "--device", default=None,
+    help="auto, cpu, cuda, cuda:N or mps for the torch detectors (default: each model's own, auto = a GPU if there is one).",
+)
 SIGNALS_OPTION = click.option("--signals", default=None, help="Signal group or names (default: all machine signals).")
 
 
@@ -139,13 +143,16 @@ def _print_results(results: Any, title: str) -> None:
 
 def _run_benchmark(data: str | None, fmt: str, methods: str, seeds: int | None, preset: str, out: str | None,
                    threads: int | None, scale: float | None, signals: str | None, sim_seed: int,
-                   resume: bool = False, rerun: str | None = None) -> None:
+                   resume: bool = False, rerun: str | None = None, device: str | None = None) -> None:
     from vorausad.benchmark import SIMULATED_SCALE, resolve_methods, run_benchmark
+    from vorausad.benchmark.single import device_params
+    from vorausad.models.registry import get_detector_class
 
     _set_threads(threads)
     names = resolve_methods(methods)
     if not names:
         raise ConfigError("no detector is available")
+    overrides = {n: device_params(get_detector_class(n), device, strict=False) for n in names}
     started = time.strftime("%Y%m%d-%H%M%S")
     folder = Path(out) if out else Path("results") / f"{preset}-{started}"
     previous = None
@@ -165,7 +172,7 @@ def _run_benchmark(data: str | None, fmt: str, methods: str, seeds: int | None, 
     with progress() as bar:
         outcome = run_benchmark(load, names, preset=preset, n_seeds=seeds, progress=_RichProgress(bar), data_info=info,  # type: ignore[arg-type]
                                 resume=previous, on_record=lambda res: res.save(folder), checkpoint_dir=checkpoints,
-                                rerun=again)
+                                rerun=again, overrides=overrides)
     if checkpoints.is_dir() and not any(checkpoints.iterdir()):
         checkpoints.rmdir()
     results = outcome.results
@@ -210,17 +217,18 @@ def _with_options(options: list[Any]) -> Any:
               help="Continue the run saved in --out: keep its finished runs, do only the missing ones.")
 @click.option("--rerun", default=None, metavar="METHODS",
               help="With --resume: drop the saved runs of these methods (comma-separated) and do them again.")
+@DEVICE_OPTION
 @user_errors
 def benchmark(data: str | None, fmt: str, methods: str, seeds: int | None, out: str | None, threads: int | None,
               scale: float | None, signals: str | None, sim_seed: int, preset: str, resume: bool,
-              rerun: str | None) -> None:
+              rerun: str | None, device: str | None) -> None:
     """Train and evaluate methods x seeds; print the paper-style AUROC table and write CSV/JSON/Markdown.
 
     Results are saved after every finished run, and MVT-Flow / CAE / LSTM-VAE / GANF save their training
     state after every epoch (OUT/checkpoints), so a long benchmark can be stopped at any time and
     continued with --resume, mid-training included.
     """
-    _run_benchmark(data, fmt, methods, seeds, preset, out, threads, scale, signals, sim_seed, resume, rerun)
+    _run_benchmark(data, fmt, methods, seeds, preset, out, threads, scale, signals, sim_seed, resume, rerun, device)
 
 
 @click.command("demo")
@@ -242,14 +250,16 @@ def demo(methods: str, out: str | None) -> None:
 @FORMAT_OPTION
 @SIGNALS_OPTION
 @THREADS_OPTION
+@DEVICE_OPTION
 @click.option("--checkpoint", type=click.Path(dir_okay=False), default=None,
               help="Save the training state here after every epoch; run the same command again to continue "
                    "an interrupted training (mvt-flow, cae, lstm-vae, ganf).")
 @user_errors
 def train(data: str, method: str, out: str, preset: str, params: tuple[str, ...], seed: int | None, fmt: str,
-          signals: str | None, threads: int | None, checkpoint: str | None) -> None:
+          signals: str | None, threads: int | None, device: str | None, checkpoint: str | None) -> None:
     """Train METHOD on the normal training cycles of a file and save the model folder."""
-    from vorausad.benchmark.single import build_detector, save_model
+    from vorausad.benchmark.single import build_detector, device_params, save_model
+    from vorausad.models.registry import get_detector_class
     from vorausad.models.base import check_save_target
 
     check_save_target(out)  # before the training, not after it
@@ -257,6 +267,7 @@ def train(data: str, method: str, out: str, preset: str, params: tuple[str, ...]
     overrides = _parse_params(params)
     if seed is not None:
         overrides["seed"] = seed
+    overrides.update(device_params(get_detector_class(method), device))
     det, divider = build_detector(method, preset=preset, params=overrides)
     fit_kwargs: dict[str, Any] = {}
     if checkpoint is not None:
@@ -305,15 +316,17 @@ def _load_for_model(model: str, data: str, fmt: str, signals: str | None) -> tup
 @click.option("--out", required=True, type=click.Path(dir_okay=False), help="CSV of per-cycle scores.")
 @FORMAT_OPTION
 @THREADS_OPTION
+@DEVICE_OPTION
 @user_errors
-def score(model: str, data: str, out: str, fmt: str, threads: int | None) -> None:
+def score(model: str, data: str, out: str, fmt: str, threads: int | None, device: str | None) -> None:
     """Score every cycle of a file with a saved model; write sample, split, labels and score as CSV."""
     import numpy as np
 
-    from vorausad.benchmark.single import score_rows, write_scores
+    from vorausad.benchmark.single import score_rows, set_device, write_scores
 
     _set_threads(threads)
     det, ds = _load_for_model(model, data, fmt, None)
+    set_device(det, device)
     with console.status(f"scoring {len(ds.train) + len(ds.test)} cycles", spinner="dots"):
         rows = score_rows(det, ds)
     bad = [r for r in rows if not np.isfinite(r["score"])]

@@ -1,0 +1,120 @@
+"""Devices and precision of the torch detectors (the training engine, ``models._engine``)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+import torch
+from click.testing import CliRunner
+
+from vorausad.cli.main import cli
+from vorausad.errors import ConfigError
+from vorausad.models._torch import amp_dtype, resolve_device
+from vorausad.models.base import Detector
+from vorausad.models.registry import available_detectors, get_detector_class
+
+TORCH_DETECTORS = [n for n in available_detectors() if "device" in get_detector_class(n).param_names()]
+TINY: dict[str, dict[str, Any]] = {
+    "mvt-flow": {"n_blocks": 2, "scale": 1, "kernels": (3, 1, 1), "n_hidden_layers": 0, "epochs": 2, "batch_size": 4},
+    "cae": {"hidden_channels": 8, "latent_channels": 4, "epochs": 2, "batch_size": 4},
+    "lstm-vae": {"hidden_size": 8, "latent_size": 4, "epochs": 2, "batch_size": 4},
+    "ganf": {"hidden_size": 4, "patch_len": 4, "max_outer": 1, "final_epochs": 1, "batch_size": 4},
+}
+NO_CUDA = not torch.cuda.is_available()
+
+
+def test_every_torch_detector_has_device_and_precision() -> None:
+    assert set(TORCH_DETECTORS) == {"mvt-flow", "cae", "lstm-vae", "ganf"}
+    for name in TORCH_DETECTORS:
+        assert {"device", "precision"} <= set(get_detector_class(name).param_names())
+
+
+def test_resolve_device() -> None:
+    assert resolve_device("cpu") == torch.device("cpu")
+    assert resolve_device("auto").type in ("cpu", "cuda", "mps")
+    with pytest.raises(ConfigError, match="unknown device 'tpu'"):
+        resolve_device("tpu")
+    if NO_CUDA:
+        with pytest.raises(ConfigError, match="device 'cuda:1' is not available"):
+            resolve_device("cuda:1")
+
+
+def test_precision_choice() -> None:
+    cpu = torch.device("cpu")
+    assert amp_dtype("fp32", cpu) is None
+    assert amp_dtype("bf16", cpu) in (None, torch.bfloat16)  # bf16 only where the CPU has bf16 units
+    assert amp_dtype("auto", cpu) == amp_dtype("bf16", cpu)
+
+
+@pytest.mark.parametrize("name", TORCH_DETECTORS)
+def test_model_files_are_device_independent(name: str, make_dataset: Any, tmp_path: Path) -> None:
+    """A model trained with device "cpu" and loaded with "auto" (or set to "cpu") gives the same scores."""
+    torch.set_num_threads(1)
+    ds = make_dataset(n_train=8, n_test_normal=4, n_anomalous=3, n_steps=32, n_signals=4)
+    det = get_detector_class(name)(**TINY[name], device="cpu", precision="fp32").fit(ds.train)
+    assert det.device_used_ == "cpu" and det.precision_used_ == "fp32"
+    det.save(tmp_path / "m")
+    back = Detector.load(tmp_path / "m")
+    back.device = "auto"
+    np.testing.assert_allclose(back.score(ds.test), det.score(ds.test), rtol=1e-5, atol=1e-6)
+    assert back.history_ == det.history_
+
+
+def test_checkpoint_continues_on_another_device(make_dataset: Any, tmp_path: Path) -> None:
+    """``device`` is not part of a checkpoint's key: a run stopped on one device continues on another."""
+    from vorausad.models.mvt_flow.detector import MVTFlowDetector
+
+    ds = make_dataset(n_train=8, n_test_normal=2, n_anomalous=2, n_steps=32, n_signals=4)
+    params = {**TINY["mvt-flow"], "epochs": 3, "precision": "fp32"}
+    whole = MVTFlowDetector(**params, device="cpu").fit(ds.train)
+
+    class Stop(Exception):
+        pass
+
+    def stop(done: int, total: int, info: dict[str, float]) -> None:
+        if done == 1:
+            raise Stop
+
+    ckpt = tmp_path / "state.pt"
+    with pytest.raises(Stop):
+        MVTFlowDetector(**params, device="cpu").fit(ds.train, checkpoint=ckpt, progress=stop)
+    resumed = MVTFlowDetector(**params, device="auto").fit(ds.train, checkpoint=ckpt)
+    if resolve_device("auto").type == "cpu":
+        np.testing.assert_array_equal(resumed.score(ds.test), whole.score(ds.test))
+
+
+@pytest.mark.skipif(not NO_CUDA, reason="this machine has a CUDA GPU")
+@pytest.mark.parametrize("command", ["train", "score", "benchmark"])
+def test_unavailable_device_is_one_error_line(command: str, official_parquet: Path, tmp_path: Path) -> None:
+    runner = CliRunner()
+    if command == "train":
+        args = ["train", "--data", str(official_parquet), "--method", "cae", "--preset", "quick", "--out", str(tmp_path / "m"), "--device", "cuda"]
+    elif command == "score":
+        ok = runner.invoke(cli, ["train", "--data", str(official_parquet), "--method", "pca", "--preset", "quick", "--out", str(tmp_path / "m")])
+        assert ok.exit_code == 0, ok.output
+        args = ["score", "--model", str(tmp_path / "m"), "--data", str(official_parquet), "--out", str(tmp_path / "s.csv"), "--device", "cuda:0"]
+    else:
+        args = ["benchmark", "--data", str(official_parquet), "--methods", "pca", "--out", str(tmp_path / "b"), "--device", "cuda"]
+    result = runner.invoke(cli, args)
+    assert result.exit_code == 2
+    lines = [line for line in result.output.strip().splitlines() if line.strip()]
+    assert lines[-1].startswith("error: device 'cuda") and "not available" in lines[-1]
+    assert "Traceback" not in result.output
+    assert not (tmp_path / "m").exists() or command == "score"
+
+
+def test_cpu_only_method_refuses_a_gpu_for_train(official_parquet: Path, tmp_path: Path) -> None:
+    from vorausad.benchmark.single import device_params
+
+    cls = get_detector_class("pca")
+    assert device_params(cls, "cpu") == {}
+    assert device_params(cls, "auto", strict=False) == {}
+    if NO_CUDA:
+        with pytest.raises(ConfigError, match="not available"):
+            device_params(cls, "cuda")
+    with pytest.raises(ConfigError, match="--device: the value must be auto, cpu, cuda, cuda:N or mps, got 'gpu0'"):
+        device_params(cls, "gpu0")
+    assert device_params(get_detector_class("cae"), "cpu") == {"device": "cpu"}
