@@ -42,10 +42,10 @@ def main() -> None:
     print(f"{args.train} training cycles, {args.steps} steps x {args.signals} signals, torch threads {args.threads}")
 
     configs = [
-        ("ganf quick", GANFDetector, dict(GANFDetector.presets["quick"])),
+        ("ganf quick", GANFDetector, dict(GANFDetector.presets["quick"].params)),
         ("ganf paper arch (1 epoch)", GANFDetector, dict(max_outer=0, final_epochs=1)),
-        ("hmm quick (k=7)", HMMDetector, dict(HMMDetector.presets["quick"])),
-        ("hmm k=12", HMMDetector, dict(HMMDetector.presets["quick"], n_states=12)),
+        ("hmm quick (k=7)", HMMDetector, dict(HMMDetector.presets["quick"].params)),
+        ("hmm k=12", HMMDetector, dict(HMMDetector.presets["quick"].params, n_states=12)),
     ]
     for label, cls, params in configs:
         det = cls(**params, seed=0)

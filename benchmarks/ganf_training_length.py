@@ -41,7 +41,7 @@ def main() -> None:
             report(f"batch {bs:>3}", GANFDetector(max_outer=2, final_epochs=4, batch_size=bs), ds)
     else:
         for final in args.final_epochs:
-            report(f"final_epochs {final:>3}", GANFDetector(**{**GANFDetector.presets["quick"], "final_epochs": final}), ds)
+            report(f"final_epochs {final:>3}", GANFDetector(**{**GANFDetector.presets["quick"].params, "final_epochs": final}), ds)
 
 
 def report(label: str, det: GANFDetector, ds: Dataset) -> None:

@@ -53,8 +53,8 @@ def main() -> None:
     print(f"{'method':<10} {'score':<28} {'rho held-out':>12} {'rho test normals':>17} {'mean AUROC %':>13}")
     for name in methods:
         cls = get_detector_class(name)
-        params = dict(cls.presets["quick"])
-        divider = int(params.pop("frequency_divider", 1))
+        params = dict(cls.presets["quick"].params)
+        divider = cls.presets["quick"].frequency_divider
         train = downsample(ds.train, divider)
         test = downsample(ds.test, divider)
         start = time.perf_counter()
