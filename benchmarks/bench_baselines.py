@@ -19,8 +19,8 @@ import argparse
 import time
 
 import torch
-
 from _synthetic import random_cycles
+
 from vorausad.benchmark.runner import downsample
 from vorausad.evaluate.timing import inference_ms_per_cycle
 from vorausad.models.registry import make_detector

@@ -20,8 +20,8 @@ import argparse
 import time
 
 import torch
-
 from _synthetic import random_cycles
+
 from vorausad.evaluate.timing import inference_ms_per_cycle
 from vorausad.models.ganf import GANFDetector
 from vorausad.models.hmm import HMMDetector

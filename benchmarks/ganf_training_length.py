@@ -20,8 +20,8 @@ import time
 
 import numpy as np
 import torch
-
 from _devset import development_set
+
 from vorausad.data.episodes import Dataset
 from vorausad.evaluate import per_category_auroc
 from vorausad.models.ganf.detector import GANFDetector

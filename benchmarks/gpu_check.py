@@ -20,8 +20,8 @@ import time
 import numpy as np
 import torch
 
-from vorausad.data import load_voraus
 from vorausad.benchmark import evaluate_detector
+from vorausad.data import load_voraus
 from vorausad.models._torch import resolve_device
 from vorausad.models.mvt_flow.detector import MVTFlowDetector
 from vorausad.simulate import default_dataset

@@ -17,8 +17,8 @@ import argparse
 import time
 
 import numpy as np
-
 from _devset import development_set
+
 from vorausad.evaluate import per_category_auroc
 from vorausad.models.hmm import HMMDetector
 

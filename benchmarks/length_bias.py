@@ -19,8 +19,8 @@ import time
 
 import numpy as np
 import torch
-
 from _devset import development_set
+
 from vorausad.benchmark.runner import downsample
 from vorausad.evaluate import per_category_auroc
 from vorausad.evaluate.length import LENGTH_BIAS_LIMIT, length_correlation

@@ -27,8 +27,8 @@ import numpy as np
 
 from vorausad.benchmark.runner import run_benchmark
 from vorausad.data import load_voraus
-from vorausad.simulate import dataset as ds_mod
 from vorausad.simulate import cycle as cyc
+from vorausad.simulate import dataset as ds_mod
 from vorausad.simulate import dynamics as dyn
 from vorausad.simulate import sensors as sen
 from vorausad.simulate import sessions as ses

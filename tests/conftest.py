@@ -21,9 +21,9 @@ of ``n_steps`` (zero padding, mask False).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 import pytest

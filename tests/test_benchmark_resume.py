@@ -3,8 +3,8 @@
 import json
 
 from click.testing import CliRunner
-
 from conftest import write_official_parquet
+
 from vorausad.benchmark import run_benchmark
 from vorausad.cli.main import cli
 

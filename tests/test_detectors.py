@@ -9,7 +9,6 @@ save/load with identical scores, and repeat its scores for the same seed.
 from __future__ import annotations
 
 import json
-
 from typing import Any
 
 import numpy as np

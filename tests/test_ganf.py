@@ -58,7 +58,7 @@ def test_maf_log_density_matches_change_of_variables(n_blocks):
     per_dim = maf.log_density(x, c)
     assert per_dim.shape == (3, 4)
     for i in range(3):
-        brute = _brute_log_density(lambda v: maf(v[None], c[i : i + 1]), x[i])
+        brute = _brute_log_density(lambda v, i=i: maf(v[None], c[i : i + 1]), x[i])
         torch.testing.assert_close(per_dim[i].sum(), brute, rtol=1e-9, atol=1e-9)
 
 

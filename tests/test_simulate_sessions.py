@@ -103,7 +103,7 @@ def test_derived_signals_are_products_of_the_measured_factors(normals: list) -> 
         sig = r.signals
         k_t = load_arm().drive.k_torque
         for i in range(1, 7):
-            f = lambda n: sig[f"{n}_{i}"].astype(np.float32)  # noqa: E731
+            f = lambda n, sig=sig, i=i: sig[f"{n}_{i}"].astype(np.float32)  # noqa: E731
             np.testing.assert_array_equal(sig[f"power_motor_mech_{i}"], (f("motor_torque") * f("motor_velocity")).astype(np.float64))
             load = (0.5 * (f("torque_sensor_a").astype(np.float64) + f("torque_sensor_b")) * f("joint_velocity")).astype(np.float32)
             np.testing.assert_array_equal(sig[f"power_load_mech_{i}"], load.astype(np.float64))

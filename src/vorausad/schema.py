@@ -7,8 +7,8 @@ signal group imports it from here. Nothing in this module reads a file.
 from __future__ import annotations
 
 import difflib
+from collections.abc import Mapping
 from types import MappingProxyType
-from typing import Mapping
 
 N_AXES = 6
 

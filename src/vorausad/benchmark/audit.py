@@ -27,6 +27,7 @@ from __future__ import annotations
 import os
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -41,7 +42,7 @@ PUBLISHED_CHANNELS: tuple[str, ...] = schema.axis_signals(("motor_iq",)) + schem
 #: Cycles the published analysis fitted on / calibrated its threshold on (both PRE_A).
 PUBLISHED_FIT, PUBLISHED_CALIBRATION = 570, 190
 #: Real-file numbers of that analysis (pooled ROC-AUC; false alarms at the 5 % threshold).
-REAL_PUBLISHED = {
+REAL_PUBLISHED: dict[str, dict[str, Any]] = {
     "108-feature max |z|": {"pooled": 0.829, "false_alarms": 0.253, "per_setting": {73: 0.20, 74: 0.11, 75: 0.82, 76: 0.16}},
     "108-feature PCA": {"pooled": 0.877, "false_alarms": 0.272, "per_setting": {}},
 }

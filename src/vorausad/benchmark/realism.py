@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import pyarrow.compute as pc
@@ -245,12 +246,15 @@ def realism_report(real: dict[int, np.ndarray], sim: dict[int, np.ndarray], *, d
     sim_trio = np.hstack([pre_a, pre_b])
     real_vals = trio_values(window_stats(real_all), real_trio)
     sim_vals = trio_values(window_stats(sim_all), sim_trio)
-    pct, rv, med, names = {}, {}, {}, {}
+    pct: dict[str, np.ndarray] = {}
+    rv: dict[str, np.ndarray] = {}
+    med: dict[str, Any] = {}
+    names: dict[str, Any] = {}
     for stat in real_vals:
-        r, s = real_vals[stat][0], sim_vals[stat]
-        pct[stat] = percentile(r, s, PSD_TIE if stat.startswith("psd") else TIE_TOLERANCE.get(stat, 0.0))
+        r, drawn = real_vals[stat][0], sim_vals[stat]
+        pct[stat] = percentile(r, drawn, PSD_TIE if stat.startswith("psd") else TIE_TOLERANCE.get(stat, 0.0))
         rv[stat] = r
-        med[stat] = _nanmedian(np.where(np.isinf(s), np.nan, s).T)
+        med[stat] = _nanmedian(np.where(np.isinf(drawn), np.nan, drawn).T)
         names[stat] = PSD_SIGNALS if stat.startswith("psd") else schema.MACHINE_SIGNALS
     return RealismReport(pct, rv, med, names, draws, {s: len(v) for s, v in sim.items()})
 

@@ -31,8 +31,7 @@ from vorausad.data.episodes import Dataset, Episodes
 from vorausad.errors import ConfigError, VorausadError
 from vorausad.evaluate.auroc import per_category_auroc
 from vorausad.evaluate.results import Results, RunRecord, same_params
-from vorausad.models.base import RUNTIME_PARAMS
-from vorausad.models.base import Detector
+from vorausad.models.base import RUNTIME_PARAMS, Detector
 from vorausad.models.registry import available_detectors, get_detector_class
 
 PRESETS = ("quick", "paper")

@@ -259,8 +259,8 @@ def train(data: str, method: str, out: str, preset: str, params: tuple[str, ...]
           signals: str | None, threads: int | None, device: str | None, checkpoint: str | None) -> None:
     """Train METHOD on the normal training cycles of a file and save the model folder."""
     from vorausad.benchmark.single import build_detector, device_params, save_model
-    from vorausad.models.registry import get_detector_class
     from vorausad.models.base import check_save_target
+    from vorausad.models.registry import get_detector_class
 
     check_save_target(out)  # before the training, not after it
     _set_threads(threads)

@@ -15,8 +15,8 @@ from typing import Literal
 import numpy as np
 import pyarrow as pa
 
-from vorausad.errors import ConfigError, DataError
 from vorausad.data.episodes import Dataset, Scaler
+from vorausad.errors import ConfigError, DataError
 
 NanPolicy = Literal["error", "drop-cycle", "interpolate"]
 NAN_POLICIES: tuple[str, ...] = ("error", "drop-cycle", "interpolate")

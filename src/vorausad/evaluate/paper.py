@@ -9,9 +9,9 @@ GANF / LSTM-VAE / CAE on an RTX 4090, the rest on an i9-13900K; GANF's time is n
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 from types import MappingProxyType
-from typing import Mapping
 
 import numpy as np
 

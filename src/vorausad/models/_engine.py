@@ -37,7 +37,7 @@ import math
 import os
 import time
 from collections.abc import Callable
-from typing import Any, ClassVar, TypeVar
+from typing import Any, ClassVar, Generic, TypeVar
 
 import numpy as np
 import torch
@@ -52,11 +52,13 @@ from vorausad.models.base import Detector, reduce_steps
 #: ``"loss"`` (the epoch's mean training loss), some detectors add more (``"val_loss"``, ``"h"``).
 ProgressFn = Callable[[int, int, dict[str, float]], None]
 
-T = TypeVar("T", bound="TorchDetector")
+T = TypeVar("T", bound="TorchDetector[Any]")
 M = TypeVar("M", bound=torch.nn.Module)
+#: the detector's network type
+N = TypeVar("N", bound=torch.nn.Module)
 
 
-class TorchDetector(Detector):
+class TorchDetector(Detector, Generic[N]):
     """Base class of the torch detectors: the training engine (see the module docstring).
 
     Subclasses set, as hyperparameters, at least ``epochs``, ``batch_size``, ``lr``, ``seed``,
@@ -83,42 +85,44 @@ class TorchDetector(Detector):
     precision: str
 
     # -- what a detector gives -----------------------------------------------------------------
-    def _build(self, n_signals: int) -> torch.nn.Module:
+    network_: N
+
+    def _build(self, n_signals: int) -> N:
         raise NotImplementedError
 
-    def _init_network(self, n_signals: int, generator: torch.Generator) -> torch.nn.Module:
+    def _init_network(self, n_signals: int, generator: torch.Generator) -> N:
         """The network to train (default ``_build``; GANF draws its initial graph from ``generator``)."""
         return self._build(n_signals)
 
-    def _loss(self, net: torch.nn.Module, x: torch.Tensor, m: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor | float]:
+    def _loss(self, net: N, x: torch.Tensor, m: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor | float]:
         """(mean training loss of the batch, number of elements it averages over)."""
         raise NotImplementedError
 
-    def _step_scores(self, net: torch.nn.Module, x: torch.Tensor, m: torch.Tensor) -> torch.Tensor:
+    def _step_scores(self, net: N, x: torch.Tensor, m: torch.Tensor) -> torch.Tensor:
         """(B, T) per-step anomaly scores, 0 on padding."""
         raise NotImplementedError
 
-    def _optimizer(self, net: torch.nn.Module) -> torch.optim.Optimizer:
+    def _optimizer(self, net: N) -> torch.optim.Optimizer:
         return torch.optim.Adam(net.parameters(), lr=float(self.lr))
 
     def _scheduler(self, opt: torch.optim.Optimizer) -> torch.optim.lr_scheduler.LRScheduler | None:
         return None
 
     # hooks of training regimes beyond "epochs times the same loss" (GANF)
-    def _begin_training(self, net: torch.nn.Module) -> None:
+    def _begin_training(self, net: N) -> None:
         """Called once before the first epoch of a fresh (not resumed) run."""
 
-    def _objective(self, net: torch.nn.Module, loss: torch.Tensor) -> torch.Tensor:
+    def _objective(self, net: N, loss: torch.Tensor) -> torch.Tensor:
         """What is minimised (default: the loss itself; GANF adds its acyclicity penalty)."""
         return loss
 
-    def _after_backward(self, net: torch.nn.Module) -> None:
+    def _after_backward(self, net: N) -> None:
         """After ``backward``, before the optimiser step (e.g. gradient clipping)."""
 
-    def _after_step(self, net: torch.nn.Module) -> None:
+    def _after_step(self, net: N) -> None:
         """After each optimiser step (e.g. a projection of constrained parameters)."""
 
-    def _end_epoch(self, net: torch.nn.Module, loss: float, info: dict[str, float]) -> bool:
+    def _end_epoch(self, net: N, loss: float, info: dict[str, float]) -> bool:
         """After each epoch (``loss``: its mean training loss); True = start a fresh optimiser."""
         return False
 
@@ -182,8 +186,9 @@ class TorchDetector(Detector):
         val_idx, tr_idx = order[:n_val], order[n_val:]
         patience = getattr(self, "patience", None)
 
-        opt: torch.optim.Optimizer | None = self._optimizer(net)
-        sched = self._scheduler(opt)
+        first = self._optimizer(net)
+        sched = self._scheduler(first)
+        opt: torch.optim.Optimizer | None = first
         history: dict[str, list[float]] = {"loss": [], "val_loss": []}
         best_val, best_state, since_best = math.inf, None, 0
         epoch, stopped = 0, False
@@ -291,7 +296,7 @@ class TorchDetector(Detector):
         return x, m
 
     def _mean_loss(
-        self, net: torch.nn.Module, x_all: torch.Tensor, m_all: torch.Tensor, idx: torch.Tensor,
+        self, net: N, x_all: torch.Tensor, m_all: torch.Tensor, idx: torch.Tensor,
         device: torch.device, amp: torch.dtype | None,
     ) -> float:
         """Mean loss of the cycles ``idx`` (eval mode, no gradients), weighted like training."""
@@ -390,7 +395,7 @@ def _cpu(obj: Any) -> Any:
     return obj
 
 
-def _cpu_state(net: torch.nn.Module) -> dict[str, torch.Tensor]:
+def _cpu_state(net: N) -> dict[str, torch.Tensor]:
     return {k: v.detach().cpu() for k, v in net.state_dict().items()}
 
 

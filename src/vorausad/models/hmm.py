@@ -82,8 +82,8 @@ import numpy as np
 
 from vorausad.data.episodes import Episodes
 from vorausad.errors import ConfigError, DataError, TrainingError
-from vorausad.models.params import AnyOf, Choice, Float, Int, IntTuple, Preset, Spec
 from vorausad.models.base import Detector
+from vorausad.models.params import AnyOf, Choice, Float, Int, IntTuple, Preset, Spec
 
 _COVARIANCE_TYPES = ("diag", "spherical")
 _HELLINGER = ("per_signal", "joint")
@@ -165,6 +165,23 @@ class HMMDetector(Detector):
         "calibration_cycles": Int(low=0), "signal_reduce": Choice(_REDUCE), "window_reduce": Choice(_REDUCE),
         "seed": Int(),
     }
+
+    # hyperparameters (set and checked by ``_init_params`` from the table above)
+    n_states: int | str
+    bic_range: tuple[int, int]
+    covariance_type: str
+    n_iter: int
+    tol: float
+    min_covar: float
+    window: int
+    stride: int
+    shrinkage: float
+    hellinger: str
+    max_fit_cycles: int | None
+    calibration_cycles: int
+    signal_reduce: str
+    window_reduce: str
+    seed: int
 
     def __init__(
         self,

@@ -45,10 +45,9 @@ import numpy as np
 import torch
 
 from vorausad.data.episodes import Episodes
-from vorausad.errors import ConfigError
 from vorausad.models._torch import as_tensors
+from vorausad.models.base import SCORE_REDUCTIONS, Detector, reduce_steps
 from vorausad.models.params import Choice, Float, Int, Preset, Spec
-from vorausad.models.base import SCORE_REDUCTIONS, Detector, check_score_reduce, reduce_steps
 
 _STEPS = ("union", "test", "common")
 
@@ -81,6 +80,13 @@ class NearestNeighborDetector(Detector):
         "steps": Choice(_STEPS), "chunk_size": Int(low=1), "train_chunk_size": Int(low=1),
         "score_reduce": Choice(SCORE_REDUCTIONS), "score_window_s": Float(gt=0),
     }
+
+    # hyperparameters (set and checked by ``_init_params`` from the table above)
+    steps: str
+    chunk_size: int
+    train_chunk_size: int
+    score_reduce: str
+    score_window_s: float
 
     def __init__(
         self, *, steps: str = "union", chunk_size: int = 64, train_chunk_size: int = 1024, score_reduce: str = "sum", score_window_s: float = 2.0

@@ -29,10 +29,10 @@ import numpy as np
 import torch
 
 from vorausad.data.episodes import Episodes
-from vorausad.errors import ConfigError, DataError
+from vorausad.errors import DataError
 from vorausad.models._torch import masked_step_scores
+from vorausad.models.base import SCORE_REDUCTIONS, Detector, reduce_steps
 from vorausad.models.params import AnyOf, Choice, Float, Int, Preset, Spec
-from vorausad.models.base import SCORE_REDUCTIONS, Detector, check_score_reduce, reduce_steps
 
 _FEATURE_CHUNK = 16384
 
@@ -64,6 +64,11 @@ class PCADetector(Detector):
         "batch_size": Int(low=1),
         "score_reduce": Choice(SCORE_REDUCTIONS),
     }
+
+    # hyperparameters (set and checked by ``_init_params`` from the table above)
+    n_components: float
+    batch_size: int
+    score_reduce: str
 
     def __init__(self, *, n_components: int | float = 90, batch_size: int = 256, score_reduce: str = "mean") -> None:
         self._init_params(locals())

@@ -28,7 +28,7 @@ def available_detectors() -> list[str]:
     """Names of the detectors whose module is importable, in the paper's column order."""
     names = []
     for name, target in _DETECTORS.items():
-        if importlib.util.find_spec(target.split(":")[0]) is not None:  # type: ignore[attr-defined]
+        if importlib.util.find_spec(target.split(":")[0]) is not None:
             names.append(name)
     return names
 
@@ -46,7 +46,7 @@ def get_detector_class(name: str) -> type[Detector]:
         if exc.name and exc.name.startswith("vorausad"):
             raise ConfigError(f"detector '{name}' is not implemented in this version") from None
         raise
-    return getattr(module, cls_name)  # type: ignore[no-any-return]
+    return getattr(module, cls_name)
 
 
 def make_detector(name: str, **params: object) -> Detector:

@@ -32,7 +32,7 @@ from vorausad.models.cae.network import ConvAutoencoder
 from vorausad.models.params import Choice, Device, Float, Int, Preset, Spec, check_odd
 
 
-class CAEDetector(TorchDetector):
+class CAEDetector(TorchDetector[ConvAutoencoder]):
     """Convolutional autoencoder; score = squared L2 reconstruction error over real steps.
 
     Args:
@@ -75,6 +75,21 @@ class CAEDetector(TorchDetector):
         "device": Device(),
     }
 
+    # hyperparameters (set and checked by ``_init_params`` from the table above)
+    hidden_channels: int
+    latent_channels: int
+    n_layers: int
+    kernel_size: int
+    epochs: int
+    lr: float
+    lr_decay_epoch: int | None
+    lr_decay: float
+    batch_size: int
+    seed: int
+    score_reduce: str
+    precision: str
+    device: str
+
     def __init__(
         self,
         *,
@@ -107,12 +122,12 @@ class CAEDetector(TorchDetector):
         milestones = [] if self.lr_decay_epoch is None else [self.lr_decay_epoch]
         return torch.optim.lr_scheduler.MultiStepLR(opt, milestones=milestones, gamma=self.lr_decay)
 
-    def _loss(self, net: torch.nn.Module, x: torch.Tensor, m: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    def _loss(self, net: ConvAutoencoder, x: torch.Tensor, m: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Mean squared error over the real steps and all signals."""
         mm = m.unsqueeze(-1)
         n_real = mm.sum() * x.shape[2]
         return ((net(x) - x).square() * mm).sum() / n_real.clamp_min(1), n_real
 
-    def _step_scores(self, net: torch.nn.Module, x: torch.Tensor, m: torch.Tensor) -> torch.Tensor:
+    def _step_scores(self, net: ConvAutoencoder, x: torch.Tensor, m: torch.Tensor) -> torch.Tensor:
         """(B, T) squared reconstruction error per step, summed over signals."""
         return (net(x) - x).to(torch.float64).square().sum(-1) * m

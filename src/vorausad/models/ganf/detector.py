@@ -82,7 +82,7 @@ from vorausad.models.params import Choice, Device, Float, Int, Preset, Spec
 # ``planned_epochs`` = max_outer × epochs_per_solve + final_epochs, raised when ``rho`` grows.
 
 
-class GANFDetector(TorchDetector):
+class GANFDetector(TorchDetector[GANFNet]):
     """Graph-augmented normalizing flow; score = negative log-likelihood of the cycle.
 
     Args:
@@ -131,6 +131,29 @@ class GANFDetector(TorchDetector):
         "score_reduce": Choice(SCORE_REDUCTIONS), "precision": Choice(("fp32", "bf16", "auto")), "device": Device(),
     }
 
+    # hyperparameters (set and checked by ``_init_params`` from the table above)
+    hidden_size: int
+    n_blocks: int
+    n_hidden: int
+    patch_len: int
+    clamp: float
+    lr: float
+    weight_decay: float
+    batch_size: int
+    max_outer: int
+    epochs_per_solve: int
+    final_epochs: int
+    rho_init: float
+    alpha_init: float
+    rho_max: float
+    h_tol: float
+    progress_rate: float
+    grad_clip: float
+    seed: int
+    score_reduce: str
+    precision: str
+    device: str
+
     def __init__(
         self,
         *,
@@ -176,7 +199,7 @@ class GANFDetector(TorchDetector):
         self.h_init_ = float(net.acyclicity().detach())
         return net
 
-    def _begin_training(self, net: torch.nn.Module) -> None:
+    def _begin_training(self, net: GANFNet) -> None:
         self._al: dict[str, Any] = {
             "phase": "solve" if self.max_outer > 0 else "final", "outer": 0, "rho": self.rho_init,
             "alpha": self.alpha_init, "h_prev": math.inf, "solve_epoch": 0, "final_epoch": 0,
@@ -184,31 +207,31 @@ class GANFDetector(TorchDetector):
         }
         self.outer_history_: list[dict[str, float]] = []
 
-    def _optimizer(self, net: torch.nn.Module) -> torch.optim.Optimizer:
+    def _optimizer(self, net: GANFNet) -> torch.optim.Optimizer:
         others = [p for n, p in net.named_parameters() if n != "adjacency"]
         return torch.optim.Adam(
             [{"params": others, "weight_decay": self.weight_decay}, {"params": [net.adjacency], "weight_decay": 0.0}],
             lr=self.lr,
         )
 
-    def _loss(self, net: torch.nn.Module, x: torch.Tensor, m: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    def _loss(self, net: GANFNet, x: torch.Tensor, m: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Mean negative log-density per real step and signal."""
         n_real = m.sum() * x.shape[2]
         return -net(x, m).sum() / n_real.clamp_min(1), n_real
 
-    def _objective(self, net: torch.nn.Module, loss: torch.Tensor) -> torch.Tensor:
+    def _objective(self, net: GANFNet, loss: torch.Tensor) -> torch.Tensor:
         h = net.acyclicity()
         return loss + self._al["alpha"] * h + 0.5 * self._al["rho"] * h * h
 
-    def _after_backward(self, net: torch.nn.Module) -> None:
+    def _after_backward(self, net: GANFNet) -> None:
         if self.grad_clip > 0:
             others = [p for n, p in net.named_parameters() if n != "adjacency"]
             torch.nn.utils.clip_grad_value_(others, self.grad_clip)
 
-    def _after_step(self, net: torch.nn.Module) -> None:
+    def _after_step(self, net: GANFNet) -> None:
         net.project()
 
-    def _end_epoch(self, net: torch.nn.Module, loss: float, info: dict[str, float]) -> bool:
+    def _end_epoch(self, net: GANFNet, loss: float, info: dict[str, float]) -> bool:
         st = self._al
         fresh_optimizer = False
         if st["phase"] == "solve":
@@ -254,7 +277,7 @@ class GANFDetector(TorchDetector):
         return self
 
     # -- scores ---------------------------------------------------------------------------------
-    def _step_scores(self, net: torch.nn.Module, x: torch.Tensor, m: torch.Tensor) -> torch.Tensor:
+    def _step_scores(self, net: GANFNet, x: torch.Tensor, m: torch.Tensor) -> torch.Tensor:
         """(B, T) negative log-density per step, summed over signals (in float64)."""
         return -net(x, m).double().sum(dim=2)
 

@@ -33,7 +33,7 @@ from vorausad.models.lstm_vae.network import LSTMVAE
 from vorausad.models.params import Choice, Device, Float, Int, Preset, Spec
 
 
-class LSTMVAEDetector(TorchDetector):
+class LSTMVAEDetector(TorchDetector[LSTMVAE]):
     """LSTM-VAE; score = negative ELBO over the real time steps.
 
     Args:
@@ -67,6 +67,19 @@ class LSTMVAEDetector(TorchDetector):
         "score_reduce": Choice(SCORE_REDUCTIONS), "precision": Choice(("fp32", "bf16", "auto")), "device": Device(),
     }
 
+    # hyperparameters (set and checked by ``_init_params`` from the table above)
+    hidden_size: int
+    latent_size: int
+    n_layers: int
+    std_floor: float
+    epochs: int
+    lr: float
+    batch_size: int
+    seed: int
+    score_reduce: str
+    precision: str
+    device: str
+
     def __init__(
         self,
         *,
@@ -93,12 +106,12 @@ class LSTMVAEDetector(TorchDetector):
             std_floor=self.std_floor,
         )
 
-    def _loss(self, net: torch.nn.Module, x: torch.Tensor, m: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    def _loss(self, net: LSTMVAE, x: torch.Tensor, m: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Negative ELBO (one reparameterised sample) averaged over the real steps."""
         nll, kl = net.neg_elbo(x, sample=True, generator=self._generator)
         n_real = m.sum()
         return ((nll + kl) * m).sum() / n_real.clamp_min(1), n_real
 
-    def _step_scores(self, net: torch.nn.Module, x: torch.Tensor, m: torch.Tensor) -> torch.Tensor:
+    def _step_scores(self, net: LSTMVAE, x: torch.Tensor, m: torch.Tensor) -> torch.Tensor:
         """(B, T) negative ELBO per step at the posterior mean."""
         return net(x).to(torch.float64) * m

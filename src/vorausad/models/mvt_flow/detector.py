@@ -44,7 +44,7 @@ _CONVS = ("direct", "fft")
 FFT_BLOCK = 128
 
 
-class MVTFlowDetector(TorchDetector):
+class MVTFlowDetector(TorchDetector[MVTFlow]):
     """The paper's normalizing flow for multivariate time series.
 
     Args:
@@ -119,6 +119,27 @@ class MVTFlowDetector(TorchDetector):
         "score_reduce": Choice(SCORE_REDUCTIONS), "score_window_s": Float(gt=0), "device": Device(),
     }
 
+    # hyperparameters (set and checked by ``_init_params`` from the table above)
+    n_blocks: int
+    scale: int
+    kernels: tuple[int, int, int]
+    dilations: tuple[int, int, int]
+    n_hidden_layers: int
+    clamp: float
+    epochs: int
+    batch_size: int
+    lr: float
+    lr_decay: float
+    decay_epochs: tuple[int, ...]
+    seed: int
+    validation_fraction: float
+    patience: int | None
+    precision: str
+    conv: str
+    score_reduce: str
+    score_window_s: float
+    device: str
+
     def __init__(
         self,
         *,
@@ -150,8 +171,8 @@ class MVTFlowDetector(TorchDetector):
             n_signals,
             n_blocks=self.n_blocks,
             scale=self.scale,
-            kernels=self.kernels,  # type: ignore[arg-type]
-            dilations=self.dilations,  # type: ignore[arg-type]
+            kernels=self.kernels,
+            dilations=self.dilations,
             n_hidden_layers=self.n_hidden_layers,
             clamp=self.clamp,
             perm_seed=self.seed,
@@ -165,12 +186,12 @@ class MVTFlowDetector(TorchDetector):
     def _scheduler(self, opt: torch.optim.Optimizer) -> torch.optim.lr_scheduler.LRScheduler:
         return torch.optim.lr_scheduler.MultiStepLR(opt, milestones=list(self.decay_epochs), gamma=self.lr_decay)
 
-    def _loss(self, net: torch.nn.Module, x: torch.Tensor, m: torch.Tensor) -> tuple[torch.Tensor, float]:
+    def _loss(self, net: MVTFlow, x: torch.Tensor, m: torch.Tensor) -> tuple[torch.Tensor, float]:
         """Mean NLL per real element (steps x signals) of the batch."""
         n_el = float(m.sum()) * x.shape[2]
         return net.nll_steps(x, m).float().sum() / n_el, n_el
 
-    def _step_scores(self, net: torch.nn.Module, x: torch.Tensor, m: torch.Tensor) -> torch.Tensor:
+    def _step_scores(self, net: MVTFlow, x: torch.Tensor, m: torch.Tensor) -> torch.Tensor:
         return net.nll_steps(x, m).float()
 
     def _score_window(self) -> int:
