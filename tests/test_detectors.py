@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 import torch
 
+from vorausad.errors import ConfigError
 from vorausad.evaluate import roc_auc
 from vorausad.models.base import Detector
 from vorausad.models.registry import available_detectors, get_detector_class
@@ -227,3 +228,17 @@ def test_reduce_steps_by_hand() -> None:
     np.testing.assert_allclose(reduce_steps(steps, mask, "window_max", 3), [14 / 3, 4.0])  # too short: mean
     np.testing.assert_allclose(reduce_steps(steps, mask, "window_max", 9), [3.75, 4.0])
     np.testing.assert_allclose(reduce_steps(steps[:, :3], mask, "mean"), [4.0, 4.0])  # cut to 3 steps
+
+
+@pytest.mark.parametrize("name", DETECTORS)
+def test_python_api_and_cli_build_the_same_model_for_a_preset(name: str) -> None:
+    """``Detector.from_preset`` (Python) and ``build_detector`` (``vorausad train``) agree."""
+    from vorausad.benchmark.single import build_detector
+
+    cls = get_detector_class(name)
+    for preset, setting in cls.presets.items():
+        det, divider = build_detector(name, preset=preset)
+        assert det.get_params() == cls.from_preset(preset).get_params()
+        assert divider == setting.frequency_divider
+    with pytest.raises(ConfigError, match="has no preset 'fast'"):
+        cls.from_preset("fast")
