@@ -9,7 +9,10 @@ normals and the development test split's mean AUROC. The criterion (``evaluate.l
 
     .venv/bin/python benchmarks/length_bias.py [--seed 1] [--scale 0.2] [--methods all]
 
-The benchmark's data uses simulator seed 0; this script uses another seed.
+The benchmark's data uses simulator seed 0; this script uses another seed. With
+``--benchmark-data`` it runs on the benchmark's own data instead (simulator seed 0 at
+``--scale``, e.g. 0.1 = ``make demo``'s), to *report* the test AUROC of each aggregation before
+and after a choice made elsewhere; nothing may be chosen from that output.
 """
 
 from __future__ import annotations
@@ -41,9 +44,18 @@ def main() -> None:
     ap.add_argument("--scale", type=float, default=0.2, help="scale of the development set (default 0.2)")
     ap.add_argument("--methods", default="all")
     ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--benchmark-data", action="store_true",
+                    help="the benchmark's data (simulator seed 0) instead of a development set: for reporting only")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
-    ds = development_set(args.seed, args.scale)
+    if args.benchmark_data:
+        from vorausad.data import load_voraus
+        from vorausad.simulate import default_dataset
+
+        ds = load_voraus(default_dataset(scale=args.scale, hz=100, seed=0))
+        print(f"the benchmark's data (simulator seed 0, scale {args.scale:g}): AUROC reported, nothing chosen here")
+    else:
+        ds = development_set(args.seed, args.scale)
     rng = np.random.default_rng(0)
     order = rng.permutation(len(ds.train))
     cut = int(round(0.8 * len(order)))
