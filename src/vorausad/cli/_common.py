@@ -13,6 +13,7 @@ import click
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
+from vorausad._io import describe_os_error
 from vorausad.errors import DataError, VorausadError
 
 F = TypeVar("F", bound=Callable[..., Any])
@@ -24,21 +25,67 @@ err_console = Console(stderr=True)
 FORMAT_CHOICE = click.Choice(["auto", "voraus", "generic"])
 
 
+def one_line(text: object) -> str:
+    """``text`` on one line (newlines and runs of spaces become one space)."""
+    return " ".join(str(text).split())
+
+
 def user_errors(func: F) -> F:
-    """Turn ``VorausadError`` (and a few OS errors) into one line on stderr and exit code 2."""
+    """Turn ``VorausadError`` and ``OSError`` into one line ``error: ...`` on stderr and exit code 2.
+
+    ``OSError`` covers what the system refuses (permission, a full disk, a missing folder, a
+    path under a file); its line names the path. Any other exception is a bug and keeps its
+    traceback.
+    """
 
     @wraps(func)
     def wrapper(*args: Any, **kwargs: Any) -> Any:
         try:
             return func(*args, **kwargs)
         except VorausadError as exc:
-            click.echo(f"error: {exc}", err=True)
+            click.echo(f"error: {one_line(exc)}", err=True)
+            sys.exit(2)
+        except OSError as exc:
+            click.echo(f"error: {one_line(describe_os_error(exc))}", err=True)
             sys.exit(2)
         except KeyboardInterrupt:
             click.echo("error: interrupted", err=True)
             sys.exit(130)
 
     return wrapper  # type: ignore[return-value]
+
+
+class OneLineErrorGroup(click.Group):
+    """A click group whose usage errors (bad option values, missing options) are one ``error:`` line.
+
+    Click's own report is three lines (usage, a hint, ``Error: ...``); every failure of a
+    ``vorausad`` command reads the same way instead: one line ``error: ...`` on stderr, exit
+    code 2, with the command's ``--help`` named.
+    """
+
+    def main(self, args: Any = None, prog_name: str | None = None, complete_var: str | None = None,
+             standalone_mode: bool = True, **extra: Any) -> Any:
+        if not standalone_mode:
+            return super().main(args, prog_name, complete_var, standalone_mode=False, **extra)
+        try:
+            rv = super().main(args, prog_name, complete_var, standalone_mode=False, **extra)
+        except click.UsageError as exc:
+            hint = f" (see '{exc.ctx.command_path} --help')" if exc.ctx is not None else ""
+            click.echo(f"error: {one_line(exc.format_message())}{hint}", err=True)
+            sys.exit(2)
+        except click.ClickException as exc:
+            click.echo(f"error: {one_line(exc.format_message())}", err=True)
+            sys.exit(exc.exit_code)
+        except click.Abort:
+            click.echo("error: interrupted", err=True)
+            sys.exit(130)
+        except VorausadError as exc:
+            click.echo(f"error: {one_line(exc)}", err=True)
+            sys.exit(2)
+        except OSError as exc:
+            click.echo(f"error: {one_line(describe_os_error(exc))}", err=True)
+            sys.exit(2)
+        sys.exit(rv if isinstance(rv, int) else 0)
 
 
 def read_results(path: Path) -> Any:

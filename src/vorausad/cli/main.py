@@ -5,9 +5,10 @@ from __future__ import annotations
 import click
 
 from vorausad import __version__
+from vorausad.cli._common import OneLineErrorGroup
 
 
-@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.group(cls=OneLineErrorGroup, context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, prog_name="vorausad")
 def cli() -> None:
     """Anomaly detection on industrial robot machine data (voraus-AD)."""

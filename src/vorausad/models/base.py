@@ -45,6 +45,7 @@ Model folder layout (no pickle anywhere, safe to load from strangers)::
 
 from __future__ import annotations
 
+import fcntl
 import inspect
 import json
 import os
@@ -56,6 +57,7 @@ from typing import TYPE_CHECKING, Any, ClassVar, TypeVar
 
 import numpy as np
 
+from vorausad._io import check_writable, remove_stale_temps
 from vorausad.data.episodes import Episodes
 from vorausad.errors import ConfigError, DataError, ModelFileError
 
@@ -203,6 +205,7 @@ class Detector(ABC):
         so they appear together with the model. An existing model folder at ``path`` is
         replaced; any other non-empty folder is refused (``ModelFileError``), never deleted.
         """
+        from safetensors import SafetensorError
         from safetensors.numpy import save_file
 
         from vorausad import __version__
@@ -211,6 +214,7 @@ class Detector(ABC):
             raise ModelFileError(f"{self.name}: cannot save a detector that is not fitted")
         target = check_save_target(path)
         target.parent.mkdir(parents=True, exist_ok=True)
+        remove_stale_temps(target, folders=True)  # temp folders of a save that was killed
         arrays, extra = self._get_state()
         meta = {
             "format": MODEL_FORMAT,
@@ -224,68 +228,138 @@ class Detector(ABC):
             "state": extra,
         }
         tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", dir=target.parent))
+        tmp_fd = os.open(tmp, os.O_RDONLY)
         try:
+            fcntl.flock(tmp_fd, fcntl.LOCK_EX)  # in use: no other process's cleanup removes it
             umask = os.umask(0)
             os.umask(umask)
             tmp.chmod(0o777 & ~umask)  # the usual folder mode, not mkdtemp's 0700
-            save_file({k: np.ascontiguousarray(v) for k, v in arrays.items()}, str(tmp / _WEIGHTS_FILE))
-            (tmp / _CONFIG_FILE).write_text(json.dumps(meta, indent=2))
+            try:
+                save_file({k: np.ascontiguousarray(v) for k, v in arrays.items()}, str(tmp / _WEIGHTS_FILE))
+            except SafetensorError as exc:  # safetensors reports a full disk / I/O error as its own type
+                raise ModelFileError(f"cannot write {tmp / _WEIGHTS_FILE}: {' '.join(str(exc).split())}") from None
+            (tmp / _CONFIG_FILE).write_text(json.dumps(meta, indent=2, allow_nan=False, default=_json_default))
             for name, text in (extra_files or {}).items():
                 if Path(name).name != name or name in (_CONFIG_FILE, _WEIGHTS_FILE):
                     raise ModelFileError(f"cannot store an extra file named '{name}' in a model folder")
                 (tmp / name).write_text(text)
             for file in tmp.iterdir():  # safetensors writes 0600; the usual file mode instead
                 file.chmod(0o666 & ~umask)
-            if target.exists():
-                old = target.with_name(f".{target.name}.old")
-                shutil.rmtree(old, ignore_errors=True)
-                target.rename(old)
-                tmp.rename(target)
-                shutil.rmtree(old, ignore_errors=True)
-            else:
-                tmp.rename(target)
+            # the swap is serialised over the parent folder: two processes saving to one folder
+            # at once each replace it whole, one after the other, instead of colliding on .old
+            parent_fd = os.open(target.parent, os.O_RDONLY)
+            try:
+                fcntl.flock(parent_fd, fcntl.LOCK_EX)
+                if target.exists():
+                    old = target.with_name(f".{target.name}.old")
+                    shutil.rmtree(old, ignore_errors=True)
+                    target.rename(old)
+                    tmp.rename(target)
+                    shutil.rmtree(old, ignore_errors=True)
+                else:
+                    tmp.rename(target)
+            finally:
+                os.close(parent_fd)
         except BaseException:
             shutil.rmtree(tmp, ignore_errors=True)
             raise
+        finally:
+            os.close(tmp_fd)
         return target
 
     @classmethod
     def load(cls: type[D], path: str | os.PathLike[str]) -> D:
-        """Load a model folder written by ``save``. On ``Detector`` it picks the class from the file."""
+        """Load a model folder written by ``save``. On ``Detector`` it picks the class from the file.
+
+        Nothing in the folder is trusted: ``model.json`` is validated (``formats.ModelFile``),
+        the parameters must be the class's, of the right types and within the detector's own
+        ranges, and after the weights are restored the model's state must have exactly the
+        file's arrays with the same dtypes and shapes (an array re-saved as int32 / float16 or
+        cut short is refused, not converted); every failure is a ``ModelFileError`` naming the
+        field or array.
+        """
+        from vorausad.benchmark.single import _check_numbers
         from vorausad.models.registry import get_detector_class
 
         meta, arrays = read_model_folder(path)
-        klass = get_detector_class(meta["detector"]) if cls is Detector else cls
+        cfg = Path(path) / _CONFIG_FILE
+        try:
+            klass = get_detector_class(meta["detector"]) if cls is Detector else cls
+        except ConfigError as exc:
+            raise ModelFileError(f"{cfg}: field 'detector': {exc}") from None
         if klass.name != meta["detector"]:
             raise ModelFileError(f"{path} holds a {meta['detector']} model, not {klass.name}")
+        params = dict(meta["params"])
+        unknown = sorted(set(params) - set(klass.param_names()))
+        if unknown:
+            raise ModelFileError(f"{cfg}: field 'params': unknown parameter(s) of {klass.name}: {', '.join(unknown)}")
         try:
-            det = klass(**meta["params"])
-        except TypeError as exc:
-            raise ModelFileError(f"{path}: parameters do not fit {klass.name}: {exc}") from None
+            _check_numbers(klass.name, klass, params)
+            det = klass(**params)
+            check = getattr(det, "_check_params", None)
+            if callable(check):
+                check()
+        except (ConfigError, TypeError, ValueError) as exc:
+            raise ModelFileError(f"{cfg}: field 'params': {exc}") from None
         det.signal_names_ = tuple(meta["signal_names"])
         det.hz_ = float(meta["hz"])
         det.n_steps_ = int(meta["n_steps"])
         try:
             det._set_state(arrays, meta.get("state", {}))
-        except (KeyError, ValueError, RuntimeError) as exc:
+            restored, _ = det._get_state()
+        except (KeyError, ValueError, RuntimeError, TypeError, IndexError) as exc:
             raise ModelFileError(f"{path}: weights do not fit a {klass.name} model: {exc}") from None
+        _check_arrays(Path(path) / _WEIGHTS_FILE, arrays, restored)
         return det  # type: ignore[return-value]
 
 
+def _check_arrays(source: Path, found: dict[str, np.ndarray], model: dict[str, np.ndarray]) -> None:
+    """``ModelFileError`` naming the first array whose name, dtype or shape differs from the model's,
+    or that holds NaN."""
+    missing = sorted(set(model) - set(found))
+    extra = sorted(set(found) - set(model))
+    if missing or extra:
+        parts = ([f"missing {_few(missing)}"] if missing else []) + ([f"unexpected {_few(extra)}"] if extra else [])
+        raise ModelFileError(f"{source}: the arrays differ from a {len(model)}-array model: " + "; ".join(parts))
+    for name, want in model.items():
+        got = found[name]
+        want = np.asarray(want)
+        if got.dtype != want.dtype:
+            raise ModelFileError(f"{source}: array '{name}' is {got.dtype} in the file, {want.dtype} in the model")
+        if got.shape != want.shape:
+            raise ModelFileError(f"{source}: array '{name}' has shape {got.shape} in the file, {want.shape} in the model")
+        if got.dtype.kind == "f" and np.isnan(got).any():
+            raise ModelFileError(f"{source}: array '{name}' holds NaN")
+
+
 def check_save_target(path: str | os.PathLike[str]) -> Path:
-    """``path`` as a Path if a model may be saved there (new, empty, or a model folder), else ``ModelFileError``."""
+    """``path`` as a Path if a model may be saved there (new, empty, or a model folder), else ``ModelFileError``.
+
+    Also probes that its folder can really be written (``_io.check_writable``), so that
+    ``vorausad train`` fails before the training, not after it.
+    """
     target = Path(path)
     if target.exists() and not target.is_dir():
         raise ModelFileError(f"{target} exists and is not a folder")
     if target.is_dir() and not (target / _CONFIG_FILE).is_file() and any(target.iterdir()):
         raise ModelFileError(f"{target} is a folder that holds no vorausad model; refusing to replace it (choose a new or empty folder)")
+    try:
+        check_writable(target.parent, kind="folder")  # the new folder is made next to the target
+    except DataError as exc:
+        raise ModelFileError(str(exc)) from None
     return target
 
 
 def read_model_folder(path: str | os.PathLike[str]) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
-    """(meta, arrays) of a model folder, with every failure turned into ``ModelFileError``."""
+    """(meta, arrays) of a model folder, with every failure turned into ``ModelFileError``.
+
+    ``model.json`` is read through ``formats.ModelFile`` (types, ranges, finite numbers); a file
+    that cannot be read (permission, I/O) is named as such, not as corrupt.
+    """
     from safetensors import SafetensorError
     from safetensors.numpy import load_file
+
+    from vorausad.formats import ModelFile, parse
 
     folder = Path(path)
     if not folder.is_dir():
@@ -294,8 +368,14 @@ def read_model_folder(path: str | os.PathLike[str]) -> tuple[dict[str, Any], dic
     if not cfg.is_file():
         raise ModelFileError(f"{folder} is not a vorausad model folder (no {_CONFIG_FILE})")
     try:
-        meta = json.loads(cfg.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        text = cfg.read_bytes().decode("utf-8")
+    except OSError as exc:
+        raise ModelFileError(f"cannot read {cfg}: {exc.strerror or exc}") from None
+    except UnicodeDecodeError:
+        raise ModelFileError(f"{cfg} is corrupt: not UTF-8 text") from None
+    try:
+        meta = json.loads(text)
+    except (json.JSONDecodeError, RecursionError) as exc:
         raise ModelFileError(f"{cfg} is corrupt: {exc}") from None
     if not isinstance(meta, dict) or meta.get("format") != MODEL_FORMAT:
         raise ModelFileError(f"{cfg} is not a vorausad model file")
@@ -306,13 +386,17 @@ def read_model_folder(path: str | os.PathLike[str]) -> tuple[dict[str, Any], dic
     for key in ("detector", "params", "signal_names", "hz", "n_steps"):
         if key not in meta:
             raise ModelFileError(f"{cfg} lacks the field '{key}'")
+    checked = parse(ModelFile, meta, source=str(cfg), error=ModelFileError)
+    meta = {**meta, **checked.model_dump()}
     weights = folder / _WEIGHTS_FILE
     if not weights.is_file():
         raise ModelFileError(f"{folder} has no {_WEIGHTS_FILE}")
     try:
         arrays = load_file(str(weights))
-    except (SafetensorError, OSError, ValueError) as exc:
-        raise ModelFileError(f"{weights} is corrupt: {exc}") from None
+    except OSError as exc:
+        raise ModelFileError(f"cannot read {weights}: {exc.strerror or exc}") from None
+    except (SafetensorError, ValueError) as exc:
+        raise ModelFileError(f"{weights} is corrupt: {' '.join(str(exc).split())}") from None
     return meta, arrays
 
 
@@ -380,6 +464,17 @@ def fit_length(episodes: Episodes, n_steps: int) -> Episodes:
     x[:, :t] = episodes.x
     mask[:, :t] = episodes.mask
     return replace(episodes, x=x, mask=mask)
+
+
+def _json_default(obj: Any) -> Any:
+    """numpy scalars and tuples in parameters / state, as JSON."""
+    if isinstance(obj, np.integer):
+        return int(obj)
+    if isinstance(obj, np.floating):
+        return float(obj)
+    if isinstance(obj, (tuple, set)):
+        return list(obj)
+    raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
 
 
 def _few(names: list[str], n: int = 4) -> str:
