@@ -247,6 +247,11 @@ def run_benchmark(
         results.category_names = dict(resume.category_names)
         results.data.update({k: v for k, v in resume.data.items() if k not in results.data})
         done = {(r.method, r.seed): r.params for r in resume.runs if r.method not in again}
+        before = resume.config.get("frequency_divider") or {}
+        for name, _cls, _kwargs, divider, _seeds in plans:
+            kept = any(m == name for m, _ in done)
+            if kept and isinstance(before, dict) and before.get(name) not in (None, divider):
+                raise ConfigError(f"cannot resume: {name} ran at frequency divider {before.get(name)} before, {divider} now")
     index = 0
     for name, cls, kwargs, divider, seeds in plans:
         todo = []
@@ -265,6 +270,12 @@ def run_benchmark(
         if divider not in cache:
             cache[divider] = loader(divider)
         data = cache[divider]
+        file_hz = float(data.train.hz) * divider
+        if resume is not None and isinstance(resume.data.get("hz"), (int, float)) and abs(resume.data["hz"] - file_hz) > 1e-6 * file_hz:
+            raise ConfigError(f"cannot resume: the data's sample rate is {file_hz:g} Hz, the saved runs' {resume.data['hz']:g} Hz")
+        if resume is not None and isinstance(resume.data.get("n_signals"), int) and resume.data["n_signals"] != data.train.n_signals:
+            raise ConfigError(f"cannot resume: the data has {data.train.n_signals} signals, the saved runs had {resume.data['n_signals']}")
+        results.data.setdefault("hz", file_hz)
         if not results.category_names:
             results.category_names = dict(data.test.category_names)
             results.data.setdefault("source", data.source)

@@ -50,7 +50,14 @@ def build_detector(method: str, *, preset: str = "paper", params: dict[str, Any]
 
 
 def _check_numbers(method: str, cls: type[Detector], kwargs: dict[str, Any]) -> None:
-    """``ConfigError`` for a non-number given to a numeric hyperparameter (``int``/``float``, maybe ``None``)."""
+    """``ConfigError`` for a bad value of a numeric hyperparameter (``int``/``float``, maybe ``None``).
+
+    A number must be a finite number (not a string, a bool, NaN or infinity); an ``int``-only
+    parameter takes an integer: ``epochs=1.5`` is refused, never truncated to 1 (``2.0`` is
+    taken as 2 and stored as 2). Integers are changed in ``kwargs`` in place.
+    """
+    import math
+
     hints = typing.get_type_hints(cls.__init__)
     for key, value in kwargs.items():
         hint = hints.get(key)
@@ -63,6 +70,12 @@ def _check_numbers(method: str, cls: type[Detector], kwargs: dict[str, Any]) -> 
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             what = "a number or null" if type(None) in allowed else "a number"
             raise ConfigError(f"{method}: {key} must be {what}, got {value!r}")
+        if isinstance(value, float) and not math.isfinite(value):
+            raise ConfigError(f"{method}: {key} must be a finite number, got {value!r}")
+        if float not in allowed and isinstance(value, float):
+            if not value.is_integer() or abs(value) > 2**53:
+                raise ConfigError(f"{method}: {key} must be an integer, got {value!r}")
+            kwargs[key] = int(value)
 
 
 def save_model(detector: Detector, folder: str | os.PathLike[str], scaler: Scaler, info: dict[str, Any] | None = None) -> Path:
@@ -72,19 +85,32 @@ def save_model(detector: Detector, folder: str | os.PathLike[str], scaler: Scale
 
 
 def load_model(folder: str | os.PathLike[str]) -> tuple[Detector, Scaler | None, dict[str, Any]]:
-    """(detector, scaler or None when the folder has none, training info)."""
+    """(detector, scaler or None when the folder has none, training info).
+
+    ``scaler.json`` is read through ``formats.ScalerFile`` (finite means, stds > 0, one value
+    per signal, ``frequency_divider`` an integer >= 1) and must describe the model's signals.
+    """
+    from vorausad.formats import ScalerFile, parse
+
     det = Detector.load(folder)
     path = Path(folder) / SCALER_FILE
     if not path.is_file():
         return det, None, {}
     try:
-        payload = json.loads(path.read_text())
-        scaler = Scaler.from_json(payload["scaler"])
-    except (json.JSONDecodeError, UnicodeDecodeError, KeyError, TypeError, ValueError) as exc:
+        payload = json.loads(path.read_bytes().decode("utf-8"))
+    except OSError as exc:
+        raise ModelFileError(f"cannot read {path}: {exc.strerror or exc}") from None
+    except (json.JSONDecodeError, UnicodeDecodeError, RecursionError) as exc:
         raise ModelFileError(f"{path} is corrupt: {exc}") from None
-    if scaler.signal_names != det.signal_names_ or scaler.mean.shape != (len(det.signal_names_),):
-        raise ModelFileError(f"{path} does not match the model's {len(det.signal_names_)} signals")
-    return det, scaler, dict(payload.get("trained_on", {}))
+    checked = parse(ScalerFile, payload, source=str(path), error=ModelFileError)
+    stats = checked.scaler
+    if tuple(stats.signal_names) != det.signal_names_:
+        raise ModelFileError(f"{path}: field 'scaler.signal_names': does not match the model's {len(det.signal_names_)} signals")
+    scaler = Scaler(mean=np.asarray(stats.mean, dtype=np.float64), std=np.asarray(stats.std, dtype=np.float64),
+                    signal_names=tuple(stats.signal_names))
+    trained_on = dict(payload.get("trained_on") or {})
+    trained_on["frequency_divider"] = checked.trained_on.frequency_divider
+    return det, scaler, trained_on
 
 
 def restandardise(episodes: Episodes, current: Scaler, target: Scaler) -> Episodes:

@@ -89,11 +89,24 @@ class OneLineErrorGroup(click.Group):
 
 
 def read_results(path: Path) -> Any:
-    """The ``Results`` of a ``results.json``; ``DataError`` when it is not one."""
+    """The ``Results`` of a ``results.json``; ``DataError`` naming the field when it is not one.
+
+    The file goes through ``formats.ResultsFile`` (types, finite timings, AUROC in [0, 1],
+    category ids, no run twice) before it is used.
+    """
     from vorausad.evaluate.results import Results
+    from vorausad.formats import ResultsFile, parse
 
     try:
-        return Results.from_json(json.loads(path.read_text()))
+        obj = json.loads(path.read_bytes().decode("utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
+        raise DataError(f"{path} is not a vorausad results file ({' '.join(str(exc).split())})") from None
+    if not isinstance(obj, dict) or obj.get("format") != "vorausad-results":
+        got = type(obj).__name__ if not isinstance(obj, dict) else repr(obj.get("format"))
+        raise DataError(f"{path} is not a vorausad results file (its format is {got}, not 'vorausad-results')")
+    parse(ResultsFile, obj, source=str(path), error=DataError)
+    try:
+        return Results.from_json(obj)
     except (ValueError, KeyError, TypeError) as exc:
         raise DataError(f"{path} is not a vorausad results file ({exc})") from None
 

@@ -65,6 +65,13 @@ def _loader(data: str | None, fmt: str, signals: str | None, scale: float, seed:
         path = Path(data)
         info["simulated"] = False
     info["path"] = str(path)
+    # what the data is, for --resume: its content (not its name) and how it is read
+    from vorausad.data.files import file_fingerprint
+    from vorausad.data.summary import detect_format
+
+    info["fingerprint"] = file_fingerprint(path)
+    info["format"] = detect_format(path) if fmt == "auto" else fmt
+    info["signals"] = signals
     options: dict[str, Any] = {}
     if signals is not None:
         options["signals"] = signals
@@ -137,31 +144,102 @@ def _print_results(results: Any, title: str) -> None:
         console.print(line)
 
 
+#: What a results folder records about its data and a resumed run must have the same
+#: (``data`` key in results.json -> what it is called in the refusal).
+_DATA_IDENTITY = {
+    "path": "data file",
+    "fingerprint": "content of the data file (size and digest)",
+    "format": "data format",
+    "signals": "--signals",
+    "simulated": "simulated data",
+    "scale": "--scale",
+    "sim_seed": "--sim-seed",
+}
+
+
+def check_same_data(previous: dict[str, Any], current: dict[str, Any], folder: Path) -> None:
+    """``ConfigError`` naming the first thing about the data that differs from the run saved in ``folder``.
+
+    A folder written before data identities were recorded (no ``fingerprint``) is continued
+    with a warning: its data cannot be checked.
+    """
+    import warnings
+
+    if "fingerprint" not in previous:
+        warnings.warn(f"{folder}/results.json records no fingerprint of its data (an older vorausad wrote it); "
+                      "the data of the runs kept cannot be checked against this file", stacklevel=2)
+    for key, label in _DATA_IDENTITY.items():
+        if key not in previous:
+            continue
+        was, now = previous.get(key), current.get(key)
+        if key == "fingerprint" and isinstance(was, dict) and isinstance(now, dict):
+            same = was.get("bytes") == now.get("bytes") and was.get("blake2b") == now.get("blake2b")
+        else:
+            same = was == now
+        if not same:
+            if key == "fingerprint":
+                detail = f"{was.get('bytes') if isinstance(was, dict) else was} bytes then, {now.get('bytes') if isinstance(now, dict) else now} now"
+                raise ConfigError(f"cannot resume {folder}: the {label} differs from the saved run's ({detail}); "
+                                  "the file was changed or replaced: start a new --out")
+            raise ConfigError(f"cannot resume {folder}: {label} was {was!r}, now {now!r}")
+
+
 def _run_benchmark(data: str | None, fmt: str, methods: str, seeds: int | None, preset: str, out: str | None,
                    threads: int | None, scale: float | None, signals: str | None, sim_seed: int,
                    resume: bool = False, rerun: str | None = None) -> None:
-    from vorausad.benchmark import SIMULATED_SCALE, resolve_methods, run_benchmark
+    """``vorausad benchmark``: checks, the folder lock, then the runs (saved after each)."""
+    from vorausad._io import FolderLock, check_writable
 
-    _set_threads(threads)
+    names = resolve_methods_checked(methods)
+    started = time.strftime("%Y%m%d-%H%M%S")
+    folder = Path(out) if out else Path("results") / f"{preset}-{started}"
+    if rerun is not None and not resume:
+        raise ConfigError("--rerun works with --resume: it redoes methods of a saved run")
+    if resume and out is None:
+        raise ConfigError("--resume needs --out, the folder of the run to continue")
+    check_writable(folder, kind="folder")  # before any loading or training
+    existed = folder.exists()
+    lock = FolderLock(folder, what="vorausad benchmark").acquire()
+    try:
+        _benchmark_locked(data, fmt, names, seeds, preset, folder, threads, scale, signals, sim_seed, resume, rerun)
+    finally:
+        lock.release()
+        if not existed:
+            try:
+                folder.rmdir()  # only when empty: a failed fresh run leaves no folder behind
+            except OSError:
+                pass
+
+
+def resolve_methods_checked(methods: str) -> list[str]:
+    from vorausad.benchmark import resolve_methods
+
     names = resolve_methods(methods)
     if not names:
         raise ConfigError("no detector is available")
-    started = time.strftime("%Y%m%d-%H%M%S")
-    folder = Path(out) if out else Path("results") / f"{preset}-{started}"
+    return names
+
+
+def _benchmark_locked(data: str | None, fmt: str, names: list[str], seeds: int | None, preset: str, folder: Path,
+                      threads: int | None, scale: float | None, signals: str | None, sim_seed: int,
+                      resume: bool, rerun: str | None) -> None:
+    from vorausad.benchmark import SIMULATED_SCALE, resolve_methods, run_benchmark
+
+    _set_threads(threads)
     previous = None
     checkpoints = folder / "checkpoints"
     if not resume and any(checkpoints.glob("*.pt")):
         raise ConfigError(f"{checkpoints} holds the training state of an unfinished run: continue it with --resume, or delete the folder")
-    if rerun is not None and not resume:
-        raise ConfigError("--rerun works with --resume: it redoes methods of a saved run")
     again = resolve_methods(rerun) if rerun is not None else None
+    saved = folder / "results.json"
     if resume:
-        if out is None:
-            raise ConfigError("--resume needs --out, the folder of the run to continue")
-        previous = read_results(folder / "results.json") if (folder / "results.json").is_file() else None
+        previous = read_results(saved) if saved.is_file() else None
+    elif saved.is_file():
+        raise ConfigError(f"{folder} holds the results of an earlier benchmark: continue it with --resume "
+                          "(--rerun METHODS redoes some), or choose another --out; nothing was overwritten")
     load, info = _loader(data, fmt, signals, SIMULATED_SCALE[preset] if scale is None else scale, sim_seed)
-    if previous is not None and previous.data.get("path") not in (None, info.get("path")):
-        raise ConfigError(f"cannot resume: {folder} was run on {previous.data.get('path')}, not {info.get('path')}")
+    if previous is not None:
+        check_same_data(previous.data, info, folder)
     with progress() as bar:
         outcome = run_benchmark(load, names, preset=preset, n_seeds=seeds, progress=_RichProgress(bar), data_info=info,  # type: ignore[arg-type]
                                 resume=previous, on_record=lambda res: res.save(folder), checkpoint_dir=checkpoints,
@@ -312,6 +390,9 @@ def score(model: str, data: str, out: str, fmt: str, threads: int | None) -> Non
 
     from vorausad.benchmark.single import score_rows, write_scores
 
+    from vorausad._io import check_writable
+
+    check_writable(out)  # before loading and scoring
     _set_threads(threads)
     det, ds = _load_for_model(model, data, fmt, None)
     with console.status(f"scoring {len(ds.train) + len(ds.test)} cycles", spinner="dots"):

@@ -65,3 +65,47 @@ def require_columns(names: list[str], required: list[str], *, source: str) -> No
     missing = [c for c in required if c not in names]
     if missing:
         raise DataError(f"{source} lacks required column(s): {', '.join(missing)}")
+
+
+#: Files up to this size are hashed whole for ``file_fingerprint``.
+FULL_HASH_BYTES = 64 * 2**20
+_EDGE_BYTES = 2**20
+
+
+def file_fingerprint(path: str | os.PathLike[str]) -> dict[str, object]:
+    """A content fingerprint of a data file: its size and a BLAKE2b digest.
+
+    Small files (up to 64 MiB: CSVs of your own cell, test fixtures) are hashed whole. Larger
+    ones (the 1.8 GB voraus-AD file) are identified by their size, their first and last MiB
+    and, for parquet, the whole footer: the footer holds the schema, every row group's row
+    count, byte offsets and per-column min / max statistics and the key-value metadata, so a
+    rewrite with other data changes it even where the size stays the same, and reading it
+    costs milliseconds instead of seconds for a full hash. The modification time is left out
+    on purpose: a copied or touched file with the same content is the same data.
+    """
+    import hashlib
+
+    p = Path(path)
+    try:
+        size = p.stat().st_size
+        h = hashlib.blake2b(digest_size=16)
+        with p.open("rb") as fh:
+            if size <= FULL_HASH_BYTES:
+                for block in iter(lambda: fh.read(4 * 2**20), b""):
+                    h.update(block)
+                method = "blake2b of the whole file"
+            else:
+                h.update(fh.read(_EDGE_BYTES))
+                fh.seek(size - _EDGE_BYTES)
+                tail = fh.read(_EDGE_BYTES)
+                h.update(tail)
+                method = "blake2b of the first and last MiB"
+                if tail[-4:] == b"PAR1":
+                    footer = int.from_bytes(tail[-8:-4], "little")
+                    if 0 < footer <= size - 12:
+                        fh.seek(size - 8 - footer)
+                        h.update(fh.read(footer))
+                        method += " and the parquet footer"
+    except OSError as exc:
+        raise DataError(f"cannot read {p}: {exc.strerror or exc}") from None
+    return {"bytes": size, "blake2b": h.hexdigest(), "method": method}
