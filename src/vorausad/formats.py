@@ -193,6 +193,9 @@ def describe_validation_error(exc: ValidationError) -> str:
     msg = str(err.get("msg", "invalid"))
     if msg.startswith("Value error, "):
         msg = msg[len("Value error, "):]
+    if err.get("type") == "missing":
+        msg = "missing"
+    msg = msg[:1].lower() + msg[1:]
     got = ""
     if err.get("type") not in ("missing", "value_error") and "input" in err:
         text = repr(err["input"])

@@ -104,7 +104,7 @@ def read_results(path: Path) -> Any:
     if not isinstance(obj, dict) or obj.get("format") != "vorausad-results":
         got = type(obj).__name__ if not isinstance(obj, dict) else repr(obj.get("format"))
         raise DataError(f"{path} is not a vorausad results file (its format is {got}, not 'vorausad-results')")
-    parse(ResultsFile, obj, source=str(path), error=DataError)
+    parse(ResultsFile, obj, source=f"{path} is not a vorausad results file", error=DataError)
     try:
         return Results.from_json(obj)
     except (ValueError, KeyError, TypeError) as exc:

@@ -157,7 +157,13 @@ def stream_into(
             rows, cols = np.nonzero(~finite)
             cyc_ids = rc[keep][rows]
             if nan_policy == "error":
-                what = "NaN" if np.isnan(vals[rows[0], cols[0]]) else "infinite value"
+                raw = batch.column(int(cols[0])).to_numpy(zero_copy_only=False)[keep][rows[0]]
+                if np.isnan(vals[rows[0], cols[0]]):
+                    what = "NaN"
+                elif np.isfinite(float(raw)):  # finite in the file, beyond float32 (|x| > 3.4e38)
+                    what = f"value {float(raw):g} (beyond the float32 range of ±3.4e38)"
+                else:
+                    what = "infinite value"
                 raise DataError(
                     f"{source}: {what} in cycle {cycles.sample_id[cyc_ids[0]]}, signal '{signal_names[cols[0]]}' "
                     f"({len(np.unique(cyc_ids))} cycle(s) affected in this block; choose --nan-policy drop-cycle or interpolate)"
@@ -229,6 +235,104 @@ def standardise_inplace(x: np.ndarray, mask: np.ndarray, scaler: Scaler, chunk: 
         part -= mean
         part *= inv
         part[~mask[i : i + chunk]] = 0.0
+
+
+def check_rate(hz: object) -> None:
+    """``ConfigError`` unless a given sample rate ``hz`` is None or a finite number > 0."""
+    if hz is None:
+        return
+    if isinstance(hz, bool) or not isinstance(hz, (int, float, np.integer, np.floating)) or not np.isfinite(float(hz)) or float(hz) <= 0:
+        raise ConfigError(f"hz must be a finite number > 0 (samples per second), got {hz!r}")
+
+
+def check_time_order(time: np.ndarray, cycles: Cycles, source: str) -> None:
+    """``DataError`` when the time column is not finite or goes backwards within a cycle.
+
+    A new cycle may start at any time (each cycle's clock may restart at 0); within a cycle
+    equal stamps are allowed (a logger's resolution), a step back is not: it means swapped or
+    reversed rows, and the rate inferred from them would be wrong.
+    """
+    bad = np.flatnonzero(~np.isfinite(time))
+    if bad.size:
+        raise DataError(f"{source}: the time column holds {time[bad[0]]} (row {int(bad[0])})")
+    back = np.flatnonzero(np.diff(time) < 0) + 1
+    if back.size:
+        starts = set(cycles.start.tolist())
+        inner = [r for r in back.tolist() if r not in starts]
+        if inner:
+            cyc = int(np.searchsorted(cycles.start, inner[0], side="right") - 1)
+            raise DataError(f"{source}: time goes backwards within cycle {cycles.sample_id[cyc]} (row {inner[0]})")
+
+
+#: Cycles whose median time steps differ by more than this share are refused as mixed rates.
+RATE_TOLERANCE = 0.05
+
+
+def check_uniform_rate(time: np.ndarray, cycles: Cycles, source: str) -> float | None:
+    """The median per-cycle rate in Hz (None when no cycle has a positive time step).
+
+    ``DataError`` naming two cycles when the cycles' own rates (1 / median positive time step)
+    differ by more than ``RATE_TOLERANCE``: a table that mixes e.g. 100 Hz and 500 Hz cycles
+    would otherwise be padded into one array with one ``hz`` and every duration would be wrong
+    for some of them.
+    """
+    dt = np.diff(time)
+    rates = np.full(len(cycles), np.nan)
+    for c in range(len(cycles)):
+        lo, n = int(cycles.start[c]), int(cycles.length[c])
+        steps = dt[lo : lo + n - 1]
+        steps = steps[steps > 0]
+        if steps.size:
+            rates[c] = 1.0 / float(np.median(steps))
+    known = np.flatnonzero(np.isfinite(rates))
+    if known.size == 0:
+        return None
+    lo, hi = known[np.argmin(rates[known])], known[np.argmax(rates[known])]
+    if rates[hi] > rates[lo] * (1.0 + RATE_TOLERANCE):
+        raise DataError(
+            f"{source}: the cycles have different sample rates: cycle {cycles.sample_id[lo]} {rates[lo]:.4g} Hz, "
+            f"cycle {cycles.sample_id[hi]} {rates[hi]:.4g} Hz; resample them to one rate (or split the file)"
+        )
+    return float(np.median(rates[known]))
+
+
+def check_label_agreement(category: np.ndarray | None, anomaly: np.ndarray, sample_id: np.ndarray, source: str, *,
+                          normal_id: int = 12, strict: bool = False) -> None:
+    """``DataError`` naming a cycle whose ``anomaly`` flag contradicts its ``category`` (per-cycle arrays).
+
+    Refused everywhere: an anomalous cycle in the NORMAL category (id ``normal_id`` or the name
+    "normal"), and a category value given to normal and to anomalous cycles alike. With
+    ``strict`` (the official layout, where NORMAL is the only normal category) a normal cycle
+    in an anomaly category is refused too.
+    """
+    if category is None:
+        return
+    cat = np.asarray(category)
+    if cat.dtype.kind in "iuf":
+        is_normal_cat = cat == normal_id
+        key = cat.astype(np.float64)
+    else:
+        text = np.char.lower(np.char.strip(cat.astype(str)))
+        is_normal_cat = text == "normal"
+        key = text
+    hit = np.flatnonzero(anomaly & is_normal_cat)
+    if hit.size:
+        i = int(hit[0])
+        raise DataError(f"{source}: cycle {sample_id[i]} is labelled anomalous (anomaly=True) but its category is NORMAL "
+                        f"({category[i]!r}); {hit.size} cycle(s) like it")
+    if strict:
+        hit = np.flatnonzero(~anomaly & ~is_normal_cat)
+        if hit.size:
+            i = int(hit[0])
+            raise DataError(f"{source}: cycle {sample_id[i]} is labelled normal (anomaly=False) but its category is "
+                            f"{category[i]!r}, not NORMAL ({normal_id}); {hit.size} cycle(s) like it")
+    both = np.intersect1d(key[anomaly], key[~anomaly])
+    if both.size:
+        value = both[0]
+        a = int(np.flatnonzero(anomaly & (key == value))[0])
+        n = int(np.flatnonzero(~anomaly & (key == value))[0])
+        raise DataError(f"{source}: category {category[a]!r} labels both anomalous cycles (e.g. {sample_id[a]}) and normal "
+                        f"cycles (e.g. {sample_id[n]}); a category must be normal or anomalous")
 
 
 def estimate_hz(time: np.ndarray, cycles: Cycles) -> float:

@@ -50,14 +50,62 @@ def open_parquet(path: str | os.PathLike[str]) -> pq.ParquetFile:
         raise DataError(f"{path} is not a readable parquet file: {str(exc).splitlines()[0]}") from None
 
 
+def check_utf8(path: str | os.PathLike[str]) -> None:
+    """``DataError`` naming the line and byte when the text file ``path`` is not UTF-8.
+
+    pyarrow reads CSVs as UTF-8 only; a file saved in latin-1 / cp1252 (a spreadsheet's
+    default on some systems) would otherwise fail deep inside with a decoding traceback, or be
+    read with mangled names. A gzip file is checked after decompression.
+    """
+    import codecs
+    import gzip
+
+    p = Path(path)
+    decoder = codecs.getincrementaldecoder("utf-8")()
+    offset, lines = 0, 0
+    opener = gzip.open if p.name.lower().endswith(".gz") else open
+    try:
+        with opener(p, "rb") as fh:  # type: ignore[operator]
+            for block in iter(lambda: fh.read(2**20), b""):
+                try:
+                    decoder.decode(block)
+                except UnicodeDecodeError as exc:
+                    bad = offset + exc.start
+                    line = lines + block[: exc.start].count(b"\n") + 1
+                    raise DataError(
+                        f"{p} is not UTF-8 text (byte 0x{block[exc.start]:02x} at offset {bad}, line {line}); "
+                        "save it as UTF-8 (e.g. iconv -f latin1 -t utf-8)"
+                    ) from None
+                offset += len(block)
+                lines += block.count(b"\n")
+            decoder.decode(b"", final=True)
+    except UnicodeDecodeError:
+        raise DataError(f"{p} is not UTF-8 text (it ends inside a multi-byte character)") from None
+    except (OSError, EOFError) as exc:
+        raise DataError(f"cannot read {p}: {getattr(exc, 'strerror', None) or exc}") from None
+
+
 def read_csv(path: str | os.PathLike[str]) -> pa.Table:
-    """The whole CSV ``path`` as an arrow table (types inferred by pyarrow)."""
+    """The whole CSV ``path`` as an arrow table (types inferred by pyarrow); UTF-8 is checked first."""
     import pyarrow.csv as pacsv
 
+    check_utf8(path)
     try:
         return pacsv.read_csv(str(path))
-    except (pa.ArrowInvalid, OSError) as exc:
+    except (pa.ArrowInvalid, OSError, UnicodeDecodeError) as exc:
         raise DataError(f"{path} is not a readable CSV file: {str(exc).splitlines()[0]}") from None
+
+
+def check_unique_columns(names: list[str], *, source: str) -> None:
+    """``DataError`` naming the columns that appear more than once (which one would be used is a guess)."""
+    seen: set[str] = set()
+    dup: list[str] = []
+    for n in names:
+        if n in seen and n not in dup:
+            dup.append(n)
+        seen.add(n)
+    if dup:
+        raise DataError(f"{source} has duplicate column name(s): {', '.join(repr(d) for d in dup[:5])}; every column needs its own name")
 
 
 def require_columns(names: list[str], required: list[str], *, source: str) -> None:

@@ -11,6 +11,12 @@ normal cycles, in the order they appear in the file (like a cell that records it
 data first), form the train split; the remaining normal cycles and all anomalous cycles form
 the test split. Without an ``anomaly`` column every cycle counts as normal.
 
+Labels must agree: a category value given to both normal and anomalous cycles, or an
+anomalous cycle in the category NORMAL (id 12 / the name "normal"), is an error naming the
+cycle (a table with contradicting labels would give a "normal" row with a meaningless AUROC).
+All cycles must have the same sample rate (median time step within 5 %), and time must not go
+backwards within a cycle.
+
 Category ids: integer categories are kept; string categories of anomalous cycles get ids
 0..K-1 in sorted order and normal cycles get id K named "NORMAL". Without a ``category``
 column, anomalous cycles get 0 ("ANOMALY") and normal ones 1 ("NORMAL").
@@ -27,9 +33,10 @@ import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
 from vorausad import schema
-from vorausad.data._assemble import NanPolicy, build_dataset, check_numeric, estimate_hz, find_cycles
+from vorausad.data._assemble import (NanPolicy, build_dataset, check_label_agreement, check_numeric, check_rate,
+                                     check_time_order, check_uniform_rate, estimate_hz, find_cycles)
 from vorausad.data.episodes import Dataset
-from vorausad.data.files import read_csv, require_columns, table_kind
+from vorausad.data.files import check_unique_columns, read_csv, require_columns, table_kind
 from vorausad.data.signals import SignalSpec, resolve_signals
 from vorausad.errors import ConfigError, DataError
 
@@ -60,16 +67,24 @@ def load_episodes(
         path: parquet or CSV file.
         signals: None (every non-label column), or names / globs / a voraus-AD group name.
         train_share: share of normal cycles (in file order) that train, when there is no split column.
-        hz: sample rate; inferred from the time column when None.
+        hz: sample rate; inferred from the time column when None. A given rate must be a finite
+            number > 0 (``ConfigError``); the cycles' own rates must agree with each other
+            either way (``DataError`` naming two cycles that differ).
         Other arguments as in ``load_voraus``.
     """
     source = str(path)
+    check_rate(hz)
     kind = table_kind(path)
+    if kind == "parquet":
+        from vorausad.data.files import open_parquet
+
+        check_unique_columns(list(open_parquet(path).schema_arrow.names), source=source)
     try:
         table = pq.read_table(str(path)) if kind == "parquet" else read_csv(path)
     except (pa.ArrowInvalid, OSError) as exc:
         raise DataError(f"{source} is not a readable parquet file: {str(exc).splitlines()[0]}") from None
     names = list(table.column_names)
+    check_unique_columns(names, source=source)
     if table.num_rows == 0:
         raise DataError(f"{source} has no rows")
     require_columns(names, [sample_column, time_column], source=source)
@@ -101,10 +116,11 @@ def load_episodes(
     if split_column in names:
         per_row["split"] = _split(table, split_column, source)
     cycles = find_cycles(sample, per_row, source=source, min_rows=min_rows)
-    _check_time_order(time, cycles, source)
+    check_time_order(time, cycles, source)
     n = len(cycles)
 
     anomaly = cycles.labels.get("anomaly", np.zeros(n, dtype=bool)).astype(bool)
+    check_label_agreement(cycles.labels.get("category"), anomaly, cycles.sample_id, source)
     category, category_names = _categories(cycles.labels.get("category"), anomaly)
     variant = cycles.labels["variant"].astype(np.int64) if "variant" in cycles.labels else np.full(n, -1, dtype=np.int64)
     if "split" in cycles.labels:
@@ -115,7 +131,10 @@ def load_episodes(
         is_train[normal_idx[: int(np.floor(train_share * normal_idx.size))]] = True
     if not is_train.any():
         raise DataError(f"{source}: the train split is empty (no normal cycle to train on)")
+    measured = check_uniform_rate(time, cycles, source)
     rate = float(hz) if hz is not None else estimate_hz(time, cycles)
+    if hz is None and measured is None:
+        raise DataError(f"{source}: cannot infer the sample rate: the time column never increases within a cycle (pass hz=...)")
     sample_ids = cycles.sample_id
     if sample_ids.dtype.kind not in "iu":
         sample_ids = np.arange(n, dtype=np.int64)  # string ids: number cycles in file order
@@ -173,19 +192,6 @@ def _split(table: pa.Table, name: str, source: str) -> np.ndarray:
     if unknown:
         raise DataError(f"{source}: column '{name}' must hold 'train' or 'test', found {', '.join(unknown[:3])}")
     return values == "train"
-
-
-def _check_time_order(time: np.ndarray, cycles: object, source: str) -> None:
-    from vorausad.data._assemble import Cycles
-
-    assert isinstance(cycles, Cycles)
-    back = np.flatnonzero(np.diff(time) < 0) + 1
-    if back.size:
-        starts = set(cycles.start.tolist())
-        inner = [r for r in back.tolist() if r not in starts]
-        if inner:
-            cyc = int(np.searchsorted(cycles.start, inner[0], side="right") - 1)
-            raise DataError(f"{source}: time goes backwards within cycle {cycles.sample_id[cyc]} (row {inner[0]})")
 
 
 def _categories(raw: np.ndarray | None, anomaly: np.ndarray) -> tuple[np.ndarray, dict[int, str]]:

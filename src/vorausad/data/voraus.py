@@ -20,9 +20,10 @@ from pathlib import Path
 import numpy as np
 
 from vorausad import schema
-from vorausad.data._assemble import NanPolicy, build_dataset, check_numeric, estimate_hz, find_cycles
+from vorausad.data._assemble import (NanPolicy, build_dataset, check_label_agreement, check_numeric, check_time_order,
+                                     check_uniform_rate, estimate_hz, find_cycles)
 from vorausad.data.episodes import Dataset
-from vorausad.data.files import open_parquet, require_columns
+from vorausad.data.files import check_unique_columns, open_parquet, require_columns
 from vorausad.data.signals import SignalSpec, resolve_signals
 from vorausad.errors import DataError
 
@@ -65,6 +66,7 @@ def load_voraus(
     source = str(path)
     arrow_schema = pf.schema_arrow
     names = list(arrow_schema.names)
+    check_unique_columns(names, source=source)
     require_columns(names, _LABEL_COLUMNS + ["time"], source=source)
     available = [s for s in schema.MACHINE_SIGNALS if s in names]
     if not available:
@@ -76,8 +78,16 @@ def load_voraus(
     sample = meta.column("sample").to_numpy(zero_copy_only=False)
     labels = {c: meta.column(c).to_numpy(zero_copy_only=False) for c in ("anomaly", "category", "setting")}
     cycles = find_cycles(sample, labels, source=source, min_rows=min_rows)
-    hz = estimate_hz(meta.column("time").to_numpy(zero_copy_only=False), cycles)
-    del meta, sample, labels
+    time = meta.column("time").to_numpy(zero_copy_only=False).astype(np.float64, copy=False)
+    if not np.isfinite(time).all():
+        row = int(np.flatnonzero(~np.isfinite(time))[0])
+        raise DataError(f"{source}: the time column holds {time[row]} (row {row})")
+    check_time_order(time, cycles, source)
+    check_uniform_rate(time, cycles, source)
+    hz = estimate_hz(time, cycles)
+    check_label_agreement(cycles.labels["category"], cycles.labels["anomaly"].astype(bool), cycles.sample_id, source,
+                          normal_id=schema.NORMAL_CATEGORY, strict=True)
+    del meta, sample, labels, time
 
     setting = cycles.labels["setting"].astype(np.int64)
     is_train = setting == schema.TRAIN_SETTING
