@@ -267,7 +267,7 @@ _benchmark_options = [
     click.option("--scale", type=click.FloatRange(min=0.0, min_open=True), default=None,
                  help="Scale of the simulated dataset (default: quick 0.1, paper 1.0)."),
     SIGNALS_OPTION,
-    click.option("--sim-seed", type=int, default=0, show_default=True, help="Seed of the simulated dataset."),
+    click.option("--sim-seed", type=click.IntRange(min=0), default=0, show_default=True, help="Seed of the simulated dataset."),
 ]
 
 

@@ -22,7 +22,7 @@ def simulate(out: Path, scale: float, hz: int, seed: int, workers: int, force: b
     from vorausad.simulate import simulate_dataset
     from vorausad.simulate.dataset import check_options, total_cycles
 
-    check_options(out, scale=scale, hz=hz, workers=workers, force=force)
+    check_options(out, scale=scale, hz=hz, workers=workers, force=force, seed=seed)
     total = total_cycles(scale)
     with progress() as bar:
         task = bar.add_task("simulating", total=total)

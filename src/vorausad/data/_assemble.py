@@ -149,9 +149,10 @@ def stream_into(
         if not keep.any():
             continue
         vals = np.empty((int(keep.sum()), n_sig), dtype=np.float32)
-        for j in range(n_sig):
-            col = batch.column(j).to_numpy(zero_copy_only=False)
-            vals[:, j] = col[keep]
+        with np.errstate(over="ignore"):  # beyond float32 becomes inf here and is reported below
+            for j in range(n_sig):
+                col = batch.column(j).to_numpy(zero_copy_only=False)
+                vals[:, j] = col[keep]
         finite = np.isfinite(vals)
         if not finite.all():
             rows, cols = np.nonzero(~finite)
