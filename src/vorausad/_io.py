@@ -75,6 +75,29 @@ def _is_stale(path: Path) -> bool:
         os.close(fd)  # also releases the probe lock
 
 
+def locked_temp(folder: str | os.PathLike[str], prefix: str, suffix: str = "", *, directory: bool = False) -> tuple[int, Path]:
+    """A new temp file (or folder) in ``folder`` and an open descriptor holding its ``flock``.
+
+    Another process's ``remove_stale_temps`` may find the new entry between its creation and
+    the lock; the entry is then recreated (the lock is taken on the inode that is still there,
+    checked by inode number), so a temp file in use is never one that a cleanup removed.
+    """
+    for _ in range(10):
+        if directory:
+            name = tempfile.mkdtemp(prefix=prefix, suffix=suffix, dir=folder)
+            fd = os.open(name, os.O_RDONLY)
+        else:
+            fd, name = tempfile.mkstemp(prefix=prefix, suffix=suffix, dir=folder)
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        try:
+            if os.stat(name).st_ino == os.fstat(fd).st_ino:
+                return fd, Path(name)
+        except FileNotFoundError:
+            pass
+        os.close(fd)
+    raise OSError(errno.EAGAIN, "temporary files keep disappearing", str(folder))
+
+
 def remove_stale_temps(path: str | os.PathLike[str], *, folders: bool = False) -> list[Path]:
     """Remove the temp files of interrupted writes of ``path``; returns what was removed.
 
@@ -157,10 +180,8 @@ def atomic_path(path: str | os.PathLike[str], *, suffix: str = ".tmp") -> Iterat
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
     remove_stale_temps(out)
-    fd, name = tempfile.mkstemp(prefix=f".{out.name}.", suffix=suffix, dir=out.parent)
-    tmp = Path(name)
+    fd, tmp = locked_temp(out.parent, f".{out.name}.", suffix)
     try:
-        fcntl.flock(fd, fcntl.LOCK_EX)
         yield tmp
         os.chmod(tmp, 0o666 & ~_umask())
         os.replace(tmp, out)

@@ -49,33 +49,50 @@ def build_detector(method: str, *, preset: str = "paper", params: dict[str, Any]
         raise ConfigError(f"{method}: {exc}") from None
 
 
-def _check_numbers(method: str, cls: type[Detector], kwargs: dict[str, Any]) -> None:
-    """``ConfigError`` for a bad value of a numeric hyperparameter (``int``/``float``, maybe ``None``).
+def _integer(method: str, key: str, value: Any) -> int:
+    """``value`` as an int when it is an integral number (2 or 2.0), else ``ConfigError`` (1.5 is never truncated)."""
+    import math
 
-    A number must be a finite number (not a string, a bool, NaN or infinity); an ``int``-only
-    parameter takes an integer: ``epochs=1.5`` is refused, never truncated to 1 (``2.0`` is
-    taken as 2 and stored as 2). Integers are changed in ``kwargs`` in place.
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ConfigError(f"{method}: {key} must be an integer, got {value!r}")
+    if isinstance(value, float) and (not math.isfinite(value) or not value.is_integer() or abs(value) > 2**53):
+        raise ConfigError(f"{method}: {key} must be an integer, got {value!r}")
+    return int(value)
+
+
+def _check_numbers(method: str, cls: type[Detector], kwargs: dict[str, Any]) -> None:
+    """``ConfigError`` for a bad value of a numeric hyperparameter, judged by its type hint.
+
+    A number must be a finite number (not a string, a bool, NaN or infinity); where the hint
+    allows ``int`` but not ``float`` (``int``, ``int | None``, ``int | str``, ``tuple[int, ...]``)
+    a float must be integral: ``epochs=1.5`` is refused, never truncated to 1, while ``2.0`` is
+    taken (and stored) as 2. Values are replaced in ``kwargs`` in place.
     """
     import math
 
     hints = typing.get_type_hints(cls.__init__)
-    for key, value in kwargs.items():
+    for key, value in list(kwargs.items()):
         hint = hints.get(key)
         is_union = typing.get_origin(hint) in (typing.Union, types.UnionType)
         allowed = set(typing.get_args(hint)) if is_union else {hint}
-        if not allowed & {int, float} or allowed - {int, float, type(None)}:
-            continue  # not a purely numeric parameter
         if value is None and type(None) in allowed:
             continue
+        sequences = [a for a in allowed if typing.get_origin(a) in (tuple, list)]
+        if isinstance(value, list) and sequences:
+            args = {x for a in sequences for x in typing.get_args(a)} - {Ellipsis}
+            if args == {int}:
+                kwargs[key] = [_integer(method, f"{key}[{i}]", v) for i, v in enumerate(value)]
+            continue
+        if allowed & {int, float} and isinstance(value, float) and not math.isfinite(value):
+            raise ConfigError(f"{method}: {key} must be a finite number, got {value!r}")
+        if int in allowed and float not in allowed and isinstance(value, float):
+            kwargs[key] = _integer(method, key, value)
+            continue
+        if not allowed & {int, float} or allowed - {int, float, type(None)}:
+            continue  # not a purely numeric parameter
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             what = "a number or null" if type(None) in allowed else "a number"
             raise ConfigError(f"{method}: {key} must be {what}, got {value!r}")
-        if isinstance(value, float) and not math.isfinite(value):
-            raise ConfigError(f"{method}: {key} must be a finite number, got {value!r}")
-        if float not in allowed and isinstance(value, float):
-            if not value.is_integer() or abs(value) > 2**53:
-                raise ConfigError(f"{method}: {key} must be an integer, got {value!r}")
-            kwargs[key] = int(value)
 
 
 def save_model(detector: Detector, folder: str | os.PathLike[str], scaler: Scaler, info: dict[str, Any] | None = None) -> Path:

@@ -50,14 +50,13 @@ import inspect
 import json
 import os
 import shutil
-import tempfile
 from abc import ABC, abstractmethod
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, ClassVar, TypeVar
 
 import numpy as np
 
-from vorausad._io import check_writable, remove_stale_temps
+from vorausad._io import check_writable, locked_temp, remove_stale_temps
 from vorausad.data.episodes import Episodes
 from vorausad.errors import ConfigError, DataError, ModelFileError
 
@@ -214,7 +213,6 @@ class Detector(ABC):
             raise ModelFileError(f"{self.name}: cannot save a detector that is not fitted")
         target = check_save_target(path)
         target.parent.mkdir(parents=True, exist_ok=True)
-        remove_stale_temps(target, folders=True)  # temp folders of a save that was killed
         arrays, extra = self._get_state()
         meta = {
             "format": MODEL_FORMAT,
@@ -227,10 +225,17 @@ class Detector(ABC):
             "n_steps": self.n_steps_,
             "state": extra,
         }
-        tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", dir=target.parent))
-        tmp_fd = os.open(tmp, os.O_RDONLY)
+        # Saves into one parent folder take its flock around the cleanup of stray temp folders
+        # (of a save that was killed) and around the final swap: two processes (or threads)
+        # saving to one folder at once then each replace it whole, one after the other.
+        parent_fd = os.open(target.parent, os.O_RDONLY)
+        tmp_fd: int | None = None
+        tmp: Path | None = None
         try:
-            fcntl.flock(tmp_fd, fcntl.LOCK_EX)  # in use: no other process's cleanup removes it
+            fcntl.flock(parent_fd, fcntl.LOCK_EX)
+            remove_stale_temps(target, folders=True)
+            tmp_fd, tmp = locked_temp(target.parent, f".{target.name}.", directory=True)
+            fcntl.flock(parent_fd, fcntl.LOCK_UN)
             umask = os.umask(0)
             os.umask(umask)
             tmp.chmod(0o777 & ~umask)  # the usual folder mode, not mkdtemp's 0700
@@ -238,33 +243,31 @@ class Detector(ABC):
                 save_file({k: np.ascontiguousarray(v) for k, v in arrays.items()}, str(tmp / _WEIGHTS_FILE))
             except SafetensorError as exc:  # safetensors reports a full disk / I/O error as its own type
                 raise ModelFileError(f"cannot write {tmp / _WEIGHTS_FILE}: {' '.join(str(exc).split())}") from None
-            (tmp / _CONFIG_FILE).write_text(json.dumps(meta, indent=2, allow_nan=False, default=_json_default))
+            (tmp / _CONFIG_FILE).write_text(json.dumps(meta, indent=2, default=_json_default))
             for name, text in (extra_files or {}).items():
                 if Path(name).name != name or name in (_CONFIG_FILE, _WEIGHTS_FILE):
                     raise ModelFileError(f"cannot store an extra file named '{name}' in a model folder")
                 (tmp / name).write_text(text)
             for file in tmp.iterdir():  # safetensors writes 0600; the usual file mode instead
                 file.chmod(0o666 & ~umask)
-            # the swap is serialised over the parent folder: two processes saving to one folder
-            # at once each replace it whole, one after the other, instead of colliding on .old
-            parent_fd = os.open(target.parent, os.O_RDONLY)
-            try:
-                fcntl.flock(parent_fd, fcntl.LOCK_EX)
-                if target.exists():
-                    old = target.with_name(f".{target.name}.old")
-                    shutil.rmtree(old, ignore_errors=True)
-                    target.rename(old)
-                    tmp.rename(target)
-                    shutil.rmtree(old, ignore_errors=True)
-                else:
-                    tmp.rename(target)
-            finally:
-                os.close(parent_fd)
+            fcntl.flock(parent_fd, fcntl.LOCK_EX)
+            check_save_target(target, probe=False)  # again: the folder may have changed meanwhile
+            if target.exists():
+                old = target.with_name(f".{target.name}.old")
+                shutil.rmtree(old, ignore_errors=True)
+                target.rename(old)
+                tmp.rename(target)
+                shutil.rmtree(old, ignore_errors=True)
+            else:
+                tmp.rename(target)
         except BaseException:
-            shutil.rmtree(tmp, ignore_errors=True)
+            if tmp is not None:
+                shutil.rmtree(tmp, ignore_errors=True)
             raise
         finally:
-            os.close(tmp_fd)
+            if tmp_fd is not None:
+                os.close(tmp_fd)
+            os.close(parent_fd)
         return target
 
     @classmethod
@@ -332,7 +335,7 @@ def _check_arrays(source: Path, found: dict[str, np.ndarray], model: dict[str, n
             raise ModelFileError(f"{source}: array '{name}' holds NaN")
 
 
-def check_save_target(path: str | os.PathLike[str]) -> Path:
+def check_save_target(path: str | os.PathLike[str], *, probe: bool = True) -> Path:
     """``path`` as a Path if a model may be saved there (new, empty, or a model folder), else ``ModelFileError``.
 
     Also probes that its folder can really be written (``_io.check_writable``), so that
@@ -341,8 +344,14 @@ def check_save_target(path: str | os.PathLike[str]) -> Path:
     target = Path(path)
     if target.exists() and not target.is_dir():
         raise ModelFileError(f"{target} exists and is not a folder")
-    if target.is_dir() and not (target / _CONFIG_FILE).is_file() and any(target.iterdir()):
+    try:
+        foreign = target.is_dir() and not (target / _CONFIG_FILE).is_file() and any(target.iterdir())
+    except FileNotFoundError:  # replaced by a concurrent save just now
+        foreign = False
+    if foreign:
         raise ModelFileError(f"{target} is a folder that holds no vorausad model; refusing to replace it (choose a new or empty folder)")
+    if not probe:
+        return target
     try:
         check_writable(target.parent, kind="folder")  # the new folder is made next to the target
     except DataError as exc:

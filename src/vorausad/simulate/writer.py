@@ -7,10 +7,8 @@ order with the official dtypes. Ground truth goes into the file's key-value meta
 
 from __future__ import annotations
 
-import fcntl
 import json
 import os
-import tempfile
 from collections.abc import Iterable
 from pathlib import Path
 
@@ -19,7 +17,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from vorausad._io import check_writable as _probe_writable
-from vorausad._io import remove_stale_temps
+from vorausad._io import locked_temp, remove_stale_temps
 from vorausad.errors import DataError
 from vorausad.schema import ALL_COLUMNS, INDEX_COLUMN, MACHINE_SIGNALS, META_DTYPES, NORMAL_CATEGORY, SIGNAL_DTYPE
 from vorausad.simulate.cycle import CycleResult
@@ -102,9 +100,8 @@ def write_cycles(out: Path, groups: Iterable[list[CycleResult]], *, extra_metada
     check_writable(out)
     schema = arrow_schema()
     remove_stale_temps(out)  # the temp files of an earlier, interrupted (killed) write
-    fd, tmp_name = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent if str(out.parent) else ".")
-    fcntl.flock(fd, fcntl.LOCK_EX)  # held while writing: marks the temp file as in use (see _io)
-    tmp = Path(tmp_name)
+    # locked while writing: marks the temp file as in use for other processes' cleanup (see _io)
+    fd, tmp = locked_temp(out.parent if str(out.parent) else ".", f".{out.name}.", ".tmp")
     events: list[dict] = []
     try:
         # dictionary encoding only pays off for the label columns; on the float signals it
