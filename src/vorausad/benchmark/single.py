@@ -125,9 +125,7 @@ def load_model(folder: str | os.PathLike[str]) -> tuple[Detector, Scaler | None,
         raise ModelFileError(f"{path}: field 'scaler.signal_names': does not match the model's {len(det.signal_names_)} signals")
     scaler = Scaler(mean=np.asarray(stats.mean, dtype=np.float64), std=np.asarray(stats.std, dtype=np.float64),
                     signal_names=tuple(stats.signal_names))
-    trained_on = dict(payload.get("trained_on") or {})
-    trained_on["frequency_divider"] = checked.trained_on.frequency_divider
-    return det, scaler, trained_on
+    return det, scaler, dict(payload.get("trained_on") or {})
 
 
 def restandardise(episodes: Episodes, current: Scaler, target: Scaler) -> Episodes:
