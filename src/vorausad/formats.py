@@ -19,7 +19,7 @@ from __future__ import annotations
 import math
 from typing import Annotated, Any, Literal, TypeVar
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from vorausad.errors import VorausadError
 
@@ -30,6 +30,16 @@ Positive = Annotated[float, Field(strict=True, allow_inf_nan=False, gt=0)]
 NonNegative = Annotated[float, Field(strict=True, allow_inf_nan=False, ge=0)]
 StrictInt = Annotated[int, Field(strict=True)]
 Name = Annotated[str, Field(strict=True, min_length=1)]
+
+
+def _exactly_one(v: Any) -> Any:
+    if type(v) is not int or v != 1:  # Literal[1] alone takes True and 1.0 (they compare equal to 1)
+        raise ValueError(f"must be the integer 1, got {v!r}")
+    return v
+
+
+#: ``format_version: 1``, as the integer 1 only.
+Version1 = Annotated[Literal[1], BeforeValidator(_exactly_one)]
 
 
 class _Strict(BaseModel):
@@ -49,7 +59,7 @@ class ModelFile(_Strict):
     """``model.json`` of a model folder (``models.base``)."""
 
     format: Literal["vorausad-model"]
-    format_version: Literal[1]
+    format_version: Version1
     detector: Name
     params: dict[str, Any]
     signal_names: Annotated[list[Name], Field(min_length=1)]
@@ -142,7 +152,7 @@ class ResultsFile(_Strict):
     """``results.json`` of a benchmark folder (``evaluate.results``)."""
 
     format: Literal["vorausad-results"]
-    format_version: Literal[1]
+    format_version: Version1
     config: dict[str, Any] = Field(default_factory=dict)
     environment: dict[str, Any] = Field(default_factory=dict)
     data: dict[str, Any] = Field(default_factory=dict)
@@ -175,7 +185,7 @@ class CheckpointHeader(BaseModel):
     model_config = ConfigDict(strict=True, extra="allow", frozen=True, arbitrary_types_allowed=True)
 
     format: Literal["vorausad-training-checkpoint"]
-    format_version: Literal[1]
+    format_version: Version1
     key: Name
     epoch: Annotated[int, Field(strict=True, ge=0)]
     seconds: NonNegative = 0.0

@@ -134,6 +134,7 @@ def file_fingerprint(path: str | os.PathLike[str]) -> dict[str, object]:
     import hashlib
 
     p = Path(path)
+    table_kind(p)  # a missing file, a folder or a foreign file: the loaders' own messages
     try:
         size = p.stat().st_size
         h = hashlib.blake2b(digest_size=16)

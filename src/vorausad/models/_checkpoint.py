@@ -94,7 +94,7 @@ class TrainingCheckpoint:
             raise ModelFileError(f"{self.path}: not a readable training checkpoint ({type(exc).__name__}); delete it to start over") from None
         if not isinstance(state, dict) or state.get("format") != FORMAT:
             raise ModelFileError(f"{self.path}: not a vorausad training checkpoint")
-        if state.get("format_version") != FORMAT_VERSION:
+        if state.get("format_version") != FORMAT_VERSION or type(state.get("format_version")) is not int:
             raise ModelFileError(f"{self.path}: checkpoint format version {state.get('format_version')}, this vorausad reads {FORMAT_VERSION}")
         source = f"{self.path} (training checkpoint; delete it to start over)"
         parse(CheckpointHeader, state, source=source, error=ModelFileError)
@@ -140,8 +140,8 @@ def set_rng_state(generator: torch.Generator, state: dict[str, torch.Tensor]) ->
     torch.set_rng_state(state["torch"])
 
 
-def _reference_network(detector: str, params: dict[str, Any], tensors: dict[str, torch.Tensor]) -> torch.nn.Module | None:
-    """The network ``detector`` builds with ``params`` whose shapes best fit ``tensors``.
+def _reference_network(detector: str, params: dict[str, Any], tensors: dict[str, torch.Tensor]) -> tuple[Any, torch.nn.Module] | None:
+    """(detector, network): the network ``detector`` builds with ``params`` whose shapes best fit ``tensors``.
 
     The network depends on the number of signals, which the checkpoint key holds only inside
     the data digest; the candidates are the sizes that occur in the saved tensors (one of them
@@ -155,6 +155,8 @@ def _reference_network(detector: str, params: dict[str, Any], tensors: dict[str,
     except Exception:  # the key matched this run's own parameters: this does not happen
         return None
     build = getattr(det, "_build", None)
+    if not callable(build) and callable(getattr(det, "_make_net", None)):
+        build = det._make_net  # GANF: the adjacency's initial value does not change any shape
     if not callable(build):
         return None
     sizes: dict[int, int] = {}
@@ -177,7 +179,7 @@ def _reference_network(detector: str, params: dict[str, Any], tensors: dict[str,
             best, best_score = net, score
         if score == len(ref) == len(tensors):
             break
-    return best
+    return None if best is None else (det, best)
 
 
 def _check_tensors(found: Any, ref: dict[str, torch.Tensor], field: str, source: str) -> None:
@@ -200,6 +202,11 @@ def _check_tensors(found: Any, ref: dict[str, torch.Tensor], field: str, source:
             raise ModelFileError(f"{source}: field '{field}.{k}': holds NaN")
 
 
+#: Every detector trains with Adam: the per-parameter state it saves and reads.
+_ADAM_REQUIRED = {"step", "exp_avg", "exp_avg_sq"}
+_ADAM_KEYS = _ADAM_REQUIRED | {"max_exp_avg_sq"}
+
+
 def _check_optimizer(opt: Any, params: list[torch.Tensor], source: str) -> None:
     if opt is None:
         return
@@ -216,25 +223,64 @@ def _check_optimizer(opt: Any, params: list[torch.Tensor], source: str) -> None:
     for i, entry in opt["state"].items():
         if not isinstance(i, int) or not 0 <= i < len(params) or not isinstance(entry, dict):
             raise ModelFileError(f"{source}: field 'optimizer.state.{i}': not the state of a parameter")
+        keys = set(entry)
+        if not _ADAM_REQUIRED <= keys <= _ADAM_KEYS:
+            odd = sorted(keys - _ADAM_KEYS) or sorted(_ADAM_REQUIRED - keys)
+            raise ModelFileError(f"{source}: field 'optimizer.state.{i}': not an Adam state (field '{odd[0]}')")
         for name, value in entry.items():
             if isinstance(value, torch.Tensor) and value.dim() > 0 and tuple(value.shape) != tuple(params[i].shape):
                 raise ModelFileError(
                     f"{source}: field 'optimizer.state.{i}.{name}': shape {tuple(value.shape)}, the parameter's is {tuple(params[i].shape)}"
                 )
+            if isinstance(value, torch.Tensor) and value.dim() > 0 and value.dtype != params[i].dtype:
+                raise ModelFileError(f"{source}: field 'optimizer.state.{i}.{name}': dtype {value.dtype}, the parameter's is {params[i].dtype}")
             if isinstance(value, torch.Tensor) and value.is_floating_point() and torch.isnan(value).any():
                 raise ModelFileError(f"{source}: field 'optimizer.state.{i}.{name}': holds NaN")
+
+
+#: Fields each detector's training writes into its checkpoints and reads back, beyond the
+#: common ones (network, rng, epoch): (field, what it must be).
+_FIELDS: dict[str, dict[str, str]] = {
+    "cae": {"optimizer": "dict", "scheduler": "dict", "history": "list"},
+    "lstm-vae": {"optimizer": "dict", "scheduler": "dict or None", "history": "list"},
+    "mvt-flow": {"optimizer": "dict", "scheduler": "dict", "history": "dict", "best_state": "dict or None",
+                 "best_val": "number", "since_best": "int", "stopped": "bool"},
+    "ganf": {"optimizer": "dict or None", "state": "dict", "history": "list", "planned": "int"},
+}
+
+
+def _is(value: Any, kind: str) -> bool:
+    if kind.endswith(" or None") and value is None:
+        return True
+    kind = kind.removesuffix(" or None")
+    if kind == "number":
+        return isinstance(value, (int, float)) and not isinstance(value, bool) and not (isinstance(value, float) and np.isnan(value))
+    if kind == "int":
+        return isinstance(value, int) and not isinstance(value, bool) and value >= 0
+    return isinstance(value, {"dict": dict, "list": list, "bool": bool}[kind])
 
 
 def _check_checkpoint_state(state: dict[str, Any], key: dict[str, Any], source: str) -> None:
     """``ModelFileError`` naming the first field of a checkpoint that does not fit the run of ``key``."""
     params = key.get("params", {})
-    net = _reference_network(str(key.get("detector")), params, state["network"])
-    if net is not None:
+    for field, kind in _FIELDS.get(str(key.get("detector")), {}).items():
+        if field not in state:
+            raise ModelFileError(f"{source}: field '{field}': missing")
+        if not _is(state[field], kind):
+            raise ModelFileError(f"{source}: field '{field}': must be a {kind}, got {type(state[field]).__name__}")
+    found = _reference_network(str(key.get("detector")), params, state["network"])
+    if found is not None:
+        det, net = found
         ref = net.state_dict()
         _check_tensors(state["network"], ref, "network", source)
         if state.get("best_state") is not None:
             _check_tensors(state["best_state"], ref, "best_state", source)
-        _check_optimizer(state.get("optimizer"), [p for _, p in net.named_parameters()], source)
+        make_optimizer = getattr(det, "_optimizer", None)  # GANF: its own parameter groups
+        if callable(make_optimizer):
+            order = [p for g in make_optimizer(net).param_groups for p in g["params"]]
+        else:
+            order = list(net.parameters())
+        _check_optimizer(state.get("optimizer"), order, source)
     rng = state["rng"]
     wanted = torch.get_rng_state()
     for name in ("generator", "torch"):

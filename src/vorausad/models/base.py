@@ -388,7 +388,7 @@ def read_model_folder(path: str | os.PathLike[str]) -> tuple[dict[str, Any], dic
         raise ModelFileError(f"{cfg} is corrupt: {exc}") from None
     if not isinstance(meta, dict) or meta.get("format") != MODEL_FORMAT:
         raise ModelFileError(f"{cfg} is not a vorausad model file")
-    if meta.get("format_version") != MODEL_FORMAT_VERSION:
+    if meta.get("format_version") != MODEL_FORMAT_VERSION or type(meta.get("format_version")) is not int:
         raise ModelFileError(
             f"{cfg} has model format version {meta.get('format_version')}; this vorausad reads version {MODEL_FORMAT_VERSION}"
         )

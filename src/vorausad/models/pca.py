@@ -179,8 +179,12 @@ class PCADetector(Detector):
         k = int(extra["n_components"])
         if mean.shape != (d,) or comps.shape != (k, d):
             raise ValueError(f"mean {mean.shape} / components {comps.shape} do not fit {k} components of {d} features")
+        variance = np.asarray(arrays["explained_variance"], dtype=np.float64)
+        ratio = np.asarray(arrays["explained_variance_ratio"], dtype=np.float64)
+        if variance.shape != (k,) or ratio.shape != (k,):
+            raise ValueError(f"explained_variance {variance.shape} / explained_variance_ratio {ratio.shape} do not fit {k} components")
         self.mean_ = mean
         self.components_ = comps
-        self.explained_variance_ = np.asarray(arrays["explained_variance"], dtype=np.float64)
-        self.explained_variance_ratio_ = np.asarray(arrays["explained_variance_ratio"], dtype=np.float64)
+        self.explained_variance_ = variance
+        self.explained_variance_ratio_ = ratio
         self.n_components_ = k
