@@ -67,8 +67,8 @@ def test_outputs_under_a_file_fail_at_once_naming_the_path(cell, tmp_path):
     one_error(run("benchmark", "--data", data, "--methods", "pca", "--out", bad), str(blocker))
     one_error(run("simulate", "--out", bad, "--scale", "0.02"), "sub")
     (tmp_path / "r").mkdir()
-    shutil.copy(root / "model" / "model.json", tmp_path / "r" / "x")  # any file: report refuses before writing
-    one_error(run("report", tmp_path / "r", "--out", bad), "results.json")
+    one_error(run("report", tmp_path / "r", "--out", bad), str(blocker))
+    one_error(run("train", "--data", data, "--method", "cae", "--out", tmp_path / "m", "--checkpoint", bad), str(blocker))
 
 
 def test_a_permission_error_is_found_before_the_training(cell, tmp_path, monkeypatch):
@@ -428,6 +428,17 @@ def test_stray_temp_files_are_removed_by_the_next_write(tmp_path):
     assert fcntl  # the lock is flock: released when its holder dies
     atomic_write_text(target, "{}")
     assert not busy.exists()
+
+
+def test_a_killed_simulation_leaves_nothing_for_the_next_one(tmp_path):
+    """The simulator's writer removes the temp file of a run killed mid-write (here: left behind by hand)."""
+    from vorausad.simulate.writer import write_cycles
+
+    out = tmp_path / "sim.parquet"
+    stray = tmp_path / ".sim.parquet.x7k2qa.tmp"
+    stray.write_bytes(b"PAR1 half a file")
+    write_cycles(out, iter([]))
+    assert not stray.exists() and pq.read_table(out).num_rows == 0
 
 
 def test_stray_model_temp_folders_are_removed_by_the_next_save(make_dataset, tmp_path):

@@ -331,6 +331,10 @@ def train(data: str, method: str, out: str, preset: str, params: tuple[str, ...]
     from vorausad.models.base import check_save_target
 
     check_save_target(out)  # before the training, not after it
+    if checkpoint is not None:
+        from vorausad._io import check_writable
+
+        check_writable(checkpoint)
     _set_threads(threads)
     overrides = _parse_params(params)
     if seed is not None:

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from vorausad._io import atomic_write_text
+from vorausad._io import atomic_write_text, check_writable
 from vorausad.cli._common import console, read_results, user_errors
 from vorausad.errors import ConfigError, DataError
 
@@ -28,6 +28,7 @@ def report(results_dirs: tuple[Path, ...], out: Path | None) -> None:
     from vorausad.report.figures import plot_time_vs_auroc
     from vorausad.report.paper_comparison import comparison_markdown
 
+    check_writable(out if out is not None else results_dirs[0], kind="folder")  # before reading and plotting
     parts = []
     for folder in results_dirs:
         path = folder / "results.json"
