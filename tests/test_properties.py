@@ -29,7 +29,6 @@ from typing import Any
 
 import numpy as np
 import pyarrow as pa
-import pyarrow.csv as pacsv
 import pyarrow.parquet as pq
 import pytest
 from click.testing import CliRunner
@@ -575,8 +574,6 @@ def test_official_layout_files(official, tmp_path_factory, mutation):
         cols["motor_iq_3"][r] = 1e308
     else:
         must_fail = False
-    if kind == "normal_category" and cols["anomaly"][r] is False:
-        pass
     folder = Path(tempfile.mkdtemp(dir=tmp_path_factory.getbasetemp()))
     arrays = [pa.array(cols[n]) for n in table.column_names if n in cols]
     path = folder / "o.parquet"

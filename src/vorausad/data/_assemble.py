@@ -309,6 +309,7 @@ def check_label_agreement(category: np.ndarray | None, anomaly: np.ndarray, samp
     if category is None:
         return
     cat = np.asarray(category)
+    key: np.ndarray
     if cat.dtype.kind in "iuf":
         is_normal_cat = cat == normal_id
         key = cat.astype(np.float64)

@@ -156,7 +156,7 @@ def _reference_network(detector: str, params: dict[str, Any], tensors: dict[str,
         return None
     build = getattr(det, "_build", None)
     if not callable(build) and callable(getattr(det, "_make_net", None)):
-        build = det._make_net  # GANF: the adjacency's initial value does not change any shape
+        build = det._make_net  # type: ignore[attr-defined]  # GANF: the adjacency init changes no shape
     if not callable(build):
         return None
     sizes: dict[int, int] = {}
