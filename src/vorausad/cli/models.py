@@ -144,44 +144,38 @@ def _print_results(results: Any, title: str) -> None:
         console.print(line)
 
 
-#: What a results folder records about its data and a resumed run must have the same
-#: (``data`` key in results.json -> what it is called in the refusal).
-_DATA_IDENTITY = {
-    "path": "data file",
-    "fingerprint": "content of the data file (size and digest)",
-    "format": "data format",
-    "signals": "--signals",
-    "simulated": "simulated data",
-    "scale": "--scale",
-    "sim_seed": "--sim-seed",
-}
+#: How the data is read, which a resumed run must share with the saved one (results.json ``data``
+#: key -> what it is called in the refusal).
+_DATA_READING = {"format": "data format", "signals": "--signals"}
 
 
 def check_same_data(previous: dict[str, Any], current: dict[str, Any], folder: Path) -> None:
     """``ConfigError`` naming the first thing about the data that differs from the run saved in ``folder``.
 
-    A folder written before data identities were recorded (no ``fingerprint``) is continued
-    with a warning: its data cannot be checked.
+    The data is identified by its content (``data.files.file_fingerprint``), not by its name:
+    the same bytes under another path (a copy, the simulated file passed with ``--data``) are
+    the same data, another file at the same path is not. How it is read (format, ``--signals``)
+    must be the same too. A folder written before fingerprints were recorded is checked by its
+    path, as before, with a warning that its content cannot be checked.
     """
     import warnings
 
-    if "fingerprint" not in previous:
+    was, now = previous.get("fingerprint"), current.get("fingerprint")
+    if isinstance(was, dict) and isinstance(now, dict):
+        if (was.get("bytes"), was.get("blake2b")) != (now.get("bytes"), now.get("blake2b")):
+            raise ConfigError(
+                f"cannot resume {folder}: the content of the data file differs from the saved run's "
+                f"({was.get('bytes')} bytes, digest {str(was.get('blake2b'))[:12]} then; {now.get('bytes')} bytes, "
+                f"digest {str(now.get('blake2b'))[:12]} now): the file was changed or replaced; start a new --out"
+            )
+    else:
         warnings.warn(f"{folder}/results.json records no fingerprint of its data (an older vorausad wrote it); "
-                      "the data of the runs kept cannot be checked against this file", stacklevel=2)
-    for key, label in _DATA_IDENTITY.items():
-        if key not in previous:
-            continue
-        was, now = previous.get(key), current.get(key)
-        if key == "fingerprint" and isinstance(was, dict) and isinstance(now, dict):
-            same = was.get("bytes") == now.get("bytes") and was.get("blake2b") == now.get("blake2b")
-        else:
-            same = was == now
-        if not same:
-            if key == "fingerprint":
-                detail = f"{was.get('bytes') if isinstance(was, dict) else was} bytes then, {now.get('bytes') if isinstance(now, dict) else now} now"
-                raise ConfigError(f"cannot resume {folder}: the {label} differs from the saved run's ({detail}); "
-                                  "the file was changed or replaced: start a new --out")
-            raise ConfigError(f"cannot resume {folder}: {label} was {was!r}, now {now!r}")
+                      "only its path is checked", stacklevel=2)
+        if previous.get("path") not in (None, current.get("path")):
+            raise ConfigError(f"cannot resume: {folder} was run on {previous.get('path')}, not {current.get('path')}")
+    for key, label in _DATA_READING.items():
+        if key in previous and previous.get(key) != current.get(key):
+            raise ConfigError(f"cannot resume {folder}: {label} was {previous.get(key)!r}, now {current.get(key)!r}")
 
 
 def _run_benchmark(data: str | None, fmt: str, methods: str, seeds: int | None, preset: str, out: str | None,
