@@ -268,6 +268,24 @@ def test_resume_refuses_other_signals_or_another_file_at_the_same_path(tmp_path)
     assert json.loads((out / "results.json").read_text()) == saved  # nothing was run or written
 
 
+def test_resume_identifies_the_data_by_content_not_by_name(tmp_path):
+    data = write_official_parquet(tmp_path / "d.parquet", n_train=6, n_test_normal=3, anomalies_per_category=1, categories=(0, 1), n_steps=24)
+    out = tmp_path / "run"
+    assert run("benchmark", "--data", data, "--methods", "pca", "--out", out).exit_code == 0
+    copy = tmp_path / "copy.parquet"
+    shutil.copy(data, copy)
+    res = run("benchmark", "--data", copy, "--methods", "pca,1nn", "--out", out, "--resume")
+    assert res.exit_code == 0, res.output
+    assert [r["method"] for r in json.loads((out / "results.json").read_text())["runs"]] == ["pca", "1nn"]
+    # a folder of an older vorausad (no fingerprint): checked by path, with a warning
+    obj = json.loads((out / "results.json").read_text())
+    del obj["data"]["fingerprint"]
+    (out / "results.json").write_text(json.dumps(obj))
+    one_error(run("benchmark", "--data", data, "--methods", "pca,1nn", "--out", out, "--resume"), "was run on")
+    res = run("benchmark", "--data", copy, "--methods", "pca,1nn", "--out", out, "--resume")
+    assert res.exit_code == 0 and "warning:" in res.output and "records no fingerprint" in res.output, res.output
+
+
 def test_out_over_finished_runs_without_resume_is_refused(tmp_path):
     data = write_official_parquet(tmp_path / "d.parquet", n_train=6, n_test_normal=3, anomalies_per_category=1, categories=(0, 1), n_steps=24)
     out = tmp_path / "run"

@@ -158,8 +158,6 @@ def check_same_data(previous: dict[str, Any], current: dict[str, Any], folder: P
     must be the same too. A folder written before fingerprints were recorded is checked by its
     path, as before, with a warning that its content cannot be checked.
     """
-    import warnings
-
     was, now = previous.get("fingerprint"), current.get("fingerprint")
     if isinstance(was, dict) and isinstance(now, dict):
         if (was.get("bytes"), was.get("blake2b")) != (now.get("bytes"), now.get("blake2b")):
@@ -169,8 +167,8 @@ def check_same_data(previous: dict[str, Any], current: dict[str, Any], folder: P
                 f"digest {str(now.get('blake2b'))[:12]} now): the file was changed or replaced; start a new --out"
             )
     else:
-        warnings.warn(f"{folder}/results.json records no fingerprint of its data (an older vorausad wrote it); "
-                      "only its path is checked", stacklevel=2)
+        click.echo(f"warning: {folder}/results.json records no fingerprint of its data (an older vorausad wrote it); "
+                   "only its path is checked", err=True)
         if previous.get("path") not in (None, current.get("path")):
             raise ConfigError(f"cannot resume: {folder} was run on {previous.get('path')}, not {current.get('path')}")
     for key, label in _DATA_READING.items():
