@@ -121,6 +121,38 @@ def test_a_full_disk_while_writing_is_one_error_line(cell, tmp_path, monkeypatch
     assert not out.exists() and not [p for p in tmp_path.iterdir() if p.name.endswith(".tmp")]
 
 
+@pytest.fixture
+def small_disk(tmp_path):
+    """A real 256 KiB file system (tmpfs); skipped where this process may not mount one."""
+    mount = tmp_path / "small"
+    mount.mkdir()
+    if os.geteuid() != 0 or subprocess.run(["mount", "-t", "tmpfs", "-o", "size=256k", "tmpfs", str(mount)],
+                                           capture_output=True).returncode != 0:
+        pytest.skip("cannot mount a small tmpfs here")
+    try:
+        yield mount
+    finally:
+        subprocess.run(["umount", str(mount)], check=False)
+
+
+def test_a_really_full_disk(cell, small_disk, tmp_path):
+    """On a real file system: a checkpoint that does not fit, then a full disk found before the work."""
+    root, data = cell
+    res = run("train", "--data", data, "--method", "cae", "--out", tmp_path / "m", "--checkpoint", small_disk / "ck.pt",
+              "--param", "hidden_channels=64", "--param", "epochs=2", "--threads", "1")
+    one_error(res, str(small_disk / "ck.pt"), "No space left on device")  # torch.save's RuntimeError, reported as what it is
+    assert list(small_disk.iterdir()) == []  # its temp file is gone
+    with pytest.raises(OSError), (small_disk / "filler").open("wb", buffering=0) as fh:
+        while True:  # fill the file system to the last block
+            fh.write(b"x" * 4096)
+    for args in (["score", "--model", root / "model", "--data", data, "--out", small_disk / "s.csv"],
+                 ["simulate", "--out", small_disk / "sim.parquet", "--scale", "0.02"],
+                 ["benchmark", "--data", data, "--methods", "pca", "--out", small_disk / "b"],
+                 ["train", "--data", data, "--method", "pca", "--out", small_disk / "m"]):
+        one_error(run(*args), "no space left")
+    assert sorted(p.name for p in small_disk.iterdir()) == ["filler"]
+
+
 def test_unreadable_model_file_is_not_called_corrupt(cell, tmp_path, monkeypatch):
     root, data = cell
     real = Path.read_bytes

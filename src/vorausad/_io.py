@@ -148,7 +148,8 @@ def check_writable(path: str | os.PathLike[str], *, kind: str = "file") -> Path:
 
     The nearest existing folder on the way to ``path`` must be a folder in which a file can
     really be created (probed with a temporary file: ``os.access`` is wrong for root, ACLs and
-    read-only mounts); an existing ``path`` must be of the right kind. Nothing is created.
+    read-only mounts) and that has space left; an existing ``path`` must be of the right kind.
+    Nothing is left behind.
     """
     target = Path(path)
     if kind == "file" and target.is_dir():
@@ -164,6 +165,8 @@ def check_writable(path: str | os.PathLike[str], *, kind: str = "file") -> Path:
         os.unlink(name)
     except OSError as exc:
         raise DataError(f"cannot write {target}: {describe_os_error(exc)}") from None
+    if _disk_full(base):
+        raise DataError(f"cannot write {target}: no space left on the file system of {base} (free some space or choose another output folder)")
     return target
 
 
@@ -175,7 +178,9 @@ def atomic_path(path: str | os.PathLike[str], *, suffix: str = ".tmp") -> Iterat
     is left as it was. ``suffix`` ends the temporary name (e.g. ".tmp.png" for writers that
     pick the format from the file name). The result gets the usual mode (umask), not mkstemp's
     0600. Stray temp files of earlier, interrupted writes of ``path`` are removed first; this
-    write's own temp file is locked while it exists so that no other process removes it.
+    write's own temp file is locked while it exists so that no other process removes it. A
+    writer that fails with its own exception type while the file system is full (``torch.save``
+    raises ``RuntimeError``) is reported as the ``OSError`` it is (ENOSPC, naming ``path``).
     """
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -185,11 +190,30 @@ def atomic_path(path: str | os.PathLike[str], *, suffix: str = ".tmp") -> Iterat
         yield tmp
         os.chmod(tmp, 0o666 & ~_umask())
         os.replace(tmp, out)
+    except Exception as exc:
+        full = not isinstance(exc, OSError) and _disk_full(out.parent)
+        tmp.unlink(missing_ok=True)
+        if full:  # a writer that reports a full disk as its own error type (torch.save: RuntimeError)
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(out)) from exc
+        raise
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
     finally:
         os.close(fd)
+
+
+#: Less free space than this on the file system of a failed write counts as a full disk.
+FULL_DISK_BYTES = 64 * 1024
+
+
+def _disk_full(folder: Path) -> bool:
+    """True when the file system of ``folder`` has (almost) no space left for this process."""
+    try:
+        st = os.statvfs(folder)
+    except OSError:
+        return False
+    return st.f_bavail * st.f_frsize < FULL_DISK_BYTES
 
 
 def atomic_write_text(path: str | os.PathLike[str], text: str) -> Path:
