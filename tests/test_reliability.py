@@ -132,7 +132,10 @@ def small_disk(tmp_path):
     try:
         yield mount
     finally:
-        subprocess.run(["umount", str(mount)], check=False)
+        import gc
+
+        gc.collect()  # torch's writer of the failed checkpoint keeps its (deleted) file open until collected
+        subprocess.run(["umount", "--lazy", str(mount)], check=False)
 
 
 def test_a_really_full_disk(cell, small_disk, tmp_path):
