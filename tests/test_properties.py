@@ -174,6 +174,54 @@ def test_train_params(tmp_path_factory, case):
     assert not (root / "model").exists()
 
 
+TOKENS = ["pca", "1nn", "cae", "hmm", "mvt-flow", "PCA", "knn", "", " ", "all", "pca"]
+
+
+@st.composite
+def benchmark_args(draw):
+    methods = ",".join(draw(st.lists(st.sampled_from(TOKENS), min_size=1, max_size=3)))
+    seeds = draw(st.one_of(st.integers(-2, 4).map(str), st.sampled_from(["x", "1.5", ""])))
+    scale = draw(st.sampled_from(["0.1", "nan", "-1", "1e308", "inf"]))
+    preset = draw(st.sampled_from(["quick", "paper", "fast"]))
+    resume = draw(st.booleans())
+    rerun = draw(st.one_of(st.none(), st.sampled_from(["pca", "knn", "1nn,pca"])))
+    return methods, seeds, scale, preset, resume, rerun
+
+
+def _methods_valid(spec: str) -> list[str] | None:
+    from vorausad.models.registry import available_detectors
+
+    if spec == "all":
+        return available_detectors()
+    names = [n.strip() for n in spec.split(",") if n.strip()]
+    if not names or len(set(names)) != len(names) or any(n not in available_detectors() for n in names):
+        return None
+    return names
+
+
+@settings(max_examples=80, **PROFILE)
+@given(case=benchmark_args())
+def test_benchmark_arguments(tmp_path_factory, case):
+    """benchmark's options: refused naming the bad one before any work, or (all valid) the missing data file is."""
+    methods, seeds, scale, preset, resume, rerun = case
+    seen("benchmark", case)
+    root = Path(tempfile.mkdtemp(dir=tmp_path_factory.getbasetemp()))
+    args = ["benchmark", "--data", root / "missing.parquet", "--methods", methods, "--seeds", seeds, "--scale", scale,
+            "--preset", preset, "--out", root / "out"]
+    if resume:
+        args.append("--resume")
+    if rerun is not None:
+        args += ["--rerun", rerun]
+    line = refused(invoke(args))
+    names = _methods_valid(methods)
+    scale_ok = math.isfinite(float(scale)) and 0 < float(scale) <= 100
+    seeds_ok = seeds.lstrip("-").isdigit() and int(seeds) >= 1
+    rerun_ok = rerun is None or (resume and _methods_valid(rerun) is not None and set(_methods_valid(rerun) or []) <= set(names or []))
+    valid = names is not None and seeds_ok and scale_ok and preset in ("quick", "paper") and rerun_ok
+    assert ("file not found" in line) == valid, (case, line)
+    assert not (root / "out").exists()  # a refused fresh run leaves no folder behind
+
+
 # -- 2. model folders -----------------------------------------------------------------------------
 
 @pytest.fixture(scope="module")
@@ -671,7 +719,7 @@ def test_scores_files(tmp_path_factory, rows, header, encoding):
 
 def test_zz_enough_cases():
     """Together the property tests above tried at least 500 distinct cases (when they all ran)."""
-    expected = {"simulate", "train-params", "model-folder", "checkpoint", "generic", "official", "results", "scores"}
+    expected = {"simulate", "train-params", "benchmark", "model-folder", "checkpoint", "generic", "official", "results", "scores"}
     if set(SEEN) != expected:
         pytest.skip(f"only {sorted(SEEN)} of the property tests ran")
     total = sum(len(v) for v in SEEN.values())

@@ -10,7 +10,7 @@ from typing import Any
 import click
 from rich.table import Table
 
-from vorausad.cli._common import FORMAT_CHOICE, console, err_console, progress, read_results, user_errors
+from vorausad.cli._common import FORMAT_CHOICE, FiniteFloatRange, console, err_console, progress, read_results, user_errors
 from vorausad.errors import ConfigError, DataError
 
 PRESET_CHOICE = click.Choice(["quick", "paper"])
@@ -223,6 +223,9 @@ def _benchmark_locked(data: str | None, fmt: str, names: list[str], seeds: int |
     if not resume and any(checkpoints.glob("*.pt")):
         raise ConfigError(f"{checkpoints} holds the training state of an unfinished run: continue it with --resume, or delete the folder")
     again = resolve_methods(rerun) if rerun is not None else None
+    stray = sorted(set(again or []) - set(names))
+    if stray:
+        raise ConfigError(f"--rerun names {', '.join(stray)}, which is not among the methods of this run (--methods)")
     saved = folder / "results.json"
     if resume:
         previous = read_results(saved) if saved.is_file() else None
@@ -256,8 +259,8 @@ _benchmark_options = [
     click.option("--seeds", type=click.IntRange(min=1), default=None, help="Runs per seeded method (default: quick 1, paper 9)."),
     click.option("--out", type=click.Path(file_okay=False), default=None, help="Results folder (default results/<preset>-<time>)."),
     THREADS_OPTION,
-    click.option("--scale", type=click.FloatRange(min=0.0, min_open=True), default=None,
-                 help="Scale of the simulated dataset (default: quick 0.1, paper 1.0)."),
+    click.option("--scale", type=FiniteFloatRange(min=0.0, min_open=True, max=100.0), default=None,
+                 help="Scale of the simulated dataset (default: quick 0.1, paper 1.0; at most 100)."),
     SIGNALS_OPTION,
     click.option("--sim-seed", type=click.IntRange(min=0), default=0, show_default=True, help="Seed of the simulated dataset."),
 ]
