@@ -29,6 +29,8 @@ from vorausad.evaluate.auroc import CategoryAUROC, per_category_auroc
 from vorausad.models.base import Detector
 
 SCALER_FILE = "scaler.json"
+#: Largest seed every detector takes (numpy's legacy RandomState, used by hmmlearn, takes 32 bits).
+MAX_SEED = 2**32 - 1
 SCORE_COLUMNS = ("sample", "split", "anomaly", "category", "category_name", "score")
 
 
@@ -43,6 +45,9 @@ def build_detector(method: str, *, preset: str = "paper", params: dict[str, Any]
     if unknown:
         raise ConfigError(f"{method}: unknown parameter(s) {', '.join(unknown)} (known: {', '.join(cls.param_names())})")
     _check_numbers(method, cls, kwargs)
+    seed = kwargs.get("seed")
+    if seed is not None and not (isinstance(seed, int) and not isinstance(seed, bool) and 0 <= seed <= MAX_SEED):
+        raise ConfigError(f"{method}: seed must be an integer from 0 to {MAX_SEED}, got {seed!r}")
     try:
         return cls(**kwargs), divider
     except (TypeError, ValueError) as exc:

@@ -311,7 +311,7 @@ def demo(methods: str, out: str | None) -> None:
 @click.option("--out", required=True, type=click.Path(file_okay=False), help="Model folder to write.")
 @click.option("--preset", type=PRESET_CHOICE, default="paper", show_default=True, help="Hyperparameter preset.")
 @click.option("--param", "params", multiple=True, help="Override a hyperparameter: KEY=VALUE (JSON value); repeatable.")
-@click.option("--seed", type=int, default=None, help="Seed (seeded methods).")
+@click.option("--seed", type=click.IntRange(0, 2**32 - 1), default=None, help="Seed (seeded methods), 0 to 2**32 - 1.")
 @FORMAT_OPTION
 @SIGNALS_OPTION
 @THREADS_OPTION

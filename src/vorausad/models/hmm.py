@@ -196,9 +196,11 @@ class HMMDetector(Detector):
         if isinstance(self.n_states, str):
             if self.n_states != "bic":
                 raise ConfigError(f"hmm: n_states must be an int or 'bic', got {self.n_states!r}")
-        elif int(self.n_states) < 1:
-            raise ConfigError(f"hmm: n_states must be >= 1, got {self.n_states}")
-        if len(self.bic_range) != 2 or not 1 <= self.bic_range[0] <= self.bic_range[1]:
+        elif isinstance(self.n_states, bool) or not isinstance(self.n_states, (int, np.integer)) or int(self.n_states) < 1:
+            raise ConfigError(f"hmm: n_states must be an integer >= 1 or 'bic', got {self.n_states!r}")
+        if (not isinstance(self.bic_range, (tuple, list)) or len(self.bic_range) != 2
+                or not all(isinstance(b, (int, np.integer)) and not isinstance(b, bool) for b in self.bic_range)
+                or not 1 <= self.bic_range[0] <= self.bic_range[1]):
             raise ConfigError(f"hmm: bic_range must be (lo, hi) with 1 <= lo <= hi, got {self.bic_range}")
         if self.covariance_type not in _COVARIANCE_TYPES:
             raise ConfigError(f"hmm: covariance_type must be one of {', '.join(_COVARIANCE_TYPES)}, got {self.covariance_type!r}")
