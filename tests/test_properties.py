@@ -222,6 +222,46 @@ def test_benchmark_arguments(tmp_path_factory, case):
     assert not (root / "out").exists()  # a refused fresh run leaves no folder behind
 
 
+#: Small networks / few epochs, so that a generated case trains in a fraction of a second.
+SMALL = {"cae": {"hidden_channels": 4, "latent_channels": 2, "epochs": 1}, "lstm-vae": {"hidden_size": 4, "latent_size": 2, "epochs": 1},
+         "ganf": {"hidden_size": 4, "max_outer": 1, "final_epochs": 1}, "mvt-flow": {"epochs": 1, "n_blocks": 1, "decay_epochs": []},
+         "hmm": {"n_states": 2, "n_iter": 2, "max_fit_cycles": 6, "calibration_cycles": 2, "window": 5, "stride": 5}, "pca": {}, "1nn": {}}
+
+
+@st.composite
+def fit_params(draw):
+    from vorausad.models.registry import get_detector_class
+
+    method = draw(st.sampled_from(sorted(SMALL)))
+    key = draw(st.sampled_from(get_detector_class(method).param_names()))
+    value = draw(st.one_of(st.integers(-3, 12), st.floats(-2, 3, allow_nan=False), st.none(),
+                           st.sampled_from(["mean", "sum", "x", "window_max", "bic"]), st.lists(st.integers(-1, 5), max_size=3)))
+    return method, key, value
+
+
+@settings(max_examples=30, **PROFILE)
+@given(case=fit_params())
+def test_training_with_generated_parameters(model_cell, case):
+    """Training with any (well-typed or not) value of one parameter: a model that scores every cycle, or one error line."""
+    root, data, _ = model_cell
+    method, key, value = case
+    seen("fit-params", case)
+    work = Path(tempfile.mkdtemp(dir=root))
+    args = ["train", "--data", data, "--method", method, "--out", work / "m", "--preset", "quick", "--threads", "1"]
+    for k, v in {**SMALL[method], key: value}.items():
+        args += ["--param", f"{k}={json.dumps(v)}"]
+    res = invoke(args)
+    if res.exit_code == 0:
+        scored = invoke(["score", "--model", work / "m", "--data", data, "--out", work / "s.csv"])
+        assert scored.exit_code == 0, scored.output
+        scores = _scores(work / "s.csv")
+        assert scores.shape == (11,) and np.isfinite(scores).all()
+    else:
+        refused(res)
+        assert not (work / "m").exists()
+    shutil.rmtree(work)
+
+
 # -- 2. model folders -----------------------------------------------------------------------------
 
 @pytest.fixture(scope="module")
@@ -719,7 +759,7 @@ def test_scores_files(tmp_path_factory, rows, header, encoding):
 
 def test_zz_enough_cases():
     """Together the property tests above tried at least 500 distinct cases (when they all ran)."""
-    expected = {"simulate", "train-params", "benchmark", "model-folder", "checkpoint", "generic", "official", "results", "scores"}
+    expected = {"simulate", "train-params", "fit-params", "benchmark", "model-folder", "checkpoint", "generic", "official", "results", "scores"}
     if set(SEEN) != expected:
         pytest.skip(f"only {sorted(SEEN)} of the property tests ran")
     total = sum(len(v) for v in SEEN.values())
