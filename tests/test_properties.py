@@ -681,6 +681,49 @@ def test_official_layout_files(official, tmp_path_factory, mutation):
     assert ds.hz == base.hz
 
 
+@st.composite
+def corruptions(draw):
+    kind = draw(st.sampled_from(["parquet", "csv"]))
+    op = draw(st.sampled_from(["flip", "truncate", "zero", "insert"]))
+    edits = draw(st.lists(st.tuples(st.integers(0, 10**9), st.integers(1, 255), st.binary(min_size=1, max_size=8)), min_size=1, max_size=4))
+    return kind, op, edits
+
+
+@settings(max_examples=80, **PROFILE)
+@given(case=corruptions())
+def test_corrupt_files(official, tmp_path_factory, case):
+    """Bytes of a good parquet / CSV file flipped, zeroed, cut or inserted: ``data info`` reads it or says one line."""
+    table, _ = official
+    seen("corrupt", case)
+    kind, op, edits = case
+    if kind == "parquet":
+        buf = pa.BufferOutputStream()
+        pq.write_table(table, buf)
+    else:
+        import pyarrow.csv as pacsv
+
+        buf = pa.BufferOutputStream()
+        pacsv.write_csv(table.select(["sample", "time", "anomaly", "category", "motor_iq_1", "motor_iq_2"]), buf)
+    data = bytearray(buf.getvalue().to_pybytes())
+    for pos, byte, blob in edits:
+        i = pos % len(data)
+        if op == "flip":
+            data[i] ^= byte
+        elif op == "truncate":
+            data = data[:i]
+            break
+        elif op == "zero":
+            data[i : i + 64] = bytes(len(data[i : i + 64]))
+        else:
+            data[i:i] = blob
+    folder = Path(tempfile.mkdtemp(dir=tmp_path_factory.getbasetemp()))
+    (folder / f"x.{kind}").write_bytes(bytes(data))
+    res = invoke(["data", "info", folder / f"x.{kind}", "--json"])
+    shutil.rmtree(folder)
+    if res.exit_code != 0:
+        refused(res)
+
+
 # -- 6. results.json ------------------------------------------------------------------------------
 
 def _results_obj() -> dict[str, Any]:
@@ -759,7 +802,7 @@ def test_scores_files(tmp_path_factory, rows, header, encoding):
 
 def test_zz_enough_cases():
     """Together the property tests above tried at least 500 distinct cases (when they all ran)."""
-    expected = {"simulate", "train-params", "fit-params", "benchmark", "model-folder", "checkpoint", "generic", "official", "results", "scores"}
+    expected = {"simulate", "train-params", "fit-params", "benchmark", "corrupt", "model-folder", "checkpoint", "generic", "official", "results", "scores"}
     if set(SEEN) != expected:
         pytest.skip(f"only {sorted(SEEN)} of the property tests ran")
     total = sum(len(v) for v in SEEN.values())
