@@ -177,6 +177,17 @@ def test_click_usage_errors_are_one_line():
     one_error(res, "--seeds", "--help")
 
 
+def test_failed_benchmark_runs_end_in_one_error_line(tmp_path):
+    data = write_official_parquet(tmp_path / "d.parquet", n_train=6, n_test_normal=3, anomalies_per_category=1, categories=(0, 1), n_steps=24)
+    # the paper's LSTM-VAE reads at 10 Hz: 24 rows at 100 Hz leave 3 steps per cycle, and HMM's 100-step windows fail too
+    res = run("benchmark", "--data", data, "--methods", "pca,hmm", "--out", tmp_path / "b", "--preset", "paper")
+    if res.exit_code == 0:
+        pytest.skip("no run failed on this data")
+    line = one_error(res, "run(s) failed")
+    assert "hmm" in line
+    assert json.loads((tmp_path / "b" / "results.json").read_text())["runs"][0]["method"] == "pca"
+
+
 # -- 2. validated file formats --------------------------------------------------------------------
 
 def _tampered(src: Path, dst: Path, file: str, edit) -> Path:

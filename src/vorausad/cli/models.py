@@ -246,9 +246,9 @@ def _benchmark_locked(data: str | None, fmt: str, names: list[str], seeds: int |
         _print_results(results, f"AUROC % per category ({preset} preset)")
         paths = results.save(folder)
         console.print(f"wrote {', '.join(str(p) for p in paths.values())}")
-    for f in outcome.failures:
-        click.echo(f"error: {f.method}{'' if f.seed is None else f' seed {f.seed}'}: {f.error}", err=True)
-    if outcome.failures:
+    if outcome.failures:  # each was shown as it happened; one error line sums them up
+        parts = [f"{f.method}{'' if f.seed is None else f' seed {f.seed}'}: {f.error}" for f in outcome.failures]
+        click.echo(f"error: {len(parts)} run(s) failed: {'; '.join(' '.join(p.split()) for p in parts)}", err=True)
         raise SystemExit(2)
 
 

@@ -275,8 +275,12 @@ class HMMDetector(Detector):
                 if k > len(obs):
                     break
                 model = self._new_hmm(k, self._init_means(obs, k))
-                model.fit(obs, lengths)
-                log_l = float(model.score(obs, lengths))
+                try:
+                    model.fit(obs, lengths)
+                    log_l = float(model.score(obs, lengths))
+                except ValueError as exc:  # EM degenerates (NaN start / transition probabilities) on too little data
+                    raise TrainingError(f"hmm: the fit with {k} states failed on {len(obs)} training observations "
+                                        f"({' '.join(str(exc).split())})") from None
                 bic = -2.0 * log_l + n_hmm_parameters(k, obs.shape[1], self.covariance_type) * np.log(len(obs))
                 if not np.isfinite(bic):
                     raise TrainingError(f"hmm: the fit with {k} states gave a non-finite log-likelihood")
