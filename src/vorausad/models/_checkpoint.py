@@ -168,7 +168,7 @@ def _reference_network(detector: str, params: dict[str, Any], tensors: dict[str,
     best, best_score = None, -1
     for n in sorted(sizes, key=lambda d: (-sizes[d], d))[:12]:
         try:
-            with torch.random.fork_rng():  # building initialises weights: leave the global RNG alone
+            with torch.random.fork_rng(devices=[]):  # building initialises weights: leave the global RNG alone
                 net = build(n)
         except Exception:
             continue
