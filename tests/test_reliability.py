@@ -361,6 +361,24 @@ def test_a_second_benchmark_on_the_same_folder_fails_at_once(tmp_path):
     assert not (out / FolderLock.NAME).exists()
 
 
+def test_two_real_benchmarks_on_one_folder_lose_nothing(tmp_path):
+    """The issue's scenario: two processes start ``benchmark --out D`` at once; one runs, the other is refused."""
+    data = write_official_parquet(tmp_path / "d.parquet", n_train=6, n_test_normal=3, anomalies_per_category=1, categories=(0, 1), n_steps=24)
+    out = tmp_path / "run"
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).parents[1] / "src")}
+    cmd = [sys.executable, "-m", "vorausad.cli.main", "benchmark", "--data", str(data), "--out", str(out), "--threads", "1"]
+    procs = [subprocess.Popen([*cmd, "--methods", m], stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env, text=True)
+             for m in ("pca", "1nn")]
+    done = [(p.wait(timeout=120), p.stderr.read()) for p in procs]
+    codes = sorted(code for code, _ in done)
+    assert codes == [0, 2], done
+    refusal = next(err for code, err in done if code == 2)
+    lines = [ln for ln in refusal.splitlines() if ln.startswith("error:")]
+    assert len(lines) == 1 and ("in use by another" in lines[0] or "earlier benchmark" in lines[0]), refusal
+    winner = next(m for (code, _), m in zip(done, ("pca", "1nn"), strict=True) if code == 0)
+    assert [r["method"] for r in json.loads((out / "results.json").read_text())["runs"]] == [winner]
+
+
 # -- 4. loaders -----------------------------------------------------------------------------------
 
 def _generic_rows(n_cycles=6, rows=20, dt=0.01):

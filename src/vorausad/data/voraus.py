@@ -5,6 +5,13 @@ longest training cycle (test cycles longer than that are truncated) and carry a 
 frequency divider keeps every k-th row of each cycle, counted from the cycle's start. Signals
 are standardised with statistics of the (selected) training rows only.
 
+Refused with a ``DataError`` naming the column, cycle or row (the reference loader accepts them
+and computes on): duplicate column names, a time column that is not finite or goes backwards
+within a cycle (swapped or reversed rows would also give a wrong sample rate), cycles whose
+sample rates differ by more than 5 %, and an ``anomaly`` flag that contradicts the category
+(anomalous in NORMAL, or normal in an anomaly category: such a cycle would make a "Normal" row
+in the results table or count an anomaly as a normal).
+
 Differences from the reference loader, on purpose: longer test cycles are truncated (batching
 works), padding is masked (it never counts in a loss or score), the divider is applied per cycle
 (not on the global row index), and no pandas DataFrame of float64 copies is built: the signal
