@@ -724,6 +724,39 @@ def test_corrupt_files(official, tmp_path_factory, case):
         refused(res)
 
 
+option_values = st.one_of(st.integers(-3, 50), st.floats(allow_nan=True, allow_infinity=True), st.none(), st.booleans(),
+                         st.text("ab*_1,", max_size=5), st.lists(st.sampled_from(["motor_iq_1", "x", "*"]), max_size=2))
+LOADER_OPTIONS = ["signals", "frequency_divider", "train_fraction", "seed", "nan_policy", "min_rows", "train_share", "hz", "with_events"]
+
+
+@settings(max_examples=100, **PROFILE)
+@given(which=st.sampled_from(["voraus", "generic"]), options=st.dictionaries(st.sampled_from(LOADER_OPTIONS), option_values, max_size=3))
+def test_loader_options(official, tmp_path_factory, which, options):
+    """Any values of the loaders' options: a ``VorausadError`` naming the option or the data, or a dataset that obeys them."""
+    from vorausad.data import load_episodes, load_voraus
+
+    table, _ = official
+    if which == "voraus":
+        options = {k: v for k, v in options.items() if k not in ("train_share", "hz")}
+    else:
+        options = {k: v for k, v in options.items() if k != "with_events"}
+    seen("loader-options", (which, options))
+    folder = Path(tempfile.mkdtemp(dir=tmp_path_factory.getbasetemp()))
+    path = folder / "o.parquet"
+    pq.write_table(table if which == "voraus" else table.select(["sample", "time", "anomaly", "category", "motor_iq_1", "motor_iq_2"]), path)
+    try:
+        ds = load_voraus(path, **options) if which == "voraus" else load_episodes(path, **options)
+    except VorausadError as exc:
+        assert "\n" not in str(exc)
+        return
+    finally:
+        shutil.rmtree(folder)
+    divider = options.get("frequency_divider", 1)
+    assert isinstance(divider, int) and divider >= 1
+    assert ds.hz == pytest.approx((options.get("hz") or 100.0) / divider)
+    assert not ds.train.anomaly.any() and len(ds.train) >= 1
+
+
 # -- 6. results.json ------------------------------------------------------------------------------
 
 def _results_obj() -> dict[str, Any]:
@@ -802,7 +835,7 @@ def test_scores_files(tmp_path_factory, rows, header, encoding):
 
 def test_zz_enough_cases():
     """Together the property tests above tried at least 500 distinct cases (when they all ran)."""
-    expected = {"simulate", "train-params", "fit-params", "benchmark", "corrupt", "model-folder", "checkpoint", "generic", "official", "results", "scores"}
+    expected = {"simulate", "train-params", "fit-params", "benchmark", "corrupt", "loader-options", "model-folder", "checkpoint", "generic", "official", "results", "scores"}
     if set(SEEN) != expected:
         pytest.skip(f"only {sorted(SEEN)} of the property tests ran")
     total = sum(len(v) for v in SEEN.values())

@@ -238,6 +238,40 @@ def standardise_inplace(x: np.ndarray, mask: np.ndarray, scaler: Scaler, chunk: 
         part[~mask[i : i + chunk]] = 0.0
 
 
+def _is_int(v: object) -> bool:
+    return isinstance(v, (int, np.integer)) and not isinstance(v, bool)
+
+
+def _is_real(v: object) -> bool:
+    return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool) and bool(np.isfinite(float(v)))  # type: ignore[arg-type]
+
+
+def check_load_options(*, signals: object, frequency_divider: object, train_fraction: object, seed: object,
+                       nan_policy: object, min_rows: object, train_share: object = 0.5, with_events: object = False) -> None:
+    """``ConfigError`` naming the first loader option of the wrong type or out of range.
+
+    Both loaders call it first, so that a bad option is named before any file is read (and
+    never ends as a ``TypeError`` deep inside numpy).
+    """
+    if not (signals is None or isinstance(signals, str)
+            or (isinstance(signals, (list, tuple)) and all(isinstance(s, str) for s in signals))):
+        raise ConfigError(f"signals must be a group name, a signal name / glob or a list of them, got {signals!r}")
+    if not _is_int(frequency_divider) or int(frequency_divider) < 1:  # type: ignore[call-overload]
+        raise ConfigError(f"frequency_divider must be an integer >= 1, got {frequency_divider!r}")
+    if not _is_real(train_fraction) or not 0.0 < float(train_fraction) <= 1.0:  # type: ignore[arg-type]
+        raise ConfigError(f"train_fraction must be a number in (0, 1], got {train_fraction!r}")
+    if not _is_real(train_share) or not 0.0 < float(train_share) < 1.0:  # type: ignore[arg-type]
+        raise ConfigError(f"train_share must be a number in (0, 1), got {train_share!r}")
+    if not _is_int(seed) or int(seed) < 0:  # type: ignore[call-overload]
+        raise ConfigError(f"seed must be an integer >= 0, got {seed!r}")
+    if not isinstance(nan_policy, str) or nan_policy not in NAN_POLICIES:
+        raise ConfigError(f"unknown NaN policy {nan_policy!r} (choose from {', '.join(NAN_POLICIES)})")
+    if not _is_int(min_rows) or int(min_rows) < 1:  # type: ignore[call-overload]
+        raise ConfigError(f"min_rows must be an integer >= 1, got {min_rows!r}")
+    if not isinstance(with_events, bool):
+        raise ConfigError(f"with_events must be True or False, got {with_events!r}")
+
+
 def check_rate(hz: object) -> None:
     """``ConfigError`` unless a given sample rate ``hz`` is None or a finite number > 0."""
     if hz is None:

@@ -33,7 +33,7 @@ import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
 from vorausad import schema
-from vorausad.data._assemble import (NanPolicy, build_dataset, check_label_agreement, check_numeric, check_rate,
+from vorausad.data._assemble import (NanPolicy, build_dataset, check_label_agreement, check_load_options, check_numeric, check_rate,
                                      check_time_order, check_uniform_rate, estimate_hz, find_cycles)
 from vorausad.data.episodes import Dataset
 from vorausad.data.files import check_unique_columns, read_csv, require_columns, table_kind
@@ -73,6 +73,8 @@ def load_episodes(
         Other arguments as in ``load_voraus``.
     """
     source = str(path)
+    check_load_options(signals=signals, frequency_divider=frequency_divider, train_fraction=train_fraction, seed=seed,
+                       nan_policy=nan_policy, min_rows=min_rows, train_share=train_share)
     check_rate(hz)
     kind = table_kind(path)
     if kind == "parquet":

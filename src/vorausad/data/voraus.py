@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from vorausad import schema
-from vorausad.data._assemble import (NanPolicy, build_dataset, check_label_agreement, check_numeric, check_time_order,
+from vorausad.data._assemble import (NanPolicy, build_dataset, check_label_agreement, check_load_options, check_numeric, check_time_order,
                                      check_uniform_rate, estimate_hz, find_cycles)
 from vorausad.data.episodes import Dataset
 from vorausad.data.files import check_unique_columns, open_parquet, require_columns
@@ -69,6 +69,8 @@ def load_voraus(
     Returns:
         ``Dataset`` with ``train`` / ``test`` ``Episodes``: x (N, T, S) float32, mask (N, T).
     """
+    check_load_options(signals=signals, frequency_divider=frequency_divider, train_fraction=train_fraction, seed=seed,
+                       nan_policy=nan_policy, min_rows=min_rows, with_events=with_events)
     pf = open_parquet(path)
     source = str(path)
     arrow_schema = pf.schema_arrow
