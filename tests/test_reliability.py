@@ -473,6 +473,19 @@ def test_mixed_sample_rates_and_bad_hz_are_refused(tmp_path):
             load_episodes(tmp_path / "ok.parquet", hz=hz)
 
 
+def test_loader_options_of_the_wrong_type_are_named(tmp_path):
+    from vorausad.data import load_episodes, load_voraus
+
+    path = write_official_parquet(tmp_path / "o.parquet", n_train=6, n_test_normal=3, anomalies_per_category=1, categories=(0, 1), n_steps=24)
+    for options, name in (({"signals": 0}, "signals"), ({"min_rows": "5"}, "min_rows"), ({"seed": None}, "seed"),
+                          ({"train_fraction": float("nan")}, "train_fraction"), ({"frequency_divider": 2.0}, "frequency_divider"),
+                          ({"with_events": 1}, "with_events")):
+        with pytest.raises(ConfigError, match=name):
+            load_voraus(path, **options)
+    with pytest.raises(ConfigError, match="train_share"):
+        load_episodes(path, train_share="0.5")
+
+
 def test_a_value_beyond_float32_is_not_called_infinite(tmp_path):
     from vorausad.data import load_episodes
 
