@@ -804,6 +804,36 @@ def test_results_files(tmp_path_factory, path, value):
             assert 0.0 <= v <= 1.0
 
 
+run_records = st.builds(
+    lambda m, seed, aurocs, na, nn, ts, ms: {"method": m, "seed": seed, "auroc": {"auroc": aurocs, "n_anomalous": {c: na for c in aurocs},
+                                                                             "n_normal": nn}, "train_seconds": ts, "infer_ms_per_cycle": ms},
+    st.sampled_from(["pca", "1nn", "mvt-flow", "zzz"]), st.one_of(st.none(), st.integers(0, 2)),
+    st.dictionaries(st.sampled_from(["0", "1", "7", "99"]), st.floats(0, 1), max_size=2), st.integers(1, 5), st.integers(1, 5),
+    st.one_of(st.just(0.0), st.floats(0, 1e6)), st.one_of(st.just(0.0), st.floats(0, 1e6)))
+
+
+@settings(max_examples=20, **PROFILE)
+@given(parts=st.lists(st.lists(run_records, max_size=3), min_size=1, max_size=2), preset=st.sampled_from(["quick", "paper"]))
+def test_report_on_generated_results(tmp_path_factory, parts, preset):
+    """``report`` on generated (valid or not) results folders, merged or alone: the figure and comparison, or one error line."""
+    seen("report", (parts, preset))
+    folder = Path(tempfile.mkdtemp(dir=tmp_path_factory.getbasetemp()))
+    dirs = []
+    for i, runs in enumerate(parts):
+        obj = _results_obj()
+        obj.update(runs=runs, config={"preset": preset if i else "quick"})
+        (folder / f"p{i}").mkdir()
+        (folder / f"p{i}" / "results.json").write_text(json.dumps(obj))
+        dirs.append(folder / f"p{i}")
+    target = dirs[0] if len(dirs) == 1 else folder / "merged"
+    res = invoke(["report", *dirs, *(["--out", target] if len(dirs) > 1 else [])])
+    if res.exit_code == 0:
+        assert (target / "time_vs_auroc.png").is_file() and (target / "paper_comparison.md").is_file()
+    else:
+        refused(res)
+    shutil.rmtree(folder)
+
+
 # -- 7. scores CSVs for evaluate ------------------------------------------------------------------
 
 @settings(max_examples=60, **PROFILE)
@@ -835,7 +865,7 @@ def test_scores_files(tmp_path_factory, rows, header, encoding):
 
 def test_zz_enough_cases():
     """Together the property tests above tried at least 500 distinct cases (when they all ran)."""
-    expected = {"simulate", "train-params", "fit-params", "benchmark", "corrupt", "loader-options", "model-folder", "checkpoint", "generic", "official", "results", "scores"}
+    expected = {"simulate", "train-params", "fit-params", "benchmark", "corrupt", "loader-options", "report", "model-folder", "checkpoint", "generic", "official", "results", "scores"}
     if set(SEEN) != expected:
         pytest.skip(f"only {sorted(SEEN)} of the property tests ran")
     total = sum(len(v) for v in SEEN.values())

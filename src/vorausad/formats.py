@@ -121,7 +121,7 @@ class ScalerFile(_Strict):
 
 
 class AurocRecord(_Strict):
-    auroc: dict[str, Annotated[float, Field(strict=True, allow_inf_nan=False, ge=0, le=1)]]
+    auroc: Annotated[dict[str, Annotated[float, Field(strict=True, allow_inf_nan=False, ge=0, le=1)]], Field(min_length=1)]
     n_anomalous: dict[str, Annotated[int, Field(strict=True, ge=1)]]
     n_normal: Annotated[int, Field(strict=True, ge=1)]
     skipped: dict[str, str] = Field(default_factory=dict)

@@ -10,6 +10,10 @@ from vorausad.evaluate.paper import PAPER_INFERENCE_MS, PAPER_MEAN
 from vorausad.evaluate.results import Results
 
 
+#: Smallest inference time drawn (ms); a time at or below it (a coarse clock) is drawn there, labelled.
+MIN_MS = 1e-3
+
+
 def plot_time_vs_auroc(results: Results, path: str | os.PathLike[str], *, with_paper: bool = True, title: str | None = None) -> Path:
     """Scatter of mean AUROC (%) over inference ms per cycle (log x), one point per method.
 
@@ -27,8 +31,11 @@ def plot_time_vs_auroc(results: Results, path: str | os.PathLike[str], *, with_p
         color = colors[i % len(colors)]
         s = results.summary(method)
         ms, _ = results.mean_timing(method)
+        label = method
+        if not ms >= MIN_MS:  # a log axis has no 0: drawn at its floor, and the label says so
+            ms, label = MIN_MS, f"{method} (<= {MIN_MS:g} ms)"
         ax.errorbar(ms, 100 * s.overall_mean, yerr=100 * s.overall_std, fmt="o", color=color, capsize=3, label=f"{method} (ours)")
-        ax.annotate(method, (ms, 100 * s.overall_mean), textcoords="offset points", xytext=(5, 4), fontsize=8, color=color)
+        ax.annotate(label, (ms, 100 * s.overall_mean), textcoords="offset points", xytext=(5, 4), fontsize=8, color=color)
         if with_paper and method in PAPER_INFERENCE_MS:
             ax.scatter([PAPER_INFERENCE_MS[method]], [PAPER_MEAN[method]], facecolors="none", edgecolors=color, marker="s")
     if with_paper:
