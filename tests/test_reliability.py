@@ -247,6 +247,18 @@ def test_results_json_with_a_bad_field_is_refused(tmp_path):
     one_error(run("report", tmp_path), "runs.0.auroc.auroc.0")
 
 
+def test_report_draws_a_zero_time_and_refuses_a_run_without_auroc(tmp_path):
+    run_ = {"method": "pca", "seed": None, "auroc": {"auroc": {"0": 0.8}, "n_anomalous": {"0": 2}, "n_normal": 3},
+            "train_seconds": 0.0, "infer_ms_per_cycle": 0.0}
+    obj = {"format": "vorausad-results", "format_version": 1, "runs": [run_]}
+    (tmp_path / "results.json").write_text(json.dumps(obj))
+    res = run("report", tmp_path)
+    assert res.exit_code == 0 and (tmp_path / "time_vs_auroc.png").is_file(), res.output
+    run_["auroc"]["auroc"], run_["auroc"]["n_anomalous"] = {}, {}
+    (tmp_path / "results.json").write_text(json.dumps(obj))
+    one_error(run("report", tmp_path), "runs.0.auroc.auroc")
+
+
 def _cae_checkpoint(make_dataset, tmp_path):
     """A real CAE checkpoint after 1 of 3 epochs (the run is stopped by its progress callback)."""
     from vorausad.models.cae import CAEDetector
