@@ -175,6 +175,8 @@ def test_click_usage_errors_are_one_line():
     one_error(res, "--out")
     res = run("benchmark", "--seeds", "0")
     one_error(res, "--seeds", "--help")
+    bare = run()  # a bare group shows its help, as before
+    assert bare.exit_code == 0 and "Commands:" in bare.output and "error:" not in bare.output
 
 
 def test_failed_benchmark_runs_end_in_one_error_line(tmp_path):
