@@ -13,7 +13,8 @@ Families: CLI argument values (``simulate``, ``train --param``), model folders (
 ``scaler.json``, weights), training checkpoints, generic long tables (CSV / parquet, columns,
 encodings, labels, time, rates, values), official-layout files and ``results.json``. Runs are
 derandomised (the same cases every run) and need no database; ``test_zz_enough_cases`` checks
-that together they tried at least 500 distinct cases.
+that together they tried at least 500 distinct cases. ``VORAUSAD_PROPERTY_SCALE=10`` runs ten
+times as many, randomised.
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ import csv
 import io
 import json
 import math
+import os
 import shutil
 import tempfile
 from pathlib import Path
@@ -39,8 +41,16 @@ from conftest import write_official_parquet
 from vorausad.cli.main import cli
 from vorausad.errors import VorausadError
 
-PROFILE = {"deadline": None, "derandomize": True, "database": None, "print_blob": False,
+#: ``VORAUSAD_PROPERTY_SCALE=k`` (k > 1) runs k times the cases, randomised (a deeper search than
+#: ``make test``'s fixed, derandomised set).
+SCALE = max(1, int(os.environ.get("VORAUSAD_PROPERTY_SCALE", "1")))
+PROFILE = {"deadline": None, "derandomize": SCALE == 1, "database": None, "print_blob": False,
            "suppress_health_check": [HealthCheck.too_slow, HealthCheck.data_too_large, HealthCheck.filter_too_much]}
+
+
+def cases(n: int) -> int:
+    """``n`` generated cases per test, times ``SCALE``."""
+    return n * SCALE
 
 #: test name -> distinct cases tried (``repr`` of the generated input).
 SEEN: dict[str, set[str]] = {}
@@ -96,7 +106,7 @@ def existing(tmp_path_factory) -> Path:
     return path
 
 
-@settings(max_examples=120, **PROFILE)
+@settings(max_examples=cases(120), **PROFILE)
 @given(seed=seed_arg, scale=scale_arg, hz=hz_arg, workers=workers_arg)
 def test_simulate_arguments(existing, seed, scale, hz, workers):
     """Any values of simulate's options: refused naming the bad one, or (all valid) the existing --out is."""
@@ -146,7 +156,7 @@ def param_sets(draw):
     return method, values
 
 
-@settings(max_examples=120, **PROFILE)
+@settings(max_examples=cases(120), **PROFILE)
 @given(case=param_sets())
 def test_train_params(tmp_path_factory, case):
     """``--param`` values of the wrong type are refused before any data is read; nothing is truncated."""
@@ -199,7 +209,7 @@ def _methods_valid(spec: str) -> list[str] | None:
     return names
 
 
-@settings(max_examples=80, **PROFILE)
+@settings(max_examples=cases(80), **PROFILE)
 @given(case=benchmark_args())
 def test_benchmark_arguments(tmp_path_factory, case):
     """benchmark's options: refused naming the bad one before any work, or (all valid) the missing data file is."""
@@ -239,7 +249,7 @@ def fit_params(draw):
     return method, key, value
 
 
-@settings(max_examples=30, **PROFILE)
+@settings(max_examples=cases(30), **PROFILE)
 @given(case=fit_params())
 def test_training_with_generated_parameters(model_cell, case):
     """Training with any (well-typed or not) value of one parameter: a model that scores every cycle, or one error line."""
@@ -338,7 +348,7 @@ def _apply(obj: Any, path: tuple, value: Any) -> bool:
     return json.dumps(old) != json.dumps(value) or type(old) is not type(value)
 
 
-@settings(max_examples=130, **PROFILE)
+@settings(max_examples=cases(130), **PROFILE)
 @given(mutation=model_mutations())
 def test_tampered_model_folders(model_cell, mutation):
     """A model folder changed in any field or array: refused naming it, or the very same scores."""
@@ -424,7 +434,7 @@ def checkpoint_mutations(draw):
     return field, draw(st.one_of(json_values, st.integers(-3, 10), st.just("<same>")))
 
 
-@settings(max_examples=100, **PROFILE)
+@settings(max_examples=cases(100), **PROFILE)
 @given(mutation=checkpoint_mutations())
 def test_tampered_checkpoints(checkpoint, mutation):
     """A checkpoint changed anywhere: a ``VorausadError`` naming the field, or (untouched) the saved state."""
@@ -568,7 +578,7 @@ def _expected_faults(spec: dict[str, Any]) -> list[str]:
     return faults
 
 
-@settings(max_examples=150, **PROFILE)
+@settings(max_examples=cases(150), **PROFILE)
 @given(spec=tables())
 def test_generic_tables(tmp_path_factory, spec):
     """A generated table loads to exactly its own cycles, or is refused for the fault it holds."""
@@ -621,7 +631,7 @@ def official_mutations(draw):
     return kind, draw(st.integers(0, 9)), draw(st.integers(1, 18))
 
 
-@settings(max_examples=70, **PROFILE)
+@settings(max_examples=cases(70), **PROFILE)
 @given(mutation=official_mutations())
 def test_official_layout_files(official, tmp_path_factory, mutation):
     from vorausad.data import load_voraus
@@ -689,7 +699,7 @@ def corruptions(draw):
     return kind, op, edits
 
 
-@settings(max_examples=80, **PROFILE)
+@settings(max_examples=cases(80), **PROFILE)
 @given(case=corruptions())
 def test_corrupt_files(official, tmp_path_factory, case):
     """Bytes of a good parquet / CSV file flipped, zeroed, cut or inserted: ``data info`` reads it or says one line."""
@@ -729,7 +739,7 @@ option_values = st.one_of(st.integers(-3, 50), st.floats(allow_nan=True, allow_i
 LOADER_OPTIONS = ["signals", "frequency_divider", "train_fraction", "seed", "nan_policy", "min_rows", "train_share", "hz", "with_events"]
 
 
-@settings(max_examples=100, **PROFILE)
+@settings(max_examples=cases(100), **PROFILE)
 @given(which=st.sampled_from(["voraus", "generic"]), options=st.dictionaries(st.sampled_from(LOADER_OPTIONS), option_values, max_size=3))
 def test_loader_options(official, tmp_path_factory, which, options):
     """Any values of the loaders' options: a ``VorausadError`` naming the option or the data, or a dataset that obeys them."""
@@ -774,7 +784,7 @@ RESULT_PATHS = [("format",), ("format_version",), ("runs",), ("runs", 0, "method
                 ("config",), ("data",), ("runs", 0, "auroc"), ("runs", 1, "method")]
 
 
-@settings(max_examples=110, **PROFILE)
+@settings(max_examples=cases(110), **PROFILE)
 @given(path=st.sampled_from(RESULT_PATHS), value=st.one_of(json_values, st.just("<delete>"), st.just("<same>")))
 def test_results_files(tmp_path_factory, path, value):
     """A results.json changed anywhere: refused naming the field, or read back to exactly its own numbers."""
@@ -812,7 +822,7 @@ run_records = st.builds(
     st.one_of(st.just(0.0), st.floats(0, 1e6)), st.one_of(st.just(0.0), st.floats(0, 1e6)))
 
 
-@settings(max_examples=20, **PROFILE)
+@settings(max_examples=cases(20), **PROFILE)
 @given(parts=st.lists(st.lists(run_records, max_size=3), min_size=1, max_size=2), preset=st.sampled_from(["quick", "paper"]))
 def test_report_on_generated_results(tmp_path_factory, parts, preset):
     """``report`` on generated (valid or not) results folders, merged or alone: the figure and comparison, or one error line."""
@@ -836,7 +846,7 @@ def test_report_on_generated_results(tmp_path_factory, parts, preset):
 
 # -- 7. scores CSVs for evaluate ------------------------------------------------------------------
 
-@settings(max_examples=60, **PROFILE)
+@settings(max_examples=cases(60), **PROFILE)
 @given(rows=st.lists(st.tuples(st.sampled_from(["1", "0", "true", "x", ""]), st.sampled_from(["0", "12", "1", "a", "1.5"]),
                                st.sampled_from(["0.5", "nan", "inf", "1e308", "x", "-2", ""])), max_size=8),
        header=st.sampled_from(["sample,split,anomaly,category,category_name,score", "anomaly,category,score", "anomaly,score", "a,b,c"]),
