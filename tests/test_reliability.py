@@ -303,7 +303,9 @@ def test_tampered_checkpoints_are_refused(make_dataset, tmp_path):
         (lambda s: s["network"].__setitem__(first, s["network"][first].half()), "dtype"),
         (lambda s: s["network"].pop(first), "missing"),
         (lambda s: s["rng"].__setitem__("torch", torch.zeros(3, dtype=torch.uint8)), "rng.torch"),
-        (lambda s: s["history"].__setitem__(0, float("nan")), "history"),
+        (lambda s: s["history"]["loss"].__setitem__(0, float("nan")), "history.loss"),
+        (lambda s: s.update(history=[0.5]), "history"),
+        (lambda s: s["optimizer"]["state"][0].pop("exp_avg"), "optimizer.state.0"),
         (lambda s: s.update(epoch="1"), "epoch"),
     ]
     for edit, needle in cases:
@@ -311,7 +313,7 @@ def test_tampered_checkpoints_are_refused(make_dataset, tmp_path):
             tampered(edit).load()
     # resuming from the untouched checkpoint still works, to the end
     det.fit(ds.train, checkpoint=path)
-    assert len(det.loss_history_) == 3 and not path.exists()
+    assert len(det.history_["loss"]) == 3 and not path.exists()
 
 
 # -- 3. data identity, overwrite, lock ------------------------------------------------------------
@@ -585,6 +587,6 @@ def test_cli_values_out_of_range_are_refused(cell, tmp_path):
     one_error(run("simulate", "--out", tmp_path / "s.parquet", "--scale", "1e308"), "scale must be at most 100")
     one_error(run("benchmark", "--sim-seed", "-1"), "--sim-seed")
     one_error(run("train", "--data", data, "--method", "cae", "--out", tmp_path / "m", "--param", "epochs=1.5"),
-              "epochs must be an integer, got 1.5")
-    one_error(run("train", "--data", data, "--method", "cae", "--out", tmp_path / "m", "--param", "lr=NaN"), "lr must be a finite number")
+              "epochs must be an integer", "got 1.5")
+    one_error(run("train", "--data", data, "--method", "cae", "--out", tmp_path / "m", "--param", "lr=NaN"), "lr must be", "nan")
     assert not (tmp_path / "m").exists()

@@ -3,8 +3,8 @@
 Conventions the runner relies on (every detector follows them; the full list is in the
 docstring of ``vorausad.models.base``):
 
-- ``cls.presets[preset]`` (``"quick"`` / ``"paper"``) are constructor kwargs; the reserved key
-  ``"frequency_divider"`` is popped here and selects the data rate (loaded once per divider).
+- ``cls.presets[preset]`` (``"quick"`` / ``"paper"``) is a ``models.params.Preset``: constructor
+  arguments and the data rate (``frequency_divider``; the data is loaded once per divider).
 - Detectors with a ``seed`` parameter run ``n_seeds`` times with ``seed = default + i``
   (MVT-Flow: 177, 178, ...); ``deterministic = True`` detectors run once (std 0).
 - ``fit(train, progress=...)`` gets the per-epoch callback when its signature has it.
@@ -31,7 +31,7 @@ from vorausad.data.episodes import Dataset, Episodes
 from vorausad.errors import ConfigError, VorausadError
 from vorausad.evaluate.auroc import per_category_auroc
 from vorausad.evaluate.results import Results, RunRecord, same_params
-from vorausad.models.base import Detector
+from vorausad.models.base import RUNTIME_PARAMS, Detector
 from vorausad.models.registry import available_detectors, get_detector_class
 
 PRESETS = ("quick", "paper")
@@ -87,6 +87,11 @@ def resolve_methods(spec: str | list[str] | None) -> list[str]:
     return names
 
 
+def _what_counts(params: dict[str, Any]) -> dict[str, Any]:
+    """``params`` without those that choose only where a model runs (``RUNTIME_PARAMS``)."""
+    return {k: v for k, v in params.items() if k not in RUNTIME_PARAMS}
+
+
 def method_plan(name: str, preset: str) -> tuple[type[Detector], dict[str, Any], int]:
     """(class, constructor kwargs, frequency divider) of method ``name`` under ``preset``."""
     if preset not in PRESETS:
@@ -95,9 +100,7 @@ def method_plan(name: str, preset: str) -> tuple[type[Detector], dict[str, Any],
     presets = cls.presets
     if preset not in presets:
         raise ConfigError(f"{name} has no '{preset}' preset")
-    kwargs = dict(presets[preset])
-    divider = int(kwargs.pop("frequency_divider", 1))
-    return cls, kwargs, divider
+    return cls, dict(presets[preset].params), presets[preset].frequency_divider
 
 
 def seeds_for(cls: type[Detector], kwargs: dict[str, Any], n_seeds: int) -> list[int | None]:
@@ -260,7 +263,7 @@ def run_benchmark(
             prior = done.get((name, seed))
             if prior is None:
                 todo.append(seed)
-            elif same_params({**cls().get_params(), **prior}, expect):  # a parameter added since: its default
+            elif same_params(_what_counts({**cls().get_params(), **prior}), _what_counts(expect)):  # a parameter added since: its default
                 index += 1
             else:
                 raise ConfigError(f"cannot resume: {name}{'' if seed is None else f' seed {seed}'} ran with other parameters before")

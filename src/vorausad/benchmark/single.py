@@ -13,8 +13,6 @@ from __future__ import annotations
 import csv
 import json
 import os
-import types
-import typing
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -40,64 +38,63 @@ def build_detector(method: str, *, preset: str = "paper", params: dict[str, Any]
 
     cls, kwargs, divider = method_plan(method, preset)
     kwargs.update(params or {})
-    divider = int(kwargs.pop("frequency_divider", divider))
+    if "frequency_divider" in kwargs:  # the data rate, a field of the preset; may be changed with --param too
+        value = kwargs.pop("frequency_divider")
+        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            raise ConfigError(f"{method}: frequency_divider must be an integer >= 1, got {value!r}")
+        divider = value
     unknown = sorted(set(kwargs) - set(cls.param_names()))
     if unknown:
         raise ConfigError(f"{method}: unknown parameter(s) {', '.join(unknown)} (known: {', '.join(cls.param_names())})")
-    _check_numbers(method, cls, kwargs)
-    seed = kwargs.get("seed")
-    if seed is not None and not (isinstance(seed, int) and not isinstance(seed, bool) and 0 <= seed <= MAX_SEED):
-        raise ConfigError(f"{method}: seed must be an integer from 0 to {MAX_SEED}, got {seed!r}")
-    try:
+    check_seed(method, kwargs.get("seed"))
+    try:  # every value is checked and converted by the detector's hyperparameter table
         return cls(**kwargs), divider
     except (TypeError, ValueError) as exc:
         raise ConfigError(f"{method}: {exc}") from None
 
 
-def _integer(method: str, key: str, value: Any) -> int:
-    """``value`` as an int when it is an integral number (2 or 2.0), else ``ConfigError`` (1.5 is never truncated)."""
-    import math
+def check_seed(method: str, seed: Any) -> None:
+    """``ConfigError`` unless ``seed`` is None or an integer from 0 to ``MAX_SEED``.
 
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ConfigError(f"{method}: {key} must be an integer, got {value!r}")
-    if isinstance(value, float) and (not math.isfinite(value) or not value.is_integer() or abs(value) > 2**53):
-        raise ConfigError(f"{method}: {key} must be an integer, got {value!r}")
-    return int(value)
-
-
-def _check_numbers(method: str, cls: type[Detector], kwargs: dict[str, Any]) -> None:
-    """``ConfigError`` for a bad value of a numeric hyperparameter, judged by its type hint.
-
-    A number must be a finite number (not a string, a bool, NaN or infinity); where the hint
-    allows ``int`` but not ``float`` (``int``, ``int | None``, ``int | str``, ``tuple[int, ...]``)
-    a float must be integral: ``epochs=1.5`` is refused, never truncated to 1, while ``2.0`` is
-    taken (and stored) as 2. Values are replaced in ``kwargs`` in place.
+    The hyperparameter tables take any integer as a seed, but torch refuses seeds beyond 64 bits
+    and hmmlearn's numpy ``RandomState`` negative ones or beyond 32 bits, deep inside ``fit``;
+    one range for every method keeps seeds portable between them.
     """
-    import math
+    if seed is None:
+        return
+    if isinstance(seed, float) and seed.is_integer():
+        seed = int(seed)
+    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed <= MAX_SEED:
+        raise ConfigError(f"{method}: seed must be an integer from 0 to {MAX_SEED}, got {seed!r}")
 
-    hints = typing.get_type_hints(cls.__init__)
-    for key, value in list(kwargs.items()):
-        hint = hints.get(key)
-        is_union = typing.get_origin(hint) in (typing.Union, types.UnionType)
-        allowed = set(typing.get_args(hint)) if is_union else {hint}
-        if value is None and type(None) in allowed:
-            continue
-        sequences = [a for a in allowed if typing.get_origin(a) in (tuple, list)]
-        if isinstance(value, list) and sequences:
-            args = {x for a in sequences for x in typing.get_args(a)} - {Ellipsis}
-            if args == {int}:
-                kwargs[key] = [_integer(method, f"{key}[{i}]", v) for i, v in enumerate(value)]
-            continue
-        if allowed & {int, float} and isinstance(value, float) and not math.isfinite(value):
-            raise ConfigError(f"{method}: {key} must be a finite number, got {value!r}")
-        if int in allowed and float not in allowed and isinstance(value, float):
-            kwargs[key] = _integer(method, key, value)
-            continue
-        if not allowed & {int, float} or allowed - {int, float, type(None)}:
-            continue  # not a purely numeric parameter
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            what = "a number or null" if type(None) in allowed else "a number"
-            raise ConfigError(f"{method}: {key} must be {what}, got {value!r}")
+
+def device_params(cls: type[Detector], device: str | None, *, strict: bool = True) -> dict[str, Any]:
+    """``{"device": ...}`` for a detector class with a ``device`` parameter (``--device``).
+
+    The device is checked here, before any data is loaded or a model trained: an unknown name or
+    a device this machine lacks is a ``ConfigError``. Detectors without a device parameter run on
+    the CPU; asking one of them for another device is an error when ``strict`` (``train``), and
+    ignored otherwise (``benchmark`` runs the torch methods on the device, the others on the CPU).
+    """
+    if device is None:
+        return {}
+    from vorausad.models._torch import resolve_device
+    from vorausad.models.params import Device
+
+    name = Device()("--device", "the value", device)
+    resolve_device(name)
+    if "device" in cls.param_names():
+        return {"device": name}
+    if strict and name not in ("auto", "cpu"):
+        raise ConfigError(f"{cls.name} runs on the CPU only; --device {device} applies to mvt-flow, cae, lstm-vae and ganf")
+    return {}
+
+
+def set_device(detector: Detector, device: str | None) -> Detector:
+    """``detector`` set to run on ``device`` (for scoring a loaded model elsewhere than it was trained)."""
+    for key, value in device_params(type(detector), device).items():
+        setattr(detector, key, value)
+    return detector
 
 
 def save_model(detector: Detector, folder: str | os.PathLike[str], scaler: Scaler, info: dict[str, Any] | None = None) -> Path:

@@ -155,8 +155,6 @@ def _reference_network(detector: str, params: dict[str, Any], tensors: dict[str,
     except Exception:  # the key matched this run's own parameters: this does not happen
         return None
     build = getattr(det, "_build", None)
-    if not callable(build) and callable(getattr(det, "_make_net", None)):
-        build = det._make_net  # type: ignore[attr-defined]  # GANF: the adjacency init changes no shape
     if not callable(build):
         return None
     sizes: dict[int, int] = {}
@@ -238,14 +236,11 @@ def _check_optimizer(opt: Any, params: list[torch.Tensor], source: str) -> None:
                 raise ModelFileError(f"{source}: field 'optimizer.state.{i}.{name}': holds NaN")
 
 
-#: Fields each detector's training writes into its checkpoints and reads back, beyond the
-#: common ones (network, rng, epoch): (field, what it must be).
-_FIELDS: dict[str, dict[str, str]] = {
-    "cae": {"optimizer": "dict", "scheduler": "dict", "history": "list"},
-    "lstm-vae": {"optimizer": "dict", "scheduler": "dict or None", "history": "list"},
-    "mvt-flow": {"optimizer": "dict", "scheduler": "dict", "history": "dict", "best_state": "dict or None",
-                 "best_val": "number", "since_best": "int", "stopped": "bool"},
-    "ganf": {"optimizer": "dict or None", "state": "dict", "history": "list", "planned": "int"},
+#: Fields the training engine (``models._engine``) writes into every checkpoint and reads back,
+#: beyond the common ones (network, rng, epoch): field -> what it must be.
+_FIELDS: dict[str, str] = {
+    "optimizer": "dict or None", "scheduler": "dict or None", "history": "dict", "best_state": "dict or None",
+    "best_val": "number", "since_best": "int", "stopped": "bool", "regime": "dict",
 }
 
 
@@ -263,7 +258,7 @@ def _is(value: Any, kind: str) -> bool:
 def _check_checkpoint_state(state: dict[str, Any], key: dict[str, Any], source: str) -> None:
     """``ModelFileError`` naming the first field of a checkpoint that does not fit the run of ``key``."""
     params = key.get("params", {})
-    for field, kind in _FIELDS.get(str(key.get("detector")), {}).items():
+    for field, kind in _FIELDS.items():
         if field not in state:
             raise ModelFileError(f"{source}: field '{field}': missing")
         if not _is(state[field], kind):
@@ -289,21 +284,18 @@ def _check_checkpoint_state(state: dict[str, Any], key: dict[str, Any], source: 
             raise ModelFileError(f"{source}: field 'rng.{name}': not a torch generator state ({wanted.dtype}, {tuple(wanted.shape)})")
     epoch = int(state["epoch"])
     planned = params.get("epochs")
-    if "planned" in state:  # GANF: the augmented Lagrangian plans its epochs as it goes
-        planned = state["planned"]
+    regime = state.get("regime") or {}
+    al = regime.get("al") if isinstance(regime, dict) else None
+    if isinstance(al, dict) and "planned" in al:  # GANF: the augmented Lagrangian plans its epochs as it goes
+        planned = al["planned"]
         if isinstance(planned, bool) or not isinstance(planned, int) or planned < 0:
-            raise ModelFileError(f"{source}: field 'planned': not an integer >= 0")
+            raise ModelFileError(f"{source}: field 'regime.al.planned': not an integer >= 0")
     if isinstance(planned, int) and not isinstance(planned, bool) and epoch > planned:
         raise ModelFileError(f"{source}: field 'epoch': {epoch}, more than the {planned} planned epochs")
-    history = state.get("history")
-    losses = history.get("loss") if isinstance(history, dict) else history
-    if "planned" not in state:
-        if not isinstance(losses, list) or len(losses) != epoch:
-            n = len(losses) if isinstance(losses, list) else "no"
-            raise ModelFileError(f"{source}: field 'epoch': {epoch}, but the loss history holds {n} epoch(s)")
-        for i, v in enumerate(losses):
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v):
-                raise ModelFileError(f"{source}: field 'history[{i}]': not a finite loss")
-    elif not isinstance(history, list):
-        raise ModelFileError(f"{source}: field 'history': not a list")
-
+    losses = state["history"].get("loss")
+    if not isinstance(losses, list) or len(losses) != epoch:
+        n = len(losses) if isinstance(losses, list) else "no"
+        raise ModelFileError(f"{source}: field 'epoch': {epoch}, but the loss history holds {n} epoch(s)")
+    for i, v in enumerate(losses):
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v):
+            raise ModelFileError(f"{source}: field 'history.loss[{i}]': not a finite loss")
