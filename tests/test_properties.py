@@ -315,6 +315,14 @@ NUMERIC_FIELDS = {("hz",), ("n_steps",), ("params", "batch_size"), ("state", "n_
                   ("scaler", "std", 5), ("trained_on", "frequency_divider")}
 
 
+def _other_valid_statistics(target: str, path: Any, value: Any) -> bool:
+    """A scaler whose mean / std entry was set to another valid number (a valid file, not damage)."""
+    if target != "scaler.json" or path not in {("scaler", "mean", 0), ("scaler", "std", 5)}:
+        return False
+    ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+    return ok and (path[1] == "mean" or value > 0)
+
+
 def _must_refuse(target: str, path: Any, value: Any, changed: bool) -> bool:
     """Mutations no valid model folder can hold: tampered arrays, NaN / infinity, a non-number for a number."""
     if not changed:
@@ -386,7 +394,9 @@ def test_tampered_model_folders(model_cell, mutation):
             changed = False
         file.write_text(json.dumps(obj))
     res = invoke(["score", "--model", model, "--data", data, "--out", work / "s.csv"])
-    if res.exit_code == 0:  # accepted: then exactly the untouched model's scores (float rounding aside)
+    if res.exit_code == 0 and _other_valid_statistics(target, path, value):
+        pass  # another finite mean / positive std is another valid scaler: its scores differ, rightly
+    elif res.exit_code == 0:  # accepted: then exactly the untouched model's scores (float rounding aside)
         np.testing.assert_allclose(_scores(work / "s.csv"), base, rtol=1e-5, atol=1e-9)
         assert not _must_refuse(target, path, value, changed), f"accepted {mutation}"
     else:

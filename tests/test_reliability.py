@@ -457,6 +457,23 @@ def test_label_contradictions_are_refused(tmp_path):
         load_episodes(tmp_path / "g12.parquet")
 
 
+def test_a_damaged_data_page_is_named_not_a_traceback(tmp_path):
+    """Bytes flipped inside the compressed pages: pyarrow's decoding error becomes one line naming the file."""
+    path = write_official_parquet(tmp_path / "o.parquet", n_train=6, n_test_normal=3, anomalies_per_category=1, categories=(0, 1), n_steps=24)
+    good = path.read_bytes()
+    damaged = 0
+    for pos in range(8, len(good) // 2, len(good) // 80):
+        data = bytearray(good)
+        data[pos : pos + 16] = bytes(16)
+        bad = tmp_path / "bad.parquet"
+        bad.write_bytes(bytes(data))
+        res = run("data", "info", bad, "--json")
+        if res.exit_code:
+            line = one_error(res, str(bad))
+            damaged += "damaged" in line or "not a readable" in line
+    assert damaged > 0
+
+
 def test_official_layout_time_order_is_checked(tmp_path):
     from vorausad.data import load_voraus
 

@@ -46,7 +46,7 @@ def open_parquet(path: str | os.PathLike[str]) -> pq.ParquetFile:
         # every row group while iter_batches streams, which for a full voraus-AD file holds the
         # whole compressed file in memory (1.8 GiB measured); without it the stream stays small.
         return pq.ParquetFile(str(path), pre_buffer=False)
-    except (pa.ArrowInvalid, OSError) as exc:
+    except (pa.ArrowException, OSError) as exc:
         raise DataError(f"{path} is not a readable parquet file: {str(exc).splitlines()[0]}") from None
 
 
@@ -92,7 +92,7 @@ def read_csv(path: str | os.PathLike[str]) -> pa.Table:
     check_utf8(path)
     try:
         return pacsv.read_csv(str(path))
-    except (pa.ArrowInvalid, OSError, UnicodeDecodeError) as exc:
+    except (pa.ArrowException, OSError, UnicodeDecodeError) as exc:
         raise DataError(f"{path} is not a readable CSV file: {str(exc).splitlines()[0]}") from None
 
 

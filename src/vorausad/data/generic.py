@@ -83,7 +83,7 @@ def load_episodes(
         check_unique_columns(list(open_parquet(path).schema_arrow.names), source=source)
     try:
         table = pq.read_table(str(path)) if kind == "parquet" else read_csv(path)
-    except (pa.ArrowInvalid, OSError) as exc:
+    except (pa.ArrowException, OSError) as exc:
         raise DataError(f"{source} is not a readable parquet file: {str(exc).splitlines()[0]}") from None
     names = list(table.column_names)
     check_unique_columns(names, source=source)

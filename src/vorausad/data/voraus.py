@@ -25,6 +25,7 @@ import os
 from pathlib import Path
 
 import numpy as np
+import pyarrow as pa
 
 from vorausad import schema
 from vorausad.data._assemble import (NanPolicy, build_dataset, check_label_agreement, check_load_options, check_numeric, check_time_order,
@@ -83,7 +84,10 @@ def load_voraus(
     chosen = resolve_signals(signals, available, source=source)
     check_numeric(arrow_schema, chosen, source=source)
 
-    meta = pf.read(columns=_LABEL_COLUMNS + ["time"])
+    try:
+        meta = pf.read(columns=_LABEL_COLUMNS + ["time"])
+    except (pa.ArrowException, OSError) as exc:
+        raise DataError(f"{source} is damaged: its label columns cannot be read ({str(exc).splitlines()[0]})") from None
     sample = meta.column("sample").to_numpy(zero_copy_only=False)
     labels = {c: meta.column(c).to_numpy(zero_copy_only=False) for c in ("anomaly", "category", "setting")}
     cycles = find_cycles(sample, labels, source=source, min_rows=min_rows)
@@ -107,26 +111,30 @@ def load_voraus(
         onset, end = _read_events(arrow_schema.metadata or {}, cycles.sample_id, source)
 
     stat = Path(path).stat()
-    return build_dataset(
-        batches=pf.iter_batches(batch_size=_BATCH_ROWS, columns=list(chosen)),
-        cycles=cycles,
-        is_train=is_train,
-        anomaly=cycles.labels["anomaly"].astype(bool),
-        category=cycles.labels["category"].astype(np.int64),
-        variant=setting,
-        signal_names=chosen,
-        hz=hz,
-        divider=frequency_divider,
-        train_fraction=train_fraction,
-        seed=seed,
-        nan_policy=nan_policy,
-        source=source,
-        category_names=dict(schema.CATEGORIES),
-        onset=onset,
-        end=end,
-        info={"path": str(Path(path).resolve()), "format": "voraus", "bytes": stat.st_size, "mtime": stat.st_mtime,
-              "signals": signals if isinstance(signals, str) or signals is None else list(signals), "file_hz": hz},
-    )
+    info = {"path": str(Path(path).resolve()), "format": "voraus", "bytes": stat.st_size, "mtime": stat.st_mtime,
+            "signals": signals if isinstance(signals, str) or signals is None else list(signals), "file_hz": hz}
+    try:
+        return build_dataset(
+            batches=pf.iter_batches(batch_size=_BATCH_ROWS, columns=list(chosen)),
+            cycles=cycles,
+            is_train=is_train,
+            anomaly=cycles.labels["anomaly"].astype(bool),
+            category=cycles.labels["category"].astype(np.int64),
+            variant=setting,
+            signal_names=chosen,
+            hz=hz,
+            divider=frequency_divider,
+            train_fraction=train_fraction,
+            seed=seed,
+            nan_policy=nan_policy,
+            source=source,
+            category_names=dict(schema.CATEGORIES),
+            onset=onset,
+            end=end,
+            info=info,
+        )
+    except (pa.ArrowException, OSError) as exc:  # a damaged data page (parquet has no checksums), found while streaming
+        raise DataError(f"{source} is damaged: its signal columns cannot be read ({str(exc).splitlines()[0]})") from None
 
 
 def _read_events(metadata: dict[bytes, bytes], sample_id: np.ndarray, source: str) -> tuple[np.ndarray, np.ndarray]:
