@@ -34,10 +34,10 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 from click.testing import CliRunner
+from conftest import write_official_parquet
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from conftest import write_official_parquet
 from vorausad.cli.main import cli
 from vorausad.errors import VorausadError
 
@@ -410,8 +410,8 @@ def test_tampered_model_folders(model_cell, mutation):
 @pytest.fixture(scope="module")
 def checkpoint(tmp_path_factory):
     import torch
-
     from conftest import dataset_factory
+
     from vorausad.models.cae import CAEDetector
 
     class Stop(Exception):

@@ -21,8 +21,8 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 from click.testing import CliRunner
-
 from conftest import write_official_parquet
+
 from vorausad.cli.main import cli
 from vorausad.errors import ConfigError, DataError, ModelFileError
 
@@ -559,14 +559,23 @@ def test_stray_temp_files_are_removed_by_the_next_write(tmp_path):
 
 
 def test_a_killed_simulation_leaves_nothing_for_the_next_one(tmp_path):
-    """The simulator's writer removes the temp file of a run killed mid-write (here: left behind by hand)."""
-    from vorausad.simulate.writer import write_cycles
+    """``simulate`` removes the temp file of a simulation of the same path that was killed; a second
+    simulation of a path being written fails at once."""
+    from vorausad._io import output_lock
 
     out = tmp_path / "sim.parquet"
     stray = tmp_path / ".sim.parquet.x7k2qa.tmp"
     stray.write_bytes(b"PAR1 half a file")
-    write_cycles(out, iter([]))
-    assert not stray.exists() and pq.read_table(out).num_rows == 0
+    held = output_lock(out, what="vorausad simulate")  # as if a simulation of this path were running
+    try:
+        one_error(run("simulate", "--out", out, "--scale", "0.02"), "in use by another vorausad simulate")
+        assert stray.exists()  # it may be the running one's: left alone
+    finally:
+        held.release()
+    res = run("simulate", "--out", out, "--scale", "0.02", "--seed", "3")
+    assert res.exit_code == 0, res.output
+    assert not stray.exists() and pq.read_metadata(out).num_rows > 0
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["sim.parquet"]
 
 
 def test_stray_model_temp_folders_are_removed_by_the_next_save(make_dataset, tmp_path):
@@ -601,7 +610,7 @@ def test_concurrent_saves_to_one_folder_both_succeed(make_dataset, tmp_path):
 def test_cli_values_out_of_range_are_refused(cell, tmp_path):
     root, data = cell
     one_error(run("simulate", "--out", tmp_path / "s.parquet", "--seed", "-1"), "seed")
-    one_error(run("simulate", "--out", tmp_path / "s.parquet", "--scale", "1e308"), "scale must be at most 100")
+    one_error(run("simulate", "--out", tmp_path / "s.parquet", "--scale", "1e308"), "--scale", "0<x<=100")
     one_error(run("benchmark", "--sim-seed", "-1"), "--sim-seed")
     one_error(run("train", "--data", data, "--method", "cae", "--out", tmp_path / "m", "--param", "epochs=1.5"),
               "epochs must be an integer", "got 1.5")

@@ -229,15 +229,17 @@ class FolderLock:
     ``acquire`` fails at once with ``ConfigError`` naming the holder's pid and start time when
     another process holds it. The lock is an ``flock``: the kernel releases it when the
     holder exits, however it ends, so a killed run never leaves the folder locked. The file
-    is removed on ``release``.
+    is removed on ``release``. ``name`` picks another lock file in the folder (``output_lock``:
+    one per output file).
     """
 
     NAME = ".vorausad.lock"
 
-    def __init__(self, folder: str | os.PathLike[str], *, what: str = "vorausad run") -> None:
+    def __init__(self, folder: str | os.PathLike[str], *, what: str = "vorausad run", name: str = NAME) -> None:
         self.folder = Path(folder)
-        self.path = self.folder / self.NAME
+        self.path = self.folder / name
         self.what = what
+        self.target = self.folder if name == self.NAME else self.folder / name.removeprefix(".").removesuffix(".lock")
         self._fd: int | None = None
 
     def acquire(self) -> FolderLock:
@@ -250,7 +252,7 @@ class FolderLock:
                 finally:
                     os.close(fd)
                 raise ConfigError(
-                    f"{self.folder} is in use by another {self.what} ({holder}); wait for it to finish or choose another --out"
+                    f"{self.target} is in use by another {self.what} ({holder}); wait for it to finish or choose another --out"
                 )
             try:  # the holder before us may have removed the file between our open and our lock
                 same = os.stat(self.path).st_ino == os.fstat(fd).st_ino
@@ -278,3 +280,14 @@ class FolderLock:
 
     def __exit__(self, *exc: object) -> None:
         self.release()
+
+
+def output_lock(path: str | os.PathLike[str], *, what: str) -> FolderLock:
+    """The lock of one output file ``path`` (``.NAME.lock`` beside it), acquired; release it when done.
+
+    Held by a writer that does not lock its own temp file (the simulator's streaming writer):
+    while no process holds it, no such write of ``path`` is in progress, so the stray temp files
+    of one that was killed can be removed (``remove_stale_temps``).
+    """
+    out = Path(path)
+    return FolderLock(out.parent, what=what, name=f".{out.name}.lock").acquire()

@@ -88,14 +88,34 @@ def _loader(data: str | None, fmt: str, signals: str | None, scale: float, seed:
 
 
 def _simulate(default_dataset: Any, scale: float, seed: int) -> Path:
-    """Generate the simulated default dataset with a progress bar over cycles."""
-    with progress() as bar:
-        task = bar.add_task(f"simulated dataset (scale {scale:g}): cycles", total=None)
+    """Generate the simulated default dataset with a progress bar over cycles.
 
-        def on_cycle(done: int, total: int) -> None:
-            bar.update(task, completed=done, total=total)
+    One process at a time generates a cache file (``output_lock``); the temp file of a
+    generation that was killed is removed first.
+    """
+    from vorausad._io import FolderLock, output_lock, remove_stale_temps
 
-        return Path(default_dataset(scale=scale, hz=100, seed=seed, progress=on_cycle))
+    lock: FolderLock | None = None
+    try:
+        from vorausad.simulate import default_path
+
+        target = default_path(scale=scale, hz=100, seed=seed)
+    except ImportError:  # a simulator without a cache layout (tests replace it): nothing to lock
+        target = None
+    if target is not None:
+        lock = output_lock(target, what="vorausad generation of the simulated dataset")
+        remove_stale_temps(target)
+    try:
+        with progress() as bar:
+            task = bar.add_task(f"simulated dataset (scale {scale:g}): cycles", total=None)
+
+            def on_cycle(done: int, total: int) -> None:
+                bar.update(task, completed=done, total=total)
+
+            return Path(default_dataset(scale=scale, hz=100, seed=seed, progress=on_cycle))
+    finally:
+        if lock is not None:
+            lock.release()
 
 
 class _RichProgress:
@@ -400,9 +420,8 @@ def score(model: str, data: str, out: str, fmt: str, threads: int | None, device
     """Score every cycle of a file with a saved model; write sample, split, labels and score as CSV."""
     import numpy as np
 
-    from vorausad.benchmark.single import score_rows, set_device, write_scores
-
     from vorausad._io import check_writable
+    from vorausad.benchmark.single import score_rows, set_device, write_scores
 
     check_writable(out)  # before loading and scoring
     _set_threads(threads)

@@ -243,7 +243,7 @@ def _is_int(v: object) -> bool:
 
 
 def _is_real(v: object) -> bool:
-    return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool) and bool(np.isfinite(float(v)))  # type: ignore[arg-type]
+    return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool) and bool(np.isfinite(float(v)))
 
 
 def check_load_options(*, signals: object, frequency_divider: object, train_fraction: object, seed: object,

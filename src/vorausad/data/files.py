@@ -65,7 +65,7 @@ def check_utf8(path: str | os.PathLike[str]) -> None:
     offset, lines = 0, 0
     opener = gzip.open if p.name.lower().endswith(".gz") else open
     try:
-        with opener(p, "rb") as fh:  # type: ignore[operator]
+        with opener(p, "rb") as fh:
             for block in iter(lambda: fh.read(2**20), b""):
                 try:
                     decoder.decode(block)

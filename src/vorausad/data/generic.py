@@ -33,8 +33,18 @@ import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
 from vorausad import schema
-from vorausad.data._assemble import (NanPolicy, build_dataset, check_label_agreement, check_load_options, check_numeric, check_rate,
-                                     check_time_order, check_uniform_rate, estimate_hz, find_cycles)
+from vorausad.data._assemble import (
+    NanPolicy,
+    build_dataset,
+    check_label_agreement,
+    check_load_options,
+    check_numeric,
+    check_rate,
+    check_time_order,
+    check_uniform_rate,
+    estimate_hz,
+    find_cycles,
+)
 from vorausad.data.episodes import Dataset
 from vorausad.data.files import check_unique_columns, read_csv, require_columns, table_kind
 from vorausad.data.signals import SignalSpec, resolve_signals

@@ -28,8 +28,17 @@ import numpy as np
 import pyarrow as pa
 
 from vorausad import schema
-from vorausad.data._assemble import (NanPolicy, build_dataset, check_label_agreement, check_load_options, check_numeric, check_time_order,
-                                     check_uniform_rate, estimate_hz, find_cycles)
+from vorausad.data._assemble import (
+    NanPolicy,
+    build_dataset,
+    check_label_agreement,
+    check_load_options,
+    check_numeric,
+    check_time_order,
+    check_uniform_rate,
+    estimate_hz,
+    find_cycles,
+)
 from vorausad.data.episodes import Dataset
 from vorausad.data.files import check_unique_columns, open_parquet, require_columns
 from vorausad.data.signals import SignalSpec, resolve_signals

@@ -9,7 +9,6 @@ from vorausad._io import atomic_path
 from vorausad.evaluate.paper import PAPER_INFERENCE_MS, PAPER_MEAN
 from vorausad.evaluate.results import Results
 
-
 #: Smallest inference time drawn (ms); a time at or below it (a coarse clock) is drawn there, labelled.
 MIN_MS = 1e-3
 

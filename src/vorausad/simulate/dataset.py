@@ -105,24 +105,16 @@ def plan_cycles(scale: float = 1.0, *, hz: int = 100, seed: int = 0) -> list[Cyc
     return sorted(specs, key=lambda spec: spec.sample)
 
 
-#: Largest ``scale``: 100 times the paper's 2,122 cycles (a day of CPU per worker at 100 Hz).
-MAX_SCALE = 100.0
-
-
-def _check(scale: float, hz: int, seed: int = 0) -> None:
-    if isinstance(hz, bool) or hz not in SUPPORTED_HZ:
+def _check(scale: float, hz: int) -> None:
+    if hz not in SUPPORTED_HZ:
         raise ConfigError(f"unsupported sample rate {hz} Hz; choose one of {', '.join(map(str, SUPPORTED_HZ))}")
-    if isinstance(scale, bool) or not (isinstance(scale, (int, float)) and np.isfinite(scale) and scale > 0):
+    if not (isinstance(scale, (int, float)) and np.isfinite(scale) and scale > 0):
         raise ConfigError(f"scale must be a positive number, got {scale}")
-    if scale > MAX_SCALE:
-        raise ConfigError(f"scale must be at most {MAX_SCALE:g} ({MAX_SCALE:g} times the paper's cycle counts), got {scale:g}")
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or not 0 <= int(seed) < 2**63:
-        raise ConfigError(f"seed must be an integer from 0 to 2**63 - 1, got {seed!r}")
 
 
-def check_options(out: Path, *, scale: float, hz: int, workers: int, force: bool, seed: int = 0) -> None:
+def check_options(out: Path, *, scale: float, hz: int, workers: int, force: bool) -> None:
     """Raise ConfigError / DataError for bad options before any simulation starts."""
-    _check(scale, hz, seed)
+    _check(scale, hz)
     if int(workers) < 1:
         raise ConfigError(f"workers must be at least 1, got {workers}")
     if out.exists() and not force:
@@ -174,12 +166,11 @@ def simulate_dataset(
 ) -> Path:
     """Simulate the dataset at ``scale`` and write it to ``out`` in the official layout.
 
-    Raises ConfigError for an unsupported ``hz``, ``scale`` not in (0, 100], a ``seed`` outside
-    [0, 2**63) or ``workers < 1``; DataError
+    Raises ConfigError for an unsupported ``hz``, ``scale <= 0`` or ``workers < 1``; DataError
     when ``out`` exists (without ``force``) or cannot be written.
     """
     out = Path(out)
-    check_options(out, scale=scale, hz=hz, workers=workers, force=force, seed=seed)
+    check_options(out, scale=scale, hz=hz, workers=workers, force=force)
     specs = plan_cycles(scale, hz=hz, seed=seed)
     meta = {SIMULATOR_KEY: f"version={SIMULATOR_VERSION} code={source_fingerprint()} scale={scale:g} hz={hz} seed={seed}".encode()}
     return write_cycles(out, _results(specs, int(workers), progress), extra_metadata=meta)
@@ -213,7 +204,7 @@ def default_path(*, scale: float = 0.1, hz: int = 100, seed: int = 0) -> Path:
 
 def default_dataset(*, scale: float = 0.1, hz: int = 100, seed: int = 0, progress: Progress | None = None) -> Path:
     """The cached simulated dataset, generated on first use (2 worker processes) and reused."""
-    _check(scale, hz, seed)
+    _check(scale, hz)
     path = default_path(scale=scale, hz=hz, seed=seed)
     if path.is_file():
         return path

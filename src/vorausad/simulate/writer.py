@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import os
+import tempfile
 from collections.abc import Iterable
 from pathlib import Path
 
@@ -16,8 +17,6 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from vorausad._io import check_writable as _probe_writable
-from vorausad._io import locked_temp, remove_stale_temps
 from vorausad.errors import DataError
 from vorausad.schema import ALL_COLUMNS, INDEX_COLUMN, MACHINE_SIGNALS, META_DTYPES, NORMAL_CATEGORY, SIGNAL_DTYPE
 from vorausad.simulate.cycle import CycleResult
@@ -87,21 +86,19 @@ def check_writable(out: Path) -> None:
         raise DataError(f"cannot write {out}: folder {folder} is not writable")
     if out.is_dir():
         raise DataError(f"cannot write {out}: it is a folder")
-    _probe_writable(out)  # a real probe: os.access says yes to root, and on read-only mounts
 
 
 def write_cycles(out: Path, groups: Iterable[list[CycleResult]], *, extra_metadata: dict[bytes, bytes] | None = None) -> Path:
     """Stream groups of cycles (one row group each) to ``out`` via a temp file + ``os.replace``.
 
-    An interrupted run leaves only the temp file (removed on error, and by the next write of
-    ``out`` after a kill), never a half ``out``.
+    An interrupted run leaves only the temp file (removed on error), never a half ``out``.
     """
     out = Path(out)
     check_writable(out)
     schema = arrow_schema()
-    remove_stale_temps(out)  # the temp files of an earlier, interrupted (killed) write
-    # locked while writing: marks the temp file as in use for other processes' cleanup (see _io)
-    fd, tmp = locked_temp(out.parent if str(out.parent) else ".", f".{out.name}.", ".tmp")
+    fd, tmp_name = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent if str(out.parent) else ".")
+    os.close(fd)
+    tmp = Path(tmp_name)
     events: list[dict] = []
     try:
         # dictionary encoding only pays off for the label columns; on the float signals it
@@ -131,8 +128,6 @@ def write_cycles(out: Path, groups: Iterable[list[CycleResult]], *, extra_metada
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
-    finally:
-        os.close(fd)
     return out
 
 
