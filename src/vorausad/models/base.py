@@ -49,7 +49,6 @@ Model folder layout (no pickle anywhere, safe to load from strangers)::
 
 from __future__ import annotations
 
-import fcntl
 import inspect
 import json
 import os
@@ -60,7 +59,6 @@ from typing import TYPE_CHECKING, Any, ClassVar, TypeVar
 
 import numpy as np
 
-from vorausad._io import check_writable, locked_temp, remove_stale_temps
 from vorausad.data.episodes import Episodes
 from vorausad.errors import ConfigError, DataError, ModelFileError
 from vorausad.models.params import Preset, Spec, check_params
@@ -228,10 +226,14 @@ class Detector(ABC):
         so they appear together with the model. An existing model folder at ``path`` is
         replaced; any other non-empty folder is refused (``ModelFileError``), never deleted.
         """
+        import fcntl
+
         from safetensors import SafetensorError
         from safetensors.numpy import save_file
 
         from vorausad import __version__
+        from vorausad._io import locked_temp, remove_stale_temps
+        from vorausad.models._validate import json_default
 
         if not self.is_fitted:
             raise ModelFileError(f"{self.name}: cannot save a detector that is not fitted")
@@ -267,7 +269,7 @@ class Detector(ABC):
                 save_file({k: np.ascontiguousarray(v) for k, v in arrays.items()}, str(tmp / _WEIGHTS_FILE))
             except SafetensorError as exc:  # safetensors reports a full disk / I/O error as its own type
                 raise ModelFileError(f"cannot write {tmp / _WEIGHTS_FILE}: {' '.join(str(exc).split())}") from None
-            (tmp / _CONFIG_FILE).write_text(json.dumps(meta, indent=2, default=_json_default))
+            (tmp / _CONFIG_FILE).write_text(json.dumps(meta, indent=2, default=json_default))
             for name, text in (extra_files or {}).items():
                 if Path(name).name != name or name in (_CONFIG_FILE, _WEIGHTS_FILE):
                     raise ModelFileError(f"cannot store an extra file named '{name}' in a model folder")
@@ -305,6 +307,7 @@ class Detector(ABC):
         cut short is refused, not converted); every failure is a ``ModelFileError`` naming the
         field or array.
         """
+        from vorausad.models._validate import check_arrays
         from vorausad.models.registry import get_detector_class
 
         meta, arrays = read_model_folder(path)
@@ -334,27 +337,8 @@ class Detector(ABC):
             restored, _ = det._get_state()
         except (KeyError, ValueError, RuntimeError, TypeError, IndexError) as exc:
             raise ModelFileError(f"{path}: weights do not fit a {klass.name} model: {exc}") from None
-        _check_arrays(Path(path) / _WEIGHTS_FILE, arrays, restored)
+        check_arrays(Path(path) / _WEIGHTS_FILE, arrays, restored)
         return det  # type: ignore[return-value]
-
-
-def _check_arrays(source: Path, found: dict[str, np.ndarray], model: dict[str, np.ndarray]) -> None:
-    """``ModelFileError`` naming the first array whose name, dtype or shape differs from the model's,
-    or that holds NaN."""
-    missing = sorted(set(model) - set(found))
-    extra = sorted(set(found) - set(model))
-    if missing or extra:
-        parts = ([f"missing {_few(missing)}"] if missing else []) + ([f"unexpected {_few(extra)}"] if extra else [])
-        raise ModelFileError(f"{source}: the arrays differ from a {len(model)}-array model: " + "; ".join(parts))
-    for name, want in model.items():
-        got = found[name]
-        want = np.asarray(want)
-        if got.dtype != want.dtype:
-            raise ModelFileError(f"{source}: array '{name}' is {got.dtype} in the file, {want.dtype} in the model")
-        if got.shape != want.shape:
-            raise ModelFileError(f"{source}: array '{name}' has shape {got.shape} in the file, {want.shape} in the model")
-        if got.dtype.kind == "f" and np.isnan(got).any():
-            raise ModelFileError(f"{source}: array '{name}' holds NaN")
 
 
 def check_save_target(path: str | os.PathLike[str], *, probe: bool = True) -> Path:
@@ -374,6 +358,8 @@ def check_save_target(path: str | os.PathLike[str], *, probe: bool = True) -> Pa
         raise ModelFileError(f"{target} is a folder that holds no vorausad model; refusing to replace it (choose a new or empty folder)")
     if not probe:
         return target
+    from vorausad._io import check_writable
+
     try:
         check_writable(target.parent, kind="folder")  # the new folder is made next to the target
     except DataError as exc:
@@ -499,17 +485,6 @@ def fit_length(episodes: Episodes, n_steps: int) -> Episodes:
     x[:, :t] = episodes.x
     mask[:, :t] = episodes.mask
     return replace(episodes, x=x, mask=mask)
-
-
-def _json_default(obj: Any) -> Any:
-    """numpy scalars and tuples in parameters / state, as JSON."""
-    if isinstance(obj, np.integer):
-        return int(obj)
-    if isinstance(obj, np.floating):
-        return float(obj)
-    if isinstance(obj, (tuple, set)):
-        return list(obj)
-    raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
 
 
 def _few(names: list[str], n: int = 4) -> str:
