@@ -27,6 +27,8 @@ from vorausad.evaluate.auroc import CategoryAUROC, per_category_auroc
 from vorausad.models.base import Detector
 
 SCALER_FILE = "scaler.json"
+#: Largest seed every detector takes (numpy's legacy RandomState, used by hmmlearn, takes 32 bits).
+MAX_SEED = 2**32 - 1
 SCORE_COLUMNS = ("sample", "split", "anomaly", "category", "category_name", "score")
 
 
@@ -44,10 +46,26 @@ def build_detector(method: str, *, preset: str = "paper", params: dict[str, Any]
     unknown = sorted(set(kwargs) - set(cls.param_names()))
     if unknown:
         raise ConfigError(f"{method}: unknown parameter(s) {', '.join(unknown)} (known: {', '.join(cls.param_names())})")
+    check_seed(method, kwargs.get("seed"))
     try:  # every value is checked and converted by the detector's hyperparameter table
         return cls(**kwargs), divider
     except (TypeError, ValueError) as exc:
         raise ConfigError(f"{method}: {exc}") from None
+
+
+def check_seed(method: str, seed: Any) -> None:
+    """``ConfigError`` unless ``seed`` is None or an integer from 0 to ``MAX_SEED``.
+
+    The hyperparameter tables take any integer as a seed, but torch refuses seeds beyond 64 bits
+    and hmmlearn's numpy ``RandomState`` negative ones or beyond 32 bits, deep inside ``fit``;
+    one range for every method keeps seeds portable between them.
+    """
+    if seed is None:
+        return
+    if isinstance(seed, float) and seed.is_integer():
+        seed = int(seed)
+    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed <= MAX_SEED:
+        raise ConfigError(f"{method}: seed must be an integer from 0 to {MAX_SEED}, got {seed!r}")
 
 
 def device_params(cls: type[Detector], device: str | None, *, strict: bool = True) -> dict[str, Any]:
@@ -86,19 +104,30 @@ def save_model(detector: Detector, folder: str | os.PathLike[str], scaler: Scale
 
 
 def load_model(folder: str | os.PathLike[str]) -> tuple[Detector, Scaler | None, dict[str, Any]]:
-    """(detector, scaler or None when the folder has none, training info)."""
+    """(detector, scaler or None when the folder has none, training info).
+
+    ``scaler.json`` is read through ``formats.ScalerFile`` (finite means, stds > 0, one value
+    per signal, ``frequency_divider`` an integer >= 1) and must describe the model's signals.
+    """
+    from vorausad.formats import ScalerFile, parse
+
     det = Detector.load(folder)
     path = Path(folder) / SCALER_FILE
     if not path.is_file():
         return det, None, {}
     try:
-        payload = json.loads(path.read_text())
-        scaler = Scaler.from_json(payload["scaler"])
-    except (json.JSONDecodeError, UnicodeDecodeError, KeyError, TypeError, ValueError) as exc:
+        payload = json.loads(path.read_bytes().decode("utf-8"))
+    except OSError as exc:
+        raise ModelFileError(f"cannot read {path}: {exc.strerror or exc}") from None
+    except (json.JSONDecodeError, UnicodeDecodeError, RecursionError) as exc:
         raise ModelFileError(f"{path} is corrupt: {exc}") from None
-    if scaler.signal_names != det.signal_names_ or scaler.mean.shape != (len(det.signal_names_),):
-        raise ModelFileError(f"{path} does not match the model's {len(det.signal_names_)} signals")
-    return det, scaler, dict(payload.get("trained_on", {}))
+    checked = parse(ScalerFile, payload, source=str(path), error=ModelFileError)
+    stats = checked.scaler
+    if tuple(stats.signal_names) != det.signal_names_:
+        raise ModelFileError(f"{path}: field 'scaler.signal_names': does not match the model's {len(det.signal_names_)} signals")
+    scaler = Scaler(mean=np.asarray(stats.mean, dtype=np.float64), std=np.asarray(stats.std, dtype=np.float64),
+                    signal_names=tuple(stats.signal_names))
+    return det, scaler, dict(payload.get("trained_on") or {})
 
 
 def restandardise(episodes: Episodes, current: Scaler, target: Scaler) -> Episodes:

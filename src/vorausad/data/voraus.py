@@ -5,6 +5,13 @@ longest training cycle (test cycles longer than that are truncated) and carry a 
 frequency divider keeps every k-th row of each cycle, counted from the cycle's start. Signals
 are standardised with statistics of the (selected) training rows only.
 
+Refused with a ``DataError`` naming the column, cycle or row (the reference loader accepts them
+and computes on): duplicate column names, a time column that is not finite or goes backwards
+within a cycle (swapped or reversed rows would also give a wrong sample rate), cycles whose
+sample rates differ by more than 5 %, and an ``anomaly`` flag that contradicts the category
+(anomalous in NORMAL, or normal in an anomaly category: such a cycle would make a "Normal" row
+in the results table or count an anomaly as a normal).
+
 Differences from the reference loader, on purpose: longer test cycles are truncated (batching
 works), padding is masked (it never counts in a loss or score), the divider is applied per cycle
 (not on the global row index), and no pandas DataFrame of float64 copies is built: the signal
@@ -18,11 +25,22 @@ import os
 from pathlib import Path
 
 import numpy as np
+import pyarrow as pa
 
 from vorausad import schema
-from vorausad.data._assemble import NanPolicy, build_dataset, check_numeric, estimate_hz, find_cycles
+from vorausad.data._assemble import (
+    NanPolicy,
+    build_dataset,
+    check_label_agreement,
+    check_load_options,
+    check_numeric,
+    check_time_order,
+    check_uniform_rate,
+    estimate_hz,
+    find_cycles,
+)
 from vorausad.data.episodes import Dataset
-from vorausad.data.files import open_parquet, require_columns
+from vorausad.data.files import check_unique_columns, open_parquet, require_columns
 from vorausad.data.signals import SignalSpec, resolve_signals
 from vorausad.errors import DataError
 
@@ -61,10 +79,13 @@ def load_voraus(
     Returns:
         ``Dataset`` with ``train`` / ``test`` ``Episodes``: x (N, T, S) float32, mask (N, T).
     """
+    check_load_options(signals=signals, frequency_divider=frequency_divider, train_fraction=train_fraction, seed=seed,
+                       nan_policy=nan_policy, min_rows=min_rows, with_events=with_events)
     pf = open_parquet(path)
     source = str(path)
     arrow_schema = pf.schema_arrow
     names = list(arrow_schema.names)
+    check_unique_columns(names, source=source)
     require_columns(names, _LABEL_COLUMNS + ["time"], source=source)
     available = [s for s in schema.MACHINE_SIGNALS if s in names]
     if not available:
@@ -72,12 +93,23 @@ def load_voraus(
     chosen = resolve_signals(signals, available, source=source)
     check_numeric(arrow_schema, chosen, source=source)
 
-    meta = pf.read(columns=_LABEL_COLUMNS + ["time"])
+    try:
+        meta = pf.read(columns=_LABEL_COLUMNS + ["time"])
+    except (pa.ArrowException, OSError) as exc:
+        raise DataError(f"{source} is damaged: its label columns cannot be read ({str(exc).splitlines()[0]})") from None
     sample = meta.column("sample").to_numpy(zero_copy_only=False)
     labels = {c: meta.column(c).to_numpy(zero_copy_only=False) for c in ("anomaly", "category", "setting")}
     cycles = find_cycles(sample, labels, source=source, min_rows=min_rows)
-    hz = estimate_hz(meta.column("time").to_numpy(zero_copy_only=False), cycles)
-    del meta, sample, labels
+    time = meta.column("time").to_numpy(zero_copy_only=False).astype(np.float64, copy=False)
+    if not np.isfinite(time).all():
+        row = int(np.flatnonzero(~np.isfinite(time))[0])
+        raise DataError(f"{source}: the time column holds {time[row]} (row {row})")
+    check_time_order(time, cycles, source)
+    check_uniform_rate(time, cycles, source)
+    hz = estimate_hz(time, cycles)
+    check_label_agreement(cycles.labels["category"], cycles.labels["anomaly"].astype(bool), cycles.sample_id, source,
+                          normal_id=schema.NORMAL_CATEGORY, strict=True)
+    del meta, sample, labels, time
 
     setting = cycles.labels["setting"].astype(np.int64)
     is_train = setting == schema.TRAIN_SETTING
@@ -88,26 +120,30 @@ def load_voraus(
         onset, end = _read_events(arrow_schema.metadata or {}, cycles.sample_id, source)
 
     stat = Path(path).stat()
-    return build_dataset(
-        batches=pf.iter_batches(batch_size=_BATCH_ROWS, columns=list(chosen)),
-        cycles=cycles,
-        is_train=is_train,
-        anomaly=cycles.labels["anomaly"].astype(bool),
-        category=cycles.labels["category"].astype(np.int64),
-        variant=setting,
-        signal_names=chosen,
-        hz=hz,
-        divider=frequency_divider,
-        train_fraction=train_fraction,
-        seed=seed,
-        nan_policy=nan_policy,
-        source=source,
-        category_names=dict(schema.CATEGORIES),
-        onset=onset,
-        end=end,
-        info={"path": str(Path(path).resolve()), "format": "voraus", "bytes": stat.st_size, "mtime": stat.st_mtime,
-              "signals": signals if isinstance(signals, str) or signals is None else list(signals), "file_hz": hz},
-    )
+    info = {"path": str(Path(path).resolve()), "format": "voraus", "bytes": stat.st_size, "mtime": stat.st_mtime,
+            "signals": signals if isinstance(signals, str) or signals is None else list(signals), "file_hz": hz}
+    try:
+        return build_dataset(
+            batches=pf.iter_batches(batch_size=_BATCH_ROWS, columns=list(chosen)),
+            cycles=cycles,
+            is_train=is_train,
+            anomaly=cycles.labels["anomaly"].astype(bool),
+            category=cycles.labels["category"].astype(np.int64),
+            variant=setting,
+            signal_names=chosen,
+            hz=hz,
+            divider=frequency_divider,
+            train_fraction=train_fraction,
+            seed=seed,
+            nan_policy=nan_policy,
+            source=source,
+            category_names=dict(schema.CATEGORIES),
+            onset=onset,
+            end=end,
+            info=info,
+        )
+    except (pa.ArrowException, OSError) as exc:  # a damaged data page (parquet has no checksums), found while streaming
+        raise DataError(f"{source} is damaged: its signal columns cannot be read ({str(exc).splitlines()[0]})") from None
 
 
 def _read_events(metadata: dict[bytes, bytes], sample_id: np.ndarray, source: str) -> tuple[np.ndarray, np.ndarray]:
