@@ -125,6 +125,8 @@ def test_non_numeric_params_are_config_errors(name: str) -> None:
         ("pca", {"n_components": 1.0}, "pca: n_components must be an integer >= 1 or a finite number > 0 and < 1, got 1.0"),
         ("mvt-flow", {"kernels": (13, 1)}, "mvt-flow: kernels must be a list of 3 integers >= 1, got (13, 1)"),
         ("mvt-flow", {"device": "gpu"}, "mvt-flow: device must be auto, cpu, cuda, cuda:N or mps, got 'gpu'"),
+        ("mvt-flow", {"seed": -1}, "mvt-flow: seed must be an integer >= 0 and <= 4294967295, got -1"),
+        ("cae", {"seed": 2**32}, "cae: seed must be an integer >= 0 and <= 4294967295, got 4294967296"),
     ],
 )
 def test_bad_params_are_refused_when_the_detector_is_made(name: str, params: dict[str, Any], message: str) -> None:

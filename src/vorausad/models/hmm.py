@@ -83,7 +83,7 @@ import numpy as np
 from vorausad.data.episodes import Episodes
 from vorausad.errors import ConfigError, DataError, TrainingError
 from vorausad.models.base import Detector
-from vorausad.models.params import AnyOf, Choice, Float, Int, IntTuple, Preset, Spec
+from vorausad.models.params import SEED, AnyOf, Choice, Float, Int, IntTuple, Preset, Spec
 
 _COVARIANCE_TYPES = ("diag", "spherical")
 _HELLINGER = ("per_signal", "joint")
@@ -163,7 +163,7 @@ class HMMDetector(Detector):
         "min_covar": Float(gt=0), "window": Int(low=1), "stride": Int(low=1), "shrinkage": Float(ge=0),
         "hellinger": Choice(_HELLINGER), "max_fit_cycles": Int(low=1, optional=True),
         "calibration_cycles": Int(low=0), "signal_reduce": Choice(_REDUCE), "window_reduce": Choice(_REDUCE),
-        "seed": Int(),
+        "seed": SEED,
     }
 
     # hyperparameters (set and checked by ``_init_params`` from the table above)

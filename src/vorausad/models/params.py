@@ -33,11 +33,14 @@ def _is_int(value: Any) -> bool:
 
 
 def _describe_range(low: float | None, high: float | None, low_open: bool, high_open: bool) -> str:
+    def num(v: float) -> str:
+        return str(v) if isinstance(v, int) else f"{v:g}"
+
     parts = []
     if low is not None:
-        parts.append(f"{'>' if low_open else '>='} {low:g}")
+        parts.append(f"{'>' if low_open else '>='} {num(low)}")
     if high is not None:
-        parts.append(f"{'<' if high_open else '<='} {high:g}")
+        parts.append(f"{'<' if high_open else '<='} {num(high)}")
     return " and ".join(parts)
 
 
@@ -261,3 +264,8 @@ class AnyOf(Spec):
 
     def what(self) -> str:
         return " or ".join(spec.what() for spec in self.specs)
+
+
+#: A random seed: 0 .. 2**32 - 1 (what numpy's legacy seeding, hmmlearn and ``vorausad train
+#: --seed`` take; torch would take more).
+SEED = Int(low=0, high=2**32 - 1)

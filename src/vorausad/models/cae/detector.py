@@ -29,7 +29,7 @@ import torch
 from vorausad.models._engine import TorchDetector
 from vorausad.models.base import SCORE_REDUCTIONS
 from vorausad.models.cae.network import ConvAutoencoder
-from vorausad.models.params import Choice, Device, Float, Int, Preset, Spec, check_odd
+from vorausad.models.params import SEED, Choice, Device, Float, Int, Preset, Spec, check_odd
 
 
 class CAEDetector(TorchDetector[ConvAutoencoder]):
@@ -71,7 +71,7 @@ class CAEDetector(TorchDetector[ConvAutoencoder]):
         "hidden_channels": Int(low=1), "latent_channels": Int(low=1), "n_layers": Int(low=1),
         "kernel_size": check_odd(Int(low=1)), "epochs": Int(low=1), "lr": Float(gt=0),
         "lr_decay_epoch": Int(low=0, optional=True), "lr_decay": Float(gt=0), "batch_size": Int(low=1),
-        "seed": Int(), "score_reduce": Choice(SCORE_REDUCTIONS), "precision": Choice(("fp32", "bf16", "auto")),
+        "seed": SEED, "score_reduce": Choice(SCORE_REDUCTIONS), "precision": Choice(("fp32", "bf16", "auto")),
         "device": Device(),
     }
 

@@ -76,7 +76,7 @@ from vorausad.models._engine import ProgressFn, TorchDetector
 from vorausad.models._torch import deterministic_cpu
 from vorausad.models.base import SCORE_REDUCTIONS
 from vorausad.models.ganf.network import GANFNet
-from vorausad.models.params import Choice, Device, Float, Int, Preset, Spec
+from vorausad.models.params import SEED, Choice, Device, Float, Int, Preset, Spec
 
 # ``progress(done_epochs, planned_epochs, {"loss": mean NLL, "h": h(A)})`` after every epoch;
 # ``planned_epochs`` = max_outer × epochs_per_solve + final_epochs, raised when ``rho`` grows.
@@ -127,7 +127,7 @@ class GANFDetector(TorchDetector[GANFNet]):
         "clamp": Float(gt=0), "lr": Float(gt=0), "weight_decay": Float(ge=0), "batch_size": Int(low=1),
         "max_outer": Int(low=0), "epochs_per_solve": Int(low=1), "final_epochs": Int(low=0),
         "rho_init": Float(gt=0), "alpha_init": Float(), "rho_max": Float(gt=0), "h_tol": Float(ge=0),
-        "progress_rate": Float(gt=0, le=1), "grad_clip": Float(ge=0), "seed": Int(),
+        "progress_rate": Float(gt=0, le=1), "grad_clip": Float(ge=0), "seed": SEED,
         "score_reduce": Choice(SCORE_REDUCTIONS), "precision": Choice(("fp32", "bf16", "auto")), "device": Device(),
     }
 

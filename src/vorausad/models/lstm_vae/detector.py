@@ -30,7 +30,7 @@ import torch
 from vorausad.models._engine import TorchDetector
 from vorausad.models.base import SCORE_REDUCTIONS
 from vorausad.models.lstm_vae.network import LSTMVAE
-from vorausad.models.params import Choice, Device, Float, Int, Preset, Spec
+from vorausad.models.params import SEED, Choice, Device, Float, Int, Preset, Spec
 
 
 class LSTMVAEDetector(TorchDetector[LSTMVAE]):
@@ -63,7 +63,7 @@ class LSTMVAEDetector(TorchDetector[LSTMVAE]):
     }
     hyperparameters: ClassVar[dict[str, Spec]] = {
         "hidden_size": Int(low=1), "latent_size": Int(low=1), "n_layers": Int(low=1), "std_floor": Float(gt=0),
-        "epochs": Int(low=1), "lr": Float(gt=0), "batch_size": Int(low=1), "seed": Int(),
+        "epochs": Int(low=1), "lr": Float(gt=0), "batch_size": Int(low=1), "seed": SEED,
         "score_reduce": Choice(SCORE_REDUCTIONS), "precision": Choice(("fp32", "bf16", "auto")), "device": Device(),
     }
 

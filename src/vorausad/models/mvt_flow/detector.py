@@ -36,7 +36,7 @@ from vorausad.errors import DataError
 from vorausad.models._engine import TorchDetector
 from vorausad.models.base import SCORE_REDUCTIONS
 from vorausad.models.mvt_flow.network import MVTFlow
-from vorausad.models.params import Choice, Device, Float, Int, IntTuple, Preset, Spec
+from vorausad.models.params import SEED, Choice, Device, Float, Int, IntTuple, Preset, Spec
 
 _PRECISIONS = ("fp32", "bf16", "auto")
 _CONVS = ("direct", "fft")
@@ -114,7 +114,7 @@ class MVTFlowDetector(TorchDetector[MVTFlow]):
         "n_blocks": Int(low=1), "scale": Int(low=1), "kernels": IntTuple(low=1, length=3),
         "dilations": IntTuple(low=1, length=3), "n_hidden_layers": Int(low=0), "clamp": Float(gt=0),
         "epochs": Int(low=1), "batch_size": Int(low=1), "lr": Float(gt=0), "lr_decay": Float(gt=0),
-        "decay_epochs": IntTuple(low=0), "seed": Int(), "validation_fraction": Float(ge=0, lt=1),
+        "decay_epochs": IntTuple(low=0), "seed": SEED, "validation_fraction": Float(ge=0, lt=1),
         "patience": Int(low=1, optional=True), "precision": Choice(_PRECISIONS), "conv": Choice(_CONVS),
         "score_reduce": Choice(SCORE_REDUCTIONS), "score_window_s": Float(gt=0), "device": Device(),
     }
