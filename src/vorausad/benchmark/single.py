@@ -14,8 +14,6 @@ from __future__ import annotations
 import csv
 import json
 import os
-import types
-import typing
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -30,6 +28,8 @@ from vorausad.evaluate.auroc import CategoryAUROC, per_category_auroc
 from vorausad.models.base import Detector
 
 SCALER_FILE = "scaler.json"
+#: Largest seed every detector takes (numpy's legacy RandomState, used by hmmlearn, takes 32 bits).
+MAX_SEED = 2**32 - 1
 SCORE_COLUMNS = ("sample", "split", "anomaly", "category", "category_name", "score")
 
 
@@ -39,31 +39,63 @@ def build_detector(method: str, *, preset: str = "paper", params: dict[str, Any]
 
     cls, kwargs, divider = method_plan(method, preset)
     kwargs.update(params or {})
-    divider = int(kwargs.pop("frequency_divider", divider))
+    if "frequency_divider" in kwargs:  # the data rate, a field of the preset; may be changed with --param too
+        value = kwargs.pop("frequency_divider")
+        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            raise ConfigError(f"{method}: frequency_divider must be an integer >= 1, got {value!r}")
+        divider = value
     unknown = sorted(set(kwargs) - set(cls.param_names()))
     if unknown:
         raise ConfigError(f"{method}: unknown parameter(s) {', '.join(unknown)} (known: {', '.join(cls.param_names())})")
-    _check_numbers(method, cls, kwargs)
-    try:
+    check_seed(method, kwargs.get("seed"))
+    try:  # every value is checked and converted by the detector's hyperparameter table
         return cls(**kwargs), divider
     except (TypeError, ValueError) as exc:
         raise ConfigError(f"{method}: {exc}") from None
 
 
-def _check_numbers(method: str, cls: type[Detector], kwargs: dict[str, Any]) -> None:
-    """``ConfigError`` for a non-number given to a numeric hyperparameter (``int``/``float``, maybe ``None``)."""
-    hints = typing.get_type_hints(cls.__init__)
-    for key, value in kwargs.items():
-        hint = hints.get(key)
-        is_union = typing.get_origin(hint) in (typing.Union, types.UnionType)
-        allowed = set(typing.get_args(hint)) if is_union else {hint}
-        if not allowed & {int, float} or allowed - {int, float, type(None)}:
-            continue  # not a purely numeric parameter
-        if value is None and type(None) in allowed:
-            continue
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            what = "a number or null" if type(None) in allowed else "a number"
-            raise ConfigError(f"{method}: {key} must be {what}, got {value!r}")
+def check_seed(method: str, seed: Any) -> None:
+    """``ConfigError`` unless ``seed`` is None or an integer from 0 to ``MAX_SEED``.
+
+    The hyperparameter tables take any integer as a seed, but torch refuses seeds beyond 64 bits
+    and hmmlearn's numpy ``RandomState`` negative ones or beyond 32 bits, deep inside ``fit``;
+    one range for every method keeps seeds portable between them.
+    """
+    if seed is None:
+        return
+    if isinstance(seed, float) and seed.is_integer():
+        seed = int(seed)
+    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed <= MAX_SEED:
+        raise ConfigError(f"{method}: seed must be an integer from 0 to {MAX_SEED}, got {seed!r}")
+
+
+def device_params(cls: type[Detector], device: str | None, *, strict: bool = True) -> dict[str, Any]:
+    """``{"device": ...}`` for a detector class with a ``device`` parameter (``--device``).
+
+    The device is checked here, before any data is loaded or a model trained: an unknown name or
+    a device this machine lacks is a ``ConfigError``. Detectors without a device parameter run on
+    the CPU; asking one of them for another device is an error when ``strict`` (``train``), and
+    ignored otherwise (``benchmark`` runs the torch methods on the device, the others on the CPU).
+    """
+    if device is None:
+        return {}
+    from vorausad.models._torch import resolve_device
+    from vorausad.models.params import Device
+
+    name = Device()("--device", "the value", device)
+    resolve_device(name)
+    if "device" in cls.param_names():
+        return {"device": name}
+    if strict and name not in ("auto", "cpu"):
+        raise ConfigError(f"{cls.name} runs on the CPU only; --device {device} applies to mvt-flow, cae, lstm-vae and ganf")
+    return {}
+
+
+def set_device(detector: Detector, device: str | None) -> Detector:
+    """``detector`` set to run on ``device`` (for scoring a loaded model elsewhere than it was trained)."""
+    for key, value in device_params(type(detector), device).items():
+        setattr(detector, key, value)
+    return detector
 
 
 def save_model(detector: Detector, folder: str | os.PathLike[str], scaler: Scaler, info: dict[str, Any] | None = None) -> Path:
@@ -73,19 +105,30 @@ def save_model(detector: Detector, folder: str | os.PathLike[str], scaler: Scale
 
 
 def load_model(folder: str | os.PathLike[str]) -> tuple[Detector, Scaler | None, dict[str, Any]]:
-    """(detector, scaler or None when the folder has none, training info)."""
+    """(detector, scaler or None when the folder has none, training info).
+
+    ``scaler.json`` is read through ``formats.ScalerFile`` (finite means, stds > 0, one value
+    per signal, ``frequency_divider`` an integer >= 1) and must describe the model's signals.
+    """
+    from vorausad.formats import ScalerFile, parse
+
     det = Detector.load(folder)
     path = Path(folder) / SCALER_FILE
     if not path.is_file():
         return det, None, {}
     try:
-        payload = json.loads(path.read_text())
-        scaler = Scaler.from_json(payload["scaler"])
-    except (json.JSONDecodeError, UnicodeDecodeError, KeyError, TypeError, ValueError) as exc:
+        payload = json.loads(path.read_bytes().decode("utf-8"))
+    except OSError as exc:
+        raise ModelFileError(f"cannot read {path}: {exc.strerror or exc}") from None
+    except (json.JSONDecodeError, UnicodeDecodeError, RecursionError) as exc:
         raise ModelFileError(f"{path} is corrupt: {exc}") from None
-    if scaler.signal_names != det.signal_names_ or scaler.mean.shape != (len(det.signal_names_),):
-        raise ModelFileError(f"{path} does not match the model's {len(det.signal_names_)} signals")
-    return det, scaler, dict(payload.get("trained_on", {}))
+    checked = parse(ScalerFile, payload, source=str(path), error=ModelFileError)
+    stats = checked.scaler
+    if tuple(stats.signal_names) != det.signal_names_:
+        raise ModelFileError(f"{path}: field 'scaler.signal_names': does not match the model's {len(det.signal_names_)} signals")
+    scaler = Scaler(mean=np.asarray(stats.mean, dtype=np.float64), std=np.asarray(stats.std, dtype=np.float64),
+                    signal_names=tuple(stats.signal_names))
+    return det, scaler, dict(payload.get("trained_on") or {})
 
 
 def update_scaler(folder: str | os.PathLike[str], scaler: Scaler) -> Path:

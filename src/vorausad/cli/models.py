@@ -10,12 +10,16 @@ from typing import Any
 import click
 from rich.table import Table
 
-from vorausad.cli._common import FORMAT_CHOICE, console, err_console, progress, read_results, user_errors
+from vorausad.cli._common import FORMAT_CHOICE, FiniteFloatRange, console, err_console, progress, read_results, user_errors
 from vorausad.errors import ConfigError, DataError
 
 PRESET_CHOICE = click.Choice(["quick", "paper"])
 FORMAT_OPTION = click.option("--format", "fmt", type=FORMAT_CHOICE, default="auto", show_default=True, help="Layout of --data.")
 THREADS_OPTION = click.option("--threads", type=click.IntRange(min=1), default=None, help="torch CPU threads.")
+DEVICE_OPTION = click.option(
+    "--device", default=None,
+    help="auto, cpu, cuda, cuda:N or mps for the torch detectors (default: each model's own, auto = a GPU if there is one).",
+)
 SIGNALS_OPTION = click.option("--signals", default=None, help="Signal group or names (default: all machine signals).")
 
 
@@ -65,6 +69,13 @@ def _loader(data: str | None, fmt: str, signals: str | None, scale: float, seed:
         path = Path(data)
         info["simulated"] = False
     info["path"] = str(path)
+    # what the data is, for --resume: its content (not its name) and how it is read
+    from vorausad.data.files import file_fingerprint
+    from vorausad.data.summary import detect_format
+
+    info["fingerprint"] = file_fingerprint(path)
+    info["format"] = detect_format(path) if fmt == "auto" else fmt
+    info["signals"] = signals
     options: dict[str, Any] = {}
     if signals is not None:
         options["signals"] = signals
@@ -77,14 +88,34 @@ def _loader(data: str | None, fmt: str, signals: str | None, scale: float, seed:
 
 
 def _simulate(default_dataset: Any, scale: float, seed: int) -> Path:
-    """Generate the simulated default dataset with a progress bar over cycles."""
-    with progress() as bar:
-        task = bar.add_task(f"simulated dataset (scale {scale:g}): cycles", total=None)
+    """Generate the simulated default dataset with a progress bar over cycles.
 
-        def on_cycle(done: int, total: int) -> None:
-            bar.update(task, completed=done, total=total)
+    One process at a time generates a cache file (``output_lock``); the temp file of a
+    generation that was killed is removed first.
+    """
+    from vorausad._io import FolderLock, output_lock, remove_stale_temps
 
-        return Path(default_dataset(scale=scale, hz=100, seed=seed, progress=on_cycle))
+    lock: FolderLock | None = None
+    try:
+        from vorausad.simulate import default_path
+
+        target = default_path(scale=scale, hz=100, seed=seed)
+    except ImportError:  # a simulator without a cache layout (tests replace it): nothing to lock
+        target = None
+    if target is not None:
+        lock = output_lock(target, what="vorausad generation of the simulated dataset")
+        remove_stale_temps(target)
+    try:
+        with progress() as bar:
+            task = bar.add_task(f"simulated dataset (scale {scale:g}): cycles", total=None)
+
+            def on_cycle(done: int, total: int) -> None:
+                bar.update(task, completed=done, total=total)
+
+            return Path(default_dataset(scale=scale, hz=100, seed=seed, progress=on_cycle))
+    finally:
+        if lock is not None:
+            lock.release()
 
 
 class _RichProgress:
@@ -137,35 +168,105 @@ def _print_results(results: Any, title: str) -> None:
         console.print(line)
 
 
+#: How the data is read, which a resumed run must share with the saved one (results.json ``data``
+#: key -> what it is called in the refusal).
+_DATA_READING = {"format": "data format", "signals": "--signals"}
+
+
+def check_same_data(previous: dict[str, Any], current: dict[str, Any], folder: Path) -> None:
+    """``ConfigError`` naming the first thing about the data that differs from the run saved in ``folder``.
+
+    The data is identified by its content (``data.files.file_fingerprint``), not by its name:
+    the same bytes under another path (a copy, the simulated file passed with ``--data``) are
+    the same data, another file at the same path is not. How it is read (format, ``--signals``)
+    must be the same too. A folder written before fingerprints were recorded is checked by its
+    path, as before, with a warning that its content cannot be checked.
+    """
+    was, now = previous.get("fingerprint"), current.get("fingerprint")
+    if isinstance(was, dict) and isinstance(now, dict):
+        if (was.get("bytes"), was.get("blake2b")) != (now.get("bytes"), now.get("blake2b")):
+            raise ConfigError(
+                f"cannot resume {folder}: the content of the data file differs from the saved run's "
+                f"({was.get('bytes')} bytes, digest {str(was.get('blake2b'))[:12]} then; {now.get('bytes')} bytes, "
+                f"digest {str(now.get('blake2b'))[:12]} now): the file was changed or replaced; start a new --out"
+            )
+    else:
+        click.echo(f"warning: {folder}/results.json records no fingerprint of its data (an older vorausad wrote it); "
+                   "only its path is checked", err=True)
+        if previous.get("path") not in (None, current.get("path")):
+            raise ConfigError(f"cannot resume: {folder} was run on {previous.get('path')}, not {current.get('path')}")
+    for key, label in _DATA_READING.items():
+        if key in previous and previous.get(key) != current.get(key):
+            raise ConfigError(f"cannot resume {folder}: {label} was {previous.get(key)!r}, now {current.get(key)!r}")
+
+
 def _run_benchmark(data: str | None, fmt: str, methods: str, seeds: int | None, preset: str, out: str | None,
                    threads: int | None, scale: float | None, signals: str | None, sim_seed: int,
-                   resume: bool = False, rerun: str | None = None) -> None:
-    from vorausad.benchmark import SIMULATED_SCALE, resolve_methods, run_benchmark
+                   resume: bool = False, rerun: str | None = None, device: str | None = None) -> None:
+    """``vorausad benchmark``: checks, the folder lock, then the runs (saved after each)."""
+    from vorausad._io import FolderLock, check_writable
+    from vorausad.benchmark.single import device_params
+    from vorausad.models.registry import get_detector_class
 
-    _set_threads(threads)
+    names = resolve_methods_checked(methods)
+    overrides = {n: device_params(get_detector_class(n), device, strict=False) for n in names}
+    started = time.strftime("%Y%m%d-%H%M%S")
+    folder = Path(out) if out else Path("results") / f"{preset}-{started}"
+    if rerun is not None and not resume:
+        raise ConfigError("--rerun works with --resume: it redoes methods of a saved run")
+    if resume and out is None:
+        raise ConfigError("--resume needs --out, the folder of the run to continue")
+    check_writable(folder, kind="folder")  # before any loading or training
+    existed = folder.exists()
+    lock = FolderLock(folder, what="vorausad benchmark").acquire()
+    try:
+        _benchmark_locked(data, fmt, names, seeds, preset, folder, threads, scale, signals, sim_seed, resume, rerun, overrides)
+    finally:
+        lock.release()
+        if not existed:
+            try:
+                folder.rmdir()  # only when empty: a failed fresh run leaves no folder behind
+            except OSError:
+                pass
+
+
+def resolve_methods_checked(methods: str) -> list[str]:
+    """``resolve_methods``, refusing an empty result."""
+    from vorausad.benchmark import resolve_methods
+
     names = resolve_methods(methods)
     if not names:
         raise ConfigError("no detector is available")
-    started = time.strftime("%Y%m%d-%H%M%S")
-    folder = Path(out) if out else Path("results") / f"{preset}-{started}"
+    return names
+
+
+def _benchmark_locked(data: str | None, fmt: str, names: list[str], seeds: int | None, preset: str, folder: Path,
+                      threads: int | None, scale: float | None, signals: str | None, sim_seed: int,
+                      resume: bool, rerun: str | None, overrides: dict[str, dict[str, Any]]) -> None:
+    from vorausad.benchmark import SIMULATED_SCALE, resolve_methods, run_benchmark
+
+    _set_threads(threads)
     previous = None
     checkpoints = folder / "checkpoints"
     if not resume and any(checkpoints.glob("*.pt")):
         raise ConfigError(f"{checkpoints} holds the training state of an unfinished run: continue it with --resume, or delete the folder")
-    if rerun is not None and not resume:
-        raise ConfigError("--rerun works with --resume: it redoes methods of a saved run")
     again = resolve_methods(rerun) if rerun is not None else None
+    stray = sorted(set(again or []) - set(names))
+    if stray:
+        raise ConfigError(f"--rerun names {', '.join(stray)}, which is not among the methods of this run (--methods)")
+    saved = folder / "results.json"
     if resume:
-        if out is None:
-            raise ConfigError("--resume needs --out, the folder of the run to continue")
-        previous = read_results(folder / "results.json") if (folder / "results.json").is_file() else None
+        previous = read_results(saved) if saved.is_file() else None
+    elif saved.is_file():
+        raise ConfigError(f"{folder} holds the results of an earlier benchmark: continue it with --resume "
+                          "(--rerun METHODS redoes some), or choose another --out; nothing was overwritten")
     load, info = _loader(data, fmt, signals, SIMULATED_SCALE[preset] if scale is None else scale, sim_seed)
-    if previous is not None and previous.data.get("path") not in (None, info.get("path")):
-        raise ConfigError(f"cannot resume: {folder} was run on {previous.data.get('path')}, not {info.get('path')}")
+    if previous is not None:
+        check_same_data(previous.data, info, folder)
     with progress() as bar:
         outcome = run_benchmark(load, names, preset=preset, n_seeds=seeds, progress=_RichProgress(bar), data_info=info,  # type: ignore[arg-type]
                                 resume=previous, on_record=lambda res: res.save(folder), checkpoint_dir=checkpoints,
-                                rerun=again)
+                                rerun=again, overrides=overrides)
     if checkpoints.is_dir() and not any(checkpoints.iterdir()):
         checkpoints.rmdir()
     results = outcome.results
@@ -173,9 +274,9 @@ def _run_benchmark(data: str | None, fmt: str, methods: str, seeds: int | None, 
         _print_results(results, f"AUROC % per category ({preset} preset)")
         paths = results.save(folder)
         console.print(f"wrote {', '.join(str(p) for p in paths.values())}")
-    for f in outcome.failures:
-        click.echo(f"error: {f.method}{'' if f.seed is None else f' seed {f.seed}'}: {f.error}", err=True)
-    if outcome.failures:
+    if outcome.failures:  # each was shown as it happened; one error line sums them up
+        parts = [f"{f.method}{'' if f.seed is None else f' seed {f.seed}'}: {f.error}" for f in outcome.failures]
+        click.echo(f"error: {len(parts)} run(s) failed: {'; '.join(' '.join(p.split()) for p in parts)}", err=True)
         raise SystemExit(2)
 
 
@@ -186,10 +287,10 @@ _benchmark_options = [
     click.option("--seeds", type=click.IntRange(min=1), default=None, help="Runs per seeded method (default: quick 1, paper 9)."),
     click.option("--out", type=click.Path(file_okay=False), default=None, help="Results folder (default results/<preset>-<time>)."),
     THREADS_OPTION,
-    click.option("--scale", type=click.FloatRange(min=0.0, min_open=True), default=None,
-                 help="Scale of the simulated dataset (default: quick 0.1, paper 1.0)."),
+    click.option("--scale", type=FiniteFloatRange(min=0.0, min_open=True, max=100.0), default=None,
+                 help="Scale of the simulated dataset (default: quick 0.1, paper 1.0; at most 100)."),
     SIGNALS_OPTION,
-    click.option("--sim-seed", type=int, default=0, show_default=True, help="Seed of the simulated dataset."),
+    click.option("--sim-seed", type=click.IntRange(min=0), default=0, show_default=True, help="Seed of the simulated dataset."),
 ]
 
 
@@ -210,17 +311,18 @@ def _with_options(options: list[Any]) -> Any:
               help="Continue the run saved in --out: keep its finished runs, do only the missing ones.")
 @click.option("--rerun", default=None, metavar="METHODS",
               help="With --resume: drop the saved runs of these methods (comma-separated) and do them again.")
+@DEVICE_OPTION
 @user_errors
 def benchmark(data: str | None, fmt: str, methods: str, seeds: int | None, out: str | None, threads: int | None,
               scale: float | None, signals: str | None, sim_seed: int, preset: str, resume: bool,
-              rerun: str | None) -> None:
+              rerun: str | None, device: str | None) -> None:
     """Train and evaluate methods x seeds; print the paper-style AUROC table and write CSV/JSON/Markdown.
 
     Results are saved after every finished run, and MVT-Flow / CAE / LSTM-VAE / GANF save their training
     state after every epoch (OUT/checkpoints), so a long benchmark can be stopped at any time and
     continued with --resume, mid-training included.
     """
-    _run_benchmark(data, fmt, methods, seeds, preset, out, threads, scale, signals, sim_seed, resume, rerun)
+    _run_benchmark(data, fmt, methods, seeds, preset, out, threads, scale, signals, sim_seed, resume, rerun, device)
 
 
 @click.command("demo")
@@ -238,25 +340,32 @@ def demo(methods: str, out: str | None) -> None:
 @click.option("--out", required=True, type=click.Path(file_okay=False), help="Model folder to write.")
 @click.option("--preset", type=PRESET_CHOICE, default="paper", show_default=True, help="Hyperparameter preset.")
 @click.option("--param", "params", multiple=True, help="Override a hyperparameter: KEY=VALUE (JSON value); repeatable.")
-@click.option("--seed", type=int, default=None, help="Seed (seeded methods).")
+@click.option("--seed", type=click.IntRange(0, 2**32 - 1), default=None, help="Seed (seeded methods), 0 to 2**32 - 1.")
 @FORMAT_OPTION
 @SIGNALS_OPTION
 @THREADS_OPTION
+@DEVICE_OPTION
 @click.option("--checkpoint", type=click.Path(dir_okay=False), default=None,
               help="Save the training state here after every epoch; run the same command again to continue "
                    "an interrupted training (mvt-flow, cae, lstm-vae, ganf).")
 @user_errors
 def train(data: str, method: str, out: str, preset: str, params: tuple[str, ...], seed: int | None, fmt: str,
-          signals: str | None, threads: int | None, checkpoint: str | None) -> None:
+          signals: str | None, threads: int | None, device: str | None, checkpoint: str | None) -> None:
     """Train METHOD on the normal training cycles of a file and save the model folder."""
-    from vorausad.benchmark.single import build_detector, save_model
+    from vorausad.benchmark.single import build_detector, device_params, save_model
     from vorausad.models.base import check_save_target
+    from vorausad.models.registry import get_detector_class
 
     check_save_target(out)  # before the training, not after it
+    if checkpoint is not None:
+        from vorausad._io import check_writable
+
+        check_writable(checkpoint)
     _set_threads(threads)
     overrides = _parse_params(params)
     if seed is not None:
         overrides["seed"] = seed
+    overrides.update(device_params(get_detector_class(method), device))
     det, divider = build_detector(method, preset=preset, params=overrides)
     fit_kwargs: dict[str, Any] = {}
     if checkpoint is not None:
@@ -305,15 +414,19 @@ def _load_for_model(model: str, data: str, fmt: str, signals: str | None) -> tup
 @click.option("--out", required=True, type=click.Path(dir_okay=False), help="CSV of per-cycle scores.")
 @FORMAT_OPTION
 @THREADS_OPTION
+@DEVICE_OPTION
 @user_errors
-def score(model: str, data: str, out: str, fmt: str, threads: int | None) -> None:
+def score(model: str, data: str, out: str, fmt: str, threads: int | None, device: str | None) -> None:
     """Score every cycle of a file with a saved model; write sample, split, labels and score as CSV."""
     import numpy as np
 
-    from vorausad.benchmark.single import score_rows, write_scores
+    from vorausad._io import check_writable
+    from vorausad.benchmark.single import score_rows, set_device, write_scores
 
+    check_writable(out)  # before loading and scoring
     _set_threads(threads)
     det, ds = _load_for_model(model, data, fmt, None)
+    set_device(det, device)
     with console.status(f"scoring {len(ds.train) + len(ds.test)} cycles", spinner="dots"):
         rows = score_rows(det, ds)
     bad = [r for r in rows if not np.isfinite(r["score"])]

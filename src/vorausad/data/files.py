@@ -46,18 +46,66 @@ def open_parquet(path: str | os.PathLike[str]) -> pq.ParquetFile:
         # every row group while iter_batches streams, which for a full voraus-AD file holds the
         # whole compressed file in memory (1.8 GiB measured); without it the stream stays small.
         return pq.ParquetFile(str(path), pre_buffer=False)
-    except (pa.ArrowInvalid, OSError) as exc:
+    except (pa.ArrowException, OSError) as exc:
         raise DataError(f"{path} is not a readable parquet file: {str(exc).splitlines()[0]}") from None
 
 
+def check_utf8(path: str | os.PathLike[str]) -> None:
+    """``DataError`` naming the line and byte when the text file ``path`` is not UTF-8.
+
+    pyarrow reads CSVs as UTF-8 only; a file saved in latin-1 / cp1252 (a spreadsheet's
+    default on some systems) would otherwise fail deep inside with a decoding traceback, or be
+    read with mangled names. A gzip file is checked after decompression.
+    """
+    import codecs
+    import gzip
+
+    p = Path(path)
+    decoder = codecs.getincrementaldecoder("utf-8")()
+    offset, lines = 0, 0
+    opener = gzip.open if p.name.lower().endswith(".gz") else open
+    try:
+        with opener(p, "rb") as fh:
+            for block in iter(lambda: fh.read(2**20), b""):
+                try:
+                    decoder.decode(block)
+                except UnicodeDecodeError as exc:
+                    bad = offset + exc.start
+                    line = lines + block[: exc.start].count(b"\n") + 1
+                    raise DataError(
+                        f"{p} is not UTF-8 text (byte 0x{block[exc.start]:02x} at offset {bad}, line {line}); "
+                        "save it as UTF-8 (e.g. iconv -f latin1 -t utf-8)"
+                    ) from None
+                offset += len(block)
+                lines += block.count(b"\n")
+            decoder.decode(b"", final=True)
+    except UnicodeDecodeError:
+        raise DataError(f"{p} is not UTF-8 text (it ends inside a multi-byte character)") from None
+    except (OSError, EOFError) as exc:
+        raise DataError(f"cannot read {p}: {getattr(exc, 'strerror', None) or exc}") from None
+
+
 def read_csv(path: str | os.PathLike[str]) -> pa.Table:
-    """The whole CSV ``path`` as an arrow table (types inferred by pyarrow)."""
+    """The whole CSV ``path`` as an arrow table (types inferred by pyarrow); UTF-8 is checked first."""
     import pyarrow.csv as pacsv
 
+    check_utf8(path)
     try:
         return pacsv.read_csv(str(path))
-    except (pa.ArrowInvalid, OSError) as exc:
+    except (pa.ArrowException, OSError, UnicodeDecodeError) as exc:
         raise DataError(f"{path} is not a readable CSV file: {str(exc).splitlines()[0]}") from None
+
+
+def check_unique_columns(names: list[str], *, source: str) -> None:
+    """``DataError`` naming the columns that appear more than once (which one would be used is a guess)."""
+    seen: set[str] = set()
+    dup: list[str] = []
+    for n in names:
+        if n in seen and n not in dup:
+            dup.append(n)
+        seen.add(n)
+    if dup:
+        raise DataError(f"{source} has duplicate column name(s): {', '.join(repr(d) for d in dup[:5])}; every column needs its own name")
 
 
 def require_columns(names: list[str], required: list[str], *, source: str) -> None:
@@ -65,3 +113,48 @@ def require_columns(names: list[str], required: list[str], *, source: str) -> No
     missing = [c for c in required if c not in names]
     if missing:
         raise DataError(f"{source} lacks required column(s): {', '.join(missing)}")
+
+
+#: Files up to this size are hashed whole for ``file_fingerprint``.
+FULL_HASH_BYTES = 64 * 2**20
+_EDGE_BYTES = 2**20
+
+
+def file_fingerprint(path: str | os.PathLike[str]) -> dict[str, object]:
+    """A content fingerprint of a data file: its size and a BLAKE2b digest.
+
+    Small files (up to 64 MiB: CSVs of your own cell, test fixtures) are hashed whole. Larger
+    ones (the 1.8 GB voraus-AD file) are identified by their size, their first and last MiB
+    and, for parquet, the whole footer: the footer holds the schema, every row group's row
+    count, byte offsets and per-column min / max statistics and the key-value metadata, so a
+    rewrite with other data changes it even where the size stays the same, and reading it
+    costs milliseconds instead of seconds for a full hash. The modification time is left out
+    on purpose: a copied or touched file with the same content is the same data.
+    """
+    import hashlib
+
+    p = Path(path)
+    table_kind(p)  # a missing file, a folder or a foreign file: the loaders' own messages
+    try:
+        size = p.stat().st_size
+        h = hashlib.blake2b(digest_size=16)
+        with p.open("rb") as fh:
+            if size <= FULL_HASH_BYTES:
+                for block in iter(lambda: fh.read(4 * 2**20), b""):
+                    h.update(block)
+                method = "blake2b of the whole file"
+            else:
+                h.update(fh.read(_EDGE_BYTES))
+                fh.seek(size - _EDGE_BYTES)
+                tail = fh.read(_EDGE_BYTES)
+                h.update(tail)
+                method = "blake2b of the first and last MiB"
+                if tail[-4:] == b"PAR1":
+                    footer = int.from_bytes(tail[-8:-4], "little")
+                    if 0 < footer <= size - 12:
+                        fh.seek(size - 8 - footer)
+                        h.update(fh.read(footer))
+                        method += " and the parquet footer"
+    except OSError as exc:
+        raise DataError(f"cannot read {p}: {exc.strerror or exc}") from None
+    return {"bytes": size, "blake2b": h.hexdigest(), "method": method}

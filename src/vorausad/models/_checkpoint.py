@@ -73,22 +73,39 @@ class TrainingCheckpoint:
     def load(self) -> dict[str, Any] | None:
         """The saved state, or None when there is no checkpoint yet.
 
-        Raises ``ModelFileError`` for an unreadable file and ``ConfigError`` for a checkpoint
-        of another detector, other parameters or other training data.
+        Raises ``ModelFileError`` for an unreadable or inconsistent file and ``ConfigError``
+        for a checkpoint of another detector, other parameters or other training data. Nothing
+        in the file is trusted: its plain fields go through ``formats.CheckpointHeader``; the
+        network's (and, for MVT-Flow, the best epoch's) tensors must have the names, dtypes and
+        shapes of the network this detector builds from its parameters, the optimiser's
+        moments the shapes of its parameters, the random-generator states torch's byte
+        layout, and the epoch must agree with the loss history and lie within the planned
+        epochs (an ``epoch`` edited upwards would otherwise end the training early).
         """
+        from vorausad.formats import CheckpointHeader, parse
+        from vorausad.models._validate import check_checkpoint_state
+
         if not self.path.exists():
             return None
         try:
             state = torch.load(self.path, map_location="cpu", weights_only=True)
+        except OSError as exc:
+            raise ModelFileError(f"cannot read {self.path}: {exc.strerror or exc}") from None
         except Exception as exc:  # torch raises many kinds for a damaged / foreign file
             raise ModelFileError(f"{self.path}: not a readable training checkpoint ({type(exc).__name__}); delete it to start over") from None
         if not isinstance(state, dict) or state.get("format") != FORMAT:
             raise ModelFileError(f"{self.path}: not a vorausad training checkpoint")
-        if state.get("format_version") != FORMAT_VERSION:
+        if state.get("format_version") != FORMAT_VERSION or type(state.get("format_version")) is not int:
             raise ModelFileError(f"{self.path}: checkpoint format version {state.get('format_version')}, this vorausad reads {FORMAT_VERSION}")
-        saved = json.loads(state["key"])
+        source = f"{self.path} (training checkpoint; delete it to start over)"
+        parse(CheckpointHeader, state, source=source, error=ModelFileError)
+        try:
+            saved = json.loads(state["key"])
+        except (json.JSONDecodeError, TypeError, RecursionError):
+            raise ModelFileError(f"{source}: field 'key': not JSON") from None
         if saved != self.key:
             raise ConfigError(f"{self.path}: this checkpoint was written for {_difference(saved, self.key)}; delete it to start over")
+        check_checkpoint_state(state, self.key, source)
         self.prior_seconds = float(state.get("seconds", 0.0))
         self._since = time.perf_counter()
         return state

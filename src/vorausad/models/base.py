@@ -8,11 +8,15 @@ Conventions every detector follows (the benchmark runner, ``vorausad train`` and
 on them):
 
 - ``name``: the registry key (``models.registry``), also stored in the model file.
-- ``presets: ClassVar[dict[str, dict[str, Any]]]`` with the keys ``"quick"`` and ``"paper"``:
-  constructor kwargs. ``"paper"`` is the paper's setting and equals the constructor defaults
-  (usually ``{}``); ``"quick"`` is a small setting for laptops / CI. The reserved key
-  ``"frequency_divider"`` is not a constructor argument: the runner pops it and loads the data
-  at ``hz / divider`` (LSTM-VAE: 10, as in the paper).
+- ``hyperparameters: ClassVar[dict[str, params.Spec]]``: one spec per constructor argument;
+  the constructor hands its arguments to ``_init_params``, which checks and converts each once
+  (``ConfigError`` naming the parameter otherwise), so Python, presets, ``--param`` and saved
+  model files all go through the same table.
+- ``presets: ClassVar[dict[str, params.Preset]]`` with the keys ``"quick"`` and ``"paper"``:
+  constructor arguments plus the data rate (``frequency_divider``, LSTM-VAE: 10 as in the
+  paper). ``"paper"`` is the paper's setting and equals the constructor defaults; ``"quick"`` is
+  a small setting for laptops / CI. ``Detector.from_preset`` builds the detector of a preset,
+  the same one ``vorausad train`` and ``vorausad benchmark`` build.
 - Seeded detectors take ``seed: int``; the runner runs seeds ``default + i`` for i < n_seeds
   (MVT-Flow: 177, 178, ...). ``deterministic = True`` detectors (no seed) run once and report a
   standard deviation of 0.
@@ -52,7 +56,6 @@ import inspect
 import json
 import os
 import shutil
-import tempfile
 from abc import ABC, abstractmethod
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, ClassVar, TypeVar
@@ -61,6 +64,7 @@ import numpy as np
 
 from vorausad.data.episodes import Episodes
 from vorausad.errors import ConfigError, DataError, ModelFileError
+from vorausad.models.params import Preset, Spec, check_params
 
 if TYPE_CHECKING:
     from vorausad.models._checkpoint import TrainingCheckpoint
@@ -88,8 +92,10 @@ class Detector(ABC):
     deterministic: ClassVar[bool] = False
     #: True where ``fit`` takes ``checkpoint=PATH`` (resumable training, see the module docstring).
     supports_checkpoint: ClassVar[bool] = False
-    #: constructor kwargs per preset ("quick" / "paper"); see the module docstring.
-    presets: ClassVar[dict[str, dict[str, Any]]] = {"quick": {}, "paper": {}}
+    #: the presets ("quick" / "paper"); see the module docstring.
+    presets: ClassVar[dict[str, Preset]] = {"quick": Preset(), "paper": Preset()}
+    #: one spec per constructor argument (``params``); see the module docstring.
+    hyperparameters: ClassVar[dict[str, Spec]] = {}
 
     # Set by fit() through _remember_data().
     signal_names_: tuple[str, ...]
@@ -127,6 +133,23 @@ class Detector(ABC):
         params = inspect.signature(cls.__init__).parameters.values()
         return [p.name for p in params if p.name != "self" and p.kind in (p.KEYWORD_ONLY, p.POSITIONAL_OR_KEYWORD)]
 
+    def _init_params(self, values: dict[str, Any]) -> None:
+        """Check and convert the constructor's arguments (``locals()``) through ``hyperparameters`` and store them."""
+        names = self.param_names()
+        missing = sorted(set(names) - set(self.hyperparameters))
+        if missing:  # a programming error: every argument needs its spec
+            raise TypeError(f"{type(self).__name__}: no spec for {', '.join(missing)}")
+        checked = check_params(self.name, self.hyperparameters, {k: values[k] for k in names})
+        for key, value in checked.items():
+            setattr(self, key, value)
+
+    @classmethod
+    def from_preset(cls: type[D], preset: str = "paper", **params: Any) -> D:
+        """The detector of ``preset`` with ``params`` on top (``ConfigError`` for an unknown preset)."""
+        if preset not in cls.presets:
+            raise ConfigError(f"{cls.name} has no preset '{preset}' (choose {', '.join(cls.presets)})")
+        return cls(**{**cls.presets[preset].params, **params})
+
     def get_params(self) -> dict[str, Any]:
         """The constructor arguments of this detector (JSON-compatible)."""
         return {p: getattr(self, p) for p in self.param_names()}
@@ -163,7 +186,7 @@ class Detector(ABC):
 
         if path is None:
             return None
-        params = {k: v for k, v in self.get_params().items() if k not in SCORING_PARAMS}
+        params = {k: v for k, v in self.get_params().items() if k not in SCORING_PARAMS + RUNTIME_PARAMS}
         return TrainingCheckpoint(path, self.name, params, train)
 
     # -- fitted-data bookkeeping ----------------------------------------------------------------
@@ -219,9 +242,14 @@ class Detector(ABC):
         so they appear together with the model. An existing model folder at ``path`` is
         replaced; any other non-empty folder is refused (``ModelFileError``), never deleted.
         """
+        import fcntl
+
+        from safetensors import SafetensorError
         from safetensors.numpy import save_file
 
         from vorausad import __version__
+        from vorausad._io import locked_temp, remove_stale_temps
+        from vorausad.models._validate import json_default
 
         if not self.is_fitted:
             raise ModelFileError(f"{self.name}: cannot save a detector that is not fitted")
@@ -239,19 +267,33 @@ class Detector(ABC):
             "n_steps": self.n_steps_,
             "state": extra,
         }
-        tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", dir=target.parent))
+        # Saves into one parent folder take its flock around the cleanup of stray temp folders
+        # (of a save that was killed) and around the final swap: two processes (or threads)
+        # saving to one folder at once then each replace it whole, one after the other.
+        parent_fd = os.open(target.parent, os.O_RDONLY)
+        tmp_fd: int | None = None
+        tmp: Path | None = None
         try:
+            fcntl.flock(parent_fd, fcntl.LOCK_EX)
+            remove_stale_temps(target, folders=True)
+            tmp_fd, tmp = locked_temp(target.parent, f".{target.name}.", directory=True)
+            fcntl.flock(parent_fd, fcntl.LOCK_UN)
             umask = os.umask(0)
             os.umask(umask)
             tmp.chmod(0o777 & ~umask)  # the usual folder mode, not mkdtemp's 0700
-            save_file({k: np.ascontiguousarray(v) for k, v in arrays.items()}, str(tmp / _WEIGHTS_FILE))
-            (tmp / _CONFIG_FILE).write_text(json.dumps(meta, indent=2))
+            try:
+                save_file({k: np.ascontiguousarray(v) for k, v in arrays.items()}, str(tmp / _WEIGHTS_FILE))
+            except SafetensorError as exc:  # safetensors reports a full disk / I/O error as its own type
+                raise ModelFileError(f"cannot write {tmp / _WEIGHTS_FILE}: {' '.join(str(exc).split())}") from None
+            (tmp / _CONFIG_FILE).write_text(json.dumps(meta, indent=2, default=json_default))
             for name, text in (extra_files or {}).items():
                 if Path(name).name != name or name in (_CONFIG_FILE, _WEIGHTS_FILE):
                     raise ModelFileError(f"cannot store an extra file named '{name}' in a model folder")
                 (tmp / name).write_text(text)
             for file in tmp.iterdir():  # safetensors writes 0600; the usual file mode instead
                 file.chmod(0o666 & ~umask)
+            fcntl.flock(parent_fd, fcntl.LOCK_EX)
+            check_save_target(target, probe=False)  # again: the folder may have changed meanwhile
             if target.exists():
                 old = target.with_name(f".{target.name}.old")
                 shutil.rmtree(old, ignore_errors=True)
@@ -261,30 +303,57 @@ class Detector(ABC):
             else:
                 tmp.rename(target)
         except BaseException:
-            shutil.rmtree(tmp, ignore_errors=True)
+            if tmp is not None:
+                shutil.rmtree(tmp, ignore_errors=True)
             raise
+        finally:
+            if tmp_fd is not None:
+                os.close(tmp_fd)
+            os.close(parent_fd)
         return target
 
     @classmethod
     def load(cls: type[D], path: str | os.PathLike[str]) -> D:
-        """Load a model folder written by ``save``. On ``Detector`` it picks the class from the file."""
+        """Load a model folder written by ``save``. On ``Detector`` it picks the class from the file.
+
+        Nothing in the folder is trusted: ``model.json`` is validated (``formats.ModelFile``),
+        the parameters must be the class's, of the right types and within the detector's own
+        ranges, and after the weights are restored the model's state must have exactly the
+        file's arrays with the same dtypes and shapes (an array re-saved as int32 / float16 or
+        cut short is refused, not converted); every failure is a ``ModelFileError`` naming the
+        field or array.
+        """
+        from vorausad.models._validate import check_arrays
         from vorausad.models.registry import get_detector_class
 
         meta, arrays = read_model_folder(path)
-        klass = get_detector_class(meta["detector"]) if cls is Detector else cls
+        cfg = Path(path) / _CONFIG_FILE
+        try:
+            klass = get_detector_class(meta["detector"]) if cls is Detector else cls
+        except ConfigError as exc:
+            raise ModelFileError(f"{cfg}: field 'detector': {exc}") from None
         if klass.name != meta["detector"]:
             raise ModelFileError(f"{path} holds a {meta['detector']} model, not {klass.name}")
-        try:
-            det = klass(**meta["params"])
-        except TypeError as exc:
-            raise ModelFileError(f"{path}: parameters do not fit {klass.name}: {exc}") from None
+        params = dict(meta["params"])
+        unknown = sorted(set(params) - set(klass.param_names()))
+        if unknown:
+            raise ModelFileError(f"{cfg}: field 'params': unknown parameter(s) of {klass.name}: {', '.join(unknown)}")
+        try:  # the detector's hyperparameter table checks every value (models.params)
+            det = klass(**params)
+            check = getattr(det, "_check_params", None)
+            if callable(check):
+                check()
+        except (ConfigError, TypeError, ValueError) as exc:
+            raise ModelFileError(f"{cfg}: field 'params': {exc}") from None
         det.signal_names_ = tuple(meta["signal_names"])
         det.hz_ = float(meta["hz"])
         det.n_steps_ = int(meta["n_steps"])
         try:
             det._set_state(arrays, meta.get("state", {}))
-        except (KeyError, ValueError, RuntimeError) as exc:
+            restored, _ = det._get_state()
+        except (KeyError, ValueError, RuntimeError, TypeError, IndexError) as exc:
             raise ModelFileError(f"{path}: weights do not fit a {klass.name} model: {exc}") from None
+        check_arrays(Path(path) / _WEIGHTS_FILE, arrays, restored)
         det.threshold_, det.alpha_ = _read_threshold(Path(path) / CALIBRATION_FILE)
         return det  # type: ignore[return-value]
 
@@ -300,20 +369,42 @@ def _read_threshold(path: Path) -> tuple[float | None, float | None]:
         raise ModelFileError(f"{path} is corrupt: {exc}") from None
 
 
-def check_save_target(path: str | os.PathLike[str]) -> Path:
-    """``path`` as a Path if a model may be saved there (new, empty, or a model folder), else ``ModelFileError``."""
+def check_save_target(path: str | os.PathLike[str], *, probe: bool = True) -> Path:
+    """``path`` as a Path if a model may be saved there (new, empty, or a model folder), else ``ModelFileError``.
+
+    Also probes that its folder can really be written (``_io.check_writable``), so that
+    ``vorausad train`` fails before the training, not after it.
+    """
     target = Path(path)
     if target.exists() and not target.is_dir():
         raise ModelFileError(f"{target} exists and is not a folder")
-    if target.is_dir() and not (target / _CONFIG_FILE).is_file() and any(target.iterdir()):
+    try:
+        foreign = target.is_dir() and not (target / _CONFIG_FILE).is_file() and any(target.iterdir())
+    except FileNotFoundError:  # replaced by a concurrent save just now
+        foreign = False
+    if foreign:
         raise ModelFileError(f"{target} is a folder that holds no vorausad model; refusing to replace it (choose a new or empty folder)")
+    if not probe:
+        return target
+    from vorausad._io import check_writable
+
+    try:
+        check_writable(target.parent, kind="folder")  # the new folder is made next to the target
+    except DataError as exc:
+        raise ModelFileError(str(exc)) from None
     return target
 
 
 def read_model_folder(path: str | os.PathLike[str]) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
-    """(meta, arrays) of a model folder, with every failure turned into ``ModelFileError``."""
+    """(meta, arrays) of a model folder, with every failure turned into ``ModelFileError``.
+
+    ``model.json`` is read through ``formats.ModelFile`` (types, ranges, finite numbers); a file
+    that cannot be read (permission, I/O) is named as such, not as corrupt.
+    """
     from safetensors import SafetensorError
     from safetensors.numpy import load_file
+
+    from vorausad.formats import ModelFile, parse
 
     folder = Path(path)
     if not folder.is_dir():
@@ -322,31 +413,45 @@ def read_model_folder(path: str | os.PathLike[str]) -> tuple[dict[str, Any], dic
     if not cfg.is_file():
         raise ModelFileError(f"{folder} is not a vorausad model folder (no {_CONFIG_FILE})")
     try:
-        meta = json.loads(cfg.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        text = cfg.read_bytes().decode("utf-8")
+    except OSError as exc:
+        raise ModelFileError(f"cannot read {cfg}: {exc.strerror or exc}") from None
+    except UnicodeDecodeError:
+        raise ModelFileError(f"{cfg} is corrupt: not UTF-8 text") from None
+    try:
+        meta = json.loads(text)
+    except (json.JSONDecodeError, RecursionError) as exc:
         raise ModelFileError(f"{cfg} is corrupt: {exc}") from None
     if not isinstance(meta, dict) or meta.get("format") != MODEL_FORMAT:
         raise ModelFileError(f"{cfg} is not a vorausad model file")
-    if meta.get("format_version") != MODEL_FORMAT_VERSION:
+    if meta.get("format_version") != MODEL_FORMAT_VERSION or type(meta.get("format_version")) is not int:
         raise ModelFileError(
             f"{cfg} has model format version {meta.get('format_version')}; this vorausad reads version {MODEL_FORMAT_VERSION}"
         )
     for key in ("detector", "params", "signal_names", "hz", "n_steps"):
         if key not in meta:
             raise ModelFileError(f"{cfg} lacks the field '{key}'")
+    checked = parse(ModelFile, meta, source=str(cfg), error=ModelFileError)
+    meta = {**meta, **checked.model_dump()}
     weights = folder / _WEIGHTS_FILE
     if not weights.is_file():
         raise ModelFileError(f"{folder} has no {_WEIGHTS_FILE}")
     try:
         arrays = load_file(str(weights))
-    except (SafetensorError, OSError, ValueError) as exc:
-        raise ModelFileError(f"{weights} is corrupt: {exc}") from None
+    except OSError as exc:
+        raise ModelFileError(f"cannot read {weights}: {exc.strerror or exc}") from None
+    except (SafetensorError, ValueError) as exc:
+        raise ModelFileError(f"{weights} is corrupt: {' '.join(str(exc).split())}") from None
     return meta, arrays
 
 
 #: Parameters that change only how a trained model scores, not its training: a training
 #: checkpoint stays valid when they change.
 SCORING_PARAMS = ("score_reduce", "score_window_s")
+
+#: Parameters that choose where a model runs, not what it computes (up to float rounding): a
+#: checkpoint continues on another device, and a benchmark resumes with another ``--device``.
+RUNTIME_PARAMS = ("device",)
 
 #: How per-step scores become a cycle's score (``score_reduce``): ``"mean"`` over the cycle's real
 #: steps (length-free where every part of a cycle scores alike), their ``"sum"`` (grows or
