@@ -80,7 +80,7 @@ def main() -> None:
         return base[idx] if offset is None else det.score(remove_offset(test[idx], offset))
 
     per_session = {m: {k: [] for k in ks} for m in ["none", *MODES]}
-    for b, idx in sessions.items():
+    for idx in sessions.values():
         ev = idx[args.eval_from :]
         per_session["none"][0].append(float((base[ev] > cal.threshold).mean()))
         for k in ks:
@@ -105,7 +105,7 @@ def main() -> None:
         days[int(d)] = (idx, later)
     per_day: dict = {m: {k: {"fpr": [], "recall": []} for k in ks} for m in MODES}
     n_norm = n_anom = 0
-    for d, (idx, later) in days.items():
+    for idx, later in days.values():
         nor, ano = later[test.normal[later]], later[test.anomaly[later]]
         n_norm += len(nor)
         n_anom += len(ano)

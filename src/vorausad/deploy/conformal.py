@@ -169,8 +169,8 @@ def load_calibration(model_dir: str | os.PathLike[str]) -> Calibration | None:
 
 def apply(detector: Detector, calibration: Calibration) -> Detector:
     """Set ``detector.threshold_`` / ``alpha_`` from ``calibration`` (what ``Detector.load`` does); returns it."""
-    detector.threshold_ = calibration.threshold  # type: ignore[attr-defined]
-    detector.alpha_ = calibration.alpha  # type: ignore[attr-defined]
+    detector.threshold_ = calibration.threshold
+    detector.alpha_ = calibration.alpha
     return detector
 
 

@@ -101,6 +101,9 @@ class Detector(ABC):
     signal_names_: tuple[str, ...]
     hz_: float
     n_steps_: int
+    #: set by a calibration (``vorausad.deploy.conformal``) or read from ``calibration.json``
+    threshold_: float | None
+    alpha_: float | None
 
     # -- the API ------------------------------------------------------------------------------
     @abstractmethod
