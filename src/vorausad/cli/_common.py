@@ -7,7 +7,7 @@ import sys
 from collections.abc import Callable
 from functools import wraps
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any, NoReturn, TypeVar
 
 import click
 from rich.console import Console
@@ -56,17 +56,20 @@ def user_errors(func: F) -> F:
     def wrapper(*args: Any, **kwargs: Any) -> Any:
         try:
             return func(*args, **kwargs)
-        except VorausadError as exc:
-            click.echo(f"error: {one_line(exc)}", err=True)
-            sys.exit(2)
-        except OSError as exc:
-            click.echo(f"error: {one_line(describe_os_error(exc))}", err=True)
-            sys.exit(2)
+        except (VorausadError, OSError) as exc:
+            exit_with(exc)
         except KeyboardInterrupt:
             click.echo("error: interrupted", err=True)
             sys.exit(130)
 
     return wrapper  # type: ignore[return-value]
+
+
+def exit_with(exc: VorausadError | OSError) -> NoReturn:
+    """Print a user or OS error as one ``error:`` line (OS errors name their path) and exit with 2."""
+    message = describe_os_error(exc) if isinstance(exc, OSError) else exc
+    click.echo(f"error: {one_line(message)}", err=True)
+    sys.exit(2)
 
 
 class OneLineErrorGroup(click.Group):
@@ -96,12 +99,8 @@ class OneLineErrorGroup(click.Group):
         except click.Abort:
             click.echo("error: interrupted", err=True)
             sys.exit(130)
-        except VorausadError as exc:
-            click.echo(f"error: {one_line(exc)}", err=True)
-            sys.exit(2)
-        except OSError as exc:
-            click.echo(f"error: {one_line(describe_os_error(exc))}", err=True)
-            sys.exit(2)
+        except (VorausadError, OSError) as exc:
+            exit_with(exc)
         sys.exit(rv if isinstance(rv, int) else 0)
 
 
