@@ -116,12 +116,7 @@ def load_model(folder: str | os.PathLike[str]) -> tuple[Detector, Scaler | None,
     path = Path(folder) / SCALER_FILE
     if not path.is_file():
         return det, None, {}
-    try:
-        payload = json.loads(path.read_bytes().decode("utf-8"))
-    except OSError as exc:
-        raise ModelFileError(f"cannot read {path}: {exc.strerror or exc}") from None
-    except (json.JSONDecodeError, UnicodeDecodeError, RecursionError) as exc:
-        raise ModelFileError(f"{path} is corrupt: {exc}") from None
+    payload = _read_scaler_json(path)
     checked = parse(ScalerFile, payload, source=str(path), error=ModelFileError)
     stats = checked.scaler
     if tuple(stats.signal_names) != det.signal_names_:
@@ -131,16 +126,26 @@ def load_model(folder: str | os.PathLike[str]) -> tuple[Detector, Scaler | None,
     return det, scaler, dict(payload.get("trained_on") or {})
 
 
+def _read_scaler_json(path: Path) -> Any:
+    """The JSON of a model folder's ``scaler.json``; ``ModelFileError`` when unreadable or not JSON."""
+    try:
+        return json.loads(path.read_bytes().decode("utf-8"))
+    except OSError as exc:
+        raise ModelFileError(f"cannot read {path}: {exc.strerror or exc}") from None
+    except (json.JSONDecodeError, UnicodeDecodeError, RecursionError) as exc:
+        raise ModelFileError(f"{path} is corrupt: {exc}") from None
+
+
 def update_scaler(folder: str | os.PathLike[str], scaler: Scaler) -> Path:
     """Replace the scaler in a model folder's ``scaler.json`` (atomically), keeping the training info
     and the previous scaler (``previous_scaler``), e.g. after a session recalibration."""
     path = Path(folder) / SCALER_FILE
     if not path.is_file():
         raise ModelFileError(f"{folder} has no {SCALER_FILE}")
-    try:
-        payload = json.loads(path.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise ModelFileError(f"{path} is corrupt: {exc}") from None
+    from vorausad.formats import ScalerFile, parse
+
+    payload = _read_scaler_json(path)
+    parse(ScalerFile, payload, source=str(path), error=ModelFileError)  # a dict of the right form
     payload.setdefault("previous_scaler", payload.get("scaler"))
     payload["scaler"] = scaler.to_json()
     with atomic_path(path) as tmp:

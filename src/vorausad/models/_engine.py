@@ -45,7 +45,7 @@ import torch
 from vorausad.data.episodes import Episodes
 from vorausad.errors import DataError, TrainingError
 from vorausad.models import _torch
-from vorausad.models._checkpoint import TrainingCheckpoint, rng_state, set_rng_state
+from vorausad.models._checkpoint import rng_state, set_rng_state
 from vorausad.models.base import Detector, reduce_steps
 
 #: ``progress(done_epochs, total_epochs, info)`` after every epoch; ``info`` holds at least
@@ -427,4 +427,4 @@ def restore_network(build: Callable[[int], M], n_signals: int, arrays: dict[str,
     return net
 
 
-__all__ = ["ProgressFn", "TorchDetector", "TrainingCheckpoint", "restore_network"]
+__all__ = ["ProgressFn", "TorchDetector", "restore_network"]

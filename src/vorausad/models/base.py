@@ -161,28 +161,6 @@ class Detector(ABC):
         args = ", ".join(f"{k}={v!r}" for k, v in self.get_params().items())
         return f"{type(self).__name__}({args})"
 
-    def _require_at_least(self, low: int, *keys: str) -> None:
-        """Raise ``ConfigError`` naming the first of the parameters ``keys`` that is not an integer >= ``low``."""
-        for key in keys:
-            value = getattr(self, key)
-            try:
-                ok = int(value) >= low
-            except (TypeError, ValueError):
-                ok = False
-            if not ok:
-                raise ConfigError(f"{self.name}: {key} must be >= {low}, got {value}")
-
-    def _require_positive(self, *keys: str) -> None:
-        """Raise ``ConfigError`` naming the first of the parameters ``keys`` that is not a number > 0."""
-        for key in keys:
-            value = getattr(self, key)
-            try:
-                ok = float(value) > 0
-            except (TypeError, ValueError):
-                ok = False
-            if not ok:
-                raise ConfigError(f"{self.name}: {key} must be > 0, got {value}")
-
     def _training_checkpoint(self, path: str | os.PathLike[str] | None, train: Episodes) -> TrainingCheckpoint | None:
         """The checkpoint of this detector's training on ``train`` at ``path`` (None without a path)."""
         from vorausad.models._checkpoint import TrainingCheckpoint  # torch: only for the neural detectors
@@ -463,12 +441,6 @@ RUNTIME_PARAMS = ("device",)
 #: stretch of the cycle; length-free also where rest and motion score differently, as the flow's
 #: NLL does, because more rest adds windows that are not the worst).
 SCORE_REDUCTIONS = ("mean", "sum", "window_max")
-
-
-def check_score_reduce(name: str, how: str) -> None:
-    """ConfigError naming ``name`` unless ``how`` is one of ``SCORE_REDUCTIONS``."""
-    if how not in SCORE_REDUCTIONS:
-        raise ConfigError(f"{name}: score_reduce must be one of {', '.join(SCORE_REDUCTIONS)}, got '{how}'")
 
 
 def reduce_steps(steps: np.ndarray, mask: np.ndarray, how: str, window: int = 1) -> np.ndarray:

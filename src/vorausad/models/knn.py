@@ -93,13 +93,9 @@ class NearestNeighborDetector(Detector):
     ) -> None:
         self._init_params(locals())
 
-    def _check_params(self) -> None:
-        """Every parameter is checked by its spec when the detector is made (``hyperparameters``)."""
-
     # -- fit / score ----------------------------------------------------------------------------
     def fit(self, train: Episodes) -> NearestNeighborDetector:
         """Store the training cycles (x zeroed on padding)."""
-        self._check_params()
         self._remember_data(train)
         x = np.array(train.x, dtype=np.float32, copy=True)
         x[~train.mask] = 0.0
@@ -120,7 +116,6 @@ class NearestNeighborDetector(Detector):
         return self._neighbors(x, mask)
 
     def _neighbors(self, x: torch.Tensor, mask: torch.Tensor) -> tuple[np.ndarray, np.ndarray]:
-        self._check_params()
         n = x.shape[0]
         xt = torch.from_numpy(self.x_train_)
         m_train = xt.shape[0]

@@ -183,21 +183,6 @@ class Device(Spec):
         return "auto, cpu, cuda, cuda:N or mps"
 
 
-@dataclass(frozen=True)
-class Flag(Spec):
-    """A bool (JSON true / false); 0 / 1 or strings are refused."""
-
-    optional: bool = False
-
-    def convert(self, value: Any) -> bool:
-        if not isinstance(value, bool):
-            raise ValueError("")
-        return value
-
-    def what(self) -> str:
-        return "true or false"
-
-
 def check_params(owner: str, specs: Mapping[str, Spec], values: Mapping[str, Any]) -> dict[str, Any]:
     """``values`` converted through ``specs`` (every key needs a spec; ``ConfigError`` names the first bad one)."""
     unknown = sorted(set(values) - set(specs))

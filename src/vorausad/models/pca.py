@@ -73,13 +73,9 @@ class PCADetector(Detector):
     def __init__(self, *, n_components: int | float = 90, batch_size: int = 256, score_reduce: str = "mean") -> None:
         self._init_params(locals())
 
-    def _check_params(self) -> None:
-        """Every parameter is checked by its spec when the detector is made (``hyperparameters``)."""
-
     # -- fit ------------------------------------------------------------------------------------
     def fit(self, train: Episodes) -> PCADetector:
         """Fit the principal components of the flattened training cycles."""
-        self._check_params()
         self._remember_data(train)
         n = len(train)
         if n < 2:
