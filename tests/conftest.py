@@ -21,7 +21,7 @@ of ``n_steps`` (zero padding, mask False).
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import replace
 from pathlib import Path
 
@@ -252,3 +252,14 @@ def make_dataset() -> Callable[..., Dataset]:
 def official_parquet(tmp_path: Path) -> Path:
     """A tiny parquet file in the official layout (6 train, 4 test normals, 3 anomaly categories)."""
     return write_official_parquet(tmp_path / "tiny.parquet")
+
+
+@pytest.fixture
+def one_torch_thread() -> Iterator[None]:
+    """Run the test with one torch thread (small networks are faster and reproducible so)."""
+    import torch
+
+    old = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(old)

@@ -16,12 +16,7 @@ from vorausad.models.registry import make_detector
 SMALL = {"hidden_channels": 16, "latent_channels": 8, "epochs": 2, "batch_size": 4}
 
 
-@pytest.fixture(autouse=True)
-def _one_thread():
-    old = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(old)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 @pytest.mark.parametrize("t", [1, 37, 40, 64])

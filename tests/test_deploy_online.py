@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-import torch
 
 from vorausad.deploy.calibrate import calibrate
 from vorausad.deploy.online import (
@@ -29,12 +28,7 @@ FLOW = {"n_blocks": 2, "scale": 1, "n_hidden_layers": 1, "epochs": 2, "batch_siz
         "conv": "direct", "score_window_s": 0.1, "seed": 3}
 
 
-@pytest.fixture(autouse=True)
-def _one_thread():
-    old = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(old)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def _stream(det, ep):

@@ -17,12 +17,7 @@ from vorausad.models.registry import get_detector_class
 TINY = dict(hidden_size=8, patch_len=4, max_outer=4, final_epochs=2, batch_size=4, lr=5e-3)
 
 
-@pytest.fixture(autouse=True)
-def _one_thread():
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 @pytest.fixture(scope="module")
