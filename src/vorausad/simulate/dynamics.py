@@ -220,6 +220,10 @@ def feedforward(arm: Arm, plan: Plan, grip_step: int, release_step: int, every: 
     tau_rigid = np.einsum("nij,nj->ni", m_all, plan.qdd) + b_all
     tau = tau_rigid + friction_torque(arm, plan.qd)
     rigid = tau_rigid - model.armature * plan.qdd
+    # axis 1 turns about the vertical: gravity exerts no torque on it, and the controller's
+    # model gives exactly 0 there (the fixture: computed_torque_1 is exactly 0 while the arm
+    # stands); the interpolated model would leave rounding residue of 1e-15 Nm.
+    g_all[:, 0] = 0.0
     inertia = np.diagonal(m_all, axis1=1, axis2=2) - model.armature
     out = Feedforward(tau, rigid, g_all, inertia)
     # while the whole arm stands the controller's model values stay exactly constant
@@ -228,6 +232,7 @@ def feedforward(arm: Arm, plan: Plan, grip_step: int, release_step: int, every: 
     for lo, hi in zip(edges[::2], edges[1::2]):
         for arr in (out.tau, out.rigid, out.gravity, out.inertia):
             arr[lo:hi] = arr[lo]
+        out.rigid[lo:hi, 0] = 0.0
     return out
 
 

@@ -21,9 +21,15 @@ OUTPUT_PERIOD_100HZ = 0.0100659
 SUBSTEPS = 5
 DT = OUTPUT_PERIOD_100HZ / SUBSTEPS
 
-# Joint limits of the planner (rad/s, rad/s^2) and of linear moves (m/s, m/s^2).
-V_MAX = np.array([1.6, 1.6, 1.8, 2.4, 2.4, 2.6])
-A_MAX = np.array([3.7, 3.7, 4.2, 6.0, 6.0, 6.5])
+# Joint limits of the planner (rad/s, rad/s^2) and of linear moves (m/s, m/s^2). Axis 1 leads
+# the scan move, the only move the fixture shows: its target acceleration plateau is exactly
+# 3.6652 rad/s^2 in all four fixture cycles, and at the end of their first second (0.45 s into
+# the move) its target velocity is 1.52-1.59 rad/s and still rising at that plateau, so the
+# program's axis-1 speed limit is above ~1.75 rad/s (and below the cobot's joint limit of pi
+# rad/s): 1.8 rad/s, the smallest round value the fixture allows (E; 2.2 was also tried on
+# the development set, docs/experiments/simulator-v3-dev.md). The other axes' limits are estimates (E).
+V_MAX = np.array([1.8, 1.6, 1.8, 2.4, 2.4, 2.6])
+A_MAX = np.array([3.6652, 3.7, 4.2, 6.0, 6.0, 6.5])
 V_LIN = 0.38
 A_LIN = 1.8
 
