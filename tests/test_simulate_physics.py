@@ -76,6 +76,20 @@ def test_normal_cycles_identical_until_detection_then_vary_and_have_real_lengths
         assert np.abs(np.diff(p.q, axis=0)).max() < 0.01  # no IK jumps
 
 
+def test_first_second_follows_the_fixture_scan_move_and_standstill() -> None:
+    """The fixture's first second: axis 1 accelerates at exactly 3.6652 rad/s^2 to the end of
+    the window (no cruise yet), and computed_torque_1 is exactly 0 while the arm stands."""
+    out = simulate_cycles([CycleSpec(0, schema.NORMAL_CATEGORY, schema.TRAIN_SETTING, np.random.SeedSequence(3, spawn_key=(0,)))])[0]
+    acc, vel = out.signals["target_acceleration_1"][:99], out.signals["target_velocity_1"][:99]
+    start = int(np.flatnonzero(acc != 0.0)[0])
+    assert 45 <= start <= 56
+    plateau = acc[start + 10 :]
+    np.testing.assert_allclose(np.abs(plateau), 3.6652, rtol=1e-6)
+    assert 1.4 < abs(vel[98]) < 1.8
+    rest = out.signals["computed_torque_1"][: start - 2]
+    assert np.all(rest == 0.0) and np.any(out.signals["computed_torque_2"][: start - 2] != 0.0)
+
+
 def _spec(category: int, setting: int, sample: int = 0) -> CycleSpec:
     return CycleSpec(sample, category, setting, np.random.SeedSequence(11, spawn_key=(sample,)))
 

@@ -25,11 +25,9 @@ import numpy as np
 from vorausad.errors import ConfigError, DataError
 from vorausad.schema import (
     ANOMALY_CATEGORIES,
-    NORMAL_CATEGORY,
     NORMAL_TEST_SETTINGS,
     PAPER_TEST_COUNTS,
     PAPER_TRAIN_NORMALS,
-    TRAIN_SETTING,
 )
 from vorausad.simulate.anomalies import CATEGORY_SETTINGS
 from vorausad.simulate.cycle import SUBSTEPS_FOR_HZ, CycleResult, CycleSpec, simulate_cycles
@@ -37,7 +35,7 @@ from vorausad.simulate.sessions import recording_blocks, session_conditions
 from vorausad.simulate.writer import SIMULATOR_KEY, check_writable, write_cycles
 
 #: Bump when the simulated data changes; it is part of the cache file name.
-SIMULATOR_VERSION = "2"
+SIMULATOR_VERSION = "3"
 BATCH_CYCLES = 32
 SUPPORTED_HZ = tuple(SUBSTEPS_FOR_HZ)
 

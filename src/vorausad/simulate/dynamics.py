@@ -390,10 +390,10 @@ def simulate_batch(arms: list[Arm], plans: list[Plan], scenarios: list[Scenario]
     next_events = {k: [i for i, sl in enumerate(slots) if k in sl.events] for k in event_steps}
     windows = [(lo, hi, i, hook, is_cup) for i, sl in enumerate(slots) for lo, hi, hook, is_cup in sl.windows if hi > lo]
     opens: dict[int, list[int]] = {}
-    for w, (lo, hi, *_rest) in enumerate(windows):
+    for w, (lo, *_rest) in enumerate(windows):
         opens.setdefault(max(lo, 0), []).append(w)
     closes: dict[int, list[int]] = {}
-    for w, (lo, hi, *_rest) in enumerate(windows):
+    for w, (_lo, hi, *_rest) in enumerate(windows):
         closes.setdefault(hi, []).append(w)
     changes = set(opens) | set(closes)
     active: list[int] = []

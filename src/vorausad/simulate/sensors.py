@@ -195,11 +195,11 @@ def play_offset(v: np.ndarray, still: np.ndarray, width: np.ndarray, rng: np.ran
         edges = np.flatnonzero(np.diff(np.r_[0, still[:, j].astype(np.int8), 0]))
         for lo, hi in zip(edges[::2], edges[1::2]):
             out[lo:hi, j] = width[j] * (rng.random() - 0.5)
-    width = max(1, int(round(LOST_MOTION_RAMP_S / DT)))
-    box = np.full(width, 1.0 / width)
+    ramp = max(1, int(round(LOST_MOTION_RAMP_S / DT)))
+    box = np.full(ramp, 1.0 / ramp)
     # causal: the play is taken up after the motion starts, not before
-    padded = np.concatenate([np.repeat(out[:1], width, 0), out])
-    return np.stack([np.convolve(padded[:, j], box)[width : width + n] for j in range(6)], 1)
+    padded = np.concatenate([np.repeat(out[:1], ramp, 0), out])
+    return np.stack([np.convolve(padded[:, j], box)[ramp : ramp + n] for j in range(6)], 1)
 
 
 #: Velocity below which a standing joint's static friction holds the motor (E): from then on

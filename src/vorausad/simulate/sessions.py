@@ -183,13 +183,13 @@ def recording_blocks(train: int, normal_test: dict[int, int], anomalies: list[tu
     total = sum(n for _, _, n in campaign)
     day_of = [min(TEST_DAYS - 1, int(TEST_DAYS * sum(n for _, _, n in campaign[:i]) / max(total, 1))) for i in range(len(campaign))]
     for d in range(TEST_DAYS):
-        day = [b for (c, s, n), dd in zip(campaign, day_of) if dd == d for b in _split(c, s, n, TRAIN_DAYS + d)]
+        todays: list[Block] = [b for (c, s, n), dd in zip(campaign, day_of) if dd == d for b in _split(c, s, n, TRAIN_DAYS + d)]
         parts = -(-int(pre_b[d]) // PRE_B_RECORDING)
-        for n in np.diff(np.round(np.linspace(0, int(pre_b[d]), parts + 1)).astype(int)):
+        for size in np.diff(np.round(np.linspace(0, int(pre_b[d]), parts + 1)).astype(int)):
             # PRE_B recordings take random places among the day's recordings, so that they run
             # at the same thermal states as the anomaly recordings of the day
-            day.insert(int(rng.integers(0, len(day) + 1)), Block(NORMAL_CATEGORY, first, int(n), TRAIN_DAYS + d))
-        blocks += day
+            todays.insert(int(rng.integers(0, len(todays) + 1)), Block(NORMAL_CATEGORY, first, int(size), TRAIN_DAYS + d))
+        blocks += todays
     return blocks
 
 
