@@ -194,6 +194,7 @@ def run_benchmark(
     on_record: Callable[[Results], object] | None = None,
     checkpoint_dir: str | os.PathLike[str] | None = None,
     rerun: list[str] | None = None,
+    scores_path: str | os.PathLike[str] | None = None,
 ) -> BenchmarkOutcome:
     """Train and evaluate every method (x seeds) and collect the results.
 
@@ -215,6 +216,9 @@ def run_benchmark(
             The reported training time then includes the time before the interruption.
         rerun: methods whose runs in ``resume`` are dropped and done again (e.g. after a
             change to the method); each must be one of ``methods``.
+        scores_path: where every run's per-cycle test scores are kept (parquet, rewritten
+            atomically after every run, before ``on_record``; ``single.CYCLE_SCORE_COLUMNS``); an
+            existing file keeps the rows of the runs ``resume`` keeps, the others are dropped.
     """
     loader = in_memory_loader(load) if isinstance(load, Dataset) else load
     n_seeds = DEFAULT_SEEDS.get(preset, 1) if n_seeds is None else int(n_seeds)
@@ -255,6 +259,7 @@ def run_benchmark(
             kept = any(m == name for m, _ in done)
             if kept and isinstance(before, dict) and before.get(name) not in (None, divider):
                 raise ConfigError(f"cannot resume: {name} ran at frequency divider {before.get(name)} before, {divider} now")
+    cycle_scores = _start_cycle_scores(scores_path, {(r.method, r.seed) for r in results.runs} if resume is not None else set())
     index = 0
     for name, cls, kwargs, divider, seeds in plans:
         todo = []
@@ -300,16 +305,42 @@ def run_benchmark(
                     fit_kwargs["checkpoint"] = Path(checkpoint_dir) / f"{name}-seed{seed}.pt"
                 det.fit(data.train, **fit_kwargs)
                 train_s = time.perf_counter() - start + float(getattr(det, "resumed_seconds_", 0.0))
-                _, auroc, ms = evaluate_detector(det, data.test)
+                scores, auroc, ms = evaluate_detector(det, data.test)
             except VorausadError as exc:
                 failures.append(Failure(name, seed, str(exc)))
                 progress.run_failed(name, seed, exc)
                 continue
             record = RunRecord(name, seed, auroc, train_seconds=train_s, infer_ms_per_cycle=ms, params=det.get_params())
             results.runs.append(record)
+            if scores_path is not None:
+                cycle_scores = _add_cycle_scores(scores_path, cycle_scores, name, seed, data.test, scores)
             progress.run_finished(record)
             if on_record is not None:
                 on_record(results)
     if failures:
         results.config["failures"] = [f.__dict__ for f in failures]
     return BenchmarkOutcome(results=results, failures=failures)
+
+
+def _start_cycle_scores(path: str | os.PathLike[str] | None, keep: set[tuple[str, int | None]]) -> Any:
+    """The per-cycle scores table to extend: the kept runs' rows of an existing file, or None."""
+    from vorausad.benchmark.single import keep_cycle_scores, read_cycle_scores, write_cycle_scores
+
+    if path is None or not Path(path).is_file():
+        return None
+    table = keep_cycle_scores(read_cycle_scores(path), keep)
+    write_cycle_scores(table, path)  # the dropped runs' rows go at once, not only after the next run
+    return table
+
+
+def _add_cycle_scores(path: str | os.PathLike[str], table: Any, method: str, seed: int | None, test: Episodes,
+                      scores: np.ndarray) -> Any:
+    """``table`` with one run's test scores appended, written to ``path``."""
+    import pyarrow as pa
+
+    from vorausad.benchmark.single import cycle_score_table, write_cycle_scores
+
+    new = cycle_score_table(method, seed, test, scores)
+    table = new if table is None else pa.concat_tables([table, new])
+    write_cycle_scores(table, path)
+    return table

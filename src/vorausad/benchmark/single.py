@@ -269,3 +269,58 @@ def evaluate_scores(scores: np.ndarray, anomaly: np.ndarray, category: np.ndarra
         expected = [c for c in names if c not in normal_ids]
     return per_category_auroc(scores, anomaly, category, expected=expected, sample_id=sample)
 
+
+
+#: ``scores.parquet`` of a benchmark folder: one row per (run, test cycle).
+CYCLE_SCORES_FILE = "scores.parquet"
+CYCLE_SCORE_COLUMNS = ("method", "seed", "sample", "category", "anomaly", "score")
+
+
+def cycle_score_table(method: str, seed: int | None, test: Episodes, scores: np.ndarray) -> Any:
+    """A pyarrow table of one run's test scores: method, seed (null for deterministic methods), sample, category, anomaly, score."""
+    import pyarrow as pa
+
+    n = len(test)
+    return pa.table({
+        "method": pa.array([method] * n, pa.string()),
+        "seed": pa.array([seed] * n, pa.int64()),
+        "sample": pa.array(test.sample_id.astype(np.int64)),
+        "category": pa.array(test.category.astype(np.int64)),
+        "anomaly": pa.array(test.anomaly.astype(bool)),
+        "score": pa.array(np.asarray(scores, dtype=np.float64)),
+    })
+
+
+def write_cycle_scores(table: Any, path: str | os.PathLike[str]) -> Path:
+    """Write a table of ``CYCLE_SCORE_COLUMNS`` to ``path`` atomically (parquet)."""
+    import pyarrow.parquet as pq
+
+    with atomic_path(path, suffix=".tmp.parquet") as tmp:
+        pq.write_table(table, tmp)
+    return Path(path)
+
+
+def read_cycle_scores(path: str | os.PathLike[str]) -> Any:
+    """The pyarrow table of a ``scores.parquet``; ``DataError`` naming the file when it is not one."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    src = Path(path)
+    try:
+        table = pq.read_table(src)
+    except (pa.ArrowException, OSError) as exc:
+        raise DataError(f"{src} is not a per-cycle scores file ({' '.join(str(exc).split())})") from None
+    missing = [c for c in CYCLE_SCORE_COLUMNS if c not in table.column_names]
+    if missing:
+        raise DataError(f"{src} lacks the column(s) {', '.join(missing)} (expected {', '.join(CYCLE_SCORE_COLUMNS)})")
+    return table.select(list(CYCLE_SCORE_COLUMNS))
+
+
+def keep_cycle_scores(table: Any, runs: set[tuple[str, int | None]]) -> Any:
+    """The rows of ``table`` whose (method, seed) is in ``runs``."""
+    import pyarrow as pa
+
+    methods = table.column("method").to_pylist()
+    seeds = table.column("seed").to_pylist()
+    keep = [(m, s) in runs for m, s in zip(methods, seeds, strict=True)]
+    return table.filter(pa.array(keep, pa.bool_()))

@@ -35,6 +35,10 @@ def _register() -> None:
     for command in models_cmd.COMMANDS:
         cli.add_command(command)
 
+    from vorausad.cli.explain import explain as explain_cmd
+
+    cli.add_command(explain_cmd)
+
     from vorausad.cli import deploy as deploy_cmd
 
     for command in deploy_cmd.COMMANDS:

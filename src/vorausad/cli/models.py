@@ -266,7 +266,7 @@ def _benchmark_locked(data: str | None, fmt: str, names: list[str], seeds: int |
     with progress() as bar:
         outcome = run_benchmark(load, names, preset=preset, n_seeds=seeds, progress=_RichProgress(bar), data_info=info,  # type: ignore[arg-type]
                                 resume=previous, on_record=lambda res: res.save(folder), checkpoint_dir=checkpoints,
-                                rerun=again, overrides=overrides)
+                                rerun=again, overrides=overrides, scores_path=folder / "scores.parquet")
     if checkpoints.is_dir() and not any(checkpoints.iterdir()):
         checkpoints.rmdir()
     results = outcome.results

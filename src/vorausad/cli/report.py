@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from vorausad._io import atomic_write_text, check_writable
+from vorausad._io import check_writable
 from vorausad.cli._common import console, read_results, user_errors
 from vorausad.errors import ConfigError, DataError
 
@@ -17,7 +17,10 @@ from vorausad.errors import ConfigError, DataError
               help="Folder for the merged results, figure and comparison (needed with several RESULTS_DIRS).")
 @user_errors
 def report(results_dirs: tuple[Path, ...], out: Path | None) -> None:
-    """Write time_vs_auroc.png and paper_comparison.md for benchmark results.
+    """Write time_vs_auroc.png, paper_comparison.md, the ROC and histogram figures and report.html.
+
+    ROC curves per category and score histograms come from the folders' scores.parquet (per-cycle
+    scores, median run per method); localisation.md files found in the folders join the HTML.
 
     One RESULTS_DIR: written into it (from its results.json). Several: their runs (same data,
     same preset, e.g. a long MVT-Flow run done apart from the baselines) are merged into --out
@@ -25,8 +28,7 @@ def report(results_dirs: tuple[Path, ...], out: Path | None) -> None:
     other parameters in a later folder replaces its run from an earlier one (noted).
     """
     from vorausad.evaluate.results import merge_results
-    from vorausad.report.figures import plot_time_vs_auroc
-    from vorausad.report.paper_comparison import comparison_markdown
+    from vorausad.report.build import write_report
 
     check_writable(out if out is not None else results_dirs[0], kind="folder")  # before reading and plotting
     parts = []
@@ -48,8 +50,8 @@ def report(results_dirs: tuple[Path, ...], out: Path | None) -> None:
             console.print(f"note: {note}")
         target = out
         results.save(target)
-    fig = plot_time_vs_auroc(results, target / "time_vs_auroc.png")
-    md = comparison_markdown(results)
-    atomic_write_text(target / "paper_comparison.md", md)
-    console.print(md)
-    console.print(f"wrote {fig} and {target / 'paper_comparison.md'}")
+    rep = write_report(results, target, list(results_dirs))
+    for note in rep.notes:
+        console.print(f"note: {note}")
+    console.print(rep.comparison_md)
+    console.print(f"wrote {', '.join(str(p) for p in rep.figures)}, {rep.comparison} and {rep.html}")

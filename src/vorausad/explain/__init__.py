@@ -18,7 +18,7 @@ except ``cli``, ``report`` (the table) and ``benchmarks/localisation.py``.
 
 from vorausad.explain.attribution import group_attribution, peak_window, signal_attribution, top_axis
 from vorausad.explain.curves import curve_kinds, input_gradient, per_step_curves, signal_map, step_gradient
-from vorausad.explain.localise import localisation_rows, localisation_markdown, step_threshold
+from vorausad.explain.localise import localisation_markdown, localisation_rows, step_threshold
 
 __all__ = [
     "curve_kinds",

@@ -81,7 +81,7 @@ def input_gradient(detector: Any, episodes: Episodes, *, batch_size: int | None 
     x_all, m_all = _torch.as_tensors(prepared)
     n, t, s = episodes.x.shape
     out = np.zeros((n, t, s), dtype=np.float64)
-    bs = int(batch_size or getattr(detector, "batch_size", 16))
+    bs = int(batch_size) if batch_size else int(getattr(detector, "batch_size", 16))
     cpu = torch.device("cpu")
     for bidx in _torch.batches(len(prepared), bs, shuffle=False):
         x, m = detector._batch(x_all, m_all, bidx, cpu)
