@@ -206,6 +206,9 @@ def explain_to_folder(
             raise DataError("the data has no ground-truth events (onset / end): --events needs a simulated file")
         sets = [CurveSet(f"{detector.name} {k}", analysis.curves[k], thresholds.get(k), analysis.groups.get(k)) for k in kinds]
         rows = localisation_rows(sets, episodes)
+        if not rows:
+            raise DataError("--events: no selected cycle has a ground-truth onset or an axis in its setting id "
+                            "(simulated files store onsets; the real file has none)")
         md = localisation_markdown(rows)
         atomic_write_text(folder / "localisation.md", md)
         atomic_write_text(folder / "localisation.json", json.dumps({"rows": rows, "thresholds": thresholds,
