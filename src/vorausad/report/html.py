@@ -58,6 +58,14 @@ def markdown_tables_to_html(text: str) -> str:
     return "\n".join(out)
 
 
+#: Headings of the figures ``vorausad report`` writes (others: their file name).
+FIGURE_TITLES = {
+    "time_vs_auroc": "Inference time vs. mean AUROC",
+    "roc_per_category": "ROC curves per category",
+    "score_histograms": "Score histograms: normal vs anomalous",
+}
+
+
 def _img(path: Path) -> str:
     data = base64.b64encode(path.read_bytes()).decode("ascii")
     return f'<img alt="{html.escape(path.stem)}" src="data:image/png;base64,{data}">'
@@ -85,7 +93,7 @@ def write_html_report(
     parts.append(markdown_tables_to_html(results.to_markdown()))
     for fig in figures:
         if fig.is_file():
-            parts.append(f"<h2>{html.escape(fig.stem.replace('_', ' '))}</h2>")
+            parts.append(f"<h2>{html.escape(FIGURE_TITLES.get(fig.stem, fig.stem.replace('_', ' ')))}</h2>")
             parts.append(_img(fig))
     if comparison_md:
         parts.append("<h2>Compared with the paper (real data)</h2>")
