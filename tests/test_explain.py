@@ -196,3 +196,11 @@ def test_explain_cli_bad_input_is_one_error_line(tmp_path, official_parquet, ext
 def test_explain_cli_missing_model(tmp_path, official_parquet):
     res = CliRunner().invoke(cli, ["explain", "--model", str(tmp_path / "none"), "--data", str(official_parquet), "--out", str(tmp_path / "o")])
     assert res.exit_code == 2 and res.output.startswith("error: ") and len(res.output.strip().splitlines()) == 1
+
+
+def test_nn_curve_is_its_score_timesteps(make_dataset):
+    ds = make_dataset(n_train=6, n_test_normal=3, n_anomalous=3, n_steps=20, n_signals=3, ragged=True)
+    det = NearestNeighborDetector().fit(ds.train)
+    curves, maps = per_step_curves(det, ds.test)
+    np.testing.assert_allclose(curves["score"], det.score_timesteps(ds.test), rtol=1e-6, atol=1e-6)
+    assert maps["score"] is not None and maps["score"].shape == ds.test.x.shape

@@ -13,7 +13,7 @@
 - ``run``: everything for a set of cycles of a dataset, written to a folder (``vorausad explain``).
 
 Dependencies: ``explain`` imports ``models``, ``data`` and ``schema``; nothing imports ``explain``
-except ``cli``, ``report`` (the table) and ``benchmarks/localisation.py``.
+except ``cli`` and ``benchmarks/localisation.py`` (``report`` reads its tables as files).
 """
 
 from vorausad.explain.attribution import group_attribution, peak_window, signal_attribution, top_axis

@@ -143,7 +143,10 @@ def per_step_curves(detector: Detector, episodes: Episodes, kinds: list[str] | N
     curves: dict[str, np.ndarray] = {}
     maps: dict[str, np.ndarray | None] = {}
     for kind in kinds:
-        if kind == "score":
+        if kind == "score" and detector.name == "1nn":  # one neighbour search for both (score_timesteps = its sum)
+            maps[kind] = nn_residual(detector, episodes)[0]
+            curves[kind] = maps[kind].sum(axis=2)  # type: ignore[union-attr]
+        elif kind == "score":
             curves[kind] = np.asarray(detector.score_timesteps(episodes), dtype=np.float64)
             maps[kind] = signal_map(detector, episodes, "score")
         elif kind == "gradient":
