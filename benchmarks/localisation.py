@@ -14,7 +14,8 @@ Evaluated: the test anomalies of every category with a ground-truth onset or an 
 setting id (``--max-per-category``: a seeded subset per category). Curves: MVT-Flow's input
 gradient and per-step NLL, 1-NN's per-step distance to the nearest training cycle, PCA's per-step
 reconstruction error (and the input gradient and per-step score of CAE / LSTM-VAE / GANF when
-named). ``--out`` gets ``localisation.md`` and ``localisation.json`` (the rows, the command, the
+named). ``--edge-s`` keeps the search for peaks and crossings (and the thresholds' steps) that far
+from each cycle's first and last step (``explain.attribution.search_mask``). ``--out`` gets ``localisation.md`` and ``localisation.json`` (the rows, the command, the
 file's name, fingerprint and simulator version, the CPU, timings).
 """
 
@@ -35,7 +36,7 @@ from vorausad._io import atomic_write_text
 from vorausad.benchmark.single import build_detector
 from vorausad.data import load_voraus
 from vorausad.data.files import file_fingerprint
-from vorausad.explain.attribution import setting_axis
+from vorausad.explain.attribution import edge_steps, search_mask, setting_axis
 from vorausad.explain.localise import CurveSet, localisation_markdown, localisation_rows, step_threshold
 from vorausad.explain.run import analyse
 
@@ -52,6 +53,8 @@ def main() -> None:
     ap.add_argument("--train-fraction", type=float, default=1.0)
     ap.add_argument("--max-per-category", type=int, default=0, help="0 = all test anomalies of each category")
     ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--edge-s", type=float, default=0.0,
+                    help="search peaks / crossings (and the attribution window's peak) this far from the cycles' ends")
     ap.add_argument("--out", default=None)
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
@@ -92,17 +95,17 @@ def main() -> None:
         t1 = time.perf_counter()
         det.fit(fit)
         t2 = time.perf_counter()
-        a_held = analyse(det, held)
+        a_held = analyse(det, held, edge_s=args.edge_s)
         t3 = time.perf_counter()
-        a_eval = analyse(det, evaluated)
+        a_eval = analyse(det, evaluated, edge_s=args.edge_s)
         t4 = time.perf_counter()
         timings[method] = {"fit_s": t2 - t1, "held_out_s": t3 - t2, "evaluated_s": t4 - t3}
         print(f"{method}: fit {t2 - t1:.0f} s, curves of held-out normals {t3 - t2:.0f} s, of anomalies {t4 - t3:.0f} s", flush=True)
         for kind, curve in a_eval.curves.items():
             label = f"{method} {'input gradient' if kind == 'gradient' else 'per-step score'}"
-            thr = step_threshold(a_held.curves[kind], held.mask)
+            thr = step_threshold(a_held.curves[kind], search_mask(held.mask, edge_steps(args.edge_s, held.hz)))
             sets.append(CurveSet(label, curve, thr, a_eval.groups.get(kind)))
-    rows = localisation_rows(sets, evaluated)
+    rows = localisation_rows(sets, evaluated, edge_s=args.edge_s)
     md = localisation_markdown(rows)
     meta = pq.ParquetFile(path).schema_arrow.metadata or {}
     record = {
@@ -111,13 +114,13 @@ def main() -> None:
                  "simulator": (meta.get(b"vorausad.simulator") or b"").decode() or None,
                  "train_fraction": args.train_fraction, "n_fit": len(fit), "n_held_out": len(held),
                  "n_evaluated": len(evaluated), "max_per_category": args.max_per_category},
-        "preset": args.preset, "seed": args.seed, "holdout": args.holdout, "threads": args.threads,
+        "preset": args.preset, "seed": args.seed, "holdout": args.holdout, "threads": args.threads, "edge_s": args.edge_s,
         "cpu": cpu_name(), "torch": torch.__version__, "timings": timings,
         "thresholds": {cs.label: cs.threshold for cs in sets}, "rows": rows,
     }
     head = (f"Data: `{path.name}` (simulator `{record['data']['simulator']}`), fitted on {len(fit)} training normals, "
             f"thresholds on {len(held)} held out, {len(evaluated)} test anomalies; preset {args.preset}; "
-            f"{args.threads} thread(s) on {record['cpu']}.\n\nCommand: `{record['command']}`\n\n")
+            f"peaks searched {args.edge_s:g} s away from the cycles' ends; {args.threads} thread(s) on {record['cpu']}.\n\nCommand: `{record['command']}`\n\n")
     print(head + md)
     if args.out:
         out = Path(args.out)

@@ -204,3 +204,18 @@ def test_nn_curve_is_its_score_timesteps(make_dataset):
     curves, maps = per_step_curves(det, ds.test)
     np.testing.assert_allclose(curves["score"], det.score_timesteps(ds.test), rtol=1e-6, atol=1e-6)
     assert maps["score"] is not None and maps["score"].shape == ds.test.x.shape
+
+
+def test_edge_steps_are_kept_out_of_the_peak_search():
+    from vorausad.explain.attribution import search_mask
+
+    mask = np.zeros((2, 10), bool)
+    mask[0, :10] = True
+    mask[1, :3] = True  # too short to lose its ends
+    inner = search_mask(mask, 2)
+    assert inner[0].tolist() == [False, False] + [True] * 6 + [False, False]
+    assert inner[1].tolist() == mask[1].tolist()
+    curve = np.zeros((2, 10))
+    curve[:, 0] = 9.0  # an edge spike, as MVT-Flow's gradient has at the cycle's first step
+    curve[0, 5] = 1.0
+    assert peak_step(curve, inner).tolist() == [5, 0]

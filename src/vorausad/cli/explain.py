@@ -24,6 +24,7 @@ def _parse_samples(text: str | None) -> list[int] | None:
 
 
 def _load(path: str | Path, fmt: str, signals: tuple[str, ...], divider: int, events: bool) -> Any:
+    """The dataset of ``path`` with the model's signals and rate (ground-truth events where the layout has them)."""
     from vorausad.data.summary import detect_format, load_any
 
     kind = detect_format(path) if fmt == "auto" else fmt
@@ -49,11 +50,14 @@ def _load(path: str | Path, fmt: str, signals: tuple[str, ...], divider: int, ev
 @click.option("--max-figures", type=click.IntRange(min=0), default=20, show_default=True, help="Figures for at most this many cycles.")
 @click.option("--window", "window_s", type=click.FloatRange(min=0.0, min_open=True), default=1.0, show_default=True,
               help="Attribution window around the curve's peak, seconds.")
+@click.option("--edge", "edge_s", type=click.FloatRange(min=0.0), default=0.0, show_default=True,
+              help="Search peaks and crossings this many seconds away from each cycle's ends (MVT-Flow's gradient piles up there).")
 @click.option("--format", "fmt", type=FORMAT_CHOICE, default="auto", show_default=True, help="Layout of the data files.")
 @click.option("--threads", type=click.IntRange(min=1), default=None, help="torch CPU threads.")
 @user_errors
 def explain(model: str, data: str, samples: str | None, category: str | None, out: str, events: bool, train_data: str | None,
-            normals: str | None, draw: str | None, max_figures: int, window_s: float, fmt: str, threads: int | None) -> None:
+            normals: str | None, draw: str | None, max_figures: int, window_s: float, edge_s: float, fmt: str,
+            threads: int | None) -> None:
     """Input gradient / per-step curves, attribution per signal and axis, and the paper's figure per cycle.
 
     Writes OUT/curves.parquet (sample, category, step, time, kind, value), OUT/attribution.csv and
@@ -76,7 +80,7 @@ def explain(model: str, data: str, samples: str | None, category: str | None, ou
     det, scaler, trained_on = load_model(model)
     set_device(det, "cpu")
     divider = int(trained_on.get("frequency_divider", 1))
-    ds = prepare_for_model(det, _load(data, fmt, det.signal_names_, divider, events), scaler)
+    ds = prepare_for_model(det, _load(data, fmt, det.signal_names_, divider, True), scaler)  # events: the figures shade them
     cycles = select_cycles(ds.test, samples=ids, category=category)
     train = None
     source = train_data or trained_on.get("path")
@@ -96,7 +100,7 @@ def explain(model: str, data: str, samples: str | None, category: str | None, ou
     with console.status(f"explaining {len(cycles)} cycles with {det.name}", spinner="dots"):
         summary = explain_to_folder(det, cycles, out, train=train, threshold_normals=threshold_normals, events=events,
                                     signals=None if draw is None else [s.strip() for s in draw.split(",") if s.strip()],
-                                    window_s=window_s, max_figures=max_figures)
+                                    window_s=window_s, max_figures=max_figures, edge_s=edge_s)
     if "localisation" in summary:
-        console.print(summary["localisation"])
+        click.echo(summary["localisation"])
     console.print(f"explained {len(cycles)} cycles ({', '.join(summary['kinds'])}); wrote {len(summary['files'])} files into {out}")

@@ -6,6 +6,11 @@ real steps, cut at the cycle's ends), and the attribution of signal s is
 ``sum over the window of |a[t, s]|``. Group attribution (``axis1`` ... ``axis6``, ``robot``, the
 groups of ``schema.SIGNAL_GROUPS``) is the sum over the group's signals present in the data; the
 top axis is the axis group with the largest attribution (the robot group is not an axis).
+
+``edge_s`` (default 0: every real step) keeps the peak search away from the first and last
+``edge_s`` seconds of each cycle (``search_mask``): MVT-Flow's convolutions pad a cycle by
+replicating its first / last step, so the input gradient piles up there (the padding's copies
+all feed back into that one step) whatever the cycle holds.
 """
 
 from __future__ import annotations
@@ -23,6 +28,22 @@ WINDOW_S = 1.0
 _AXIS_SETTING = re.compile(r"^A([1-6])_")
 
 
+def search_mask(mask: np.ndarray, edge: int) -> np.ndarray:
+    """(N, T) ``mask`` without the first and last ``edge`` real steps of each cycle (prefix masks;
+    a cycle with no more than ``2 * edge`` real steps keeps all of them)."""
+    if edge <= 0:
+        return mask
+    length = mask.sum(axis=1)
+    steps = np.arange(mask.shape[1])[None, :]
+    inner = (steps >= edge) & (steps < (length - edge)[:, None])
+    return np.where((length > 2 * edge)[:, None], mask & inner, mask)
+
+
+def edge_steps(edge_s: float, hz: float) -> int:
+    """``edge_s`` seconds as a number of steps at ``hz``."""
+    return max(0, int(round(float(edge_s) * float(hz))))
+
+
 def peak_step(curve: np.ndarray, mask: np.ndarray) -> np.ndarray:
     """(N,) int64 step of each cycle's largest curve value over its real steps (curve: (N, T), mask: (N, T)).
 
@@ -32,19 +53,21 @@ def peak_step(curve: np.ndarray, mask: np.ndarray) -> np.ndarray:
     return np.argmax(masked, axis=1).astype(np.int64)
 
 
-def peak_window(curve: np.ndarray, mask: np.ndarray, half_width: int) -> tuple[np.ndarray, np.ndarray]:
-    """(start (N,), stop (N,)) of the steps within ``half_width`` of each cycle's peak, inside its real steps."""
-    peak = peak_step(curve, mask)
+def peak_window(curve: np.ndarray, mask: np.ndarray, half_width: int, edge: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """(start (N,), stop (N,)) of the steps within ``half_width`` of each cycle's peak (searched
+    ``edge`` steps away from the cycle's ends), inside its real steps."""
+    peak = peak_step(curve, search_mask(mask, edge))
     length = mask.sum(axis=1)
     start = np.clip(peak - half_width, 0, None)
     stop = np.minimum(peak + half_width + 1, np.maximum(length, 1))
     return start.astype(np.int64), stop.astype(np.int64)
 
 
-def signal_attribution(smap: np.ndarray, curve: np.ndarray, mask: np.ndarray, hz: float, window_s: float = WINDOW_S) -> np.ndarray:
+def signal_attribution(smap: np.ndarray, curve: np.ndarray, mask: np.ndarray, hz: float, window_s: float = WINDOW_S,
+                       edge_s: float = 0.0) -> np.ndarray:
     """(N, S) float64: l1 over the window around the curve's peak of the map ``smap`` (N, T, S)."""
     half = max(0, int(round(window_s * float(hz) / 2.0)))
-    start, stop = peak_window(curve, mask, half)
+    start, stop = peak_window(curve, mask, half, edge_steps(edge_s, hz))
     steps = np.arange(smap.shape[1])[None, :]
     inside = (steps >= start[:, None]) & (steps < stop[:, None]) & mask
     return np.einsum("nt,nts->ns", inside.astype(np.float64), np.abs(smap).astype(np.float64, copy=False))

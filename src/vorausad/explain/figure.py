@@ -3,7 +3,8 @@
 Above: the chosen signals of the cycle (orange) and of its nearest normal training cycle (blue,
 the neighbour 1-NN uses: smallest L1 distance between the standardised, zero-padded cycles), one
 panel per signal, in standardised units. Below: the cycle's per-step curves (input gradient,
-per-step score), each scaled to its own maximum so that they share one axis. The ground-truth
+per-step score), each scaled from its minimum (0) to its maximum (1) so that they share one axis
+(the legend gives each curve's range; dashed: a threshold from training normals). The ground-truth
 event (onset to end; onset only: a line) is shaded where the data knows it. PNG via matplotlib's
 Agg backend, written atomically.
 """
@@ -78,15 +79,15 @@ def plot_cycle(
     colors = {"gradient": "tab:green", "score": "tab:purple"}
     for kind, curve in curves.items():
         c = np.asarray(curve[:length], dtype=np.float64)
-        top = float(np.max(np.abs(c))) if c.size else 0.0
-        scale = top if top > 0 else 1.0
-        label = f"{method} {_KIND_LABEL.get(kind, kind)} (÷ {scale:.3g})".strip()
-        ax.plot(t, c / scale, color=colors.get(kind), lw=1.0, label=label)
+        low, high = (float(c.min()), float(c.max())) if c.size else (0.0, 1.0)
+        span = high - low if high > low else 1.0
+        label = f"{method} {_KIND_LABEL.get(kind, kind)} ({low:.3g} … {high:.3g})".strip()
+        ax.plot(t, (c - low) / span, color=colors.get(kind), lw=1.0, label=label)
         if thresholds and kind in thresholds:
-            ax.axhline(thresholds[kind] / scale, color=colors.get(kind), lw=0.8, ls="--")
+            ax.axhline((thresholds[kind] - low) / span, color=colors.get(kind), lw=0.8, ls="--")
     shade(ax)
     ax.set_xlabel("time in cycle [s]")
-    ax.set_ylabel("curve / max", fontsize=8)
+    ax.set_ylabel("curve, min-max scaled", fontsize=8)
     ax.tick_params(labelsize=7)
     ax.legend(fontsize=7, loc="upper left")
     fig.suptitle(title, fontsize=9)

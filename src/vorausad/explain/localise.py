@@ -14,7 +14,8 @@ Per curve (e.g. MVT-Flow's input gradient) and per anomaly category:
   weight): the share of cycles whose top-attributed axis (``attribution.top_axis``) is the
   setting's axis (chance: 1 in 6).
 
-Step ``t`` is at ``t / hz`` seconds from the cycle's first row (the simulator's ground truth is
+``edge_s`` keeps the search for peaks and crossings away from the cycles' first / last seconds
+(see ``attribution``). Step ``t`` is at ``t / hz`` seconds from the cycle's first row (the simulator's ground truth is
 counted from the cycle start; its first row lies less than one sample period after it).
 """
 
@@ -25,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from vorausad.data.episodes import Episodes
-from vorausad.explain.attribution import peak_step, setting_axis, top_axis
+from vorausad.explain.attribution import edge_steps, peak_step, search_mask, setting_axis, top_axis
 
 TOLERANCE_S = 0.5
 THRESHOLD_QUANTILE = 99.0
@@ -70,11 +71,13 @@ def _stats(err: np.ndarray, n: int, tolerance: float) -> dict[str, float | int |
     }
 
 
-def localisation_rows(sets: list[CurveSet], episodes: Episodes, *, tolerance_s: float = TOLERANCE_S) -> list[dict[str, object]]:
+def localisation_rows(sets: list[CurveSet], episodes: Episodes, *, tolerance_s: float = TOLERANCE_S,
+                      edge_s: float = 0.0) -> list[dict[str, object]]:
     """One row per (category, curve) of the anomalous cycles of ``episodes`` (see the module docstring).
 
     ``episodes`` must carry ``onset`` / ``end`` (``load_voraus(..., with_events=True)``); each
-    curve set's arrays are over the same cycles in the same order.
+    curve set's arrays are over the same cycles in the same order. ``edge_s``: peaks and crossings
+    are searched at least this far from the cycle's ends (``attribution.search_mask``).
     """
     hz = float(episodes.hz)
     onset = episodes.onset if episodes.onset is not None else np.full(len(episodes), np.nan)
@@ -93,7 +96,7 @@ def localisation_rows(sets: list[CurveSet], episodes: Episodes, *, tolerance_s: 
                                       "n": int(sel.sum()), "n_onset": int(has_onset.sum()), "n_axis": int(has_axis.sum())}
             if has_onset.any():
                 idx = np.flatnonzero(has_onset)
-                mask = episodes.mask[idx]
+                mask = search_mask(episodes.mask[idx], edge_steps(edge_s, hz))
                 t_peak = peak_step(cs.curve[idx], mask) / hz
                 err = t_peak - onset[idx]
                 row["peak"] = _stats(err, len(idx), tolerance_s)

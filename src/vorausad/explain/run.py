@@ -27,7 +27,16 @@ import numpy as np
 from vorausad._io import atomic_path, atomic_write_text
 from vorausad.data.episodes import Episodes
 from vorausad.errors import ConfigError, DataError
-from vorausad.explain.attribution import GROUPS, WINDOW_S, group_attribution, signal_attribution, top_axis, top_signals
+from vorausad.explain.attribution import (
+    GROUPS,
+    WINDOW_S,
+    edge_steps,
+    group_attribution,
+    search_mask,
+    signal_attribution,
+    top_axis,
+    top_signals,
+)
 from vorausad.explain.curves import curve_kinds, per_step_curves
 from vorausad.explain.localise import CurveSet, localisation_markdown, localisation_rows, step_threshold
 from vorausad.models.base import Detector
@@ -50,7 +59,7 @@ class Analysis:
 
 
 def analyse(detector: Detector, episodes: Episodes, *, kinds: list[str] | None = None, window_s: float = WINDOW_S,
-            chunk: int = CHUNK) -> Analysis:
+            chunk: int = CHUNK, edge_s: float = 0.0) -> Analysis:
     """Curves, signal and group attribution of every cycle of ``episodes`` (see ``Analysis``)."""
     kinds = curve_kinds(detector) if kinds is None else list(kinds)
     if not kinds:
@@ -65,7 +74,7 @@ def analyse(detector: Detector, episodes: Episodes, *, kinds: list[str] | None =
             if smap is None:
                 part.signals[kind] = part.groups[kind] = None
                 continue
-            attr = signal_attribution(smap, curves[kind], ep.mask, ep.hz, window_s)
+            attr = signal_attribution(smap, curves[kind], ep.mask, ep.hz, window_s, edge_s)
             part.signals[kind] = attr
             part.groups[kind] = group_attribution(attr, ep.signal_names)
         parts.append(part)
@@ -157,14 +166,16 @@ def write_parquet(table: Any, path: str | os.PathLike[str]) -> Path:
     return Path(path)
 
 
-def thresholds_from_normals(detector: Detector, normals: Episodes, kinds: list[str], q: float) -> dict[str, float]:
-    """kind -> the ``q``-th percentile of the per-step curve over the real steps of ``normals``."""
+def thresholds_from_normals(detector: Detector, normals: Episodes, kinds: list[str], q: float, edge_s: float = 0.0) -> dict[str, float]:
+    """kind -> the ``q``-th percentile of the per-step curve over the real steps of ``normals``
+    (those ``edge_s`` seconds away from the cycles' ends)."""
     if len(normals) == 0:
         raise DataError("no normal cycles to set the localisation thresholds on")
     if normals.anomaly.any():
         raise DataError("the threshold cycles must be normal")
     curves = analyse(detector, normals, kinds=kinds).curves
-    return {k: step_threshold(curves[k], normals.mask, q) for k in kinds}
+    mask = search_mask(normals.mask, edge_steps(edge_s, normals.hz))
+    return {k: step_threshold(curves[k], mask, q) for k in kinds}
 
 
 def explain_to_folder(
@@ -180,6 +191,7 @@ def explain_to_folder(
     window_s: float = WINDOW_S,
     quantile: float = 99.0,
     max_figures: int = 50,
+    edge_s: float = 0.0,
 ) -> dict[str, Any]:
     """Explain ``episodes`` with ``detector`` and write the files of the module docstring into ``out``.
 
@@ -187,25 +199,26 @@ def explain_to_folder(
     drawn, except for 1-NN, which has its own); ``threshold_normals``: normal cycles the model
     was *not* fitted on, for the crossing threshold of the localisation (None: peaks only);
     ``signals``: names to draw (default: the ``n_signals`` top-attributed signals of the first
-    kind with an attribution); ``max_figures``: at most this many figures (the first cycles).
+    kind with an attribution); ``max_figures``: at most this many figures (the first cycles);
+    ``edge_s``: peaks, crossings and thresholds are searched that far from the cycles' ends.
     Returns a summary (paths, thresholds, counts).
     """
     folder = Path(out)
     folder.mkdir(parents=True, exist_ok=True)
     kinds = curve_kinds(detector)
-    analysis = analyse(detector, episodes, kinds=kinds, window_s=window_s)
+    analysis = analyse(detector, episodes, kinds=kinds, window_s=window_s, edge_s=edge_s)
     summary: dict[str, Any] = {"detector": detector.name, "n_cycles": len(episodes), "kinds": kinds, "files": []}
     summary["files"].append(str(write_parquet(curves_table(episodes, analysis.curves), folder / "curves.parquet")))
-    summary["files"].append(str(_write_attribution(episodes, analysis, folder / "attribution.csv")))
+    summary["files"].append(str(_write_attribution(episodes, analysis, folder / "attribution.csv", edge_s)))
     thresholds: dict[str, float] = {}
     if threshold_normals is not None:
-        thresholds = thresholds_from_normals(detector, threshold_normals, kinds, quantile)
+        thresholds = thresholds_from_normals(detector, threshold_normals, kinds, quantile, edge_s)
         summary["thresholds"] = thresholds
     if events:
         if episodes.onset is None:
             raise DataError("the data has no ground-truth events (onset / end): --events needs a simulated file")
         sets = [CurveSet(f"{detector.name} {k}", analysis.curves[k], thresholds.get(k), analysis.groups.get(k)) for k in kinds]
-        rows = localisation_rows(sets, episodes)
+        rows = localisation_rows(sets, episodes, edge_s=edge_s)
         if not rows:
             raise DataError("--events: no selected cycle has a ground-truth onset or an axis in its setting id "
                             "(simulated files store onsets; the real file has none)")
@@ -266,7 +279,7 @@ def _figures(detector: Detector, episodes: Episodes, analysis: Analysis, folder:
     return paths
 
 
-def _write_attribution(episodes: Episodes, analysis: Analysis, path: Path) -> Path:
+def _write_attribution(episodes: Episodes, analysis: Analysis, path: Path, edge_s: float = 0.0) -> Path:
     """CSV: sample, category_name, kind, peak_time, top_axis, one column per group, top_signals."""
     import csv
     import io
@@ -277,7 +290,7 @@ def _write_attribution(episodes: Episodes, analysis: Analysis, path: Path) -> Pa
     w = csv.writer(buf)
     w.writerow(["sample", "category_name", "setting", "kind", "peak_time", "top_axis", *GROUPS, "top_signals"])
     for kind, curve in analysis.curves.items():
-        peaks = peak_step(curve, episodes.mask) / float(episodes.hz)
+        peaks = peak_step(curve, search_mask(episodes.mask, edge_steps(edge_s, episodes.hz))) / float(episodes.hz)
         groups = analysis.groups.get(kind)
         attr = analysis.signals.get(kind)
         axes = top_axis(groups) if groups is not None else None
