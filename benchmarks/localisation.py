@@ -37,7 +37,7 @@ from vorausad.benchmark.single import build_detector
 from vorausad.data import load_voraus
 from vorausad.data.files import file_fingerprint
 from vorausad.explain.attribution import edge_steps, search_mask, setting_axis
-from vorausad.explain.localise import CurveSet, localisation_markdown, localisation_rows, step_threshold
+from vorausad.explain.localise import CurveSet, localisation_markdown, localisation_rows, step_threshold, summary_markdown
 from vorausad.explain.run import analyse
 
 
@@ -56,7 +56,15 @@ def main() -> None:
     ap.add_argument("--edge-s", type=float, default=0.0,
                     help="search peaks / crossings (and the attribution window's peak) this far from the cycles' ends")
     ap.add_argument("--out", default=None)
+    ap.add_argument("--summarise", default=None, metavar="JSON",
+                    help="only print the compact table of a localisation.json written before (and write summary.md next to it)")
     args = ap.parse_args()
+    if args.summarise:
+        src = Path(args.summarise)
+        text = summary_markdown(json.loads(src.read_text())["rows"])
+        atomic_write_text(src.with_name("summary.md"), text)
+        print(text)
+        return
     torch.set_num_threads(args.threads)
     if args.data is None:
         from vorausad.simulate import default_dataset
@@ -126,6 +134,7 @@ def main() -> None:
         out = Path(args.out)
         atomic_write_text(out / "localisation.md", head + md)
         atomic_write_text(out / "localisation.json", json.dumps(record, indent=2, default=str))
+        atomic_write_text(out / "summary.md", summary_markdown(rows))
         print(f"wrote {out / 'localisation.md'} and {out / 'localisation.json'}")
 
 

@@ -150,3 +150,31 @@ def localisation_markdown(rows: list[dict[str, object]], *, tolerance_s: float =
         for r in axis_rows:
             lines.append(f"| {r['category_name']} | {r['curve']} | {r['n_axis']} | {_pct(r['axis_right'])} |")
     return "\n".join(lines) + "\n"
+
+
+def summary_markdown(rows: list[dict[str, object]]) -> str:
+    """A compact view of ``localisation_rows``: categories x curves, cells ``peak hit % / crossing hit %``
+    (onset categories), then ``top axis right %`` (axis categories)."""
+    curves = list(dict.fromkeys(str(r["curve"]) for r in rows))
+    cats = list(dict.fromkeys(str(r["category_name"]) for r in rows))
+    by = {(str(r["category_name"]), str(r["curve"])): r for r in rows}
+    lines = ["| category | n | " + " | ".join(curves) + " |", "|---|---:|" + "---:|" * len(curves)]
+    axis_lines = list(lines)
+    for cat in cats:
+        first = next(r for r in rows if str(r["category_name"]) == cat)
+        onset_cells, axis_cells = [], []
+        for c in curves:
+            r = by.get((cat, c), {})
+            peak, cross = r.get("peak"), r.get("crossing")
+            onset_cells.append("–" if not isinstance(peak, dict) else
+                               f"{_pct(peak['hit'])} / {_pct(cross['hit']) if isinstance(cross, dict) else '–'}")
+            axis_cells.append(_pct(r.get("axis_right")) if "axis_right" in r else "–")
+        if any(isinstance(by.get((cat, c), {}).get("peak"), dict) for c in curves):
+            lines.append(f"| {cat} | {first['n_onset']} | " + " | ".join(onset_cells) + " |")
+        if any("axis_right" in by.get((cat, c), {}) for c in curves):
+            axis_lines.append(f"| {cat} | {first['n_axis']} | " + " | ".join(axis_cells) + " |")
+    out = "Hit rate within the tolerance of the onset, % of the category's cycles: peak / first crossing.\n\n"
+    out += "\n".join(lines) + "\n"
+    if len(axis_lines) > 2:
+        out += "\nTop-attributed axis = the setting's axis, % (chance 17; – = no per-signal map).\n\n" + "\n".join(axis_lines) + "\n"
+    return out
