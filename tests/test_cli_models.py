@@ -76,7 +76,7 @@ def test_benchmark_with_data_writes_results(files) -> None:
     assert res.exit_code == 0, res.output
     for line in ("Add. Friction", "Miscommutation", "Mean", "Inference ms/cycle"):
         assert line in res.output
-    assert {p.name for p in out.iterdir()} == {"results.json", "results.csv", "results.md", "results.txt"}
+    assert {p.name for p in out.iterdir()} == {"results.json", "results.csv", "results.md", "results.txt", "scores.parquet"}
     obj = json.loads((out / "results.json").read_text())
     assert obj["config"]["preset"] == "quick" and obj["data"]["path"].endswith("data.parquet")
     assert obj["environment"]["torch"] and len(obj["runs"]) == 1
