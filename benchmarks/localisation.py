@@ -15,8 +15,13 @@ setting id (``--max-per-category``: a seeded subset per category). Curves: MVT-F
 gradient and per-step NLL, 1-NN's per-step distance to the nearest training cycle, PCA's per-step
 reconstruction error (and the input gradient and per-step score of CAE / LSTM-VAE / GANF when
 named). ``--edge-s`` keeps the search for peaks and crossings (and the thresholds' steps) that far
-from each cycle's first and last step (``explain.attribution.search_mask``). ``--out`` gets ``localisation.md`` and ``localisation.json`` (the rows, the command, the
-file's name, fingerprint and simulator version, the CPU, timings).
+from each cycle's first and last step (``explain.attribution.search_mask``); ``--smooth-s`` smooths
+every curve (centred moving average over real steps, ``explain.localise.smooth``) before its peak,
+crossing and threshold, as the paper suggests (attribution windows stay at the raw peak).
+``--out`` gets ``localisation.md``, ``localisation.json`` (the rows, the command, the file's name,
+fingerprint and simulator version, the CPU, timings) and ``summary.md`` (the compact table).
+LSTM-VAE runs at 10 Hz (its preset's divider) and is skipped: the script compares at the file's
+rate.
 """
 
 from __future__ import annotations
@@ -37,7 +42,7 @@ from vorausad.benchmark.single import build_detector
 from vorausad.data import load_voraus
 from vorausad.data.files import file_fingerprint
 from vorausad.explain.attribution import edge_steps, search_mask, setting_axis
-from vorausad.explain.localise import CurveSet, localisation_markdown, localisation_rows, step_threshold, summary_markdown
+from vorausad.explain.localise import CurveSet, localisation_markdown, localisation_rows, smooth, step_threshold, summary_markdown
 from vorausad.explain.run import analyse
 
 
@@ -56,6 +61,8 @@ def main() -> None:
     ap.add_argument("--edge-s", type=float, default=0.0,
                     help="search peaks / crossings (and the attribution window's peak) this far from the cycles' ends")
     ap.add_argument("--out", default=None)
+    ap.add_argument("--smooth-s", type=float, default=0.0,
+                    help="centred moving average of this many seconds over every curve before peaks, crossings and thresholds")
     ap.add_argument("--summarise", default=None, metavar="JSON",
                     help="only print the compact table of a localisation.json written before (and write summary.md next to it)")
     args = ap.parse_args()
@@ -109,10 +116,11 @@ def main() -> None:
         t4 = time.perf_counter()
         timings[method] = {"fit_s": t2 - t1, "held_out_s": t3 - t2, "evaluated_s": t4 - t3}
         print(f"{method}: fit {t2 - t1:.0f} s, curves of held-out normals {t3 - t2:.0f} s, of anomalies {t4 - t3:.0f} s", flush=True)
+        width = edge_steps(args.smooth_s, held.hz)
         for kind, curve in a_eval.curves.items():
             label = f"{method} {'input gradient' if kind == 'gradient' else 'per-step score'}"
-            thr = step_threshold(a_held.curves[kind], search_mask(held.mask, edge_steps(args.edge_s, held.hz)))
-            sets.append(CurveSet(label, curve, thr, a_eval.groups.get(kind)))
+            thr = step_threshold(smooth(a_held.curves[kind], held.mask, width), search_mask(held.mask, edge_steps(args.edge_s, held.hz)))
+            sets.append(CurveSet(label, smooth(curve, evaluated.mask, width), thr, a_eval.groups.get(kind)))
     rows = localisation_rows(sets, evaluated, edge_s=args.edge_s)
     md = localisation_markdown(rows)
     meta = pq.ParquetFile(path).schema_arrow.metadata or {}
@@ -122,13 +130,15 @@ def main() -> None:
                  "simulator": (meta.get(b"vorausad.simulator") or b"").decode() or None,
                  "train_fraction": args.train_fraction, "n_fit": len(fit), "n_held_out": len(held),
                  "n_evaluated": len(evaluated), "max_per_category": args.max_per_category},
-        "preset": args.preset, "seed": args.seed, "holdout": args.holdout, "threads": args.threads, "edge_s": args.edge_s,
+        "preset": args.preset, "seed": args.seed, "holdout": args.holdout, "threads": args.threads,
+        "edge_s": args.edge_s, "smooth_s": args.smooth_s,
         "cpu": cpu_name(), "torch": torch.__version__, "timings": timings,
         "thresholds": {cs.label: cs.threshold for cs in sets}, "rows": rows,
     }
     head = (f"Data: `{path.name}` (simulator `{record['data']['simulator']}`), fitted on {len(fit)} training normals, "
             f"thresholds on {len(held)} held out, {len(evaluated)} test anomalies; preset {args.preset}; "
-            f"peaks searched {args.edge_s:g} s away from the cycles' ends; {args.threads} thread(s) on {record['cpu']}.\n\nCommand: `{record['command']}`\n\n")
+            f"peaks searched {args.edge_s:g} s away from the cycles' ends, curves smoothed over {args.smooth_s:g} s; "
+            f"{args.threads} thread(s) on {record['cpu']}.\n\nCommand: `{record['command']}`\n\n")
     print(head + md)
     if args.out:
         out = Path(args.out)

@@ -219,3 +219,12 @@ def test_edge_steps_are_kept_out_of_the_peak_search():
     curve[:, 0] = 9.0  # an edge spike, as MVT-Flow's gradient has at the cycle's first step
     curve[0, 5] = 1.0
     assert peak_step(curve, inner).tolist() == [5, 0]
+
+
+def test_smoothing_averages_real_steps_only():
+    from vorausad.explain.localise import smooth
+
+    curve = np.array([[0.0, 0.0, 3.0, 0.0, 0.0, 0.0, 9.0, 5.0]])
+    mask = np.array([[True] * 7 + [False]])
+    np.testing.assert_allclose(smooth(curve, mask, 3), [[0.0, 1.0, 1.0, 1.0, 0.0, 3.0, 4.5, 0.0]])
+    assert smooth(curve, mask, 1) is curve

@@ -52,12 +52,14 @@ def _load(path: str | Path, fmt: str, signals: tuple[str, ...], divider: int, ev
               help="Attribution window around the curve's peak, seconds.")
 @click.option("--edge", "edge_s", type=click.FloatRange(min=0.0), default=0.0, show_default=True,
               help="Search peaks and crossings this many seconds away from each cycle's ends (MVT-Flow's gradient piles up there).")
+@click.option("--smooth", "smooth_s", type=click.FloatRange(min=0.0), default=0.0, show_default=True,
+              help="With --events: smooth the curves over this many seconds before finding peaks and crossings.")
 @click.option("--format", "fmt", type=FORMAT_CHOICE, default="auto", show_default=True, help="Layout of the data files.")
 @click.option("--threads", type=click.IntRange(min=1), default=None, help="torch CPU threads.")
 @user_errors
 def explain(model: str, data: str, samples: str | None, category: str | None, out: str, events: bool, train_data: str | None,
-            normals: str | None, draw: str | None, max_figures: int, window_s: float, edge_s: float, fmt: str,
-            threads: int | None) -> None:
+            normals: str | None, draw: str | None, max_figures: int, window_s: float, edge_s: float, smooth_s: float,
+            fmt: str, threads: int | None) -> None:
     """Input gradient / per-step curves, attribution per signal and axis, and the paper's figure per cycle.
 
     Writes OUT/curves.parquet (sample, category, step, time, kind, value), OUT/attribution.csv and
@@ -100,7 +102,8 @@ def explain(model: str, data: str, samples: str | None, category: str | None, ou
     with console.status(f"explaining {len(cycles)} cycles with {det.name}", spinner="dots"):
         summary = explain_to_folder(det, cycles, out, train=train, threshold_normals=threshold_normals, events=events,
                                     signals=None if draw is None else [s.strip() for s in draw.split(",") if s.strip()],
-                                    window_s=window_s, max_figures=max_figures, edge_s=edge_s)
+                                    window_s=window_s, max_figures=max_figures, edge_s=edge_s,
+                                    smooth_s=smooth_s)
     if "localisation" in summary:
         click.echo(summary["localisation"])
     console.print(f"explained {len(cycles)} cycles ({', '.join(summary['kinds'])}); wrote {len(summary['files'])} files into {out}")

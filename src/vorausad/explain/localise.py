@@ -178,3 +178,25 @@ def summary_markdown(rows: list[dict[str, object]]) -> str:
     if len(axis_lines) > 2:
         out += "\nTop-attributed axis = the setting's axis, % (chance 17; – = no per-signal map).\n\n" + "\n".join(axis_lines) + "\n"
     return out
+
+
+def smooth(curve: np.ndarray, mask: np.ndarray, width: int) -> np.ndarray:
+    """(N, T) centred moving average of ``curve`` over ``width`` steps, over real steps only (0 on padding).
+
+    The paper's suggestion for finding the unusual parts ("a simple peak detection after
+    smoothing"); ``width <= 1`` returns the curve unchanged.
+    """
+    if width <= 1:
+        return curve
+    m = mask.astype(np.float64)
+    c = np.where(mask, curve, 0.0)
+    half = width // 2
+    pad = ((0, 0), (half + 1, width - half))
+    cs = np.cumsum(np.pad(c, pad), axis=1)
+    cm = np.cumsum(np.pad(m, pad), axis=1)
+    t = curve.shape[1]
+    lo = np.arange(t) + 1
+    hi = lo + width
+    total = cs[:, hi - 1] - cs[:, lo - 1]
+    count = cm[:, hi - 1] - cm[:, lo - 1]
+    return np.where(mask, total / np.maximum(count, 1.0), 0.0)

@@ -38,7 +38,7 @@ from vorausad.explain.attribution import (
     top_signals,
 )
 from vorausad.explain.curves import curve_kinds, per_step_curves
-from vorausad.explain.localise import CurveSet, localisation_markdown, localisation_rows, step_threshold
+from vorausad.explain.localise import CurveSet, localisation_markdown, localisation_rows, smooth, step_threshold
 from vorausad.models.base import Detector
 
 #: Cycles per chunk of ``analyse`` (bounds the memory of the per-signal maps).
@@ -166,16 +166,18 @@ def write_parquet(table: Any, path: str | os.PathLike[str]) -> Path:
     return Path(path)
 
 
-def thresholds_from_normals(detector: Detector, normals: Episodes, kinds: list[str], q: float, edge_s: float = 0.0) -> dict[str, float]:
-    """kind -> the ``q``-th percentile of the per-step curve over the real steps of ``normals``
-    (those ``edge_s`` seconds away from the cycles' ends)."""
+def thresholds_from_normals(detector: Detector, normals: Episodes, kinds: list[str], q: float, edge_s: float = 0.0,
+                            smooth_s: float = 0.0) -> dict[str, float]:
+    """kind -> the ``q``-th percentile of the per-step curve (smoothed over ``smooth_s`` seconds) over
+    the real steps of ``normals`` (those ``edge_s`` seconds away from the cycles' ends)."""
     if len(normals) == 0:
         raise DataError("no normal cycles to set the localisation thresholds on")
     if normals.anomaly.any():
         raise DataError("the threshold cycles must be normal")
     curves = analyse(detector, normals, kinds=kinds).curves
     mask = search_mask(normals.mask, edge_steps(edge_s, normals.hz))
-    return {k: step_threshold(curves[k], mask, q) for k in kinds}
+    width = edge_steps(smooth_s, normals.hz)
+    return {k: step_threshold(smooth(curves[k], normals.mask, width), mask, q) for k in kinds}
 
 
 def explain_to_folder(
@@ -192,6 +194,7 @@ def explain_to_folder(
     quantile: float = 99.0,
     max_figures: int = 50,
     edge_s: float = 0.0,
+    smooth_s: float = 0.0,
 ) -> dict[str, Any]:
     """Explain ``episodes`` with ``detector`` and write the files of the module docstring into ``out``.
 
@@ -200,7 +203,9 @@ def explain_to_folder(
     was *not* fitted on, for the crossing threshold of the localisation (None: peaks only);
     ``signals``: names to draw (default: the ``n_signals`` top-attributed signals of the first
     kind with an attribution); ``max_figures``: at most this many figures (the first cycles);
-    ``edge_s``: peaks, crossings and thresholds are searched that far from the cycles' ends.
+    ``edge_s``: peaks, crossings and thresholds are searched that far from the cycles' ends;
+    ``smooth_s``: the localisation smooths the curves first (``localise.smooth``; files and figures
+    keep the raw curves).
     Returns a summary (paths, thresholds, counts).
     """
     folder = Path(out)
@@ -212,12 +217,14 @@ def explain_to_folder(
     summary["files"].append(str(_write_attribution(episodes, analysis, folder / "attribution.csv", edge_s)))
     thresholds: dict[str, float] = {}
     if threshold_normals is not None:
-        thresholds = thresholds_from_normals(detector, threshold_normals, kinds, quantile, edge_s)
+        thresholds = thresholds_from_normals(detector, threshold_normals, kinds, quantile, edge_s, smooth_s)
         summary["thresholds"] = thresholds
     if events:
         if episodes.onset is None:
             raise DataError("the data has no ground-truth events (onset / end): --events needs a simulated file")
-        sets = [CurveSet(f"{detector.name} {k}", analysis.curves[k], thresholds.get(k), analysis.groups.get(k)) for k in kinds]
+        width = edge_steps(smooth_s, episodes.hz)
+        sets = [CurveSet(f"{detector.name} {k}", smooth(analysis.curves[k], episodes.mask, width), thresholds.get(k),
+                         analysis.groups.get(k)) for k in kinds]
         rows = localisation_rows(sets, episodes, edge_s=edge_s)
         if not rows:
             raise DataError("--events: no selected cycle has a ground-truth onset or an axis in its setting id "
