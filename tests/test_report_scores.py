@@ -103,3 +103,24 @@ def test_html_report_renders_in_headless_chromium(benchmark_folder):
     assert img.shape == (2400, 1280)
     dark = (img < 128).mean()  # text, table lines and plot lines
     assert 0.005 < dark < 0.5 and img.std() > 10, (dark, img.std())
+
+
+def test_merged_report_takes_each_runs_scores_from_the_last_folder(tmp_path, make_dataset):
+    import pyarrow as pa
+
+    from vorausad.benchmark.single import write_cycle_scores
+    from vorausad.report.build import _scores
+
+    ds = make_dataset(n_train=8, n_test_normal=3, n_anomalous=3, n_steps=16, n_signals=3)
+    a, b = tmp_path / "a", tmp_path / "b"
+    first = run_benchmark(ds, ["1nn", "pca"], preset="quick", scores_path=a / "scores.parquet")
+    assert first.results.runs
+    table = read_cycle_scores(a / "scores.parquet")
+    pca = table.filter(pa.array([m == "pca" for m in table.column("method").to_pylist()]))
+    doubled = pca.set_column(pca.column_names.index("score"), "score", pa.array(np.asarray(pca.column("score")) * 2))
+    write_cycle_scores(doubled, b / "scores.parquet")
+    merged, notes = _scores([a, b, tmp_path / "none"])
+    assert len(notes) == 1 and "none" in notes[0]
+    rows = merged.filter(pa.array([m == "pca" for m in merged.column("method").to_pylist()]))
+    np.testing.assert_allclose(rows.column("score").to_numpy(), doubled.column("score").to_numpy())  # b's, not a's
+    assert merged.num_rows == 2 * len(ds.test)
