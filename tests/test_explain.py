@@ -184,6 +184,7 @@ def test_explain_mvt_flow_cli(tmp_path, official_parquet):
     (["--category", "NO_SUCH"], "unknown category"),
     (["--samples", "10", "--category", "AXIS_FRICTION"], "not both"),
     (["--max-figures", "-1"], "--max-figures"),
+    (["--signals", "no_such_signal"], "not in the data"),
 ])
 def test_explain_cli_bad_input_is_one_error_line(tmp_path, official_parquet, extra, needle):
     model = _train_model(tmp_path, official_parquet)

@@ -208,6 +208,10 @@ def explain_to_folder(
     keep the raw curves).
     Returns a summary (paths, thresholds, counts).
     """
+    if signals:
+        missing = [name for name in signals if name not in episodes.signal_names]
+        if missing:  # before any computing
+            raise ConfigError(f"signal(s) not in the data: {', '.join(missing[:5])}")
     folder = Path(out)
     folder.mkdir(parents=True, exist_ok=True)
     kinds = curve_kinds(detector)
@@ -238,7 +242,7 @@ def explain_to_folder(
     n_fig = min(len(episodes), max(0, int(max_figures)))
     if n_fig:
         summary["files"] += [str(p) for p in _figures(detector, episodes[:n_fig], analysis, folder / "figures", train,
-                                                      n_signals, signals, thresholds)]
+                                                      n_signals, signals, thresholds if not smooth_s else {})]
     return summary
 
 
