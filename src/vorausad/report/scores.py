@@ -5,7 +5,8 @@ Each method is drawn with its **median run**: the run whose mean AUROC over cate
 median of the method's runs (for an even number of runs the lower of the two middle ones), so a
 figure shows a typical run, not the best. ROC curves follow the protocol: each category's
 anomalies against *all* test normals. The histogram counts are on a log axis; the scores on a
-log axis too where all of a method's scores are > 0 (MVT-Flow's NLL is negative: linear there).
+log axis too, shifted by ``1 - min`` where a method has scores <= 0 (MVT-Flow's NLL; the axis
+label says so).
 """
 
 from __future__ import annotations
@@ -112,6 +113,7 @@ def plot_score_histograms(results: Results, table: Any, path: str | os.PathLike[
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
 
     chosen = _median_scores(results, table)
     if not chosen:
@@ -121,23 +123,28 @@ def plot_score_histograms(results: Results, table: Any, path: str | os.PathLike[
     fig, axes = plt.subplots(nrow, ncol, figsize=(3.4 * ncol, 2.8 * nrow), dpi=90, squeeze=False)
     for k, (method, (run, sc)) in enumerate(chosen.items()):
         ax = axes[k // ncol][k % ncol]
-        s = sc["score"][np.isfinite(sc["score"])]
-        positive = bool(s.size) and bool((s > 0).all())
-        if not s.size:
-            s = np.zeros(1)
-        if positive:
-            bins = np.geomspace(s.min(), s.max() * (1 + 1e-9), 40)
-            ax.set_xscale("log")
-        else:
-            bins = np.linspace(s.min(), s.max() + 1e-12, 40)
         ok = np.isfinite(sc["score"])
-        ax.hist(sc["score"][ok & ~sc["anomaly"]], bins=bins, alpha=0.6, color="tab:blue", label="normal")
-        ax.hist(sc["score"][ok & sc["anomaly"]], bins=bins, alpha=0.6, color="tab:red", label="anomalous")
+        values = sc["score"][ok]
+        anomalous = sc["anomaly"][ok]
+        shift = 0.0
+        if values.size and not (values > 0).all():  # e.g. MVT-Flow's NLL: log axis of score - min + 1
+            shift = 1.0 - float(values.min())
+        values = values + shift
+        lo, hi = (float(values.min()), float(values.max())) if values.size else (1.0, 2.0)
+        bins = np.geomspace(lo, hi * (1 + 1e-9) + 1e-12, 40)
+        ax.set_xscale("log")
         ax.set_yscale("log")
+        subs = (1.0,) if hi > 100 * lo else (1.0, 2.0, 5.0)  # labels at 1 (2, 5) x 10^k only:
+        ax.xaxis.set_major_locator(LogLocator(subs=subs))
+        for axis in (ax.xaxis, ax.yaxis):  # the default minor labels overlap
+            axis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+            axis.set_minor_formatter(NullFormatter())
+        ax.hist(values[anomalous], bins=bins, alpha=0.55, color="tab:red", label="anomalous")
+        ax.hist(values[~anomalous], bins=bins, alpha=0.55, color="tab:blue", label="normal")
         seed = "" if run.seed is None else f" seed {run.seed}"
         ax.set_title(f"{method}{seed}", fontsize=9)
-        ax.set_xlabel("score" + (" (log)" if positive else ""), fontsize=8)
-        ax.tick_params(labelsize=7)
+        ax.set_xlabel("score (log)" if not shift else f"score + {shift:.4g} (log)", fontsize=8)
+        ax.tick_params(which="both", labelsize=7)
         ax.legend(fontsize=7)
     for k in range(len(chosen), nrow * ncol):
         axes[k // ncol][k % ncol].axis("off")
