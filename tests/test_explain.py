@@ -229,3 +229,21 @@ def test_smoothing_averages_real_steps_only():
     mask = np.array([[True] * 7 + [False]])
     np.testing.assert_allclose(smooth(curve, mask, 3), [[0.0, 1.0, 1.0, 1.0, 0.0, 3.0, 4.5, 0.0]])
     assert smooth(curve, mask, 1) is curve
+
+
+@pytest.mark.parametrize("name", ["cae", "lstm-vae", "ganf", "hmm"])
+def test_every_detector_gives_its_curves(make_dataset, name):
+    from vorausad.explain.curves import curve_kinds
+    from vorausad.models.registry import get_detector_class
+
+    ds = make_dataset(n_train=10, n_test_normal=2, n_anomalous=2, n_steps=40, n_signals=4, ragged=True)
+    cls = get_detector_class(name)
+    params = dict(cls.presets["quick"].params)
+    params.update({k: v for k, v in {"epochs": 1, "device": "cpu"}.items() if k in cls.param_names()})
+    det = cls(**params).fit(ds.train)
+    a = analyse(det, ds.test)
+    assert list(a.curves) == curve_kinds(det) and ("gradient" in a.curves) == (name != "hmm")
+    for curve in a.curves.values():
+        assert curve.shape == ds.test.mask.shape and np.isfinite(curve).all() and np.all(curve[~ds.test.mask] == 0)
+    if "gradient" in a.curves:
+        assert a.groups["gradient"] is not None and a.groups["gradient"].shape == (len(ds.test), len(GROUPS))
