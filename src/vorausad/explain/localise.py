@@ -144,8 +144,8 @@ def localisation_markdown(rows: list[dict[str, object]], *, tolerance_s: float =
         )
     axis_rows = [r for r in rows if "axis_right" in r]
     if axis_rows:
-        lines += ["", "Top-attributed axis (l1 of the per-signal map within 1 s around the curve's peak, summed per axis) "
-                  "= the axis the setting names; chance 17 %.", "",
+        lines += ["", "Top-attributed axis (l1 of the per-signal map within the attribution window, 1 s by default, "
+                  "around the curve's peak, summed per axis) = the axis the setting names; chance 17 %.", "",
                   "| category | curve | n | top axis right % |", "|---|---|---:|---:|"]
         for r in axis_rows:
             lines.append(f"| {r['category_name']} | {r['curve']} | {r['n_axis']} | {_pct(r['axis_right'])} |")
