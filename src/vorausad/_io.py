@@ -26,6 +26,7 @@ import tempfile
 import time
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 from vorausad.errors import ConfigError, DataError
 
@@ -291,3 +292,17 @@ def output_lock(path: str | os.PathLike[str], *, what: str) -> FolderLock:
     """
     out = Path(path)
     return FolderLock(out.parent, what=what, name=f".{out.name}.lock").acquire()
+
+
+def save_figure(fig: Any, path: str | os.PathLike[str]) -> Path:
+    """Write a matplotlib figure to ``path`` atomically (a temp file renamed into place) and
+    close it, also when writing fails; returns the path."""
+    import matplotlib.pyplot as plt
+
+    out = Path(path)
+    try:
+        with atomic_path(out, suffix=".tmp.png") as tmp:
+            fig.savefig(tmp)
+    finally:
+        plt.close(fig)
+    return out

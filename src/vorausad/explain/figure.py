@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from vorausad._io import atomic_path
+from vorausad._io import save_figure
 
 _KIND_LABEL = {"gradient": "input gradient (l1 over signals)", "score": "per-step score"}
 
@@ -92,10 +92,4 @@ def plot_cycle(
     ax.legend(fontsize=7, loc="upper left")
     fig.suptitle(title, fontsize=9)
     fig.tight_layout()
-    out = Path(path)
-    try:
-        with atomic_path(out, suffix=".tmp.png") as tmp:
-            fig.savefig(tmp)
-    finally:
-        plt.close(fig)
-    return out
+    return save_figure(fig, path)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from vorausad._io import atomic_path
+from vorausad._io import save_figure
 from vorausad.evaluate.paper import PAPER_INFERENCE_MS, PAPER_MEAN
 from vorausad.evaluate.results import Results
 
@@ -46,10 +46,4 @@ def plot_time_vs_auroc(results: Results, path: str | os.PathLike[str], *, with_p
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))  # outside: never hides a point
     fig.tight_layout()
-    out = Path(path)
-    try:
-        with atomic_path(out, suffix=".tmp.png") as tmp:
-            fig.savefig(tmp)
-    finally:
-        plt.close(fig)
-    return out
+    return save_figure(fig, path)

@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from vorausad._io import atomic_path
+from vorausad._io import save_figure
 from vorausad.evaluate.auroc import category_label, row_order
 from vorausad.evaluate.results import Results, RunRecord
 
@@ -51,18 +51,6 @@ def _median_scores(results: Results, table: Any) -> dict[str, tuple[RunRecord, d
         sc = run_scores(table, run)
         if sc is not None:
             out[method] = (run, sc)
-    return out
-
-
-def _save(fig: Any, path: str | os.PathLike[str]) -> Path:
-    import matplotlib.pyplot as plt
-
-    out = Path(path)
-    try:
-        with atomic_path(out, suffix=".tmp.png") as tmp:
-            fig.savefig(tmp)
-    finally:
-        plt.close(fig)
     return out
 
 
@@ -104,7 +92,7 @@ def plot_roc_per_category(results: Results, table: Any, path: str | os.PathLike[
         axes[k // ncol][k % ncol].axis("off")
     fig.suptitle("ROC per category (each category vs all test normals; median run per method, AUROC % in the legend)", fontsize=10)
     fig.tight_layout()
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_score_histograms(results: Results, table: Any, path: str | os.PathLike[str]) -> Path | None:
@@ -150,4 +138,4 @@ def plot_score_histograms(results: Results, table: Any, path: str | os.PathLike[
         axes[k // ncol][k % ncol].axis("off")
     fig.suptitle("Test scores, normal vs anomalous (counts on a log axis; median run per method)", fontsize=10)
     fig.tight_layout()
-    return _save(fig, path)
+    return save_figure(fig, path)
