@@ -10,6 +10,7 @@ against the fp32 direct-convolution baseline measured in the same run.
 Training: seconds per optimiser step of a batch of 32 cycles (forward, backward, Adam),
 extrapolated to the paper preset (948 training cycles = 30 batches per epoch, 70 epochs).
 bf16 autocast is included only where ``_torch.bf16_fast()`` says the CPU has bf16 units.
+``--compile`` adds inference through ``torch.compile`` (the warm-up call compiles).
 
 Hardware ceilings, measured in the same run (``--ceilings``, on by default): (a) the flow's own
 kernels, a matmul of its 1x1 convolutions' shape (B*T x 2S x 2S) and its first, wide
@@ -124,6 +125,7 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=3, help="timed rounds per measurement (median)")
     ap.add_argument("--no-train", action="store_true", help="skip the training measurement")
     ap.add_argument("--no-ceilings", action="store_true", help="skip the hardware-ceiling measurements")
+    ap.add_argument("--compile", action="store_true", help="also time inference through torch.compile (inductor; needs a C++ compiler, compiling takes a minute)")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     print(f"CPU: {cpu_name()}")
@@ -139,6 +141,9 @@ def main() -> None:
     variants: dict[str, tuple[int | None, bool]] = {"fp32 direct": (None, False), f"fp32 fft{FFT_BLOCK}": (FFT_BLOCK, False)}
     if _torch.bf16_fast():
         variants["bf16 direct"] = (None, True)
+    compiled: dict[str, tuple[int | None, bool]] = {}
+    if args.compile:
+        compiled = {f"{name} compiled": v for name, v in variants.items() if "direct" in name}
     print(f"MVT-Flow, 130 signals x {args.steps} steps, {count_parameters(flow):,} parameters "
           f"(n_hidden_layers={args.hidden}), torch {torch.__version__}, {args.threads} thread(s), bf16_fast={_torch.bf16_fast()}")
 
@@ -146,22 +151,24 @@ def main() -> None:
     for batch in (1, 32):
         x = torch.randn(batch, args.steps, 130)
 
-        def infer(block: int | None, bf16: bool, x: torch.Tensor = x) -> Callable[[], None]:
+        def infer(block: int | None, bf16: bool, x: torch.Tensor = x, compile_: bool = False) -> Callable[[], None]:
             net = flows.setdefault(block, copy.deepcopy(flow).set_fft(block))
+            step = torch.compile(net.nll_steps) if compile_ else net.nll_steps
 
             def run() -> None:
                 with torch.no_grad(), _torch.autocast(bf16):
-                    net.nll_steps(x)
+                    step(x)
 
             return run
 
         fns = {k: infer(*v) for k, v in variants.items()}
+        fns.update({k: infer(*v, compile_=True) for k, v in compiled.items()})
         res = interleaved(fns, args.repeats)
         base = res["fp32 direct"]
         flops = count_flops(fns["fp32 direct"])
         for name, sec in res.items():
             print(f"inference batch {batch:>2}  {name:<12} {1000 * sec / batch:8.1f} ms/cycle   x{base / sec:4.2f} vs fp32 direct")
-            if "direct" in name:
+            if name.endswith("direct"):
                 achieved.append(share(f"inference batch {batch:>2} {name}", flops / sec / 1e9, ceil, name.split()[0]))
 
     if args.no_train:
