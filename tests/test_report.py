@@ -8,7 +8,7 @@ from click.testing import CliRunner
 
 from vorausad.cli.main import cli
 from vorausad.evaluate.auroc import CategoryAUROC
-from vorausad.evaluate.paper import PAPER_AUROC, PAPER_MEAN, compare_with_paper
+from vorausad.evaluate.paper import PAPER_AUROC, PAPER_MEAN, compare_with_paper, ranking_spearman
 from vorausad.evaluate.results import Results, RunRecord
 
 
@@ -26,6 +26,15 @@ def test_identical_ranking_gives_rho_one_and_shifted_mean():
     reversed_ = compare_with_paper("pca", {c: 200 - v for c, v in paper.items()})
     assert reversed_ is not None and reversed_.spearman < -0.9
     assert compare_with_paper("my-method", {0: 50.0}) is None
+
+
+def test_ranking_of_the_methods_against_the_papers():
+    same = {m: v - 3.0 for m, v in PAPER_MEAN.items()}
+    assert ranking_spearman(same) == (pytest.approx(1.0), len(PAPER_MEAN))
+    flipped = {m: 200.0 - v for m, v in PAPER_MEAN.items()}
+    assert ranking_spearman(flipped)[0] == pytest.approx(-1.0)
+    rho, n = ranking_spearman({"pca": 70.0, "1nn": 60.0, "my-method": 99.0})
+    assert n == 2 and rho != rho  # NaN below three methods; unknown methods are left out
 
 
 def _results() -> Results:

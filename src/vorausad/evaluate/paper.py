@@ -89,3 +89,12 @@ def compare_with_paper(method: str, auroc_percent: Mapping[int, float]) -> Paper
         mean_paper=float(np.mean(list(paper.values()))),
         n_categories=len(cats),
     )
+
+
+def ranking_spearman(mean_percent: Mapping[str, float]) -> tuple[float, int]:
+    """Spearman correlation of methods' mean AUROCs (method -> %) with the paper's means, over
+    the methods the paper has: (rho, number of methods; rho NaN with fewer than 3)."""
+    methods = sorted(m for m in mean_percent if m in PAPER_MEAN)
+    ours = np.array([mean_percent[m] for m in methods], dtype=float)
+    ref = np.array([PAPER_MEAN[m] for m in methods], dtype=float)
+    return spearman(ours, ref), len(methods)

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from vorausad.evaluate.auroc import category_label, row_order
-from vorausad.evaluate.paper import PAPER_AUROC, compare_with_paper
+from vorausad.evaluate.paper import PAPER_AUROC, compare_with_paper, ranking_spearman
 from vorausad.evaluate.results import Results
 
 
@@ -25,10 +25,15 @@ def comparison_markdown(results: Results) -> str:
             cells.append(f"{PAPER_AUROC[m].get(c, float('nan')):.1f}")
         lines.append(f"| {category_label(c, results.category_names)} | " + " | ".join(cells) + " |")
     lines += ["", "| Method | Spearman ρ (per category, ours vs paper) | mean ours | mean paper | difference |", "|---|---:|---:|---:|---:|"]
+    means: dict[str, float] = {}
     for m in methods:
         cmp = compare_with_paper(m, {c: 100 * v for c, v in summaries[m].mean.items()})
         assert cmp is not None
+        means[m] = cmp.mean_ours
         lines.append(
             f"| {m} | {cmp.spearman:+.2f} | {cmp.mean_ours:.1f} | {cmp.mean_paper:.1f} | {cmp.mean_difference:+.1f} |"
         )
+    rho, n = ranking_spearman(means)
+    if n >= 3:
+        lines += ["", f"Ranking of the methods: Spearman ρ of their mean AUROCs with the paper's means {rho:+.2f} ({n} methods)."]
     return "\n".join(lines) + "\n"
