@@ -83,24 +83,40 @@ def test_replay_alarms_on_anomalies_and_not_on_most_normals(cell) -> None:
     assert np.mean([a["time"] < 0.6 for a in alarms if labels[a["cycle"]]]) >= 0.5
 
 
-def test_replay_of_a_simulated_cell_alarms_on_its_anomalies(tmp_path) -> None:
-    """The simulator's cell, not synthetic curves: 28 training normals, 8 test normals and three
-    anomalies each of a switched-off gripper, an invalid gripping position and a miscommutation
-    (1,000-1,170 rows per cycle at 100 Hz), one recording session. 1-NN on all 130 signals,
-    calibrated at 20 % on half of the training normals (14 cycles: at 10 % the conformal rank
-    would be their maximum), replayed row by row."""
+#: The simulated cell's recording plan: 28 training normals, 8 test normals and three anomalies
+#: each of a switched-off gripper, an invalid gripping position and a miscommutation.
+SIM_PLAN = [(12, 72)] * 28 + [(12, 73)] * 8 + [(5, 45)] * 3 + [(9, 61)] * 3 + [(10, 62)] * 3
+
+
+@pytest.fixture(scope="module")
+def sim_cell(tmp_path_factory):
+    """(file, models): the simulator's cell of ``SIM_PLAN`` (1,000-1,170 rows per cycle at
+    100 Hz, one recording session) and 1-NN models on all 130 signals ("m") and on axis 1's
+    signals ("axis1"), each calibrated at 20 % on half of the training normals (14 cycles: at
+    10 % the conformal rank would be their maximum)."""
     from vorausad.simulate.cycle import CycleSpec, simulate_cycles
     from vorausad.simulate.writer import write_cycles
 
-    plan = [(12, 72)] * 28 + [(12, 73)] * 8 + [(5, 45)] * 3 + [(9, 61)] * 3 + [(10, 62)] * 3
-    specs = [CycleSpec(i, c, s, np.random.SeedSequence(11, spawn_key=(i,))) for i, (c, s) in enumerate(plan)]
-    f = write_cycles(tmp_path / "sim.parquet", [simulate_cycles(specs)])
+    d = tmp_path_factory.mktemp("sim-cell")
+    specs = [CycleSpec(i, c, s, np.random.SeedSequence(11, spawn_key=(i,))) for i, (c, s) in enumerate(SIM_PLAN)]
+    f = write_cycles(d / "sim.parquet", [simulate_cycles(specs)])
     run = CliRunner()
-    res = run.invoke(cli, ["train", "--data", str(f), "--method", "1nn", "--out", str(tmp_path / "m")])
-    assert res.exit_code == 0, res.output
-    res = run.invoke(cli, ["calibrate", "--model", str(tmp_path / "m"), "--fpr", "0.2", "--holdout", "0.5"])
-    assert res.exit_code == 0, res.output
-    res = run.invoke(cli, ["monitor", "--model", str(tmp_path / "m"), "--replay", str(f), "--speed", "0", "--no-view"])
+    models = {}
+    for name, extra in (("m", []), ("axis1", ["--signals", "axis1"])):
+        res = run.invoke(cli, ["train", "--data", str(f), "--method", "1nn", "--out", str(d / name), *extra])
+        assert res.exit_code == 0, res.output
+        res = run.invoke(cli, ["calibrate", "--model", str(d / name), "--fpr", "0.2", "--holdout", "0.5"])
+        assert res.exit_code == 0, res.output
+        models[name] = d / name
+    return f, models
+
+
+def test_replay_of_a_simulated_cell_alarms_on_its_anomalies(sim_cell) -> None:
+    """The simulator's cell, not synthetic curves, 1-NN on all 130 signals, replayed row by row."""
+    f, models = sim_cell
+    plan = SIM_PLAN
+    run = CliRunner()
+    res = run.invoke(cli, ["monitor", "--model", str(models["m"]), "--replay", str(f), "--speed", "0", "--no-view"])
     assert res.exit_code == 0, res.output
     events = _lines(res.output)
     cycles = {e["cycle"]: e for e in events if e["event"] == "cycle"}
@@ -257,6 +273,51 @@ def test_opcua_monitor_alarms_as_the_replay_does_and_reconnects(cell, tmp_path) 
         assert e["rows"] == replayed[s]["rows"] and e["filled"] == 0
         assert e["score"] == pytest.approx(replayed[s]["score"], rel=1e-9)
         assert e["alarm"] == replayed[s]["alarm"]
+
+
+def test_opcua_monitor_on_a_simulated_cell_scores_as_its_replay(sim_cell, tmp_path) -> None:
+    """A simulated cell's rows (1,000-1,170 per cycle) published over OPC UA: two test normals and
+    one cycle of each anomaly, then the next cycle to end the last; the monitor (1-NN on axis 1's
+    21 signals) scores every cycle as the replay of the file does and alarms on the anomalies
+    while they run. A simulated cell's signals hold their values at standstill, so this also
+    checks that a sample repeating the previous value is still reported (it was not with OPC
+    UA's default data-change trigger, and no row completed)."""
+    f, models = sim_cell
+    m = models["axis1"]
+    signals = _signals(m)
+    table = _table(f, signals)
+    published = [28, 29, 36, 39, 42]
+    srv = Cell(_free_port(), signals)
+    srv.call(srv._start())
+    nodes = srv.node_map(tmp_path / "map.json")
+    out = tmp_path / "alarms.jsonl"
+    box: dict = {}
+    th = _run_monitor(["monitor", "--model", str(m), "--opcua", srv.url, "--nodes", str(nodes), "--max-cycles", str(len(published)),
+                       "--duration", "120", "--out", str(out), "--no-view"], box)
+    try:
+        srv.call(srv._subscribed(20))
+        srv.call(srv._publish(table, [*published, 43]), timeout=90)
+        th.join(90)
+        assert not th.is_alive(), "the monitor did not stop"
+    finally:
+        if srv.server is not None:
+            srv.call(srv._stop())
+        srv.loop.call_soon_threadsafe(srv.loop.stop)
+    res = box["result"]
+    assert res.exit_code == 0, res.output
+    events = [json.loads(line) for line in _read(out)]
+    live = {e["cycle"]: e for e in events if e["event"] == "cycle"}
+    replay = CliRunner().invoke(cli, ["monitor", "--model", str(m), "--replay", str(f), "--speed", "0", "--no-view"])
+    assert replay.exit_code == 0, replay.output
+    replayed = {e["cycle"]: e for e in _lines(replay.output) if e["event"] == "cycle"}
+    assert sorted(live) == published
+    for s, e in live.items():
+        assert 1000 <= e["rows"] <= 1200 and e["rows"] == replayed[s]["rows"] and e["filled"] == 0
+        assert e["score"] == pytest.approx(replayed[s]["score"], rel=1e-9)
+        assert e["alarm"] == replayed[s]["alarm"]
+    first_alarm = {e["cycle"]: e["time"] for e in reversed(events) if e["event"] == "alarm"}
+    alarmed = [s for s in (36, 39, 42) if live[s]["alarm"]]
+    assert len(alarmed) >= 2 and all(first_alarm[s] < live[s]["duration"] for s in alarmed)
 
 
 def _read(path: Path) -> list[str]:

@@ -12,7 +12,8 @@ cell's own. The map must name exactly the model's signals: a missing or an extra
 error. Every node is read once after connecting; an unknown node id is one error.
 
 Rows: the client subscribes to all the nodes (queue per monitored item, so no sample is lost
-between two publish cycles) and groups the notifications by their *source timestamp*: the
+between two publish cycles; data-change trigger status-value-timestamp, so a sample that repeats
+the previous value is reported too) and groups the notifications by their *source timestamp*: the
 values one controller sample wrote carry one timestamp. A row is complete when every node has
 reported for it; when a later row completes first, the earlier ones go out with what they have
 and the missing values are NaN, which the monitor's NaN policy fills.
@@ -208,7 +209,11 @@ async def monitor_opcua(url: str, node_map: NodeMap, monitor: CycleMonitor, emit
             await _check_nodes(client, nodes, names, url)
             index = {n.nodeid.to_string(): i for i, n in enumerate(nodes)}
             sub = await client.create_subscription(publish_ms, _Handler(index, assembler))
-            await sub.subscribe_data_change(nodes, queuesize=queue, sampling_interval=0.0)  # type: ignore[call-overload]
+            # the trigger must include the source timestamp: a signal that holds its value (a joint
+            # at standstill, a quantised reading) still writes every sample, and with the default
+            # trigger (status or value changed) those rows would never complete
+            trigger = ua.DataChangeFilter(Trigger=ua.DataChangeTrigger.StatusValueTimestamp)
+            await sub._subscribe(nodes, mfilter=trigger, queuesize=queue, sampling_interval=0.0)  # type: ignore[call-overload]
             if not first:
                 counters["reconnects"] += 1
                 emit({"event": "reconnected", "url": url, "reconnects": counters["reconnects"]})
