@@ -65,6 +65,19 @@ def test_method_plan_pops_frequency_divider_and_seeds() -> None:
         method_plan("mvt-flow", "huge")
 
 
+def test_fast_preset_is_a_cheaper_flow_and_the_paper_baselines() -> None:
+    """``fast``: MVT-Flow's own entry (half the rate, fewer epochs: at least 5x less training
+    work than ``paper``); a detector without one runs its ``paper`` setting."""
+    _, kwargs, divider = method_plan("mvt-flow", "fast")
+    paper = MVTFlowDetector()
+    fast = MVTFlowDetector(**kwargs)
+    assert divider * paper.epochs / fast.epochs >= 5.0
+    assert max(fast.decay_epochs) < fast.epochs
+    for name in ("pca", "1nn", "lstm-vae"):
+        if name in available_detectors():
+            assert method_plan(name, "fast") == method_plan(name, "paper")
+
+
 def test_downsample_keeps_every_kth_step(make_episodes) -> None:
     ep = make_episodes(n_normal=2, n_anomalous=0, n_steps=20, n_signals=3, seed=0, ragged=True)
     half = downsample(ep, 2)

@@ -242,5 +242,7 @@ def test_python_api_and_cli_build_the_same_model_for_a_preset(name: str) -> None
         det, divider = build_detector(name, preset=preset)
         assert det.get_params() == cls.from_preset(preset).get_params()
         assert divider == setting.frequency_divider
-    with pytest.raises(ConfigError, match="has no preset 'fast'"):
-        cls.from_preset("fast")
+    fast, _ = build_detector(name, preset="fast")  # "fast" falls back to "paper" where a detector has none
+    assert fast.get_params() == cls.from_preset("fast").get_params() == cls.from_preset("fast" if "fast" in cls.presets else "paper").get_params()
+    with pytest.raises(ConfigError, match="has no preset 'huge'"):
+        cls.from_preset("huge")

@@ -3,7 +3,8 @@
 Conventions the runner relies on (every detector follows them; the full list is in the
 docstring of ``vorausad.models.base``):
 
-- ``cls.presets[preset]`` (``"quick"`` / ``"paper"``) is a ``models.params.Preset``: constructor
+- ``cls.presets[preset]`` (``"quick"`` / ``"paper"`` / ``"fast"``, which falls back to
+  ``"paper"``: ``models.params.preset_setting``) is a ``models.params.Preset``: constructor
   arguments and the data rate (``frequency_divider``; the data is loaded once per divider).
 - Detectors with a ``seed`` parameter run ``n_seeds`` times with ``seed = default + i``
   (MVT-Flow: 177, 178, ...); ``deterministic = True`` detectors run once (std 0).
@@ -32,13 +33,14 @@ from vorausad.errors import ConfigError, VorausadError
 from vorausad.evaluate.auroc import per_category_auroc
 from vorausad.evaluate.results import Results, RunRecord, same_params
 from vorausad.models.base import RUNTIME_PARAMS, Detector
+from vorausad.models.params import PRESET_NAMES, preset_setting
 from vorausad.models.registry import available_detectors, get_detector_class
 
-PRESETS = ("quick", "paper")
+PRESETS = PRESET_NAMES
 #: Seeds per seeded method when --seeds is not given (paper: 9 runs).
-DEFAULT_SEEDS = {"quick": 1, "paper": 9}
+DEFAULT_SEEDS = {"quick": 1, "paper": 9, "fast": 3}
 #: Simulated dataset scale per preset (fraction of the real dataset's cycle counts).
-SIMULATED_SCALE = {"quick": 0.1, "paper": 1.0}
+SIMULATED_SCALE = {"quick": 0.1, "paper": 1.0, "fast": 1.0}
 
 DataLoader = Callable[[int], Dataset]
 
@@ -97,10 +99,8 @@ def method_plan(name: str, preset: str) -> tuple[type[Detector], dict[str, Any],
     if preset not in PRESETS:
         raise ConfigError(f"unknown preset '{preset}' (choose {', '.join(PRESETS)})")
     cls = get_detector_class(name)
-    presets = cls.presets
-    if preset not in presets:
-        raise ConfigError(f"{name} has no '{preset}' preset")
-    return cls, dict(presets[preset].params), presets[preset].frequency_divider
+    setting = preset_setting(name, cls.presets, preset)
+    return cls, dict(setting.params), setting.frequency_divider
 
 
 def seeds_for(cls: type[Detector], kwargs: dict[str, Any], n_seeds: int) -> list[int | None]:

@@ -12,9 +12,9 @@ from rich.table import Table
 
 from vorausad.cli._common import FORMAT_CHOICE, FiniteFloatRange, console, err_console, progress, read_results, user_errors
 from vorausad.errors import ConfigError, DataError
-from vorausad.models.params import COMPILE_MODES
+from vorausad.models.params import COMPILE_MODES, PRESET_NAMES
 
-PRESET_CHOICE = click.Choice(["quick", "paper"])
+PRESET_CHOICE = click.Choice(list(PRESET_NAMES))
 FORMAT_OPTION = click.option("--format", "fmt", type=FORMAT_CHOICE, default="auto", show_default=True, help="Layout of --data.")
 THREADS_OPTION = click.option("--threads", type=click.IntRange(min=1), default=None, help="torch CPU threads.")
 DEVICE_OPTION = click.option(
@@ -291,11 +291,11 @@ _benchmark_options = [
     click.option("--data", type=click.Path(dir_okay=False), default=None, help="Data file; default: the simulated dataset."),
     FORMAT_OPTION,
     click.option("--methods", default="all", show_default=True, help="Comma-separated detector names, or 'all'."),
-    click.option("--seeds", type=click.IntRange(min=1), default=None, help="Runs per seeded method (default: quick 1, paper 9)."),
+    click.option("--seeds", type=click.IntRange(min=1), default=None, help="Runs per seeded method (default: quick 1, paper 9, fast 3)."),
     click.option("--out", type=click.Path(file_okay=False), default=None, help="Results folder (default results/<preset>-<time>)."),
     THREADS_OPTION,
     click.option("--scale", type=FiniteFloatRange(min=0.0, min_open=True, max=100.0), default=None,
-                 help="Scale of the simulated dataset (default: quick 0.1, paper 1.0; at most 100)."),
+                 help="Scale of the simulated dataset (default: quick 0.1, paper and fast 1.0; at most 100)."),
     SIGNALS_OPTION,
     click.option("--sim-seed", type=click.IntRange(min=0), default=0, show_default=True, help="Seed of the simulated dataset."),
 ]
@@ -313,7 +313,7 @@ def _with_options(options: list[Any]) -> Any:
 @click.command("benchmark")
 @_with_options(_benchmark_options)
 @click.option("--preset", type=PRESET_CHOICE, default="quick", show_default=True,
-              help="paper = the paper's settings; quick = small settings for laptops / CI.")
+              help="paper = the paper's settings; fast = the paper's with a cheaper MVT-Flow; quick = small settings for laptops / CI.")
 @click.option("--resume", is_flag=True,
               help="Continue the run saved in --out: keep its finished runs, do only the missing ones.")
 @click.option("--rerun", default=None, metavar="METHODS",

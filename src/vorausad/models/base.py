@@ -15,7 +15,9 @@ on them):
 - ``presets: ClassVar[dict[str, params.Preset]]`` with the keys ``"quick"`` and ``"paper"``:
   constructor arguments plus the data rate (``frequency_divider``, LSTM-VAE: 10 as in the
   paper). ``"paper"`` is the paper's setting and equals the constructor defaults; ``"quick"`` is
-  a small setting for laptops / CI. ``Detector.from_preset`` builds the detector of a preset,
+  a small setting for laptops / CI. An optional ``"fast"`` entry is a cheaper setting under the
+  paper's protocol; without one, ``"fast"`` means ``"paper"`` (``params.preset_setting``).
+  ``Detector.from_preset`` builds the detector of a preset,
   the same one ``vorausad train`` and ``vorausad benchmark`` build.
 - Seeded detectors take ``seed: int``; the runner runs seeds ``default + i`` for i < n_seeds
   (MVT-Flow: 177, 178, ...). ``deterministic = True`` detectors (no seed) run once and report a
@@ -64,7 +66,7 @@ import numpy as np
 
 from vorausad.data.episodes import Episodes
 from vorausad.errors import ConfigError, DataError, ModelFileError
-from vorausad.models.params import Preset, Spec, check_params
+from vorausad.models.params import Preset, Spec, check_params, preset_setting
 
 if TYPE_CHECKING:
     from vorausad.models._checkpoint import TrainingCheckpoint
@@ -149,9 +151,7 @@ class Detector(ABC):
     @classmethod
     def from_preset(cls: type[D], preset: str = "paper", **params: Any) -> D:
         """The detector of ``preset`` with ``params`` on top (``ConfigError`` for an unknown preset)."""
-        if preset not in cls.presets:
-            raise ConfigError(f"{cls.name} has no preset '{preset}' (choose {', '.join(cls.presets)})")
-        return cls(**{**cls.presets[preset].params, **params})
+        return cls(**{**preset_setting(cls.name, cls.presets, preset).params, **params})
 
     def get_params(self) -> dict[str, Any]:
         """The constructor arguments of this detector (JSON-compatible)."""

@@ -212,6 +212,24 @@ class Preset:
             raise ValueError("frequency_divider is a field of the preset, not a constructor argument")
 
 
+#: The preset names every detector answers to. ``quick``: small settings for laptops / CI;
+#: ``paper``: the paper's settings; ``fast``: the paper's protocol at a fraction of its training
+#: time -- a detector without a ``fast`` entry of its own (the cheap baselines) uses its
+#: ``paper`` one (``PRESET_FALLBACK``).
+PRESET_NAMES = ("quick", "paper", "fast")
+PRESET_FALLBACK = {"fast": "paper"}
+
+
+def preset_setting(owner: str, presets: Mapping[str, Preset], name: str) -> Preset:
+    """The ``Preset`` of ``name`` in a detector's ``presets`` (with ``PRESET_FALLBACK``);
+    ``ConfigError`` for a name that is none of them."""
+    if name in presets:
+        return presets[name]
+    if name in PRESET_FALLBACK and PRESET_FALLBACK[name] in presets:
+        return presets[PRESET_FALLBACK[name]]
+    raise ConfigError(f"{owner} has no preset '{name}' (choose {', '.join(sorted(set(presets) | set(PRESET_FALLBACK)))})")
+
+
 @dataclass(frozen=True)
 class _Odd(Spec):
     inner: Spec = field(default_factory=Int)
