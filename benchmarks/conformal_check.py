@@ -24,13 +24,14 @@ from bench_online_latency import cpu_name
 from vorausad.benchmark.single import build_detector
 from vorausad.data import load_voraus
 from vorausad.deploy.conformal import Calibration, false_alarm_rate
+from vorausad.models.params import PRESET_NAMES
 from vorausad.simulate import default_dataset
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--method", default="pca")
-    ap.add_argument("--preset", default="paper", choices=["quick", "paper"])
+    ap.add_argument("--preset", default="paper", choices=list(PRESET_NAMES))
     ap.add_argument("--scale", type=float, default=1.0)
     ap.add_argument("--sim-seed", type=int, default=0)
     ap.add_argument("--splits", type=int, default=5)

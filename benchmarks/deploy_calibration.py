@@ -42,6 +42,7 @@ from vorausad.deploy.online import DetectionTimes, detection_times
 from vorausad.deploy.streaming import trajectories
 from vorausad.evaluate import category_label, row_order
 from vorausad.models.base import Detector
+from vorausad.models.params import PRESET_NAMES
 from vorausad.simulate import default_dataset, plan_cycles
 
 
@@ -52,7 +53,7 @@ def pct(x: float) -> str:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--method", default="pca")
-    ap.add_argument("--preset", default="paper", choices=["quick", "paper"])
+    ap.add_argument("--preset", default="paper", choices=list(PRESET_NAMES))
     ap.add_argument("--data", default=None, help="official-layout file (default: the cached simulated one)")
     ap.add_argument("--scale", type=float, default=1.0)
     ap.add_argument("--sim-seed", type=int, default=0)

@@ -36,6 +36,7 @@ from vorausad.benchmark.single import build_detector
 from vorausad.data import load_voraus
 from vorausad.deploy.conformal import holdout_calibrate
 from vorausad.deploy.drift import recalibrate, remove_offset
+from vorausad.models.params import PRESET_NAMES
 from vorausad.simulate import default_dataset, plan_cycles
 
 MODES = {"shift": (False, True), "offsets": (True, False), "offsets + shift": (True, True)}
@@ -44,7 +45,7 @@ MODES = {"shift": (False, True), "offsets": (True, False), "offsets + shift": (T
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--method", default="pca")
-    ap.add_argument("--preset", default="paper", choices=["quick", "paper"])
+    ap.add_argument("--preset", default="paper", choices=list(PRESET_NAMES))
     ap.add_argument("--scale", type=float, default=1.0)
     ap.add_argument("--sim-seed", type=int, default=0)
     ap.add_argument("--alpha", type=float, default=0.05)

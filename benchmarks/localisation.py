@@ -44,6 +44,7 @@ from vorausad.data.files import file_fingerprint
 from vorausad.explain.attribution import edge_steps, search_mask, setting_axis
 from vorausad.explain.localise import CurveSet, localisation_markdown, localisation_rows, smooth, step_threshold, summary_markdown
 from vorausad.explain.run import analyse
+from vorausad.models.params import PRESET_NAMES
 
 
 def main() -> None:
@@ -52,7 +53,7 @@ def main() -> None:
     ap.add_argument("--scale", type=float, default=1.0)
     ap.add_argument("--sim-seed", type=int, default=0)
     ap.add_argument("--methods", default="mvt-flow,1nn,pca")
-    ap.add_argument("--preset", default="quick", choices=["quick", "paper"])
+    ap.add_argument("--preset", default="quick", choices=list(PRESET_NAMES))
     ap.add_argument("--holdout", type=float, default=0.2)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--train-fraction", type=float, default=1.0)
