@@ -33,6 +33,7 @@ from bench_online_latency import cpu_name
 
 from vorausad import schema
 from vorausad._io import atomic_write_text
+from vorausad.benchmark.runner import downsample
 from vorausad.benchmark.single import build_detector
 from vorausad.data import load_voraus
 from vorausad.deploy.calibrate import has_online, online_threshold
@@ -76,8 +77,8 @@ def main() -> None:
     t0 = time.perf_counter()
     ds = load_voraus(path, with_events=True, train_fraction=args.train_fraction, seed=args.seed)
     det, divider = build_detector(args.method, preset=args.preset)
-    if divider != 1:
-        raise SystemExit("error: detectors at a reduced rate are not covered by this script")
+    if divider != 1:  # the preset's data rate (e.g. MVT-Flow "fast": 50 Hz); onsets stay in seconds
+        ds = replace(ds, train=downsample(ds.train, divider), test=downsample(ds.test, divider))
     if args.model_dir and (Path(args.model_dir) / "model.json").is_file():  # the same split, the saved fit
         fresh = Detector.load(args.model_dir)
         _, cal_idx = holdout_split(len(ds.train), args.holdout, args.seed)
