@@ -7,7 +7,13 @@ offers (``score_reduce``; 1-NN: also ``steps``), next to the same correlation am
 normals and the development test split's mean AUROC. The criterion (``evaluate.length``) is
 |rho| <= 0.2 on the held-out *training* normals; the AUROC is shown, never used to choose.
 
-    .venv/bin/python benchmarks/length_bias.py [--seed 1] [--scale 0.2] [--methods all]
+    .venv/bin/python benchmarks/length_bias.py [--seed 1] [--scale 0.2] [--methods all] [--folds K]
+
+With ``--folds K`` (K >= 2) the training normals are cross-fitted instead: K seeded folds, each
+scored by a model fitted on the other K - 1; the row shows the mean over the folds (of the
+held-out rho, the test normals' rho and the AUROC) and each fold's held-out rho, so that every
+training normal counts once (a correlation over n cycles has a sampling error of about
+1 / sqrt(n): 0.16 for 38 cycles, 0.05 for 474).
 
 The benchmark's data uses simulator seed 0; this script uses another seed. With
 ``--benchmark-data`` it runs on the benchmark's own data instead (simulator seed 0 at
@@ -46,7 +52,10 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--benchmark-data", action="store_true",
                     help="the benchmark's data (simulator seed 0) instead of a development set: for reporting only")
+    ap.add_argument("--folds", type=int, default=0, help="cross-fit the training normals in K folds (default: one 80/20 split)")
     args = ap.parse_args()
+    if args.folds == 1 or args.folds < 0:
+        raise SystemExit("error: --folds must be 0 (one 80/20 split) or at least 2")
     torch.set_num_threads(args.threads)
     if args.benchmark_data:
         from vorausad.data import load_voraus
@@ -56,12 +65,17 @@ def main() -> None:
         print(f"the benchmark's data (simulator seed 0, scale {args.scale:g}): AUROC reported, nothing chosen here")
     else:
         ds = development_set(args.seed, args.scale)
-    rng = np.random.default_rng(0)
-    order = rng.permutation(len(ds.train))
-    cut = int(round(0.8 * len(order)))
-    fit_idx, held_idx = np.sort(order[:cut]), np.sort(order[cut:])
+    order = np.random.default_rng(0).permutation(len(ds.train))
+    if args.folds:
+        splits = [(np.sort(np.concatenate([f for j, f in enumerate(np.array_split(order, args.folds)) if j != k])),
+                   np.sort(np.array_split(order, args.folds)[k])) for k in range(args.folds)]
+    else:
+        cut = int(round(0.8 * len(order)))
+        splits = [(np.sort(order[:cut]), np.sort(order[cut:]))]
     methods = available_detectors() if args.methods == "all" else args.methods.split(",")
-    print(f"held-out training normals: {len(held_idx)}, test normals: {int((~ds.test.anomaly).sum())}; limit |rho| <= {LENGTH_BIAS_LIMIT}")
+    held_n = sum(len(h) for _, h in splits)
+    how = f"{args.folds}-fold cross-fitted" if args.folds else "one 80/20 split"
+    print(f"held-out training normals: {held_n} ({how}), test normals: {int((~ds.test.anomaly).sum())}; limit |rho| <= {LENGTH_BIAS_LIMIT}")
     print(f"{'method':<10} {'score':<28} {'rho held-out':>12} {'rho test normals':>17} {'mean AUROC %':>13}")
     for name in methods:
         cls = get_detector_class(name)
@@ -69,19 +83,26 @@ def main() -> None:
         divider = cls.presets["quick"].frequency_divider
         train = downsample(ds.train, divider)
         test = downsample(ds.test, divider)
-        start = time.perf_counter()
-        det = cls(**params).fit(train[fit_idx])
-        fit_s = time.perf_counter() - start
-        held = train[held_idx]
         normals = test[~test.anomaly]
-        for label, attrs in VARIANTS.get(name, DEFAULT_VARIANTS):
-            for k, v in attrs.items():
-                setattr(det, k, v)
-            rho_h = length_correlation(det.score(held), held.mask.sum(1))
-            rho_t = length_correlation(det.score(normals), normals.mask.sum(1))
-            res = per_category_auroc(det.score(test), test.anomaly, test.category)
+        variants = VARIANTS.get(name, DEFAULT_VARIANTS)
+        rows: list[list[tuple[float, float, float]]] = [[] for _ in variants]
+        fit_s = 0.0
+        for fit_idx, held_idx in splits:
+            start = time.perf_counter()
+            det = cls(**params).fit(train[fit_idx])
+            fit_s += time.perf_counter() - start
+            held = train[held_idx]
+            for row, (_, attrs) in zip(rows, variants):
+                for k, v in attrs.items():
+                    setattr(det, k, v)
+                res = per_category_auroc(det.score(test), test.anomaly, test.category)
+                row.append((length_correlation(det.score(held), held.mask.sum(1)),
+                            length_correlation(det.score(normals), normals.mask.sum(1)), 100 * res.mean))
+        for row, (label, _) in zip(rows, variants):
+            rho_h, rho_t, auroc = np.mean(row, axis=0)
             flag = "" if abs(rho_h) <= LENGTH_BIAS_LIMIT else "  <-- above the limit"
-            print(f"{name:<10} {label:<28} {rho_h:>+12.2f} {rho_t:>+17.2f} {100 * res.mean:>13.1f}{flag}")
+            folds = f"  folds {' '.join(f'{r[0]:+.2f}' for r in row)}" if len(row) > 1 else ""
+            print(f"{name:<10} {label:<28} {rho_h:>+12.2f} {rho_t:>+17.2f} {auroc:>13.1f}{flag}{folds}")
         print(f"{'':<10} (fit {fit_s:.0f} s)")
 
 
