@@ -114,11 +114,13 @@ class MVTFlowDetector(TorchDetector[MVTFlow]):
         }, note="laptop / CI setting"),
         # The paper's network and protocol at a fifth of its training time: every second row
         # (50 Hz; the paper's frequency ablation saturates from 50 Hz) and 28 of its 70 epochs,
-        # the learning-rate steps at the same fractions of the run (11 and 61 of 70 -> 4 and 24).
-        # A candidate, being measured on the development set (simulator seed 1, full scale)
-        # against the paper preset there: docs/experiments/mvt-flow-fast-preset.md.
-        "fast": Preset({"epochs": 28, "decay_epochs": (4, 24)}, frequency_divider=2,
-                       note="the paper's network at 50 Hz and 28 epochs: about 5x less training time"),
+        # of which the first 11 at the full learning rate as in the paper (then x0.1 until
+        # epoch 25, x0.01 after). The best of three settings with at least 5x less training on
+        # the development set (simulator seed 1, full scale): 94.2 % against the paper preset's
+        # 96.6 % there, 6.3x faster (the steps at 4 and 24 gave 93.6 %, 100 Hz for 14 epochs
+        # 90.3 %); it misses the 1-point goal: docs/experiments/mvt-flow-fast-preset.md.
+        "fast": Preset({"epochs": 28, "decay_epochs": (11, 25)}, frequency_divider=2,
+                       note="the paper's network at 50 Hz for 28 epochs: about 5x less training time"),
     }
     hyperparameters: ClassVar[dict[str, Spec]] = {
         "n_blocks": Int(low=1), "scale": Int(low=1), "kernels": IntTuple(low=1, length=3),
