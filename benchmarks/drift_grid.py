@@ -19,8 +19,10 @@ import tempfile
 import time
 from pathlib import Path
 
+from realism import audit_report
+
 import vorausad.simulate.sessions as sessions
-from vorausad.benchmark.audit import cycle_statistics, drift_profile, format_audit, format_drift, run_audit
+from vorausad.benchmark.audit import cycle_statistics
 from vorausad.errors import VorausadError
 from vorausad.simulate import simulate_dataset
 
@@ -57,8 +59,7 @@ def main() -> int:
             stats = cycle_statistics(path)
             print(f"=== zero std {zero * 100:g} % FS, Coulomb {coulomb * 100:g} %/K, viscous {viscous * 100:g} %/K, "
                   f"tau {tau:g} min (seed {args.seed}, scale {args.scale:g}; {time.perf_counter() - t:.0f} s)")
-            print(format_audit(run_audit(stats)))
-            print(format_drift(drift_profile(stats)), flush=True)
+            print(audit_report(stats), flush=True)
             if args.keep is None:
                 path.unlink()
     except VorausadError as exc:

@@ -24,7 +24,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from vorausad.benchmark.audit import cycle_statistics, drift_profile, format_audit, format_drift, run_audit
+from vorausad.benchmark.audit import CycleStatistics, cycle_statistics, drift_profile, format_audit, format_drift, run_audit
 from vorausad.benchmark.realism import format_report, read_windows, realism_report
 from vorausad.errors import VorausadError
 from vorausad.simulate import SIMULATOR_VERSION, simulate_dataset
@@ -42,6 +42,11 @@ def simulated(seed: int, scale: float) -> Path:
         simulate_dataset(path, scale=scale, seed=seed, workers=2, force=True)
         print(f"simulated {path.name} in {time.perf_counter() - t:.0f} s")
     return path
+
+
+def audit_report(stats: CycleStatistics) -> str:
+    """The trivial-statistics audit and the drift profile of a file's cycle statistics."""
+    return f"{format_audit(run_audit(stats))}\n\n{format_drift(drift_profile(stats))}"
 
 
 def main() -> int:
@@ -65,10 +70,7 @@ def main() -> int:
             print(format_report(report, per_signal=args.per_signal))
             print()
         if not args.report_only:
-            stats = cycle_statistics(path)
-            print(format_audit(run_audit(stats)))
-            print()
-            print(format_drift(drift_profile(stats)))
+            print(audit_report(cycle_statistics(path)))
     except VorausadError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

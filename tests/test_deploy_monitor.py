@@ -206,6 +206,12 @@ class Cell:
             if i % 20 == 0:
                 await asyncio.sleep(0)
 
+    def close(self) -> None:
+        """Stop the server if it runs, then its event loop."""
+        if self.server is not None:
+            self.call(self._stop())
+        self.loop.call_soon_threadsafe(self.loop.stop)
+
     def node_map(self, path: Path) -> Path:
         path.write_text(json.dumps({"cycle": f"ns={self.idx};s=cycle",
                                     "signals": {s: f"ns={self.idx};s={s}" for s in self.signals}}))
@@ -258,9 +264,7 @@ def test_opcua_monitor_alarms_as_the_replay_does_and_reconnects(cell, tmp_path) 
         th.join(60)
         assert not th.is_alive(), "the monitor did not stop"
     finally:
-        if srv.server is not None:
-            srv.call(srv._stop())
-        srv.loop.call_soon_threadsafe(srv.loop.stop)
+        srv.close()
     res = box["result"]
     assert res.exit_code == 0, res.output
     events = [json.loads(line) for line in _read(out)]
@@ -269,10 +273,7 @@ def test_opcua_monitor_alarms_as_the_replay_does_and_reconnects(cell, tmp_path) 
     live = {e["cycle"]: e for e in events if e["event"] == "cycle"}
     replayed = {e["cycle"]: e for e in _replay(cell) if e["event"] == "cycle"}
     assert set(first) <= set(live) and kinds.count("cycle") == 14
-    for s, e in live.items():  # the same rows give the same scores and verdicts
-        assert e["rows"] == replayed[s]["rows"] and e["filled"] == 0
-        assert e["score"] == pytest.approx(replayed[s]["score"], rel=1e-9)
-        assert e["alarm"] == replayed[s]["alarm"]
+    _assert_as_replayed(live, replayed)
 
 
 def test_opcua_monitor_on_a_simulated_cell_scores_as_its_replay(sim_cell, tmp_path) -> None:
@@ -300,24 +301,26 @@ def test_opcua_monitor_on_a_simulated_cell_scores_as_its_replay(sim_cell, tmp_pa
         th.join(90)
         assert not th.is_alive(), "the monitor did not stop"
     finally:
-        if srv.server is not None:
-            srv.call(srv._stop())
-        srv.loop.call_soon_threadsafe(srv.loop.stop)
+        srv.close()
     res = box["result"]
     assert res.exit_code == 0, res.output
     events = [json.loads(line) for line in _read(out)]
     live = {e["cycle"]: e for e in events if e["event"] == "cycle"}
-    replay = CliRunner().invoke(cli, ["monitor", "--model", str(m), "--replay", str(f), "--speed", "0", "--no-view"])
-    assert replay.exit_code == 0, replay.output
-    replayed = {e["cycle"]: e for e in _lines(replay.output) if e["event"] == "cycle"}
+    replayed = {e["cycle"]: e for e in _replay((f, m)) if e["event"] == "cycle"}
     assert sorted(live) == published
-    for s, e in live.items():
-        assert 1000 <= e["rows"] <= 1200 and e["rows"] == replayed[s]["rows"] and e["filled"] == 0
-        assert e["score"] == pytest.approx(replayed[s]["score"], rel=1e-9)
-        assert e["alarm"] == replayed[s]["alarm"]
+    assert all(1000 <= e["rows"] <= 1200 for e in live.values())
+    _assert_as_replayed(live, replayed)
     first_alarm = {e["cycle"]: e["time"] for e in reversed(events) if e["event"] == "alarm"}
     alarmed = [s for s in (36, 39, 42) if live[s]["alarm"]]
     assert len(alarmed) >= 2 and all(first_alarm[s] < live[s]["duration"] for s in alarmed)
+
+
+def _assert_as_replayed(live: dict[int, dict], replayed: dict[int, dict]) -> None:
+    """Every live cycle has the replay's rows, score and verdict, with no value filled in."""
+    for s, e in live.items():
+        assert e["rows"] == replayed[s]["rows"] and e["filled"] == 0
+        assert e["score"] == pytest.approx(replayed[s]["score"], rel=1e-9)
+        assert e["alarm"] == replayed[s]["alarm"]
 
 
 def _read(path: Path) -> list[str]:
