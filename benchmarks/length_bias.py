@@ -55,7 +55,7 @@ def main() -> None:
     ap.add_argument("--folds", type=int, default=0, help="cross-fit the training normals in K folds (default: one 80/20 split)")
     args = ap.parse_args()
     if args.folds == 1 or args.folds < 0:
-        raise SystemExit("error: --folds must be 0 (one 80/20 split) or at least 2")
+        ap.error("--folds must be 0 (one 80/20 split) or at least 2")
     torch.set_num_threads(args.threads)
     if args.benchmark_data:
         from vorausad.data import load_voraus
