@@ -1,11 +1,14 @@
 """Simulate a development set with other drift constants and print its audit and drift profile.
 
     python benchmarks/drift_grid.py ZERO:COULOMB:VISCOUS:TAU [...] [--seed 1] [--scale 1.0] [--keep DIR]
+    python benchmarks/drift_grid.py NAME=VALUE[,NAME=VALUE...] [...]
 
-Each argument is one setting of four constants of ``simulate.sessions``: the torque sensors'
-zeroing error (std, fraction of full scale; ``SENSOR_ZERO_STD_FS``), the Coulomb and viscous
-friction change per kelvin (``COULOMB_PER_K``, ``VISCOUS_PER_K``) and the joints' thermal time
-constant in minutes (``THERMAL_TAU_S`` / 60). For each, the full set of ``--seed`` is simulated
+Each argument is one setting of constants of ``simulate.sessions``. The short form sets four: the
+torque sensors' zeroing error (std, fraction of full scale; ``SENSOR_ZERO_STD_FS``), the Coulomb
+and viscous friction change per kelvin (``COULOMB_PER_K``, ``VISCOUS_PER_K``) and the joints'
+thermal time constant in minutes (``THERMAL_TAU_S`` / 60). The long form sets any numeric
+constant of the module by its name (an integer one stays an integer; unknown names are refused),
+the others keep the code's values. For each setting the full set of ``--seed`` is simulated
 into the temp folder (about 3.5 min on 2 cores at scale 1), the trivial-statistics audit and the
 drift profile of ``benchmarks/realism.py`` are printed, and the file is deleted (unless
 ``--keep``). A development tool: never run it on the benchmark's seed 0 to choose a constant.
@@ -27,14 +30,36 @@ from vorausad.errors import VorausadError
 from vorausad.simulate import simulate_dataset
 
 
-def parse(setting: str) -> tuple[float, float, float, float]:
-    parts = setting.split(":")
-    if len(parts) != 4:
-        raise argparse.ArgumentTypeError(f"expected ZERO:COULOMB:VISCOUS:TAU, got {setting!r}")
-    try:
-        return tuple(float(x) for x in parts)  # type: ignore[return-value]
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not four numbers: {setting!r}") from None
+SHORT_FORM = ("SENSOR_ZERO_STD_FS", "COULOMB_PER_K", "VISCOUS_PER_K", "THERMAL_TAU_S")
+
+
+def parse(setting: str) -> dict[str, float | int]:
+    """One command-line setting as {constant name: value}."""
+    if "=" not in setting:
+        parts = setting.split(":")
+        if len(parts) != 4:
+            raise argparse.ArgumentTypeError(f"expected ZERO:COULOMB:VISCOUS:TAU or NAME=VALUE,..., got {setting!r}")
+        try:
+            values = [float(x) for x in parts]
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"not four numbers: {setting!r}") from None
+        values[3] *= 60.0
+        return dict(zip(SHORT_FORM, values))
+    out: dict[str, float | int] = {}
+    for item in setting.split(","):
+        name, _, text = item.partition("=")
+        current = getattr(sessions, name, None)
+        if not name.isupper() or isinstance(current, bool) or not isinstance(current, (int, float)):
+            raise argparse.ArgumentTypeError(f"not a numeric constant of simulate.sessions: {name!r}")
+        try:
+            out[name] = int(text) if isinstance(current, int) else float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"not a number for {name}: {text!r}") from None
+    return out
+
+
+def label(setting: dict[str, float | int]) -> str:
+    return ",".join(f"{k}={v:g}" for k, v in setting.items())
 
 
 def main() -> int:
@@ -50,15 +75,15 @@ def main() -> int:
         return 2
     folder = args.keep or Path(tempfile.gettempdir())
     try:
-        for zero, coulomb, viscous, tau in args.settings:
-            sessions.SENSOR_ZERO_STD_FS, sessions.COULOMB_PER_K, sessions.VISCOUS_PER_K = zero, coulomb, viscous
-            sessions.THERMAL_TAU_S = tau * 60.0
-            path = folder / f"drift-grid-{zero:g}_{coulomb:g}_{viscous:g}_{tau:g}-seed{args.seed}-scale{args.scale:g}.parquet"
+        defaults = {name: getattr(sessions, name) for setting in args.settings for name in setting}
+        for number, setting in enumerate(args.settings):
+            for name, value in {**defaults, **setting}.items():
+                setattr(sessions, name, value)
+            path = folder / f"drift-grid-{number}-seed{args.seed}-scale{args.scale:g}.parquet"
             t = time.perf_counter()
             simulate_dataset(path, scale=args.scale, seed=args.seed, workers=args.workers, force=True)
             stats = cycle_statistics(path)
-            print(f"=== zero std {zero * 100:g} % FS, Coulomb {coulomb * 100:g} %/K, viscous {viscous * 100:g} %/K, "
-                  f"tau {tau:g} min (seed {args.seed}, scale {args.scale:g}; {time.perf_counter() - t:.0f} s)")
+            print(f"=== {label(setting)} (seed {args.seed}, scale {args.scale:g}; {time.perf_counter() - t:.0f} s; file {path.name})")
             print(audit_report(stats), flush=True)
             if args.keep is None:
                 path.unlink()

@@ -66,23 +66,30 @@ def test_drift_stays_in_the_documented_ranges(full_plan: list[CycleSpec]) -> Non
     visc = np.array([c.viscous_scale for c in cond])
     coul = np.array([c.coulomb_scale for c in cond])
     dt = np.array([c.warm_delta_k for c in cond])
-    np.testing.assert_allclose(visc, 1 + ses.VISCOUS_PER_K * dt)
-    np.testing.assert_allclose(coul, 1 + ses.COULOMB_PER_K * dt)
-    assert 1.0 < visc.max() < 1.5 and coul.max() < 1.2  # colder joints, more friction; bounded
+    day_factor = np.array([c.friction_day for c in cond])
+    np.testing.assert_allclose(visc, (1 + ses.VISCOUS_PER_K * dt) * day_factor)
+    np.testing.assert_allclose(coul, (1 + ses.COULOMB_PER_K * dt) * day_factor)
+    assert 1.0 < visc.max() < 1.6 and coul.max() < 1.3  # colder joints, more friction; bounded
     # within a recording the joints only warm up; the next recording of a day starts cooler
     blocks = np.array([c.block for c in cond])
     for b in np.unique(blocks)[:20]:
         t = joint[blocks == b, 0]
         assert np.all(np.diff(t) > 0)
-    # zero errors: one draw per day, std of the documented fraction of full scale
+    # the day's friction factor: one draw per joint and day, constant within the day, of the
+    # documented spread (log std), and the same for the Coulomb and the viscous part
     days = np.array([c.day for c in cond])
-    first_of_day = [np.flatnonzero(days == d)[0] for d in np.unique(days)]
-    zero = np.array([cond[i].zero_a for i in first_of_day]) / ses.SENSOR_FULL_SCALE
-    assert np.abs(zero).max() < 5 * ses.SENSOR_ZERO_STD_FS
-    # within a day the zero moves only by the temperature coefficient times the warming
-    day0 = days == 0
-    spread = np.ptp(np.array([c.zero_a for c in np.array(cond)[day0]]), axis=0)
-    assert (spread <= ses.SENSOR_ZERO_TC_FS * ses.SENSOR_FULL_SCALE * ses.JOINT_RISE_K + 1e-9).all()
+    per_day = np.array([day_factor[days == d][0] for d in np.unique(days)])
+    for d in np.unique(days):
+        assert (day_factor[days == d] == per_day[d]).all()
+    assert len({tuple(f) for f in per_day}) == len(per_day)
+    assert np.abs(np.log(per_day)).max() < 5 * ses.FRICTION_DAY_STD
+    # the torque sensors are not re-zeroed at power-on: their zero follows the joint temperature
+    # alone, by at most the temperature coefficient per kelvin from the calibration temperature
+    zero = np.array([c.zero_a for c in cond])
+    bound = ses.SENSOR_ZERO_TC_FS * ses.SENSOR_FULL_SCALE * np.abs(joint - ses.AMBIENT_C)
+    assert (np.abs(zero) <= bound + 1e-12).all()
+    slope = zero / (joint - ses.AMBIENT_C)
+    np.testing.assert_allclose(slope, np.broadcast_to(slope[0], slope.shape), rtol=1e-9)
 
 
 def test_ambient_differs_between_days_but_not_within(full_plan: list[CycleSpec]) -> None:

@@ -320,7 +320,7 @@ def machine_signals(
     """All 130 machine signals at the output rate (every ``substeps``-th simulation step from
     step ``start``: the recorder's first row falls at a random phase of its period).
 
-    Measured signals carry their sensor's noise, offset (``conditions``: zeroing at power-on,
+    Measured signals carry their sensor's noise, offset (``conditions``: current calibration at power-on,
     temperature drift) and quantisation; derived signals (powers) are computed from the measured
     values as the controller computes them; everything is logged as float32.
     """

@@ -4,8 +4,9 @@ The real file was recorded in sessions (paper, section on the dataset): the trai
 (PRE_A) first, then the test recordings, normal data and anomalies alternately, each recording
 after a warm-up of half an hour. Between sessions and within them the cell is not the same: the
 joints warm up (friction, winding resistance and magnet strength follow their temperature), the
-sensors are zeroed anew at every power-on and their zero drifts with temperature, and the lab's
-temperature differs from day to day. docs/simulator.md ("Sessions and drift") lists every
+torque sensors' zero drifts with their temperature, the drives calibrate their current offsets
+at every power-on, the gears' friction differs from day to day at equal temperature, and the
+lab's temperature differs from day to day. docs/simulator.md ("Sessions and drift") lists every
 constant below with its source; E marks an assumption where no published number was found.
 
 Recording plan (``recording_blocks``): a block is one recording (session) of one setting.
@@ -18,8 +19,8 @@ setting names say only that PRE_B precedes the anomalies and BETWEEN_x lie betwe
 PRE_B recorded always first of a day would always be the coolest recording, unlike the real
 file, whose PRE_B and BETWEEN false-alarm rates are alike). Every
 recording is preceded by a set-up pause (the anomaly is installed; the joints cool) and a
-30-minute warm-up. At the power-on of each day the drives calibrate their current offsets and
-the torque sensors are zeroed (E).
+30-minute warm-up. At the power-on of each day the drives calibrate their current offsets (E)
+and each joint's friction takes the day's factor ``FRICTION_DAY_STD`` (E).
 
 A consequence of the protocol: with a thermal time constant of 20-60 min a 30-minute warm-up
 leaves the joints short of their operating temperature, so the long training recordings run
@@ -40,8 +41,10 @@ import numpy as np
 
 from vorausad.schema import NORMAL_CATEGORY, NORMAL_TEST_SETTINGS, TRAIN_SETTING
 
-#: Days over which the training normals were recorded (E: 948 cycles at CYCLE_PERIOD_S are 6.6 h).
-TRAIN_DAYS = 2
+#: Days over which the training normals were recorded: one (the paper: "up to a certain period of
+#: time, only training data ... was recorded"; 948 cycles at CYCLE_PERIOD_S are 6.6 h, one working
+#: day). E; version 4 had 2, see docs/simulator.md ("Sessions and drift") for the dev-set comparison.
+TRAIN_DAYS = 1
 #: Days of the test campaign (E). Each holds its share of the anomaly and BETWEEN recordings and
 #: of the PRE_B normals, the latter in recordings at random places among the others.
 TEST_DAYS = 4
@@ -58,6 +61,12 @@ PRE_B_RECORDING = 40
 #: Lab temperature: nominal and day-to-day standard deviation, random walk over days (E: a lab
 #: without climate control; UR uses 21 degC as the reference joint temperature).
 AMBIENT_C, AMBIENT_DAY_STD_K = 21.0, 2.5
+#: The test campaign's lab temperature against the training day's: the test days were recorded
+#: after the training set, in other weeks (paper: training data first, then the test recordings),
+#: so beyond the day-to-day walk their mean lab temperature differs by an offset of this std (E:
+#: a lab without climate control follows the season; ISO 7730 / ASHRAE 55 comfort ranges span
+#: 20-26 degC between the cooler and the warmer season).
+CAMPAIGN_AMBIENT_STD_K = 0.0
 #: Joint temperature rise above ambient in continuous operation, per axis (E: +10-25 K).
 JOINT_RISE_K = np.array([22.0, 24.0, 20.0, 14.0, 12.0, 10.0])
 #: Thermal time constant of a joint (E: 20-60 min).
@@ -68,22 +77,27 @@ VISCOUS_PER_K, COULOMB_PER_K = -0.015, -0.006
 COPPER_PER_K, MAGNET_PER_K = 0.00393, -0.0012
 #: Torque-sensor full scale (Nm): UR5-class joints, 150 Nm (axes 1-3) and 28 Nm (axes 4-6).
 SENSOR_FULL_SCALE = np.array([150.0, 150.0, 150.0, 28.0, 28.0, 28.0])
-#: Zero error left by the zeroing at power-on, std as a fraction of full scale. The fixture's
-#: three real normal cycles' means at rest (first 0.45 s, same pose) spread by 0.006-0.2 % FS per
-#: sensor (a std of 0.01-0.12 %, median 0.03-0.04 %), taken as the zeroing error (the facts
-#: file's estimate for re-zeroing is 0.05-0.3 % FS). On the development set (simulator seed 1,
-#: scale 1.0) 0.02 % and 0.03 % were also tried: with them the published 108-feature max |z|
-#: detector's false alarms on the test normals fall to 0.08 / 0.17 (real 0.25) and its pooled
-#: AUROC rises to 0.905 / 0.889 (real 0.829), while the PCA detector's false alarms fall from
-#: 0.68 to 0.32 / 0.52 (real 0.27): random zero errors of six independent sensors move a day's
-#: cycles out of the training cycles' principal subspace far more than they move any one feature.
-SENSOR_ZERO_STD_FS = 0.0004
-#: Zero-point temperature coefficient, bound as a fraction of full scale per kelvin (HBM: < 0.05 % FS / 10 K).
+#: The joint torque sensors are not zeroed at power-on: a joint under gravity load has no known
+#: zero, so their offsets are the calibration's (``sensors.SensorChannels.sensor_a_offset``, fixed
+#: for the robot) plus the zero point's temperature drift below. Version 4 re-zeroed them at every
+#: power-on with an error of 0.04 % FS; on the development set (seed 1) those per-day errors of
+#: six sensors alone put the published PCA detector's false alarms at 0.53 (real 0.27), driven by
+#: the means of the wrist sensors (docs/experiments/simulator-drift-dev.md).
+#: Zero-point temperature coefficient, bound as a fraction of full scale per kelvin (HBM: < 0.05 % FS / 10 K),
+#: acting on the sensor's temperature difference from the calibration temperature ``AMBIENT_C``.
 SENSOR_ZERO_TC_FS = 0.00005
 #: Current-sensor offset left after the drives' start-up calibration (A, std) and its drift per
 #: kelvin (TI INA240: ~0.1 mA/K). Before calibration a shunt amplifier's offset is 5-25 mA; the
 #: fixture's motor_id means at rest agree within their noise (1-3 mA), which bounds the residual.
 CURRENT_OFFSET_STD_A, CURRENT_DRIFT_A_PER_K = 0.0005, 0.0001
+#: Day-to-day change of each joint's friction at equal temperature (std of the log of a factor on
+#: its Coulomb and viscous parts, drawn per joint at each day's power-on). E: the grease film of a
+#: strain-wave gear redistributes during a night's standstill and the lubricant's state is not
+#: the same from day to day; no published magnitude was found. Its size is set from the real file:
+#: its test normals drift in the motor-current features by a median |z| of 0.97-1.51 against the
+#: training cycles while the velocity features do not (facts file, real-file analysis), chosen on
+#: the development set (seed 1, docs/experiments/simulator-drift-dev.md).
+FRICTION_DAY_STD = 0.04
 #: 48 V supply: temperature coefficient of the set point (datasheets: 0.02 %/K).
 SUPPLY_PER_K = 0.0002
 
@@ -97,6 +111,7 @@ class Conditions:
         ambient_c: lab temperature. joint_c: (6,) joint (gear, motor, sensor) temperatures.
         zero_a, zero_b: (6,) zero errors of the two torque sensors at this temperature (Nm).
         current_offset: (6,) offset of the iq measurement (A). id_offset: (6,) of the id one.
+        friction_day: (6,) the day's friction factor per joint at equal temperature.
     """
 
     day: int = 0
@@ -107,9 +122,10 @@ class Conditions:
     zero_b: np.ndarray = None  # type: ignore[assignment]
     current_offset: np.ndarray = None  # type: ignore[assignment]
     id_offset: np.ndarray = None  # type: ignore[assignment]
+    friction_day: np.ndarray = None  # type: ignore[assignment]
 
     def __post_init__(self) -> None:
-        defaults = {"joint_c": AMBIENT_C + JOINT_RISE_K, "zero_a": np.zeros(6), "zero_b": np.zeros(6), "current_offset": np.zeros(6), "id_offset": np.zeros(6)}
+        defaults = {"joint_c": AMBIENT_C + JOINT_RISE_K, "zero_a": np.zeros(6), "zero_b": np.zeros(6), "current_offset": np.zeros(6), "id_offset": np.zeros(6), "friction_day": np.ones(6)}
         for name, value in defaults.items():
             if getattr(self, name) is None:
                 object.__setattr__(self, name, np.array(value, dtype=np.float64))
@@ -122,11 +138,11 @@ class Conditions:
 
     @property
     def coulomb_scale(self) -> np.ndarray:
-        return np.maximum(1.0 + COULOMB_PER_K * self.warm_delta_k, 0.2)
+        return np.maximum(1.0 + COULOMB_PER_K * self.warm_delta_k, 0.2) * self.friction_day
 
     @property
     def viscous_scale(self) -> np.ndarray:
-        return np.maximum(1.0 + VISCOUS_PER_K * self.warm_delta_k, 0.2)
+        return np.maximum(1.0 + VISCOUS_PER_K * self.warm_delta_k, 0.2) * self.friction_day
 
     @property
     def resistance_scale(self) -> np.ndarray:
@@ -199,11 +215,13 @@ def _relax(temp: np.ndarray, target: np.ndarray, seconds: float) -> np.ndarray:
 
 def session_conditions(blocks: list[Block], rng: np.random.Generator) -> list[list[Conditions]]:
     """Per recording, the ``Conditions`` of each of its cycles, from the thermal model, the
-    lab temperature of its day and the zeroing at the day's power-on. Deterministic for ``rng``'s
+    lab temperature of its day, the current calibration and the friction factor of the day's
+    power-on. Deterministic for ``rng``'s
     state."""
     n_days = max(b.day for b in blocks) + 1 if blocks else 0
     ambient = AMBIENT_C + np.cumsum(rng.normal(0.0, AMBIENT_DAY_STD_K, n_days))
     ambient -= ambient.mean() - AMBIENT_C  # the walk wanders around the nominal lab temperature
+    ambient[TRAIN_DAYS:] += rng.normal(0.0, CAMPAIGN_AMBIENT_STD_K)  # the test campaign's weeks
     # zero-point temperature coefficients of this robot's sensors (fixed for the robot)
     tc_a = rng.uniform(-1.0, 1.0, 6) * SENSOR_ZERO_TC_FS * SENSOR_FULL_SCALE
     tc_b = rng.uniform(-1.0, 1.0, 6) * SENSOR_ZERO_TC_FS * SENSOR_FULL_SCALE
@@ -211,31 +229,31 @@ def session_conditions(blocks: list[Block], rng: np.random.Generator) -> list[li
     day = -1
     temp = np.zeros(6)
     for index, block in enumerate(blocks):
-        if block.day != day:  # power-on after a night: joints at ambient; zeroing, calibration
+        if block.day != day:  # power-on after a night: joints at ambient; current calibration
             day = block.day
             temp = np.full(6, ambient[day])
-            zeroed_at = temp.copy()
-            zero_a = rng.normal(0.0, SENSOR_ZERO_STD_FS, 6) * SENSOR_FULL_SCALE
-            zero_b = rng.normal(0.0, SENSOR_ZERO_STD_FS, 6) * SENSOR_FULL_SCALE
+            calibrated_at = temp.copy()
             iq_off = rng.normal(0.0, CURRENT_OFFSET_STD_A, 6)
             id_off = rng.normal(0.0, CURRENT_OFFSET_STD_A, 6)
+            friction_day = np.exp(rng.normal(0.0, FRICTION_DAY_STD, 6))
         else:
             temp = _relax(temp, np.full(6, ambient[day]), rng.uniform(*PAUSE_S))
         hot = ambient[day] + JOINT_RISE_K
         temp = _relax(temp, hot, WARM_UP_S)
         cycles = []
         for _ in range(block.n):
-            drift = temp - zeroed_at
+            drift = temp - calibrated_at
             cycles.append(
                 Conditions(
                     day=day,
                     block=index,
                     ambient_c=float(ambient[day]),
                     joint_c=temp.copy(),
-                    zero_a=zero_a + tc_a * drift,
-                    zero_b=zero_b + tc_b * drift,
+                    zero_a=tc_a * (temp - AMBIENT_C),
+                    zero_b=tc_b * (temp - AMBIENT_C),
                     current_offset=iq_off + CURRENT_DRIFT_A_PER_K * drift,
                     id_offset=id_off + CURRENT_DRIFT_A_PER_K * drift,
+                    friction_day=friction_day.copy(),
                 )
             )
             temp = _relax(temp, hot, CYCLE_PERIOD_S)
