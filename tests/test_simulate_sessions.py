@@ -104,7 +104,9 @@ def test_derived_signals_are_products_of_the_measured_factors(normals: list) -> 
         k_t = load_arm().drive.k_torque
         for i in range(1, 7):
             f = lambda n, sig=sig, i=i: sig[f"{n}_{i}"].astype(np.float32)  # noqa: E731
-            np.testing.assert_array_equal(sig[f"power_motor_mech_{i}"], (f("motor_torque") * f("motor_velocity")).astype(np.float64))
+            # the velocity filter's state is double precision: the product is exact to float32
+            # rounding of that state (and can still be a subnormal where the logged velocity is 0)
+            np.testing.assert_allclose(sig[f"power_motor_mech_{i}"], (f("motor_torque") * f("motor_velocity")).astype(np.float64), rtol=2e-6, atol=1e-36)
             load = (0.5 * (f("torque_sensor_a").astype(np.float64) + f("torque_sensor_b")) * f("joint_velocity")).astype(np.float32)
             np.testing.assert_array_equal(sig[f"power_load_mech_{i}"], load.astype(np.float64))
             np.testing.assert_allclose(sig[f"motor_torque_{i}"], sig[f"motor_iq_{i}"] * k_t[i - 1], rtol=1e-6, atol=1e-5)

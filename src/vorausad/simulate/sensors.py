@@ -35,10 +35,20 @@ SENSOR_B_STEP = np.array([0.01123, 0.01100, 0.01094, 0.002858, 0.002925, 0.00276
 JOINT_STEP = 2 * np.pi / 2**20
 #: (``dynamics.MOTOR_COUNT``, the motor encoder count: the real motor_velocity at rest jumps to
 #: ~1e-3 rad/s when a count changes, i.e. one count per bus period.)
-#: motor_velocity is the count difference per bus period through a float32 first-order filter
-#: with this pole: after a count change the real value decays by 2.6e-10 per 10 ms row
-#: (0.0122 per bus period) through float32 subnormals to exactly 0.
+#: motor_velocity is the count difference per bus period through a first-order filter with
+#: this pole: after a count change the real value decays by 2.6e-10 per 10 ms row (0.0122 per bus
+#: period) through float32 subnormals to exactly 0. The filter's state is double precision and
+#: only the logged value is float32: in the fixture power_motor_mech_1 (motor torque times this
+#: state) still reads 1.4e-45 (= 7.56 Nm x 9.7e-37 rad/s x 2.6e-10) on a row where the logged
+#: velocity is already exactly 0.
 MOTOR_VEL_POLE = 0.01222
+#: Bus clock of the drives (s): their values are sampled at its ticks, and the recorder's rows
+#: (``OUTPUT_PERIOD_100HZ``, 10.066 ms) take the latest tick's values. The fixture's measured
+#: positions show the slip: every 31-34 rows one row's step is a tick longer (the high-pass
+#: residual of motor_position_1 in motion jumps by 0.4 of its range, at rows 65 / 98, 60 / 91,
+#: 64 / 98 of the three normal cycles; 10.066 ms / (10.066 - 10) ms = 30 rows), while the
+#: target positions, computed for the recorder's instants, are smooth.
+BUS_PERIOD = 0.002
 #: Count changes per second while a joint stands: the motor creeps under its held torque
 #: (pre-sliding). Fixture: 4-5 decays per 0.5 s at rest on axes 1-3, none on axes 4-6.
 CREEP_RATE = np.array([8.0, 8.0, 8.0, 0.0, 0.0, 0.0])
@@ -234,14 +244,15 @@ def _locked_angle(q: np.ndarray, v: np.ndarray, still: np.ndarray) -> np.ndarray
 
 
 def motor_encoder(q: np.ndarray, v: np.ndarray, still: np.ndarray, creep_sign: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-    """Motor-side position and velocity as the drive measures them, at the simulation rate.
+    """Motor-side encoder angle and velocity as the drive measures them, at the simulation rate.
 
     q, v: (n, 6) simulated motor angle and velocity (joint side). still: (n, 6) bool: the
     target stands. creep_sign: (n, 6) direction of the held torque. Returns (position,
-    velocity), float32 (n, 6): the encoder count (static friction holds a standing motor;
-    ``_locked_angle``; ``CREEP_RATE`` single counts of creep) times ``MOTOR_COUNT``, and the
-    count difference per bus period through the ``MOTOR_VEL_POLE`` filter computed in float32
-    (so after a count change it decays through subnormals to exactly 0, as in the real file).
+    velocity) (n, 6): the encoder angle in counts (static friction holds a standing motor;
+    ``_locked_angle``; ``CREEP_RATE`` single counts of creep; its floor is the count), and the
+    count difference per bus period through the ``MOTOR_VEL_POLE`` filter, the
+    filter's double-precision state (logged as float32 it decays after a count change through
+    subnormals to exactly 0, as in the real file).
     """
     angle = np.stack([_locked_angle(q[:, j], v[:, j], still[:, j]) for j in range(6)], 1)
     angle += lost_motion(v, still, rng)
@@ -250,16 +261,16 @@ def motor_encoder(q: np.ndarray, v: np.ndarray, still: np.ndarray, creep_sign: n
         if CREEP_RATE[j] > 0:
             creep[:, j] = still[:, j] & (rng.random(len(q)) < CREEP_RATE[j] * DT)
             angle[:, j] += np.cumsum(creep[:, j] * creep_sign[:, j]) * MOTOR_COUNT
-    counts = np.floor(angle / MOTOR_COUNT)
-    position = f32(counts * MOTOR_COUNT)
+    angle /= MOTOR_COUNT
+    counts = np.floor(angle)
     diff = np.diff(counts, axis=0, prepend=counts[:1]) * (MOTOR_COUNT / DT)
-    a = np.float32(MOTOR_VEL_POLE)
+    a = MOTOR_VEL_POLE
     # a creep count falls at a random instant of the bus period: the drive's faster filter has
     # decayed it by a fraction of a period when the bus samples it (the real values at rest
     # spread evenly over 1e-3 ... 1e-13 rad/s on a log scale)
     diff[creep] *= a ** rng.random(creep.shape)[creep]
-    velocity = lfilter(np.array([1 - a], np.float32), np.array([1, -a], np.float32), diff.astype(np.float32), axis=0)
-    return position, velocity.astype(np.float32)
+    velocity = lfilter(np.array([1 - a]), np.array([1, -a]), diff, axis=0)
+    return angle, velocity
 
 
 @lru_cache(maxsize=16)
@@ -328,6 +339,16 @@ def machine_signals(
     c = robot_constants()
     idx = np.arange(start, plan.n, substeps)
     m = len(idx)
+    # the drives' values reach the recorder from the latest tick of their own bus clock
+    # (``BUS_PERIOD``): a delay ``lag`` (in simulation steps) that grows by 0.066 ms a row and
+    # wraps every ~30 rows
+    lag = np.mod(idx * DT + rng.random() * BUS_PERIOD, BUS_PERIOD)[:, None] / DT if substeps > 1 else np.zeros((m, 1))
+    before = np.maximum(idx - 1, 0)
+    nearest = np.where(lag[:, 0] >= 0.5, before, idx)
+
+    def drive(x: np.ndarray) -> np.ndarray:
+        """A continuous plant quantity (n, ...) at the rows as the drives sample it (``lag``)."""
+        return x[idx] - lag.reshape((m,) + (1,) * (x.ndim - 1)) * (x[idx] - x[before])
 
     def noise(scale: np.ndarray | float, shape: tuple[int, ...] = (m, 6)) -> np.ndarray:
         return rng.standard_normal(shape) * scale
@@ -344,13 +365,16 @@ def machine_signals(
     diq = np.gradient(tau_motor, DT, axis=0)
     # a standing motor: static friction holds it (exactly zero speed in the plant, ``dynamics``)
     still = motion.v == 0.0
-    motor_pos, motor_vel = motor_encoder(motion.q, motion.v, still, held_sign, rng)
+    motor_angle, motor_vel = motor_encoder(motion.q, motion.v, still, held_sign, rng)
 
-    q, v = motion.q[idx], motion.v[idx]
-    tau_m = tau_motor[idx]
-    quant = motion.tau_quant[idx] if motion.tau_quant is not None else np.zeros((m, 6))
-    ts = tau_s[idx] + SENSOR_HELD_SHARE * held[idx] + SENSOR_QUANT_SHARE * quant
-    jv = joint_vel[idx]
+    # drive quantities: continuous states interpolated at the bus tick, discrete ones (the
+    # velocity loop's quantisation torque, the encoder's velocity filter) at the nearest tick
+    v = drive(motion.v)
+    tau_m = tau_motor[nearest]
+    quant = motion.tau_quant[nearest] if motion.tau_quant is not None else np.zeros((m, 6))
+    ts = drive(tau_s) + SENSOR_HELD_SHARE * held[nearest] + SENSOR_QUANT_SHARE * quant
+    jv = drive(joint_vel)
+    motor_pos = f32(np.floor(drive(motor_angle)) * MOTOR_COUNT)
     cos_d = np.cos(scenario.commutation_error)
     sin_d = np.sin(scenario.commutation_error)
     k_t = d.k_torque * conditions.magnet_scale
@@ -358,15 +382,16 @@ def machine_signals(
 
     iq_true = tau_m / (k_t * cos_d)
     id_true = 0.05 * v * iq_true + 0.2 * sin_d * v * np.sign(iq_true)
-    iq, i_d = measured_currents(
-        iq_true + conditions.current_offset + noise(IQ_NOISE), id_true + conditions.id_offset + noise(ID_NOISE), POLE_PAIRS * GEAR_RATIO * q
-    )
-    u = resistance * iq_true + d.inductance * diq[idx] / (k_t * cos_d) + d.k_emf * conditions.magnet_scale * cos_d * v
+    # the drive commutates with its encoder: the Park transform's angle is the measured motor
+    # angle (counts held at rest, creep counts, lost motion), not the true one
+    theta = POLE_PAIRS * GEAR_RATIO * motor_pos.astype(np.float64)
+    iq, i_d = measured_currents(iq_true + conditions.current_offset + noise(IQ_NOISE), id_true + conditions.id_offset + noise(ID_NOISE), theta)
+    u = resistance * iq_true + d.inductance * diq[nearest] / (k_t * cos_d) + d.k_emf * conditions.magnet_scale * cos_d * v
     u = f32(u + noise(VOLT_NOISE))
     p_el = f32(u.astype(np.float64) * iq + resistance * i_d.astype(np.float64) ** 2)
     # the controller's torque estimate: the nominal torque constant times its current reading
     motor_torque = f32(iq.astype(np.float64) * d.k_torque)  # the controller's estimate: k_t times its iq
-    mv = motor_vel[idx]
+    mv = motor_vel[nearest]
     hyst_a = play_offset(motion.v, still, c.hysteresis_a, rng)[idx]
     hyst_b = play_offset(motion.v, still, c.hysteresis_b, rng)[idx]
     sens_a = f32(quantise(ts + hyst_a + c.sensor_a_offset + conditions.zero_a + noise(SENSOR_NOISE), SENSOR_A_STEP, c.phase["torque_sensor_a"]))
@@ -399,9 +424,9 @@ def machine_signals(
         "target_torque": ff.tau[idx] - ff.gravity[idx] + TARGET_QUANT_SHARE * quant + noise(TARGET_TORQUE_NOISE),
         "computed_inertia": ff.inertia[idx],
         "computed_torque": ff.rigid[idx],
-        "motor_position": motor_pos[idx],
-        "motor_velocity": mv,
-        "joint_position": quantise(joint_pos[idx] + c.joint_offset + noise(JOINT_POS_NOISE), JOINT_STEP, c.phase["joint_position"]),
+        "motor_position": motor_pos,
+        "motor_velocity": f32(mv),
+        "joint_position": quantise(drive(joint_pos) + c.joint_offset + noise(JOINT_POS_NOISE), JOINT_STEP, c.phase["joint_position"]),
         "joint_velocity": joint_velocity,
         "motor_torque": motor_torque,
         "torque_sensor_a": sens_a,
@@ -410,7 +435,7 @@ def machine_signals(
         "motor_id": i_d,
         "power_motor_el": p_el,
         # the controller's products of its own measured values, in float32
-        "power_motor_mech": motor_torque * mv,
+        "power_motor_mech": f32(motor_torque.astype(np.float64) * mv),
         "power_load_mech": f32(0.5 * (sens_a.astype(np.float64) + sens_b) * joint_velocity),
         "motor_voltage": u,
         "supply_voltage": supply,
