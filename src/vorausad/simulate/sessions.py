@@ -66,7 +66,7 @@ AMBIENT_C, AMBIENT_DAY_STD_K = 21.0, 2.5
 #: so beyond the day-to-day walk their mean lab temperature differs by an offset of this std (E:
 #: a lab without climate control follows the season; ISO 7730 / ASHRAE 55 comfort ranges span
 #: 20-26 degC between the cooler and the warmer season).
-CAMPAIGN_AMBIENT_STD_K = 0.0
+CAMPAIGN_AMBIENT_STD_K = 4.0
 #: Joint temperature rise above ambient in continuous operation, per axis (E: +10-25 K).
 JOINT_RISE_K = np.array([22.0, 24.0, 20.0, 14.0, 12.0, 10.0])
 #: Thermal time constant of a joint (E: 20-60 min).
@@ -83,6 +83,12 @@ SENSOR_FULL_SCALE = np.array([150.0, 150.0, 150.0, 28.0, 28.0, 28.0])
 #: power-on with an error of 0.04 % FS; on the development set (seed 1) those per-day errors of
 #: six sensors alone put the published PCA detector's false alarms at 0.53 (real 0.27), driven by
 #: the means of the wrist sensors (docs/experiments/simulator-drift-dev.md).
+#: What the sensors' zero does at a power-on: the strain-gauge amplifier's zero comes back only
+#: within a repeatability (std, fraction of full scale, drawn per sensor at each day's power-on).
+#: E: no datasheet number was found; strain-gauge transducers' warm-up drift after power-on lies
+#: mostly in the first 20-30 min (HBM), i.e. within the warm-up before a recording, and its
+#: remainder is bounded by the temperature coefficient's order (< 0.05 % FS per 10 K).
+SENSOR_POWER_ON_STD_FS = 0.0
 #: Zero-point temperature coefficient, bound as a fraction of full scale per kelvin (HBM: < 0.05 % FS / 10 K),
 #: acting on the sensor's temperature difference from the calibration temperature ``AMBIENT_C``.
 SENSOR_ZERO_TC_FS = 0.00005
@@ -97,7 +103,7 @@ CURRENT_OFFSET_STD_A, CURRENT_DRIFT_A_PER_K = 0.0005, 0.0001
 #: its test normals drift in the motor-current features by a median |z| of 0.97-1.51 against the
 #: training cycles while the velocity features do not (facts file, real-file analysis), chosen on
 #: the development set (seed 1, docs/experiments/simulator-drift-dev.md).
-FRICTION_DAY_STD = 0.04
+FRICTION_DAY_STD = 0.02
 #: 48 V supply: temperature coefficient of the set point (datasheets: 0.02 %/K).
 SUPPLY_PER_K = 0.0002
 
@@ -236,6 +242,8 @@ def session_conditions(blocks: list[Block], rng: np.random.Generator) -> list[li
             iq_off = rng.normal(0.0, CURRENT_OFFSET_STD_A, 6)
             id_off = rng.normal(0.0, CURRENT_OFFSET_STD_A, 6)
             friction_day = np.exp(rng.normal(0.0, FRICTION_DAY_STD, 6))
+            power_on_a = rng.normal(0.0, SENSOR_POWER_ON_STD_FS, 6) * SENSOR_FULL_SCALE
+            power_on_b = rng.normal(0.0, SENSOR_POWER_ON_STD_FS, 6) * SENSOR_FULL_SCALE
         else:
             temp = _relax(temp, np.full(6, ambient[day]), rng.uniform(*PAUSE_S))
         hot = ambient[day] + JOINT_RISE_K
@@ -249,8 +257,8 @@ def session_conditions(blocks: list[Block], rng: np.random.Generator) -> list[li
                     block=index,
                     ambient_c=float(ambient[day]),
                     joint_c=temp.copy(),
-                    zero_a=tc_a * (temp - AMBIENT_C),
-                    zero_b=tc_b * (temp - AMBIENT_C),
+                    zero_a=power_on_a + tc_a * (temp - AMBIENT_C),
+                    zero_b=power_on_b + tc_b * (temp - AMBIENT_C),
                     current_offset=iq_off + CURRENT_DRIFT_A_PER_K * drift,
                     id_offset=id_off + CURRENT_DRIFT_A_PER_K * drift,
                     friction_day=friction_day.copy(),
