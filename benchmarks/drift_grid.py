@@ -4,7 +4,8 @@
     python benchmarks/drift_grid.py NAME=VALUE[,NAME=VALUE...] [...]
 
 Each argument is one setting of constants of ``simulate.sessions``. The short form sets four: the
-torque sensors' zeroing error (std, fraction of full scale; ``SENSOR_ZERO_STD_FS``), the Coulomb
+torque sensors' random zero offset at each power-on (std, fraction of full scale;
+``SENSOR_POWER_ON_STD_FS``; version 4's ``SENSOR_ZERO_STD_FS``, its re-zeroing error), the Coulomb
 and viscous friction change per kelvin (``COULOMB_PER_K``, ``VISCOUS_PER_K``) and the joints'
 thermal time constant in minutes (``THERMAL_TAU_S`` / 60). The long form sets any numeric
 constant of the module by its name (an integer one stays an integer; unknown names are refused),
@@ -29,8 +30,7 @@ from vorausad.benchmark.audit import cycle_statistics
 from vorausad.errors import VorausadError
 from vorausad.simulate import simulate_dataset
 
-
-SHORT_FORM = ("SENSOR_ZERO_STD_FS", "COULOMB_PER_K", "VISCOUS_PER_K", "THERMAL_TAU_S")
+SHORT_FORM = ("SENSOR_POWER_ON_STD_FS", "COULOMB_PER_K", "VISCOUS_PER_K", "THERMAL_TAU_S")
 
 
 def parse(setting: str) -> dict[str, float | int]:

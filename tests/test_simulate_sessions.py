@@ -173,3 +173,24 @@ def test_recorder_phase_moves_the_first_row() -> None:
     specs = [s for s in plan_cycles(0.1, seed=4) if s.category == schema.NORMAL_CATEGORY][:12]
     firsts = [r.time[0] for r in simulate_cycles(specs)]
     assert min(firsts) == 0.0 and 0.0 < max(firsts) < 0.0101
+
+
+def test_test_weeks_share_one_lab_temperature_offset(monkeypatch) -> None:
+    """The test campaign's days move by one common offset against the training day; the training
+    day and the day-to-day walk stay as they are."""
+    blocks = ses.recording_blocks(60, {73: 20, 74: 5, 75: 5, 76: 5}, [(1, 14, 5), (8, 58, 5), (11, 69, 5)], np.random.default_rng(3))
+
+    def ambient(std: float) -> np.ndarray:
+        monkeypatch.setattr(ses, "CAMPAIGN_AMBIENT_STD_K", std)
+        cond = ses.session_conditions(blocks, np.random.default_rng(11))
+        by_day: dict[int, float] = {}
+        for recording in cond:
+            for c in recording:
+                by_day[c.day] = c.ambient_c
+        return np.array([by_day[d] for d in sorted(by_day)])
+
+    none, some = ambient(0.0), ambient(4.0)
+    train = slice(0, ses.TRAIN_DAYS)
+    np.testing.assert_array_equal(none[train], some[train])
+    shift = some[ses.TRAIN_DAYS:] - none[ses.TRAIN_DAYS:]
+    assert len(shift) == ses.TEST_DAYS and np.ptp(shift) < 1e-9 and abs(shift[0]) > 1e-6
