@@ -110,6 +110,7 @@ def main() -> None:
         result["recal_offsets"] = bool(args.recal_offsets)
         result["n_test_normal"] = int(sum(test.normal[ev].sum() for _, ev in days))
         result["n_test_anomalous"] = int(sum(test.anomaly[ev].sum() for _, ev in days))
+    per_day: dict[int, dict] = {}  # day -> its offset-corrected cycles, their scores and online trajectories
     for a in alphas:
         cal_a = Calibration.from_scores(cal.scores, a)
         on = None
@@ -126,16 +127,20 @@ def main() -> None:
             times = None if on is None else detection_times(on, traj_test, onset, scores, cal_a.threshold)
         else:
             parts = []
-            for first, ev in days:
+            for d, (first, ev) in enumerate(days):
                 cal_a.online = None if on is None else on.to_json()
                 rec = recalibrate(fresh, cal_a, test[first], offsets=args.recal_offsets)
-                fixed = remove_offset(test[ev], rec.offset)
-                sc = fresh.score(fixed)
+                day = per_day.setdefault(d, {"fixed": remove_offset(test[ev], rec.offset)})
+                if "scores" not in day:  # the day's corrected cycles do not depend on alpha: score them once
+                    day["scores"] = fresh.score(day["fixed"])
+                sc = day["scores"]
                 t = None
                 if on is not None:
+                    if "traj" not in day:
+                        day["traj"] = trajectories(fresh, day["fixed"])
                     shift = rec.online_shift if rec.online_shift is not None else rec.shift
                     on_d = replace(on, mu=on.mu + shift)
-                    t = detection_times(on_d, trajectories(fresh, fixed), onset[ev], sc, rec.threshold)
+                    t = detection_times(on_d, day["traj"], onset[ev], sc, rec.threshold)
                 parts.append((ev, sc > rec.threshold, t))
             idx = np.concatenate([p[0] for p in parts])
             alarm = np.concatenate([p[1] for p in parts])
