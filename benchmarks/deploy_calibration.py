@@ -157,13 +157,19 @@ def main() -> None:
         atomic_write_text(out / "calibration.md", md)
 
 
+def rate(flags: np.ndarray) -> float:
+    """Fraction of True in ``flags``; NaN (shown as "-") where there are none, e.g. no cycle of a
+    category after a day's first normal session."""
+    return float(flags.mean()) if flags.size else float("nan")
+
+
 def summarise(test, alarm, thr, times, on, traj_held, settings, cats, names) -> dict:
     """False alarms per normal setting and recall per category (whole cycle and online) of ``test``."""
     entry: dict = {"threshold": thr,
-                   "fpr": {schema.SETTINGS[s]: float(alarm[test.normal & (test.variant == s)].mean()) for s in settings},
-                   "fpr_all": float(alarm[test.normal].mean()),
-                   "recall": {category_label(c, names): float(alarm[test.category == c].mean()) for c in cats},
-                   "recall_all": float(alarm[test.anomaly].mean())}
+                   "fpr": {schema.SETTINGS[s]: rate(alarm[test.normal & (test.variant == s)]) for s in settings},
+                   "fpr_all": rate(alarm[test.normal]),
+                   "recall": {category_label(c, names): rate(alarm[test.category == c]) for c in cats},
+                   "recall_all": rate(alarm[test.anomaly])}
     if times is None or on is None:
         return entry
     oa = times.online_alarm
@@ -172,15 +178,15 @@ def summarise(test, alarm, thr, times, on, traj_held, settings, cats, names) -> 
         sel = (test.category == c) & oa & np.isfinite(times.delay_s)
         d = times.delay_s[sel]
         ttd[category_label(c, names)] = {
-            "n": int(sel.sum()), "online_recall": float(oa[test.category == c].mean()),
+            "n": int(sel.sum()), "online_recall": rate(oa[test.category == c]),
             "median_s": float(np.median(d)) if d.size else float("nan"),
             "q25_s": float(np.percentile(d, 25)) if d.size else float("nan"),
             "q75_s": float(np.percentile(d, 75)) if d.size else float("nan"),
             "before_onset": float((d < 0).mean()) if d.size else float("nan")}
     entry["online"] = {
         "delay_rows": on.delay, "n_shape": on.n_shape, "n_conformal": on.n_conformal,
-        "fpr": {schema.SETTINGS[s]: float(oa[test.normal & (test.variant == s)].mean()) for s in settings},
-        "fpr_all": float(oa[test.normal].mean()), "recall_all": float(oa[test.anomaly].mean()),
+        "fpr": {schema.SETTINGS[s]: rate(oa[test.normal & (test.variant == s)]) for s in settings},
+        "fpr_all": rate(oa[test.normal]), "recall_all": rate(oa[test.anomaly]),
         "held_out_fpr": float((on.alarm_step(traj_held) >= 0).mean()), "time_to_detect": ttd}
     return entry
 
