@@ -175,8 +175,8 @@ class NearestNeighborStream:
         self.n_signals = int(x_train.shape[2])
         self.steps = steps
         # (T, M, S) time-major copy: a row's M x S block is contiguous, read front to back (the
-        # cycle-major array strides it through the whole training set; p99 per row 0.53-0.77 of
-        # the cycle-major one's: benchmarks/bench_online_latency.py prints the ratio)
+        # cycle-major array strides it through the whole training set; p99 per row 0.53-0.77x
+        # the cycle-major one's back to back or busy-wait paced: bench_online_latency.py)
         self._by_step = np.ascontiguousarray(x_train.transpose(1, 0, 2))
         # (M, T + 1) suffix sums of |x_m| per step: the "union" tail after any cycle length
         per_step = np.abs(x_train).sum(axis=2, dtype=np.float64)
