@@ -36,13 +36,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Protocol
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
 from vorausad.data.episodes import Episodes
 from vorausad.errors import ConfigError, DataError
 from vorausad.models.base import Detector
+
+if TYPE_CHECKING:
+    import torch
 
 
 @dataclass(frozen=True)
@@ -210,15 +213,21 @@ class NearestNeighborStream:
         return [(int(i), float(self._last_diff[i])) for i in idx]
 
 
-def _knn_trajectories(det: Detector, episodes: Episodes) -> Trajectories:
-    """Online 1-NN scores: the prefix distance after each row, and the whole-cycle score.
-
-    Per cycle, the L1 distance of each row to the same row of every training cycle in one
-    batched ``torch.cdist`` over a time-major copy of the training set ((T, 1, S) against
-    (T, M, S)), then the prefix sums over rows: 15x faster than the element-wise difference
-    of the whole (M, T, S) array it replaced (1.46 -> 0.10 s per cycle, 948 training cycles of
-    1,100 x 130, 1 thread, AMD EPYC), equal to 1e-8 relative.
+def prefix_nearest_distance(by_step: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
+    """(T,) float64 smallest prefix L1 distance of cycle ``x`` (T, S) to any training cycle after
+    each row, from the time-major training set ``by_step`` (T, M, S): one batched ``torch.cdist``
+    of the rows, then prefix sums over rows. 14x faster than the chunked element-wise difference
+    of the (M, T, S) array it replaced, equal to 1e-8 relative
+    (``benchmarks/bench_knn_trajectories.py``).
     """
+    import torch
+
+    d = torch.cdist(x[:, None, :], by_step, p=1.0)[:, 0, :]  # (T, M) per-row distances
+    return d.double().cumsum(0).min(1).values
+
+
+def _knn_trajectories(det: Detector, episodes: Episodes) -> Trajectories:
+    """Online 1-NN scores: the prefix distance after each row, and the whole-cycle score."""
     import torch
 
     by_step = torch.from_numpy(np.ascontiguousarray(det.x_train_.transpose(1, 0, 2)))  # type: ignore[attr-defined]
@@ -228,9 +237,7 @@ def _knn_trajectories(det: Detector, episodes: Episodes) -> Trajectories:
     out = np.full((len(ep), t_model), np.nan)
     for i in range(len(ep)):
         x = torch.from_numpy(np.where(ep.mask[i][:, None], ep.x[i], 0.0).astype(np.float32))
-        d = torch.cdist(x[:, None, :], by_step, p=1.0)[:, 0, :]  # (T, M) per-row distances
-        best = d.double().cumsum(0).min(1).values
-        out[i, : lengths[i]] = best.numpy()[: lengths[i]]
+        out[i, : lengths[i]] = prefix_nearest_distance(by_step, x).numpy()[: lengths[i]]
     return Trajectories(out, np.asarray(det.score(episodes), dtype=np.float64), lengths)
 
 
