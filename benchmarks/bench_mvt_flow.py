@@ -10,12 +10,18 @@ against the fp32 direct-convolution baseline measured in the same run.
 Training: seconds per optimiser step of a batch of 32 cycles (forward, backward, Adam),
 extrapolated to the paper preset (948 training cycles = 30 batches per epoch, 70 epochs).
 bf16 autocast is included only where ``_torch.bf16_fast()`` says the CPU has bf16 units.
+``chfirst`` is the baseline layout, timed in the same run: the same flow computed channel-first
+(``channel_first_nll``: transposes and nn.functional.conv1d), as the network was before it
+became time-major; "x.. vs chfirst" is the time-major network's speed-up over it.
 ``--compile`` adds inference through ``torch.compile`` (the warm-up call compiles).
 
-Hardware ceilings, measured in the same run (``--ceilings``, on by default): (a) the flow's own
-kernels, a matmul of its 1x1 convolutions' shape (B*T x 2S x 2S) and its first, wide
-convolution (S/2 -> 2S channels, kernel 13, dilation 2), and (b) the machine's practical peak, a
-4096 x 4096 matmul, each in fp32 and (where fast) bf16. The flow's FLOPs are counted by
+Hardware ceilings, measured in the same run (on unless ``--no-ceilings``): (a) the flow's own
+kernels at batch 32, forward (for inference) and forward + backward (for training): its wide
+convolution (S/2 -> 2S channels, kernel 13, dilation 2, channels-last as the network runs it)
+and its 1x1 convolutions as matmuls (2S -> 2S, 2S -> S), combined by the flow's FLOP mix into
+"kernels" = the speed the flow would reach if nothing but these kernels ran, each at its own
+measured speed; and (b) the machine's practical peak, a 4096 x 4096 matmul; each in fp32 and
+(where fast) bf16. The flow's FLOPs are counted by
 ``torch.utils.flop_counter.FlopCounterMode`` (forward; a training step counts forward and
 backward), and its achieved GFLOP/s is printed as a share of (a) and (b). CPU: ``lscpu``'s model
 name is printed with the numbers.
@@ -36,7 +42,7 @@ from torch.utils.flop_counter import FlopCounterMode
 
 from vorausad.models import _torch
 from vorausad.models.mvt_flow.detector import FFT_BLOCK
-from vorausad.models.mvt_flow.network import MVTFlow, count_parameters
+from vorausad.models.mvt_flow.network import MVTFlow, Subnet, count_parameters, soft_clamp
 
 PAPER_TRAIN_CYCLES = 948
 PAPER_EPOCHS = 70
@@ -83,38 +89,126 @@ def count_flops(fn: Callable[[], None]) -> int:
     return int(counter.get_total_flops())
 
 
-def ceilings(steps: int, signals: int, batch: int, repeats: int, bf16: bool) -> dict[str, float]:
-    """GFLOP/s of the flow's kernel shapes and of a large square matmul (fp32, bf16 where fast)."""
+def _kernel_jobs(steps: int, signals: int, hidden_layers: int, batch: int, dtype: torch.dtype,
+                 train: bool) -> dict[str, tuple[Callable[[], None], float, float]]:
+    """The flow's three kernel shapes at ``batch`` cycles: name -> (run, FLOPs of one run, FLOPs of
+    that kernel per cycle in the whole flow). Forward only, or (``train``) forward and backward."""
     hidden = 2 * signals
     half = signals // 2
-    a = torch.randn(batch * steps, hidden)
-    w = torch.randn(hidden, hidden)
-    xc = torch.randn(batch, half, steps)
-    conv = torch.nn.Conv1d(half, hidden, 13, dilation=2, padding=12).requires_grad_(False)
-    big = torch.randn(4096, 4096)
-    jobs: dict[str, tuple[Callable[[], object], float]] = {
-        "flow matmul fp32": (lambda: a @ w, 2.0 * a.shape[0] * hidden * hidden),
-        "flow conv fp32": (lambda: conv(xc), 2.0 * batch * steps * half * hidden * 13),
-        "4096^2 matmul fp32": (lambda: big @ big, 2.0 * 4096**3),
+    n_subnets = 8  # 4 blocks x 2 half-steps
+    rows = batch * steps
+
+    def linear(c_in: int, c_out: int) -> Callable[[], None]:
+        a = torch.randn(batch, steps, c_in, dtype=dtype, requires_grad=train)
+        w = torch.randn(c_out, c_in, dtype=dtype, requires_grad=train)
+        g = torch.randn(batch, steps, c_out, dtype=dtype)
+
+        def run() -> None:
+            y = torch.nn.functional.linear(a, w)
+            if train:
+                y.backward(g)
+
+        return run
+
+    def wide() -> Callable[[], None]:  # time-major input as a channels-last (N, C, 1, T) view
+        xp = torch.randn(batch, steps + 24, half, dtype=dtype, requires_grad=train)
+        w = torch.randn(hidden, half, 1, 13, dtype=dtype, requires_grad=train)
+        g = torch.randn(batch, steps, hidden, dtype=dtype).transpose(1, 2).unsqueeze(2)
+
+        def run() -> None:
+            y = torch.nn.functional.conv2d(xp.transpose(1, 2).unsqueeze(2), w, dilation=(1, 2))
+            if train:
+                y.backward(g)
+
+        return run
+
+    mult = 3.0 if train else 1.0
+    return {
+        "wide conv": (wide(), mult * 2.0 * rows * half * hidden * 13, mult * 2.0 * steps * half * hidden * 13 * n_subnets),
+        "hidden 1x1": (linear(hidden, hidden), mult * 2.0 * rows * hidden * hidden,
+                       mult * 2.0 * steps * hidden * hidden * hidden_layers * n_subnets),
+        "output 1x1": (linear(hidden, signals), mult * 2.0 * rows * hidden * signals, mult * 2.0 * steps * hidden * signals * n_subnets),
     }
-    if bf16:
-        ab, wb, bigb = a.bfloat16(), w.bfloat16(), big.bfloat16()
-        convb = copy.deepcopy(conv).bfloat16()
-        xcb = xc.bfloat16()
-        jobs["flow matmul bf16"] = (lambda: ab @ wb, jobs["flow matmul fp32"][1])
-        jobs["flow conv bf16"] = (lambda: convb(xcb), jobs["flow conv fp32"][1])
-        jobs["4096^2 matmul bf16"] = (lambda: bigb @ bigb, jobs["4096^2 matmul fp32"][1])
-    times = interleaved({k: (lambda f=f: (f(), None)[1]) for k, (f, _) in jobs.items()}, max(3, repeats))
-    return {k: jobs[k][1] / times[k] / 1e9 for k in jobs}
 
 
-def share(name: str, gflops: float, ceil: dict[str, float], precision: str) -> str:
+def ceilings(steps: int, signals: int, hidden_layers: int, batch: int, repeats: int, bf16: bool) -> dict[str, float]:
+    """GFLOP/s of (a) the flow's kernels and (b) a 4096^2 matmul, fp32 and bf16 where fast.
+
+    (a) per precision and mode (inference = forward, training = forward + backward): each of the
+    flow's kernel shapes alone (its wide convolution in the channels-last layout the network
+    uses, the fastest of those measured for it; its 1x1 convolutions as matmuls), and their
+    combination ``kernels``: the flow's FLOPs divided by the time its kernels would take if each
+    ran at its own measured speed -- what the flow would reach with no other work at all.
+    """
+    precisions = [("fp32", torch.float32)] + ([("bf16", torch.bfloat16)] if bf16 else [])
+    out: dict[str, float] = {}
+    for pname, dtype in precisions:
+        for mode, train in (("inference", False), ("training", True)):
+            jobs = _kernel_jobs(steps, signals, hidden_layers, batch, dtype, train)
+            times = interleaved({k: v[0] for k, v in jobs.items()}, max(3, repeats))
+            speed = {k: jobs[k][1] / times[k] / 1e9 for k in jobs}
+            total = sum(v[2] for v in jobs.values())
+            out[f"{mode} kernels {pname}"] = total / sum(jobs[k][2] / speed[k] for k in jobs if jobs[k][2] > 0)
+            for k, v in speed.items():
+                out[f"{mode} {k} {pname}"] = v
+        big = torch.randn(4096, 4096, dtype=dtype)
+
+        def square(big: torch.Tensor = big) -> None:
+            big @ big
+
+        out[f"4096^2 matmul {pname}"] = 2.0 * 4096**3 / interleaved({"mm": square}, max(3, repeats))["mm"] / 1e9
+    return out
+
+
+def share(name: str, gflops: float, ceil: dict[str, float], precision: str, mode: str) -> str:
     """``name``'s achieved GFLOP/s with its share of the kernel ceiling (a) and of the peak (b)."""
-    kernel = max(ceil.get(f"flow matmul {precision}", 0.0), ceil.get(f"flow conv {precision}", 0.0))
+    kernel = ceil.get(f"{mode} kernels {precision}", 0.0)
     peak = ceil.get(f"4096^2 matmul {precision}", 0.0)
     if not kernel or not peak:
         return f"{name}: {gflops:7.1f} GFLOP/s"
     return f"{name}: {gflops:7.1f} GFLOP/s = {100 * gflops / kernel:5.1f} % of its kernels' ceiling (a), {100 * gflops / peak:5.1f} % of the peak (b)"
+
+
+def channel_first_nll(flow: MVTFlow, x: torch.Tensor) -> torch.Tensor:
+    """The baseline layout: the same flow computed channel-first (``(N, S, T)``, nn.functional.conv1d
+    with replicate padding, a transpose in and out), as the network was implemented before its
+    time-major form. x: (N, T, S), all steps real -> per-step NLL (N, T)."""
+    F = torch.nn.functional
+
+    def subnet(g: Subnet, h: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        dtype = h.dtype
+        convs: list[torch.nn.Conv1d] = list(g.convs)  # type: ignore[arg-type]
+        for i, conv in enumerate(convs):
+            k, d = int(conv.weight.shape[-1]), int(conv.dilation[0])
+            if k > 1:
+                span = (k - 1) * d
+                h = F.pad(h, (span // 2, span - span // 2), mode="replicate")
+            h = F.conv1d(h, conv.weight, conv.bias, dilation=d)
+            if i < len(convs) - 1:
+                h = torch.relu(h)
+        h = h.to(dtype)
+        return h[:, : g.c_out], h[:, g.c_out :]
+
+    h = x.transpose(1, 2)
+    log_det = x.new_zeros(x.shape[0], x.shape[1])
+    for b in flow.blocks:
+        h = h[:, b.perm]  # type: ignore[index]
+        x1, x2 = h[:, : b.n1], h[:, b.n1 :]
+        s1, t1 = subnet(b.g1, x1)  # type: ignore[arg-type]
+        s1 = soft_clamp(s1, b.clamp)  # type: ignore[arg-type]
+        y2 = x2 * torch.exp(s1) + t1
+        s2, t2 = subnet(b.g2, y2)  # type: ignore[arg-type]
+        s2 = soft_clamp(s2, b.clamp)  # type: ignore[arg-type]
+        y1 = x1 * torch.exp(s2) + t2
+        h = torch.cat([y1, y2], dim=1)
+        log_det = log_det + s1.sum(dim=1) + s2.sum(dim=1)
+    return 0.5 * h.square().sum(dim=1) - log_det
+
+
+def _vs_chfirst(name: str, res: dict[str, float]) -> str:
+    """Speed-up of a time-major direct variant over the channel-first baseline of its precision."""
+    base = res.get(name.replace("direct", "chfirst"))
+    return f"   x{base / res[name]:4.2f} vs {name.split()[0]} chfirst" if name.endswith("direct") and base else ""
 
 
 def main() -> None:
@@ -131,17 +225,20 @@ def main() -> None:
     print(f"CPU: {cpu_name()}")
     ceil: dict[str, float] = {}
     if not args.no_ceilings:
-        ceil = ceilings(args.steps, 130, 32, args.repeats, _torch.bf16_fast())
+        ceil = ceilings(args.steps, 130, args.hidden, 32, args.repeats, _torch.bf16_fast())
         for name, value in ceil.items():
-            print(f"ceiling {name:<20} {value:8.1f} GFLOP/s")
+            print(f"ceiling {name:<30} {value:8.1f} GFLOP/s")
     achieved: list[str] = []
 
     flow = build(args.hidden)
     flows: dict[int | None, MVTFlow] = {}  # one copy per convolution path (keeps each FFT weight cache)
-    variants: dict[str, tuple[int | None, bool]] = {"fp32 direct": (None, False), f"fp32 fft{FFT_BLOCK}": (FFT_BLOCK, False)}
+    # name -> (FFT block or None, bf16, channel-first baseline layout)
+    variants: dict[str, tuple[int | None, bool, bool]] = {
+        "fp32 direct": (None, False, False), f"fp32 fft{FFT_BLOCK}": (FFT_BLOCK, False, False), "fp32 chfirst": (None, False, True)}
     if _torch.bf16_fast():
-        variants["bf16 direct"] = (None, True)
-    compiled: dict[str, tuple[int | None, bool]] = {}
+        variants["bf16 direct"] = (None, True, False)
+        variants["bf16 chfirst"] = (None, True, True)
+    compiled: dict[str, tuple[int | None, bool, bool]] = {}
     if args.compile:
         compiled = {f"{name} compiled": v for name, v in variants.items() if "direct" in name}
     print(f"MVT-Flow, 130 signals x {args.steps} steps, {count_parameters(flow):,} parameters "
@@ -151,9 +248,10 @@ def main() -> None:
     for batch in (1, 32):
         x = torch.randn(batch, args.steps, 130)
 
-        def infer(block: int | None, bf16: bool, x: torch.Tensor = x, compile_: bool = False) -> Callable[[], None]:
+        def infer(block: int | None, bf16: bool, chfirst: bool, x: torch.Tensor = x, compile_: bool = False) -> Callable[[], None]:
             net = flows.setdefault(block, copy.deepcopy(flow).set_fft(block))
-            step = torch.compile(net.nll_steps) if compile_ else net.nll_steps
+            fn: Callable[[torch.Tensor], torch.Tensor] = (lambda x: channel_first_nll(net, x)) if chfirst else net.nll_steps
+            step = torch.compile(fn) if compile_ else fn
 
             def run() -> None:
                 with torch.no_grad(), _torch.autocast(bf16):
@@ -167,9 +265,10 @@ def main() -> None:
         base = res["fp32 direct"]
         flops = count_flops(fns["fp32 direct"])
         for name, sec in res.items():
-            print(f"inference batch {batch:>2}  {name:<12} {1000 * sec / batch:8.1f} ms/cycle   x{base / sec:4.2f} vs fp32 direct")
+            print(f"inference batch {batch:>2}  {name:<12} {1000 * sec / batch:8.1f} ms/cycle   x{base / sec:4.2f} vs fp32 direct"
+                  f"{_vs_chfirst(name, res)}")
             if name.endswith("direct"):
-                achieved.append(share(f"inference batch {batch:>2} {name}", flops / sec / 1e9, ceil, name.split()[0]))
+                achieved.append(share(f"inference batch {batch:>2} {name}", flops / sec / 1e9, ceil, name.split()[0], "inference"))
 
     if args.no_train:
         for line in achieved:
@@ -180,11 +279,11 @@ def main() -> None:
     mask = torch.ones(32, args.steps, dtype=torch.bool)
     opt = torch.optim.Adam(flow.parameters(), lr=1e-6)
 
-    def train(block: int | None, bf16: bool) -> Callable[[], None]:
+    def train(block: int | None, bf16: bool, chfirst: bool) -> Callable[[], None]:
         def run() -> None:
             flow.set_fft(block)
             with _torch.autocast(bf16):
-                nll = flow.nll_steps(x, mask)
+                nll = channel_first_nll(flow, x) if chfirst else flow.nll_steps(x, mask)
             loss = nll.float().sum() / (mask.sum() * 130)
             opt.zero_grad(set_to_none=True)
             loss.backward()
@@ -198,12 +297,12 @@ def main() -> None:
     flops = count_flops(fns["fp32 direct"])
     for name, sec in res.items():
         if "direct" in name:
-            achieved.append(share(f"training step {name}", flops / sec / 1e9, ceil, name.split()[0]))
+            achieved.append(share(f"training step {name}", flops / sec / 1e9, ceil, name.split()[0], "training"))
     batches = -(-PAPER_TRAIN_CYCLES // 32)
     for name, sec in res.items():
         epoch = sec * batches
         print(f"training step (32 cycles) {name:<12} {sec:6.2f} s   epoch of {PAPER_TRAIN_CYCLES} ~ {epoch / 60:5.1f} min"
-              f"   {PAPER_EPOCHS} epochs ~ {epoch * PAPER_EPOCHS / 3600:5.2f} h   x{base / sec:4.2f} vs fp32 direct")
+              f"   {PAPER_EPOCHS} epochs ~ {epoch * PAPER_EPOCHS / 3600:5.2f} h   x{base / sec:4.2f} vs fp32 direct{_vs_chfirst(name, res)}")
     for line in achieved:
         print(line)
 

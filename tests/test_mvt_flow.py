@@ -290,7 +290,7 @@ def test_presets_are_constructor_kwargs() -> None:
 
 
 # -- FFT path ---------------------------------------------------------------------------------
-from vorausad.models.mvt_flow.network import fft_conv1d  # noqa: E402
+from vorausad.models.mvt_flow.network import direct_conv1d, fft_conv1d  # noqa: E402
 
 
 @pytest.mark.parametrize(("k", "d", "block", "t"), [(13, 2, 64, 50), (13, 2, 128, 37), (5, 1, 16, 9), (4, 3, 32, 20)])
@@ -298,7 +298,57 @@ def test_fft_conv_matches_direct_conv(k: int, d: int, block: int, t: int) -> Non
     torch.manual_seed(1)
     conv = torch.nn.Conv1d(3, 5, k, dilation=d, padding="same", padding_mode="replicate").double()
     x = torch.randn(2, 3, t, dtype=torch.float64)
-    assert torch.allclose(fft_conv1d(x, conv.weight, conv.bias, d, block), conv(x), atol=1e-10)
+    ref = conv(x).transpose(1, 2)  # channel-first nn.Conv1d; the network is time-major
+    xt = x.transpose(1, 2).contiguous()
+    assert torch.allclose(fft_conv1d(xt, conv.weight, conv.bias, d, block), ref, atol=1e-10)
+    assert torch.allclose(direct_conv1d(xt, conv.weight, conv.bias, d), ref, atol=1e-10)
+
+
+def _reference_nll(flow: MVTFlow, x: torch.Tensor, lengths: list[int]) -> torch.Tensor:
+    """Per-step NLL written out in the channel-first form of the paper's code: each cycle alone,
+    cut to its length, through nn.functional.conv1d with replicate padding. x: (N, T, S) -> (N, T)."""
+    out = torch.zeros(x.shape[:2], dtype=x.dtype)
+
+    def subnet(g: torch.nn.Module, h: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        for i, conv in enumerate(g.convs):
+            k, d = conv.weight.shape[-1], int(conv.dilation[0])
+            span = (k - 1) * d
+            if k > 1:
+                h = torch.nn.functional.pad(h, (span // 2, span - span // 2), mode="replicate")
+            h = torch.nn.functional.conv1d(h, conv.weight, conv.bias, dilation=d)
+            if i < len(g.convs) - 1:
+                h = torch.relu(h)
+        return h[:, : g.c_out], h[:, g.c_out :]
+
+    for n, length in enumerate(lengths):
+        h = x[n : n + 1, :length].transpose(1, 2)  # (1, S, L)
+        log_det = torch.zeros(length, dtype=x.dtype)
+        for b in flow.blocks:
+            h = h[:, b.perm]
+            x1, x2 = h[:, : b.n1], h[:, b.n1 :]
+            s1, t1 = subnet(b.g1, x1)
+            s1 = soft_clamp(s1, b.clamp)
+            y2 = x2 * torch.exp(s1) + t1
+            s2, t2 = subnet(b.g2, y2)
+            s2 = soft_clamp(s2, b.clamp)
+            y1 = x1 * torch.exp(s2) + t2
+            h = torch.cat([y1, y2], dim=1)
+            log_det = log_det + s1[0].sum(0) + s2[0].sum(0)
+        out[n, :length] = 0.5 * h[0].square().sum(0) - log_det
+    return out
+
+
+@pytest.mark.parametrize("fft", [None, 32])
+def test_time_major_flow_matches_the_channel_first_reference(fft: int | None) -> None:
+    flow = _random_flow(7, n_blocks=3, n_hidden_layers=1, kernels=(5, 1, 1), dilations=(2, 1, 1)).set_fft(fft)
+    x = torch.randn(3, 30, 7, dtype=torch.float64)
+    lengths = [30, 21, 9]
+    mask = torch.arange(30)[None, :] < torch.tensor(lengths)[:, None]
+    ref = _reference_nll(flow, x, lengths)
+    assert torch.allclose(flow.nll_steps(x, mask), ref, atol=1e-9)
+    z, log_jac = flow(x, mask)
+    full = 0.5 * z.square().sum(-1) - log_jac.sum(-1)
+    assert torch.allclose(full * mask, ref, atol=1e-9)
 
 
 def test_fft_flow_matches_direct_flow_and_gradients() -> None:

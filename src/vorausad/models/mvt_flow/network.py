@@ -22,8 +22,11 @@ cycle's own end would see). Real steps therefore never depend on the padding, an
 outputs on real steps do not change when padding is added or removed. Padded steps still carry
 (meaningless) values; likelihoods must be summed over real steps only.
 
-Layouts: the public methods take and return ``(N, T, S)``; internally everything is channel
-first ``(N, S, T)`` for Conv1d.
+Layout: time-major ``(N, T, S)`` throughout, in the public methods and inside (the signals are
+the last, contiguous axis). The convolutions keep ``nn.Conv1d``'s parameters (weight (O, C, k))
+but run as matmuls over the channels (kernel 1) and as channels-last convolutions (wider
+kernels), so no step transposes the data: ``direct_conv1d``. The model files are those of the
+channel-first implementation before (same parameters, same numbers up to float rounding).
 """
 
 from __future__ import annotations
@@ -40,44 +43,95 @@ def soft_clamp(s: torch.Tensor, clamp: float) -> torch.Tensor:
 
 
 def _fill_padding(h: torch.Tensor, keep: torch.Tensor | None, last: torch.Tensor | None) -> torch.Tensor:
-    """h: (N, C, T); padded steps (keep False) replaced by the value at the last real step."""
+    """h: (N, T, C); padded steps (keep (N, T, 1) False) replaced by the value at the last real step."""
     if keep is None or last is None:
         return h
-    idx = last.view(-1, 1, 1).expand(h.shape[0], h.shape[1], 1)
-    return torch.where(keep, h, torch.gather(h, 2, idx))
+    idx = last.view(-1, 1, 1).expand(h.shape[0], 1, h.shape[2])
+    return torch.where(keep, h, torch.gather(h, 1, idx))
+
+
+class _PermuteLast(torch.autograd.Function):
+    """``x[..., perm]`` whose backward is the inverse gather (``g[..., inv]``), not a scatter-add."""
+
+    @staticmethod
+    def forward(ctx: torch.autograd.function.FunctionCtx, x: torch.Tensor, perm: torch.Tensor, inv: torch.Tensor) -> torch.Tensor:
+        ctx.save_for_backward(inv)
+        return x[..., perm]  # advanced indexing: faster than index_select on the last axis
+
+    @staticmethod
+    def backward(ctx: torch.autograd.function.FunctionCtx, g: torch.Tensor) -> tuple[torch.Tensor, None, None]:
+        (inv,) = ctx.saved_tensors  # type: ignore[attr-defined]
+        return g[..., inv], None, None
+
+
+def _permute_last(x: torch.Tensor, perm: torch.Tensor, inv: torch.Tensor) -> torch.Tensor:
+    """x: (..., S) -> x[..., perm]; ``inv`` is ``argsort(perm)``."""
+    return _PermuteLast.apply(x, perm, inv)
+
+
+def _replicate_pad_time(x: torch.Tensor, left: int, right: int) -> torch.Tensor:
+    """x: (N, T, C) -> (N, left + T + right, C), the first / last step repeated (one copy)."""
+    n, _, c = x.shape
+    return torch.cat([x[:, :1].expand(n, left, c), x, x[:, -1:].expand(n, right, c)], dim=1)
+
+
+def _span(kernel: int, dilation: int) -> tuple[int, int]:
+    """(left, right) steps of 'same' padding for a kernel of ``kernel`` taps ``dilation`` apart."""
+    span = (kernel - 1) * dilation + 1
+    left = (span - 1) // 2
+    return left, span - 1 - left
+
+
+def direct_conv1d(x: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor | None, dilation: int) -> torch.Tensor:
+    """'same' replicate-padded Conv1d on time-major tensors: x (N, T, C), weight (O, C, k) -> (N, T, O).
+
+    The same function as ``nn.Conv1d(C, O, k, dilation=d, padding="same", padding_mode="replicate")``
+    on ``x.transpose(1, 2)``. A kernel of width 1 is a matmul over the channels (``F.linear``);
+    a wider one a 2-d convolution over a ``(N, C, 1, T)`` view in channels-last memory order,
+    i.e. on the time-major array itself, so no transposed copy is made in either direction
+    (oneDNN's channels-last kernels are also the faster ones for these shapes:
+    ``benchmarks/bench_mvt_flow.py``).
+    """
+    k = weight.shape[-1]
+    if k == 1:
+        return torch.nn.functional.linear(x, weight[:, :, 0], bias)
+    left, right = _span(k, dilation)
+    if torch.is_autocast_enabled(x.device.type):  # pad the (smaller) low-precision copy
+        x = x.to(torch.get_autocast_dtype(x.device.type))
+    xp = _replicate_pad_time(x, left, right)
+    y = torch.nn.functional.conv2d(xp.transpose(1, 2).unsqueeze(2), weight.unsqueeze(2), bias, dilation=(1, dilation))
+    return y.squeeze(2).transpose(1, 2)
 
 
 def fft_conv1d(x: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor | None, dilation: int, block: int,
                weight_f: torch.Tensor | None = None) -> torch.Tensor:
-    """'same' replicate-padded Conv1d computed by overlap-save FFTs of length ``block``.
+    """``direct_conv1d`` computed by overlap-save FFTs of length ``block``: x (N, T, C) -> (N, T, O).
 
-    x: (N, C, T), weight: (O, C, k) -> (N, O, T); the same numbers as ``nn.Conv1d`` up to float
-    rounding. The channel mixing becomes one batched complex matmul per frequency bin, which
-    needs ~4-6x fewer multiply-adds than the direct convolution for k = 13, d = 2.
+    weight: (O, C, k); the same numbers as the direct convolution up to float rounding. The
+    channel mixing becomes one batched complex matmul per frequency bin, which needs ~4-6x fewer
+    multiply-adds than the direct convolution for k = 13, d = 2.
     ``weight_f`` may pass ``fft_weight(weight, dilation, block)`` computed beforehand.
     """
-    n, c, t = x.shape
+    n, t, c = x.shape
     o, _, k = weight.shape
-    span = (k - 1) * dilation + 1
-    left = (span - 1) // 2
-    right = span - 1 - left
+    left, right = _span(k, dilation)
+    span = left + right + 1
     step = block - (span - 1)
     if step < 1:
         raise ValueError(f"FFT block {block} is shorter than the kernel span {span}")
     n_frames = -(-t // step)
-    xp = torch.nn.functional.pad(x, (left, right), mode="replicate")
-    xp = torch.nn.functional.pad(xp, (0, n_frames * step + span - 1 - xp.shape[-1]))
-    frames = xp.unfold(-1, block, step)  # (N, C, frames, block)
-    xf = torch.fft.rfft(frames, n=block)  # (N, C, frames, F)
+    xp = _replicate_pad_time(x, left, right + n_frames * step - t)  # zeros would do past the end too
+    frames = xp.unfold(1, block, step)  # (N, frames, C, block)
+    xf = torch.fft.rfft(frames, n=block)  # (N, frames, C, F)
     if weight_f is None:
         weight_f = fft_weight(weight, dilation, block)
     n_freq = xf.shape[-1]
     # complex channel mixing as one real batched matmul on interleaved (re, im) pairs
-    xm = torch.view_as_real(xf.permute(3, 0, 2, 1).contiguous()).reshape(n_freq, n * n_frames, 2 * c)
+    xm = torch.view_as_real(xf.permute(3, 0, 1, 2).contiguous()).reshape(n_freq, n * n_frames, 2 * c)
     ym = torch.matmul(xm, weight_f)  # (F, N * frames, 2 * O)
-    yf = torch.view_as_complex(ym.reshape(n_freq, n, n_frames, o, 2)).permute(1, 3, 2, 0)
-    y = torch.fft.irfft(yf, n=block)[..., :step].reshape(n, o, n_frames * step)[..., :t]
-    return y if bias is None else y + bias[:, None]
+    yf = torch.view_as_complex(ym.reshape(n_freq, n, n_frames, o, 2)).permute(1, 2, 3, 0)  # (N, frames, O, F)
+    y = torch.fft.irfft(yf, n=block)[..., :step].transpose(2, 3).reshape(n, n_frames * step, o)[:, :t]
+    return y if bias is None else y + bias
 
 
 def fft_weight(weight: torch.Tensor, dilation: int, block: int) -> torch.Tensor:
@@ -98,24 +152,22 @@ def fft_weight(weight: torch.Tensor, dilation: int, block: int) -> torch.Tensor:
 
 
 class _Conv(nn.Conv1d):
-    """Conv1d with 'same' output length and replicate padding; optional FFT evaluation.
+    """The parameters of a Conv1d (``weight`` (O, C, k), ``bias`` (O,)) applied to time-major input.
 
-    ``fft_block`` (set by ``MVTFlow.set_fft``) switches kernels wider than 1 to ``fft_conv1d``.
-    In inference (no grad) the weight spectrum is cached until the weight changes.
+    forward: x (N, T, C) -> (N, T, O), 'same' length with replicate padding (``direct_conv1d``).
+    ``fft_block`` (set by ``MVTFlow.set_fft``) switches kernels wider than 1 to ``fft_conv1d``
+    (fp32 only). In inference (no grad) the weight spectrum is cached until the weight changes.
     """
 
     def __init__(self, c_in: int, c_out: int, kernel: int, dilation: int) -> None:
-        if kernel == 1:  # no padding needed: skip the (copying) replicate pad
-            super().__init__(c_in, c_out, 1, dilation=dilation)
-        else:
-            super().__init__(c_in, c_out, kernel, dilation=dilation, padding="same", padding_mode="replicate")
+        super().__init__(c_in, c_out, kernel, dilation=dilation)
         self.fft_block: int | None = None
         self._cache: tuple[tuple[object, ...], torch.Tensor] | None = None
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        if self.fft_block is None or self.kernel_size[0] == 1 or x.dtype == torch.bfloat16 or torch.is_autocast_enabled("cpu"):
-            return super().forward(x)
         d = int(self.dilation[0])
+        if self.fft_block is None or self.kernel_size[0] == 1 or x.dtype == torch.bfloat16 or torch.is_autocast_enabled("cpu"):
+            return direct_conv1d(x, self.weight, self.bias, d)
         if torch.is_grad_enabled():
             self._cache = None
             return fft_conv1d(x, self.weight, self.bias, d, self.fft_block)
@@ -126,7 +178,7 @@ class _Conv(nn.Conv1d):
 
 
 class Subnet(nn.Module):
-    """The internal network ``g``: (N, c_in, T) -> s, t each (N, c_out, T) (s not yet clamped).
+    """The internal network ``g``: (N, T, c_in) -> s, t each (N, T, c_out) (s not yet clamped).
 
     Args:
         c_in: input channels (the half that conditions).
@@ -168,11 +220,12 @@ class Subnet(nn.Module):
             if i < n_layers - 1:
                 h = torch.relu(h)
         h = h.to(dtype)
-        return h[:, : self.c_out], h[:, self.c_out :]
+        s, t = h.split([self.c_out, h.shape[-1] - self.c_out], dim=-1)  # backward: one cat, no zero-fills
+        return s, t
 
 
 class CouplingBlock(nn.Module):
-    """One permutation + two affine half-steps on (N, S, T) channel-first tensors."""
+    """One permutation + two affine half-steps on (N, T, S) time-major tensors."""
 
     perm: torch.Tensor
     inv_perm: torch.Tensor
@@ -201,25 +254,25 @@ class CouplingBlock(nn.Module):
     def forward(
         self, x: torch.Tensor, keep: torch.Tensor | None = None, last: torch.Tensor | None = None
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """x: (N, S, T) -> y (N, S, T), s2 (N, n1, T), s1 (N, n2, T) (log-scales of y1 and y2)."""
-        x = x[:, self.perm]
-        x1, x2 = x[:, : self.n1], x[:, self.n1 :]
+        """x: (N, T, S) -> y (N, T, S), s2 (N, T, n1), s1 (N, T, n2) (log-scales of y1 and y2)."""
+        x = _permute_last(x, self.perm, self.inv_perm)
+        x1, x2 = x.split([self.n1, self.n2], dim=-1)
         s1, t1 = self.g1(x1, keep, last)
         s1 = soft_clamp(s1, self.clamp)
         y2 = x2 * torch.exp(s1) + t1
         s2, t2 = self.g2(y2, keep, last)
         s2 = soft_clamp(s2, self.clamp)
         y1 = x1 * torch.exp(s2) + t2
-        return torch.cat([y1, y2], dim=1), s2, s1
+        return torch.cat([y1, y2], dim=-1), s2, s1
 
     def inverse(self, y: torch.Tensor, keep: torch.Tensor | None = None, last: torch.Tensor | None = None) -> torch.Tensor:
-        """Exact inverse of ``forward``: y (N, S, T) -> x (N, S, T)."""
-        y1, y2 = y[:, : self.n1], y[:, self.n1 :]
+        """Exact inverse of ``forward``: y (N, T, S) -> x (N, T, S)."""
+        y1, y2 = y.split([self.n1, self.n2], dim=-1)
         s2, t2 = self.g2(y2, keep, last)
         x1 = (y1 - t2) * torch.exp(-soft_clamp(s2, self.clamp))
         s1, t1 = self.g1(x1, keep, last)
         x2 = (y2 - t1) * torch.exp(-soft_clamp(s1, self.clamp))
-        return torch.cat([x1, x2], dim=1)[:, self.inv_perm]
+        return _permute_last(torch.cat([x1, x2], dim=-1), self.inv_perm, self.perm)
 
 
 class MVTFlow(nn.Module):
@@ -276,11 +329,11 @@ class MVTFlow(nn.Module):
 
     @staticmethod
     def _padding_info(mask: torch.Tensor | None, n_steps: int) -> tuple[torch.Tensor | None, torch.Tensor | None]:
-        """(keep (N, 1, T) bool, last (N,) index of the last real step) or (None, None) when unpadded."""
+        """(keep (N, T, 1) bool, last (N,) index of the last real step) or (None, None) when unpadded."""
         if mask is None or bool(mask.all()):
             return None, None
         lengths = mask.sum(dim=1).clamp(min=1)
-        keep = (torch.arange(n_steps, device=mask.device)[None, :] < lengths[:, None]).unsqueeze(1)
+        keep = (torch.arange(n_steps, device=mask.device)[None, :] < lengths[:, None]).unsqueeze(2)
         return keep, lengths - 1
 
     def forward(self, x: torch.Tensor, mask: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
@@ -291,12 +344,12 @@ class MVTFlow(nn.Module):
         Cycles are treated as contiguous real steps followed by padding (``mask`` is a prefix).
         """
         keep, last = self._padding_info(mask, x.shape[1])
-        h = x.transpose(1, 2)
+        h = x
         log_jac = torch.zeros_like(h)
         for block in self.blocks:
             h, s_first, s_second = block(h, keep, last)
-            log_jac = log_jac[:, block.perm] + torch.cat([s_first, s_second], dim=1)  # type: ignore[index]
-        return h.transpose(1, 2), log_jac.transpose(1, 2)
+            log_jac = _permute_last(log_jac, block.perm, block.inv_perm) + torch.cat([s_first, s_second], dim=-1)  # type: ignore[arg-type]
+        return h, log_jac
 
     def nll_steps(self, x: torch.Tensor, mask: torch.Tensor | None = None) -> torch.Tensor:
         """Per-step negative log-likelihood (without the constant): (N, T), 0 on padding.
@@ -305,12 +358,12 @@ class MVTFlow(nn.Module):
         without tracking which latent element each log-scale belongs to (cheaper).
         """
         keep, last = self._padding_info(mask, x.shape[1])
-        h = x.transpose(1, 2)
+        h = x
         log_det = x.new_zeros(x.shape[0], x.shape[1])
         for block in self.blocks:
             h, s_first, s_second = block(h, keep, last)
-            log_det = log_det + s_first.sum(dim=1) + s_second.sum(dim=1)
-        nll = 0.5 * h.square().sum(dim=1) - log_det
+            log_det = log_det + s_first.sum(dim=-1) + s_second.sum(dim=-1)
+        nll = 0.5 * h.square().sum(dim=-1) - log_det
         if mask is not None:
             nll = nll * mask.to(nll.dtype)
         return nll
@@ -318,10 +371,10 @@ class MVTFlow(nn.Module):
     def inverse(self, z: torch.Tensor, mask: torch.Tensor | None = None) -> torch.Tensor:
         """z: (N, T, S) -> x: (N, T, S), the exact inverse of ``forward`` on real steps."""
         keep, last = self._padding_info(mask, z.shape[1])
-        h = z.transpose(1, 2)
+        h = z
         for block in reversed(self.blocks):
             h = block.inverse(h, keep, last)  # type: ignore[operator]
-        return h.transpose(1, 2)
+        return h
 
 
 def count_parameters(module: nn.Module) -> int:
