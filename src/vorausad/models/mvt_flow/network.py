@@ -109,7 +109,9 @@ def fft_conv1d(x: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor | None,
 
     weight: (O, C, k); the same numbers as the direct convolution up to float rounding. The
     channel mixing becomes one batched complex matmul per frequency bin, which needs ~4-6x fewer
-    multiply-adds than the direct convolution for k = 13, d = 2.
+    multiply-adds than the direct convolution for k = 13, d = 2. The transforms run along
+    contiguous rows, so the input is transposed to channel-first once (it has the fewer channels)
+    and the output comes back time-major from the inverse transform's reshape.
     ``weight_f`` may pass ``fft_weight(weight, dilation, block)`` computed beforehand.
     """
     n, t, c = x.shape
@@ -120,17 +122,20 @@ def fft_conv1d(x: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor | None,
     if step < 1:
         raise ValueError(f"FFT block {block} is shorter than the kernel span {span}")
     n_frames = -(-t // step)
-    xp = _replicate_pad_time(x, left, right + n_frames * step - t)  # zeros would do past the end too
-    frames = xp.unfold(1, block, step)  # (N, frames, C, block)
-    xf = torch.fft.rfft(frames, n=block)  # (N, frames, C, F)
+    xc = x.transpose(1, 2)  # (N, C, T)
+    xp = torch.nn.functional.pad(xc, (left, right), mode="replicate")
+    xp = torch.nn.functional.pad(xp, (0, n_frames * step + span - 1 - xp.shape[-1]))
+    frames = xp.unfold(-1, block, step)  # (N, C, frames, block)
+    xf = torch.fft.rfft(frames, n=block)  # (N, C, frames, F)
     if weight_f is None:
         weight_f = fft_weight(weight, dilation, block)
     n_freq = xf.shape[-1]
     # complex channel mixing as one real batched matmul on interleaved (re, im) pairs
-    xm = torch.view_as_real(xf.permute(3, 0, 1, 2).contiguous()).reshape(n_freq, n * n_frames, 2 * c)
+    xm = torch.view_as_real(xf.permute(3, 0, 2, 1).contiguous()).reshape(n_freq, n * n_frames, 2 * c)
     ym = torch.matmul(xm, weight_f)  # (F, N * frames, 2 * O)
     yf = torch.view_as_complex(ym.reshape(n_freq, n, n_frames, o, 2)).permute(1, 2, 3, 0)  # (N, frames, O, F)
-    y = torch.fft.irfft(yf, n=block)[..., :step].transpose(2, 3).reshape(n, n_frames * step, o)[:, :t]
+    y = torch.fft.irfft(yf, n=block)[..., :step]  # (N, frames, O, step)
+    y = y.transpose(2, 3).reshape(n, n_frames * step, o)[:, :t]
     return y if bias is None else y + bias
 
 
