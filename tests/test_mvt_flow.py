@@ -408,3 +408,18 @@ def test_bf16_only_where_the_cpu_has_bf16_units(tiny_data, monkeypatch) -> None:
     finally:
         monkeypatch.delenv("VORAUSAD_BF16", raising=False)
         _torch.bf16_fast.cache_clear()
+
+
+def test_gradient_free_sub_batches_give_the_same_scores() -> None:
+    flow = _random_flow(5, n_blocks=2, kernels=(5, 1, 1), dilations=(2, 1, 1))
+    x = torch.randn(7, 20, 5, dtype=torch.float64)
+    mask = torch.arange(20)[None, :] < torch.tensor([20, 3, 17, 20, 9, 1, 12])[:, None]
+    ref = flow.nll_steps(x, mask)  # with gradients: one batch
+    flow.infer_chunk_steps = 40  # two cycles per sub-batch, the last one alone
+    with torch.no_grad():
+        out = flow.nll_steps(x, mask)
+        assert torch.allclose(out, ref, atol=1e-12)
+        flow.infer_chunk_steps = 1  # never less than one cycle
+        assert torch.allclose(flow.nll_steps(x, mask), ref, atol=1e-12)
+        flow.infer_chunk_steps = 8800
+        assert torch.allclose(flow.nll_steps(x), torch.cat([flow.nll_steps(x[:4]), flow.nll_steps(x[4:])]), atol=1e-12)

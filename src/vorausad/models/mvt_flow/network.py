@@ -324,6 +324,12 @@ class MVTFlow(nn.Module):
             for _ in range(n_blocks)
         )
 
+    #: Steps (cycles x steps per cycle) per sub-batch of gradient-free ``nll_steps``: 8 cycles of
+    #: 1,100 steps. On the 2-core Zen 4 EPYC, paper network, batch 32: 55.2 ms per cycle in
+    #: sub-batches of 8 against 63.8 ms at once and 61.9 ms one cycle at a time (fp32), 28.8 /
+    #: 30.3 / 36.9 ms (bf16); 4 and 2 cycles were in between.
+    infer_chunk_steps: int = 8800
+
     def set_fft(self, block: int | None) -> MVTFlow:
         """Evaluate wide convolutions by FFTs of length ``block`` (None = direct); returns self."""
         for m in self.modules():
@@ -360,8 +366,19 @@ class MVTFlow(nn.Module):
         """Per-step negative log-likelihood (without the constant): (N, T), 0 on padding.
 
         ``0.5 * sum_j z[t, j]**2 - sum_j log_jac[t, j]``; the same numbers as ``forward`` but
-        without tracking which latent element each log-scale belongs to (cheaper).
+        without tracking which latent element each log-scale belongs to (cheaper). Without
+        gradients, a batch of more than ``infer_chunk_steps`` steps (cycles x steps) is evaluated
+        in sub-batches of at most that many (at least one cycle each): the cycles are independent,
+        and smaller working sets are faster here (``benchmarks/bench_mvt_flow.py``).
         """
+        n, t = x.shape[0], x.shape[1]
+        per = max(1, self.infer_chunk_steps // max(1, t))
+        if not torch.is_grad_enabled() and n > per:
+            return torch.cat([self._nll_steps(x[i : i + per], None if mask is None else mask[i : i + per])
+                              for i in range(0, n, per)])
+        return self._nll_steps(x, mask)
+
+    def _nll_steps(self, x: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
         keep, last = self._padding_info(mask, x.shape[1])
         h = x
         log_det = x.new_zeros(x.shape[0], x.shape[1])
