@@ -13,7 +13,8 @@ bf16 autocast is included only where ``_torch.bf16_fast()`` says the CPU has bf1
 ``chfirst`` is the baseline layout, timed in the same run: the same flow computed channel-first
 (``channel_first_nll``: transposes and nn.functional.conv1d), as the network was before it
 became time-major; "x.. vs chfirst" is the time-major network's speed-up over it.
-``--compile`` adds inference through ``torch.compile`` (the warm-up call compiles).
+``--compile`` adds inference and training through ``torch.compile`` (inductor; the warm-up call
+compiles).
 
 Hardware ceilings, measured in the same run (on unless ``--no-ceilings``): (a) the flow's own
 kernels at batch 32, forward (for inference) and forward + backward (for training): its wide
@@ -219,7 +220,7 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=3, help="timed rounds per measurement (median)")
     ap.add_argument("--no-train", action="store_true", help="skip the training measurement")
     ap.add_argument("--no-ceilings", action="store_true", help="skip the hardware-ceiling measurements")
-    ap.add_argument("--compile", action="store_true", help="also time inference through torch.compile (inductor; needs a C++ compiler, compiling takes a minute)")
+    ap.add_argument("--compile", action="store_true", help="also time inference and training through torch.compile (inductor; needs a C++ compiler, compiling takes minutes)")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     print(f"CPU: {cpu_name()}")
@@ -279,11 +280,16 @@ def main() -> None:
     mask = torch.ones(32, args.steps, dtype=torch.bool)
     opt = torch.optim.Adam(flow.parameters(), lr=1e-6)
 
-    def train(block: int | None, bf16: bool, chfirst: bool) -> Callable[[], None]:
+    compiled_nll = torch.compile(flow.nll_steps) if args.compile else flow.nll_steps
+
+    def train(block: int | None, bf16: bool, chfirst: bool, compile_: bool = False) -> Callable[[], None]:
         def run() -> None:
             flow.set_fft(block)
             with _torch.autocast(bf16):
-                nll = channel_first_nll(flow, x) if chfirst else flow.nll_steps(x, mask)
+                if chfirst:
+                    nll = channel_first_nll(flow, x)
+                else:
+                    nll = (compiled_nll if compile_ else flow.nll_steps)(x, mask)
             loss = nll.float().sum() / (mask.sum() * 130)
             opt.zero_grad(set_to_none=True)
             loss.backward()
@@ -292,6 +298,7 @@ def main() -> None:
         return run
 
     fns = {k: train(*v) for k, v in variants.items()}
+    fns.update({k: train(*v, compile_=True) for k, v in compiled.items()})
     res = interleaved(fns, max(1, args.repeats - 1))
     base = res["fp32 direct"]
     flops = count_flops(fns["fp32 direct"])

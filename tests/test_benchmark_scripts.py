@@ -33,3 +33,45 @@ def test_drift_grid_refuses_bad_settings_before_simulating(args: tuple[str, ...]
     errors = [line for line in res.stderr.splitlines() if "error:" in line]
     assert len(errors) == 1 and message in errors[0], res.stderr
     assert "Traceback" not in res.stderr
+
+
+def _bench_mvt_flow() -> object:
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("bench_mvt_flow", ROOT / "benchmarks" / "bench_mvt_flow.py")
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_bench_mvt_flow_ceiling_covers_exactly_the_flows_flops() -> None:
+    """The kernels' ceiling weighs each kernel shape by its FLOPs in the flow: together they must be
+    every FLOP torch's counter sees in one forward pass (paper network, 1 and 0 hidden layers)."""
+    import torch
+
+    bench = _bench_mvt_flow()
+    steps = 40
+    for hidden in (1, 0):
+        flow = bench.build(hidden)  # type: ignore[attr-defined]
+        x = torch.randn(1, steps, 130)
+        counted = bench.count_flops(lambda: flow.nll_steps(x))  # type: ignore[attr-defined]
+        jobs = bench._kernel_jobs(steps, 130, hidden, 1, torch.float32, False)  # type: ignore[attr-defined]
+        assert sum(v[2] for v in jobs.values()) == pytest.approx(counted, rel=1e-9)
+        train = bench._kernel_jobs(steps, 130, hidden, 1, torch.float32, True)  # type: ignore[attr-defined]
+        assert sum(v[2] for v in train.values()) == pytest.approx(3 * counted, rel=1e-9)
+
+
+def test_bench_mvt_flow_times_the_channel_first_baseline() -> None:
+    """The baseline layout computes the network's own function, and the script prints its ratio."""
+    import torch
+
+    bench = _bench_mvt_flow()
+    flow = bench.build(1).double()  # type: ignore[attr-defined]
+    x = torch.randn(2, 30, 130, dtype=torch.float64)
+    assert torch.allclose(bench.channel_first_nll(flow, x), flow.nll_steps(x), atol=1e-8)  # type: ignore[attr-defined]
+    env = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
+    res = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "bench_mvt_flow.py"), "--steps", "20", "--repeats", "1",
+                          "--threads", "1", "--no-ceilings"], capture_output=True, text=True, env=env, timeout=300)
+    assert res.returncode == 0, res.stderr
+    assert "vs fp32 chfirst" in res.stdout and "training step (32 cycles) fp32 chfirst" in res.stdout
