@@ -55,7 +55,7 @@ def test_bench_mvt_flow_ceiling_covers_exactly_the_flows_flops() -> None:
     for hidden in (1, 0):
         flow = bench.build(hidden)  # type: ignore[attr-defined]
         x = torch.randn(1, steps, 130)
-        counted = bench.count_flops(lambda: flow.nll_steps(x))  # type: ignore[attr-defined]
+        counted = bench.count_flops(lambda flow=flow, x=x: flow.nll_steps(x))  # type: ignore[attr-defined]
         jobs = bench._kernel_jobs(steps, 130, hidden, 1, torch.float32, False)  # type: ignore[attr-defined]
         assert sum(v[2] for v in jobs.values()) == pytest.approx(counted, rel=1e-9)
         train = bench._kernel_jobs(steps, 130, hidden, 1, torch.float32, True)  # type: ignore[attr-defined]
