@@ -13,6 +13,7 @@ bf16 autocast is included only where ``_torch.bf16_fast()`` says the CPU has bf1
 ``chfirst`` is the baseline layout, timed in the same run: the same flow computed channel-first
 (``channel_first_nll``: transposes and nn.functional.conv1d), as the network was before it
 became time-major; "x.. vs chfirst" is the time-major network's speed-up over it.
+``--profile`` prints where one training step's time goes (kernels against the rest).
 ``--compile`` adds inference and training through ``torch.compile`` (inductor; the warm-up call
 compiles).
 
@@ -206,6 +207,33 @@ def channel_first_nll(flow: MVTFlow, x: torch.Tensor) -> torch.Tensor:
     return 0.5 * h.square().sum(dim=1) - log_det
 
 
+_KERNEL_OPS = ("aten::convolution_backward", "aten::mkldnn_convolution", "aten::mm", "aten::addmm", "aten::bmm")
+
+
+def profile_training_step(flow: MVTFlow, batch: int, steps: int, bf16: bool) -> None:
+    """Print where one training step's CPU time goes: the kernels (convolutions, matmuls) and the rest."""
+    from torch.profiler import ProfilerActivity, profile
+
+    x = torch.randn(batch, steps, 130)
+    mask = torch.ones(batch, steps, dtype=torch.bool)
+
+    def step() -> None:
+        with _torch.autocast(bf16):
+            nll = flow.nll_steps(x, mask)
+        (nll.float().sum() / (mask.sum() * 130)).backward()
+
+    step()
+    with profile(activities=[ProfilerActivity.CPU]) as prof:
+        step()
+    rows = sorted(prof.key_averages(), key=lambda e: e.self_cpu_time_total, reverse=True)
+    total = sum(e.self_cpu_time_total for e in rows)
+    kernels = sum(e.self_cpu_time_total for e in rows if e.key in _KERNEL_OPS)
+    print(f"profile of one training step ({batch} cycles, {'bf16' if bf16 else 'fp32'}): {total / 1e6:.2f} s of CPU time, "
+          f"{100 * kernels / total:.1f} % in convolutions and matmuls, {100 * (total - kernels) / total:.1f} % in the rest")
+    for e in rows[:15]:
+        print(f"  {e.key:<32} {e.self_cpu_time_total / 1e3:8.1f} ms  {100 * e.self_cpu_time_total / total:5.1f} %  {e.count:4d} calls")
+
+
 def _vs_chfirst(name: str, res: dict[str, float]) -> str:
     """Speed-up of a time-major direct variant over the channel-first baseline of its precision."""
     base = res.get(name.replace("direct", "chfirst"))
@@ -220,10 +248,14 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=3, help="timed rounds per measurement (median)")
     ap.add_argument("--no-train", action="store_true", help="skip the training measurement")
     ap.add_argument("--no-ceilings", action="store_true", help="skip the hardware-ceiling measurements")
+    ap.add_argument("--profile", action="store_true", help="only profile one training step (bf16 where fast) and print where its time goes")
     ap.add_argument("--compile", action="store_true", help="also time inference and training through torch.compile (inductor; needs a C++ compiler, compiling takes minutes)")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     print(f"CPU: {cpu_name()}")
+    if args.profile:
+        profile_training_step(build(args.hidden), 32, args.steps, _torch.bf16_fast())
+        return
     ceil: dict[str, float] = {}
     if not args.no_ceilings:
         ceil = ceilings(args.steps, 130, args.hidden, 32, args.repeats, _torch.bf16_fast())
