@@ -18,7 +18,8 @@ became time-major; "x.. vs chfirst" is the time-major network's speed-up over it
 compiles).
 
 Hardware ceilings, measured in the same run (on unless ``--no-ceilings``): (a) the flow's own
-kernels at batch 32, forward (for inference) and forward + backward (for training): its wide
+kernels, forward (for inference, at the network's sub-batch of 8 cycles) and forward + backward
+(for training, at batch 32): its wide
 convolution (S/2 -> 2S channels, kernel 13, dilation 2, channels-last as the network runs it)
 and its 1x1 convolutions as matmuls (2S -> 2S, 2S -> S), combined by the flow's FLOP mix into
 "kernels" = the speed the flow would reach if nothing but these kernels ran, each at its own
@@ -126,14 +127,17 @@ def _kernel_jobs(steps: int, signals: int, hidden_layers: int, batch: int, dtype
 
     mult = 3.0 if train else 1.0
     return {
-        "wide conv": (wide(), mult * 2.0 * rows * half * hidden * 13, mult * 2.0 * steps * half * hidden * 13 * n_subnets),
+        # in training, the first half-step's wide convolution needs no input gradient (its input is data)
+        "wide conv": (wide(), mult * 2.0 * rows * half * hidden * 13,
+                      (mult * n_subnets - (1 if train else 0)) * 2.0 * steps * half * hidden * 13),
         "hidden 1x1": (linear(hidden, hidden), mult * 2.0 * rows * hidden * hidden,
                        mult * 2.0 * steps * hidden * hidden * hidden_layers * n_subnets),
         "output 1x1": (linear(hidden, signals), mult * 2.0 * rows * hidden * signals, mult * 2.0 * steps * hidden * signals * n_subnets),
     }
 
 
-def ceilings(steps: int, signals: int, hidden_layers: int, batch: int, repeats: int, bf16: bool) -> dict[str, float]:
+def ceilings(steps: int, signals: int, hidden_layers: int, batch: int, infer_batch: int, repeats: int,
+             bf16: bool) -> dict[str, float]:
     """GFLOP/s of (a) the flow's kernels and (b) a 4096^2 matmul, fp32 and bf16 where fast.
 
     (a) per precision and mode (inference = forward, training = forward + backward): each of the
@@ -146,7 +150,7 @@ def ceilings(steps: int, signals: int, hidden_layers: int, batch: int, repeats: 
     out: dict[str, float] = {}
     for pname, dtype in precisions:
         for mode, train in (("inference", False), ("training", True)):
-            jobs = _kernel_jobs(steps, signals, hidden_layers, batch, dtype, train)
+            jobs = _kernel_jobs(steps, signals, hidden_layers, batch if train else infer_batch, dtype, train)
             times = interleaved({k: v[0] for k, v in jobs.items()}, max(3, repeats))
             speed = {k: jobs[k][1] / times[k] / 1e9 for k in jobs}
             total = sum(v[2] for v in jobs.values())
@@ -172,6 +176,14 @@ def share(name: str, gflops: float, ceil: dict[str, float], precision: str, mode
 
 
 def channel_first_nll(flow: MVTFlow, x: torch.Tensor) -> torch.Tensor:
+    """``_channel_first_nll`` in the network's own gradient-free sub-batches (``MVTFlow.nll_steps``)."""
+    per = max(1, flow.infer_chunk_steps // x.shape[1])
+    if torch.is_grad_enabled() or x.shape[0] <= per:
+        return _channel_first_nll(flow, x)
+    return torch.cat([_channel_first_nll(flow, x[i : i + per]) for i in range(0, x.shape[0], per)])
+
+
+def _channel_first_nll(flow: MVTFlow, x: torch.Tensor) -> torch.Tensor:
     """The baseline layout: the same flow computed channel-first (``(N, S, T)``, nn.functional.conv1d
     with replicate padding, a transpose in and out), as the network was implemented before its
     time-major form. x: (N, T, S), all steps real -> per-step NLL (N, T)."""
@@ -258,7 +270,8 @@ def main() -> None:
         return
     ceil: dict[str, float] = {}
     if not args.no_ceilings:
-        ceil = ceilings(args.steps, 130, args.hidden, 32, args.repeats, _torch.bf16_fast())
+        infer_batch = min(32, max(1, MVTFlow.infer_chunk_steps // args.steps))  # the network's own sub-batches
+        ceil = ceilings(args.steps, 130, args.hidden, 32, infer_batch, args.repeats, _torch.bf16_fast())
         for name, value in ceil.items():
             print(f"ceiling {name:<30} {value:8.1f} GFLOP/s")
     achieved: list[str] = []

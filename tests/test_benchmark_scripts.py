@@ -58,8 +58,15 @@ def test_bench_mvt_flow_ceiling_covers_exactly_the_flows_flops() -> None:
         counted = bench.count_flops(lambda flow=flow, x=x: flow.nll_steps(x))  # type: ignore[attr-defined]
         jobs = bench._kernel_jobs(steps, 130, hidden, 1, torch.float32, False)  # type: ignore[attr-defined]
         assert sum(v[2] for v in jobs.values()) == pytest.approx(counted, rel=1e-9)
+        xt = torch.randn(1, steps, 130)
+
+        def train_step(flow: torch.nn.Module = flow, xt: torch.Tensor = xt) -> None:
+            flow.nll_steps(xt).sum().backward()  # type: ignore[operator]
+
+        counted_train = bench.count_flops(train_step)  # type: ignore[attr-defined]
         train = bench._kernel_jobs(steps, 130, hidden, 1, torch.float32, True)  # type: ignore[attr-defined]
-        assert sum(v[2] for v in train.values()) == pytest.approx(3 * counted, rel=1e-9)
+        assert sum(v[2] for v in train.values()) == pytest.approx(counted_train, rel=1e-9)
+        assert counted_train < 3 * counted  # the data needs no gradient
 
 
 def test_bench_mvt_flow_times_the_channel_first_baseline() -> None:

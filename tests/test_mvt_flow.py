@@ -304,10 +304,11 @@ def test_fft_conv_matches_direct_conv(k: int, d: int, block: int, t: int) -> Non
     assert torch.allclose(direct_conv1d(xt, conv.weight, conv.bias, d), ref, atol=1e-10)
 
 
-def _reference_nll(flow: MVTFlow, x: torch.Tensor, lengths: list[int]) -> torch.Tensor:
+def _reference_nll(flow: MVTFlow, x: torch.Tensor, lengths: list[int]) -> tuple[torch.Tensor, list[torch.Tensor], list[torch.Tensor]]:
     """Per-step NLL written out in the channel-first form of the paper's code: each cycle alone,
-    cut to its length, through nn.functional.conv1d with replicate padding. x: (N, T, S) -> (N, T)."""
-    out = torch.zeros(x.shape[:2], dtype=x.dtype)
+    cut to its length, through nn.functional.conv1d with replicate padding. x: (N, T, S) ->
+    (NLL (N, T), per cycle z (L, S) and per-element log_jac (L, S)); differentiable."""
+    rows, zs, jacs = [], [], []
 
     def subnet(g: torch.nn.Module, h: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         for i, conv in enumerate(g.convs):
@@ -323,8 +324,10 @@ def _reference_nll(flow: MVTFlow, x: torch.Tensor, lengths: list[int]) -> torch.
     for n, length in enumerate(lengths):
         h = x[n : n + 1, :length].transpose(1, 2)  # (1, S, L)
         log_det = torch.zeros(length, dtype=x.dtype)
+        log_jac = torch.zeros_like(h)
         for b in flow.blocks:
             h = h[:, b.perm]
+            log_jac = log_jac[:, b.perm]
             x1, x2 = h[:, : b.n1], h[:, b.n1 :]
             s1, t1 = subnet(b.g1, x1)
             s1 = soft_clamp(s1, b.clamp)
@@ -333,9 +336,13 @@ def _reference_nll(flow: MVTFlow, x: torch.Tensor, lengths: list[int]) -> torch.
             s2 = soft_clamp(s2, b.clamp)
             y1 = x1 * torch.exp(s2) + t2
             h = torch.cat([y1, y2], dim=1)
+            log_jac = log_jac + torch.cat([s2, s1], dim=1)
             log_det = log_det + s1[0].sum(0) + s2[0].sum(0)
-        out[n, :length] = 0.5 * h[0].square().sum(0) - log_det
-    return out
+        nll = 0.5 * h[0].square().sum(0) - log_det
+        rows.append(torch.cat([nll, nll.new_zeros(x.shape[1] - length)]))
+        zs.append(h[0].T)
+        jacs.append(log_jac[0].T)
+    return torch.stack(rows), zs, jacs
 
 
 @pytest.mark.parametrize("fft", [None, 32])
@@ -344,11 +351,28 @@ def test_time_major_flow_matches_the_channel_first_reference(fft: int | None) ->
     x = torch.randn(3, 30, 7, dtype=torch.float64)
     lengths = [30, 21, 9]
     mask = torch.arange(30)[None, :] < torch.tensor(lengths)[:, None]
-    ref = _reference_nll(flow, x, lengths)
-    assert torch.allclose(flow.nll_steps(x, mask), ref, atol=1e-9)
-    z, log_jac = flow(x, mask)
-    full = 0.5 * z.square().sum(-1) - log_jac.sum(-1)
-    assert torch.allclose(full * mask, ref, atol=1e-9)
+    x.requires_grad_(True)
+    ref, ref_z, ref_jac = _reference_nll(flow, x, lengths)
+    out = flow.nll_steps(x, mask)
+    assert torch.allclose(out, ref, atol=1e-9)
+    params = [x, *flow.parameters()]  # gradients through the permutation's own backward
+    weights = torch.randn_like(ref)
+    g_ref = torch.autograd.grad((ref * weights).sum(), params)
+    g = torch.autograd.grad((out * weights).sum(), params)
+    assert all(torch.allclose(a, b, atol=1e-8) for a, b in zip(g, g_ref, strict=True))
+    z, log_jac = flow(x, mask)  # element by element, not only summed over the signals
+    for n, length in enumerate(lengths):
+        assert torch.allclose(z[n, :length], ref_z[n], atol=1e-9)
+        assert torch.allclose(log_jac[n, :length], ref_jac[n], atol=1e-9)
+
+
+def test_permutation_backward_is_the_inverse_gather() -> None:
+    from vorausad.models.mvt_flow.network import _permute_last
+
+    perm = torch.randperm(6, generator=torch.Generator().manual_seed(3))
+    x = torch.randn(2, 4, 6, dtype=torch.float64, requires_grad=True)
+    assert torch.equal(_permute_last(x, perm, torch.argsort(perm)), x[..., perm])
+    assert torch.autograd.gradcheck(lambda v: _permute_last(v, perm, torch.argsort(perm)), (x,))
 
 
 def test_fft_flow_matches_direct_flow_and_gradients() -> None:
@@ -421,5 +445,7 @@ def test_gradient_free_sub_batches_give_the_same_scores() -> None:
         assert torch.allclose(out, ref, atol=1e-12)
         flow.infer_chunk_steps = 1  # never less than one cycle
         assert torch.allclose(flow.nll_steps(x, mask), ref, atol=1e-12)
-        flow.infer_chunk_steps = 8800
-        assert torch.allclose(flow.nll_steps(x), torch.cat([flow.nll_steps(x[:4]), flow.nll_steps(x[4:])]), atol=1e-12)
+        flow.infer_chunk_steps = 60  # three cycles per sub-batch, no mask
+        with torch.enable_grad():
+            whole = flow.nll_steps(x).detach()
+        assert torch.allclose(flow.nll_steps(x), whole, atol=1e-12)

@@ -72,10 +72,13 @@ class MVTFlowDetector(TorchDetector[MVTFlow]):
             preset, seeds 177 / 178, 2-core Intel Xeon with AMX) bf16 gave mean AUROC 87.2 / 88.3
             against fp32's 87.9 / 88.5, training 2.1-2.4x faster.
         conv: "fft" (default) = the wide first convolution by overlap-save FFTs
-            (``network.fft_conv1d``); "direct" = torch's Conv1d. The same function up to float
-            rounding (~1e-6 relative; equal AUROC in ``benchmarks/mvt_flow_conv_paths.py``);
-            FFT trains 1.4x faster on this project's 2-core CPU for kernel 13 / dilation 2
-            (``benchmarks/bench_mvt_flow.py``). Ignored under bf16 autocast.
+            (``network.fft_conv1d``); "direct" = a channels-last convolution
+            (``network.direct_conv1d``). The same function up to float rounding (~1e-6 relative;
+            equal AUROC in ``benchmarks/mvt_flow_conv_paths.py``). Used in fp32 only, i.e. where
+            the CPU has no bf16 units: there FFT trained 1.4-1.5x faster than the channel-first
+            direct convolution (2-core Intel Xeon and AVX2 AMD EPYC, ``benchmarks/bench_mvt_flow.py``);
+            on the Zen 4 EPYC (which runs bf16 by default) the time-major direct path is the
+            faster one in fp32. Ignored under autocast.
         score_reduce: "window_max" (default) = the largest mean NLL per step over
             ``score_window_s`` seconds; "mean" = the cycle's NLL per real step; "sum" = summed over
             the real steps (the score before; see the module docstring). Training is the same.

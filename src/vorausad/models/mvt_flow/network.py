@@ -161,7 +161,7 @@ class _Conv(nn.Conv1d):
 
     forward: x (N, T, C) -> (N, T, O), 'same' length with replicate padding (``direct_conv1d``).
     ``fft_block`` (set by ``MVTFlow.set_fft``) switches kernels wider than 1 to ``fft_conv1d``
-    (fp32 only). In inference (no grad) the weight spectrum is cached until the weight changes.
+    (fp32 only: not under autocast on the input's device, not for bf16 / fp16 input). In inference (no grad) the weight spectrum is cached until the weight changes.
     """
 
     def __init__(self, c_in: int, c_out: int, kernel: int, dilation: int) -> None:
@@ -171,7 +171,8 @@ class _Conv(nn.Conv1d):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         d = int(self.dilation[0])
-        if self.fft_block is None or self.kernel_size[0] == 1 or x.dtype == torch.bfloat16 or torch.is_autocast_enabled("cpu"):
+        if (self.fft_block is None or self.kernel_size[0] == 1 or x.dtype in (torch.bfloat16, torch.float16)
+                or torch.is_autocast_enabled(x.device.type)):
             return direct_conv1d(x, self.weight, self.bias, d)
         if torch.is_grad_enabled():
             self._cache = None
@@ -367,13 +368,14 @@ class MVTFlow(nn.Module):
 
         ``0.5 * sum_j z[t, j]**2 - sum_j log_jac[t, j]``; the same numbers as ``forward`` but
         without tracking which latent element each log-scale belongs to (cheaper). Without
-        gradients, a batch of more than ``infer_chunk_steps`` steps (cycles x steps) is evaluated
-        in sub-batches of at most that many (at least one cycle each): the cycles are independent,
-        and smaller working sets are faster here (``benchmarks/bench_mvt_flow.py``).
+        gradients on a CPU (and not under ``torch.compile``), a batch of more than
+        ``infer_chunk_steps`` steps (cycles x steps) is evaluated in sub-batches of at most that
+        many (at least one cycle each): the cycles are independent, and smaller working sets are
+        faster there (``benchmarks/bench_mvt_flow.py``).
         """
         n, t = x.shape[0], x.shape[1]
         per = max(1, self.infer_chunk_steps // max(1, t))
-        if not torch.is_grad_enabled() and n > per:
+        if not torch.is_grad_enabled() and x.device.type == "cpu" and n > per and not torch.compiler.is_compiling():
             return torch.cat([self._nll_steps(x[i : i + per], None if mask is None else mask[i : i + per])
                               for i in range(0, n, per)])
         return self._nll_steps(x, mask)
