@@ -13,7 +13,8 @@ bf16 autocast is included only where ``_torch.bf16_fast()`` says the CPU has bf1
 ``chfirst`` is the baseline layout, timed in the same run: the same flow computed channel-first
 (``channel_first_nll``: transposes and nn.functional.conv1d), as the network was before it
 became time-major; "x.. vs chfirst" is the time-major network's speed-up over it.
-``--profile`` prints where one training step's time goes (kernels against the rest).
+``--sub-batches`` times gradient-free scoring of 32 cycles in sub-batches of 1-32 cycles (the
+choice of ``MVTFlow.infer_chunk_steps``). ``--profile`` prints where one training step's time goes (kernels against the rest).
 ``--compile`` adds inference and training through ``torch.compile`` (inductor; the warm-up call
 compiles).
 
@@ -246,6 +247,28 @@ def profile_training_step(flow: MVTFlow, batch: int, steps: int, bf16: bool) -> 
         print(f"  {e.key:<32} {e.self_cpu_time_total / 1e3:8.1f} ms  {100 * e.self_cpu_time_total / total:5.1f} %  {e.count:4d} calls")
 
 
+def time_sub_batches(flow: MVTFlow, steps: int, repeats: int, bf16_too: bool) -> None:
+    """Inference of 32 cycles in sub-batches of 32 / 16 / 8 / 4 / 2 cycles and one at a time, interleaved."""
+    x = torch.randn(32, steps, 130)
+    default = flow.infer_chunk_steps
+
+    def run(per: int, bf16: bool) -> Callable[[], None]:
+        def go() -> None:
+            flow.infer_chunk_steps = per * steps
+            with torch.no_grad(), _torch.autocast(bf16):
+                flow.nll_steps(x)
+            flow.infer_chunk_steps = default
+
+        return go
+
+    precisions = [False, True] if bf16_too else [False]
+    fns = {f"{'bf16' if b else 'fp32'} sub-batches of {per:>2}": run(per, b) for b in precisions for per in (32, 16, 8, 4, 2, 1)}
+    res = interleaved(fns, repeats)
+    for name, sec in res.items():
+        print(f"inference of 32 cycles, {name}: {1000 * sec / 32:7.1f} ms/cycle")
+    print(f"(the network's default: {default} steps = {max(1, default // steps)} cycles of {steps} steps)")
+
+
 def _vs_chfirst(name: str, res: dict[str, float]) -> str:
     """Speed-up of a time-major direct variant over the channel-first baseline of its precision."""
     base = res.get(name.replace("direct", "chfirst"))
@@ -260,11 +283,15 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=3, help="timed rounds per measurement (median)")
     ap.add_argument("--no-train", action="store_true", help="skip the training measurement")
     ap.add_argument("--no-ceilings", action="store_true", help="skip the hardware-ceiling measurements")
+    ap.add_argument("--sub-batches", action="store_true", help="only time inference of 32 cycles in sub-batches of 1-32 cycles (MVTFlow.infer_chunk_steps)")
     ap.add_argument("--profile", action="store_true", help="only profile one training step (bf16 where fast) and print where its time goes")
     ap.add_argument("--compile", action="store_true", help="also time inference and training through torch.compile (inductor; needs a C++ compiler, compiling takes minutes)")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     print(f"CPU: {cpu_name()}")
+    if args.sub_batches:
+        time_sub_batches(build(args.hidden), args.steps, max(3, args.repeats), _torch.bf16_fast())
+        return
     if args.profile:
         profile_training_step(build(args.hidden), 32, args.steps, _torch.bf16_fast())
         return
