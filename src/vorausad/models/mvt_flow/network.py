@@ -326,9 +326,9 @@ class MVTFlow(nn.Module):
         )
 
     #: Steps (cycles x steps per cycle) per sub-batch of gradient-free ``nll_steps``: 8 cycles of
-    #: 1,100 steps. On the 2-core Zen 4 EPYC, paper network, batch 32: 55.2 ms per cycle in
-    #: sub-batches of 8 against 63.8 ms at once and 61.9 ms one cycle at a time (fp32), 28.8 /
-    #: 30.3 / 36.9 ms (bf16); 4 and 2 cycles were in between.
+    #: 1,100 steps. ``python benchmarks/bench_mvt_flow.py --sub-batches`` on the 2-core Zen 4 EPYC,
+    #: paper network, 32 cycles: 46.3 ms per cycle in sub-batches of 8 against 58.2 ms at once and
+    #: 53.5 ms one at a time in fp32 (4: 44.9, 2: 45.9), 24.7 / 27.5 / 35.5 ms in bf16 (8 the best).
     infer_chunk_steps: int = 8800
 
     def set_fft(self, block: int | None) -> MVTFlow:
