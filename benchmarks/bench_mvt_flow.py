@@ -177,11 +177,8 @@ def share(name: str, gflops: float, ceil: dict[str, float], precision: str, mode
 
 
 def channel_first_nll(flow: MVTFlow, x: torch.Tensor) -> torch.Tensor:
-    """``_channel_first_nll`` in the network's own gradient-free sub-batches (``MVTFlow.nll_steps``)."""
-    per = max(1, flow.infer_chunk_steps // x.shape[1])
-    if torch.is_grad_enabled() or x.shape[0] <= per:
-        return _channel_first_nll(flow, x)
-    return torch.cat([_channel_first_nll(flow, x[i : i + per]) for i in range(0, x.shape[0], per)])
+    """``_channel_first_nll`` in the network's own gradient-free sub-batches (``MVTFlow.in_sub_batches``)."""
+    return flow.in_sub_batches(lambda xs, _mask: _channel_first_nll(flow, xs), x)
 
 
 def _channel_first_nll(flow: MVTFlow, x: torch.Tensor) -> torch.Tensor:

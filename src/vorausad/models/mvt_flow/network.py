@@ -32,6 +32,7 @@ channel-first implementation before (same parameters, same numbers up to float r
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import torch
 from torch import nn
@@ -161,7 +162,8 @@ class _Conv(nn.Conv1d):
 
     forward: x (N, T, C) -> (N, T, O), 'same' length with replicate padding (``direct_conv1d``).
     ``fft_block`` (set by ``MVTFlow.set_fft``) switches kernels wider than 1 to ``fft_conv1d``
-    (fp32 only: not under autocast on the input's device, not for bf16 / fp16 input). In inference (no grad) the weight spectrum is cached until the weight changes.
+    (fp32 only: not under autocast on the input's device, not for bf16 / fp16 input). In
+    inference (no grad) the weight spectrum is cached until the weight changes.
     """
 
     def __init__(self, c_in: int, c_out: int, kernel: int, dilation: int) -> None:
@@ -373,12 +375,17 @@ class MVTFlow(nn.Module):
         many (at least one cycle each): the cycles are independent, and smaller working sets are
         faster there (``benchmarks/bench_mvt_flow.py``).
         """
+        return self.in_sub_batches(self._nll_steps, x, mask)
+
+    def in_sub_batches(self, fn: Callable[[torch.Tensor, torch.Tensor | None], torch.Tensor], x: torch.Tensor,
+                       mask: torch.Tensor | None = None) -> torch.Tensor:
+        """``fn(x, mask)`` -> (N, ...), evaluated in ``nll_steps``'s sub-batches where it uses them
+        (no gradients, a CPU, not under ``torch.compile``, more than ``infer_chunk_steps`` steps)."""
         n, t = x.shape[0], x.shape[1]
         per = max(1, self.infer_chunk_steps // max(1, t))
-        if not torch.is_grad_enabled() and x.device.type == "cpu" and n > per and not torch.compiler.is_compiling():
-            return torch.cat([self._nll_steps(x[i : i + per], None if mask is None else mask[i : i + per])
-                              for i in range(0, n, per)])
-        return self._nll_steps(x, mask)
+        if torch.is_grad_enabled() or x.device.type != "cpu" or n <= per or torch.compiler.is_compiling():
+            return fn(x, mask)
+        return torch.cat([fn(x[i : i + per], None if mask is None else mask[i : i + per]) for i in range(0, n, per)])
 
     def _nll_steps(self, x: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
         keep, last = self._padding_info(mask, x.shape[1])
