@@ -449,3 +449,36 @@ def test_gradient_free_sub_batches_give_the_same_scores() -> None:
         with torch.enable_grad():
             whole = flow.nll_steps(x).detach()
         assert torch.allclose(flow.nll_steps(x), whole, atol=1e-12)
+
+
+from vorausad.models.mvt_flow.network import affine_half_step  # noqa: E402
+
+
+@pytest.mark.parametrize("x_grad", [True, False])
+def test_affine_half_step_gradients(x_grad: bool) -> None:
+    """The hand-written backward of the fused half-step against finite differences (float64),
+    with and without a gradient for x (the first block's input needs none)."""
+    gen = torch.Generator().manual_seed(3)
+    x = torch.randn(2, 5, 3, dtype=torch.float64, generator=gen).requires_grad_(x_grad)
+    h = (2.0 * torch.randn(2, 5, 6, dtype=torch.float64, generator=gen)).requires_grad_()  # s_raw beyond the clamp
+    assert torch.autograd.gradcheck(lambda x, h: affine_half_step(x, h, 1.2), (x, h))
+
+
+def test_affine_half_step_reads_a_bf16_subnet_output_in_the_input_dtype() -> None:
+    """Under bf16 autocast the subnet's output stays bf16: y, s and the gradients equal the
+    unfused chain on its fp32 copy (y, s and x's gradient in fp32; h's gradient in bf16)."""
+    gen = torch.Generator().manual_seed(4)
+    x = torch.randn(3, 7, 4, generator=gen, requires_grad=True)
+    h = torch.randn(3, 7, 8, generator=gen).to(torch.bfloat16).requires_grad_()
+    gy, gs = torch.randn(3, 7, 4, generator=gen), torch.randn(3, 7, 4, generator=gen)
+    y, s = affine_half_step(x, h, 1.2)
+    assert y.dtype == s.dtype == torch.float32
+    gx, gh = torch.autograd.grad((y, s), (x, h), (gy, gs))
+    assert gh.dtype == torch.bfloat16
+    x_ref, h_ref = x.detach().clone().requires_grad_(), h.detach().float().requires_grad_()
+    s_ref = soft_clamp(h_ref[..., :4], 1.2)
+    y_ref = x_ref * torch.exp(s_ref) + h_ref[..., 4:]
+    gx_ref, gh_ref = torch.autograd.grad((y_ref, s_ref), (x_ref, h_ref), (gy, gs))
+    assert torch.allclose(y, y_ref, atol=1e-6) and torch.allclose(s, s_ref, atol=1e-6)
+    assert torch.allclose(gx, gx_ref, atol=1e-6)
+    assert torch.allclose(gh.float(), gh_ref, rtol=2**-7, atol=1e-6)  # bf16 rounding of the same gradient

@@ -43,6 +43,46 @@ def soft_clamp(s: torch.Tensor, clamp: float) -> torch.Tensor:
     return (2.0 * clamp / math.pi) * torch.atan(s / clamp)
 
 
+class _AffineHalfStep(torch.autograd.Function):
+    """``affine_half_step`` with a hand-written backward: fewer passes over memory than autograd's
+    chain of a division, atan, a product, exp, a product and a sum (each saving its inputs), and no
+    copy of the subnet's output to the input's dtype or split of its gradient."""
+
+    @staticmethod
+    def forward(ctx: torch.autograd.function.FunctionCtx, x: torch.Tensor, h: torch.Tensor,
+                clamp: float) -> tuple[torch.Tensor, torch.Tensor]:
+        c = x.shape[-1]
+        s_raw, t = h[..., :c], h[..., c:]
+        u = s_raw.to(x.dtype)
+        u = u.div_(clamp) if u.dtype != h.dtype else u / clamp  # s_raw / clamp in the input's dtype
+        s = torch.atan(u).mul_(2.0 * clamp / math.pi)
+        e = torch.exp(s)
+        y = torch.mul(x, e).add_(t)  # t (bf16 under autocast) is read in place, promoted per element
+        ctx.save_for_backward(x, e, u)
+        ctx.h_dtype = h.dtype  # type: ignore[attr-defined]
+        return y, s
+
+    @staticmethod
+    def backward(ctx: torch.autograd.function.FunctionCtx, gy: torch.Tensor,
+                 gs: torch.Tensor) -> tuple[torch.Tensor | None, torch.Tensor, None]:
+        x, e, u = ctx.saved_tensors  # type: ignore[attr-defined]
+        gx = gy * e  # dy/dx = exp(s)
+        g = gx * x  # dy/ds = x exp(s) ...
+        g.add_(gs)  # ... plus the log-det's gradient
+        g.mul_(2.0 / math.pi).div_(u.square().add_(1.0))  # ds/ds_raw = 2/pi / (1 + (s_raw/clamp)^2)
+        c = x.shape[-1]
+        gh = torch.empty((*gy.shape[:-1], 2 * c), dtype=ctx.h_dtype, device=gy.device)  # type: ignore[attr-defined]
+        gh[..., :c].copy_(g)
+        gh[..., c:].copy_(gy)  # dy/dt = 1
+        return (gx if ctx.needs_input_grad[0] else None), gh, None  # type: ignore[attr-defined]
+
+
+def affine_half_step(x: torch.Tensor, h: torch.Tensor, clamp: float) -> tuple[torch.Tensor, torch.Tensor]:
+    """x: (..., C), h: (..., 2C) the subnet's output ``[s_raw, t]`` (any float dtype) ->
+    ``y = x * exp(s) + t`` and ``s = soft_clamp(s_raw, clamp)``, both (..., C) in x's dtype."""
+    return _AffineHalfStep.apply(x, h, clamp)  # type: ignore[no-any-return]
+
+
 def _fill_padding(h: torch.Tensor, keep: torch.Tensor | None, last: torch.Tensor | None) -> torch.Tensor:
     """h: (N, T, C); padded steps (keep (N, T, 1) False) replaced by the value at the last real step."""
     if keep is None or last is None:
@@ -186,7 +226,8 @@ class _Conv(nn.Conv1d):
 
 
 class Subnet(nn.Module):
-    """The internal network ``g``: (N, T, c_in) -> s, t each (N, T, c_out) (s not yet clamped).
+    """The internal network ``g``: (N, T, c_in) -> (N, T, 2 c_out), ``[s_raw, t]`` (s not yet clamped;
+    in the convolutions' dtype, i.e. bf16 under bf16 autocast: ``affine_half_step`` reads it as is).
 
     Args:
         c_in: input channels (the half that conditions).
@@ -218,8 +259,7 @@ class Subnet(nn.Module):
 
     def forward(
         self, h: torch.Tensor, keep: torch.Tensor | None = None, last: torch.Tensor | None = None
-    ) -> tuple[torch.Tensor, torch.Tensor]:
-        dtype = h.dtype  # under bf16 autocast the convs run in bf16; s and t come back in this dtype
+    ) -> torch.Tensor:
         n_layers = len(self.convs)
         for i, conv in enumerate(self.convs):
             if conv.kernel_size[0] > 1:  # type: ignore[index]
@@ -227,9 +267,7 @@ class Subnet(nn.Module):
             h = conv(h)
             if i < n_layers - 1:
                 h = torch.relu(h)
-        h = h.to(dtype)
-        s, t = h.split([self.c_out, h.shape[-1] - self.c_out], dim=-1)  # backward: one cat, no zero-fills
-        return s, t
+        return h
 
 
 class CouplingBlock(nn.Module):
@@ -265,20 +303,16 @@ class CouplingBlock(nn.Module):
         """x: (N, T, S) -> y (N, T, S), s2 (N, T, n1), s1 (N, T, n2) (log-scales of y1 and y2)."""
         x = _permute_last(x, self.perm, self.inv_perm)
         x1, x2 = x.split([self.n1, self.n2], dim=-1)
-        s1, t1 = self.g1(x1, keep, last)
-        s1 = soft_clamp(s1, self.clamp)
-        y2 = x2 * torch.exp(s1) + t1
-        s2, t2 = self.g2(y2, keep, last)
-        s2 = soft_clamp(s2, self.clamp)
-        y1 = x1 * torch.exp(s2) + t2
+        y2, s1 = affine_half_step(x2, self.g1(x1, keep, last), self.clamp)
+        y1, s2 = affine_half_step(x1, self.g2(y2, keep, last), self.clamp)
         return torch.cat([y1, y2], dim=-1), s2, s1
 
     def inverse(self, y: torch.Tensor, keep: torch.Tensor | None = None, last: torch.Tensor | None = None) -> torch.Tensor:
         """Exact inverse of ``forward``: y (N, T, S) -> x (N, T, S)."""
         y1, y2 = y.split([self.n1, self.n2], dim=-1)
-        s2, t2 = self.g2(y2, keep, last)
+        s2, t2 = self.g2(y2, keep, last).to(y.dtype).split([self.n1, self.n1], dim=-1)
         x1 = (y1 - t2) * torch.exp(-soft_clamp(s2, self.clamp))
-        s1, t1 = self.g1(x1, keep, last)
+        s1, t1 = self.g1(x1, keep, last).to(y.dtype).split([self.n2, self.n2], dim=-1)
         x2 = (y2 - t1) * torch.exp(-soft_clamp(s1, self.clamp))
         return _permute_last(torch.cat([x1, x2], dim=-1), self.inv_perm, self.perm)
 
