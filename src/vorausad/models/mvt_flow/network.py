@@ -80,7 +80,7 @@ class _AffineHalfStep(torch.autograd.Function):
 def affine_half_step(x: torch.Tensor, h: torch.Tensor, clamp: float) -> tuple[torch.Tensor, torch.Tensor]:
     """x: (..., C), h: (..., 2C) the subnet's output ``[s_raw, t]`` (any float dtype) ->
     ``y = x * exp(s) + t`` and ``s = soft_clamp(s_raw, clamp)``, both (..., C) in x's dtype."""
-    return _AffineHalfStep.apply(x, h, clamp)  # type: ignore[no-any-return]
+    return _AffineHalfStep.apply(x, h, clamp)
 
 
 def _fill_padding(h: torch.Tensor, keep: torch.Tensor | None, last: torch.Tensor | None) -> torch.Tensor:
