@@ -18,7 +18,8 @@ choice of ``MVTFlow.infer_chunk_steps``). ``--profile`` prints where one trainin
 ``--compile`` adds inference and training through ``torch.compile`` (inductor; the warm-up call
 compiles).
 
-Hardware ceilings, measured in the same run (on unless ``--no-ceilings``): (a) the flow's own
+Hardware ceilings, measured in the same run before and again after the flow's timings (the
+faster of the two counts; on unless ``--no-ceilings``): (a) the flow's own
 kernels, forward (for inference, at the network's sub-batch of 8 cycles) and forward + backward
 (for training, at batch 32): its wide
 convolution (S/2 -> 2S channels, kernel 13, dilation 2, channels-last as the network runs it)
@@ -293,12 +294,12 @@ def main() -> None:
         profile_training_step(build(args.hidden), 32, args.steps, _torch.bf16_fast())
         return
     ceil: dict[str, float] = {}
+    infer_batch = min(32, max(1, MVTFlow.infer_chunk_steps // args.steps))  # the network's own sub-batches
     if not args.no_ceilings:
-        infer_batch = min(32, max(1, MVTFlow.infer_chunk_steps // args.steps))  # the network's own sub-batches
         ceil = ceilings(args.steps, 130, args.hidden, 32, infer_batch, args.repeats, _torch.bf16_fast())
         for name, value in ceil.items():
             print(f"ceiling {name:<30} {value:8.1f} GFLOP/s")
-    achieved: list[str] = []
+    achieved: list[tuple[str, float, str, str]] = []  # (name, GFLOP/s, precision, mode)
 
     flow = build(args.hidden)
     flows: dict[int | None, MVTFlow] = {}  # one copy per convolution path (keeps each FFT weight cache)
@@ -338,11 +339,10 @@ def main() -> None:
             print(f"inference batch {batch:>2}  {name:<12} {1000 * sec / batch:8.1f} ms/cycle   x{base / sec:4.2f} vs fp32 direct"
                   f"{_vs_chfirst(name, res)}")
             if name.endswith("direct"):
-                achieved.append(share(f"inference batch {batch:>2} {name}", flops / sec / 1e9, ceil, name.split()[0], "inference"))
+                achieved.append((f"inference batch {batch:>2} {name}", flops / sec / 1e9, name.split()[0], "inference"))
 
     if args.no_train:
-        for line in achieved:
-            print(line)
+        print_shares(achieved, ceil, args, infer_batch)
         return
     # -- training -------------------------------------------------------------------------------
     x = torch.randn(32, args.steps, 130)
@@ -373,14 +373,28 @@ def main() -> None:
     flops = count_flops(fns["fp32 direct"])
     for name, sec in res.items():
         if "direct" in name:
-            achieved.append(share(f"training step {name}", flops / sec / 1e9, ceil, name.split()[0], "training"))
+            achieved.append((f"training step {name}", flops / sec / 1e9, name.split()[0], "training"))
     batches = -(-PAPER_TRAIN_CYCLES // 32)
     for name, sec in res.items():
         epoch = sec * batches
         print(f"training step (32 cycles) {name:<12} {sec:6.2f} s   epoch of {PAPER_TRAIN_CYCLES} ~ {epoch / 60:5.1f} min"
               f"   {PAPER_EPOCHS} epochs ~ {epoch * PAPER_EPOCHS / 3600:5.2f} h   x{base / sec:4.2f} vs fp32 direct{_vs_chfirst(name, res)}")
-    for line in achieved:
-        print(line)
+    print_shares(achieved, ceil, args, infer_batch)
+
+
+def print_shares(achieved: list[tuple[str, float, str, str]], ceil: dict[str, float], args: argparse.Namespace,
+                 infer_batch: int) -> None:
+    """Print each achieved speed with its share of the ceilings. The ceilings are measured again
+    after the flow's timings and the faster of the two measurements counts: this VM's speed
+    drifts by 10-30 % within minutes, and a ceiling caught in a slow moment would overstate
+    every share."""
+    if ceil:
+        after = ceilings(args.steps, 130, args.hidden, 32, infer_batch, args.repeats, _torch.bf16_fast())
+        for name, value in after.items():
+            print(f"ceiling {name:<30} {value:8.1f} GFLOP/s after the flow (before {ceil[name]:.1f}; the faster counts)")
+        ceil = {k: max(v, after[k]) for k, v in ceil.items()}
+    for name, gflops, precision, mode in achieved:
+        print(share(name, gflops, ceil, precision, mode))
 
 
 if __name__ == "__main__":
