@@ -18,8 +18,8 @@ choice of ``MVTFlow.infer_chunk_steps``). ``--profile`` prints where one trainin
 ``--compile`` adds inference and training through ``torch.compile`` (inductor; the warm-up call
 compiles).
 
-Hardware ceilings, measured in the same run before and again after the flow's timings (the
-faster of the two counts; on unless ``--no-ceilings``): (a) the flow's own
+Hardware ceilings, timed in the same interleaved rounds as the flow (so that both see the same
+moments of a VM whose speed drifts; on unless ``--no-ceilings``): (a) the flow's own
 kernels, forward (for inference, at the network's sub-batch of 8 cycles) and forward + backward
 (for training, at batch 32): its wide
 convolution (S/2 -> 2S channels, kernel 13, dilation 2, channels-last as the network runs it)
@@ -138,9 +138,29 @@ def _kernel_jobs(steps: int, signals: int, hidden_layers: int, batch: int, dtype
     }
 
 
-def ceilings(steps: int, signals: int, hidden_layers: int, batch: int, infer_batch: int, repeats: int,
-             bf16: bool) -> dict[str, float]:
-    """GFLOP/s of (a) the flow's kernels and (b) a 4096^2 matmul, fp32 and bf16 where fast.
+CeilingJobs = dict[str, tuple[Callable[[], None], float, float]]
+
+
+def ceiling_jobs(steps: int, signals: int, hidden_layers: int, batch: int, bf16: bool,
+                 train: bool) -> dict[str, CeilingJobs]:
+    """The ceilings' kernels, to be timed in the same interleaved rounds as the flow: precision ->
+    ``_kernel_jobs`` at ``batch`` cycles plus (b) ``"4096^2 matmul"`` (run, FLOPs, 0)."""
+    out: dict[str, CeilingJobs] = {}
+    for pname, dtype in [("fp32", torch.float32)] + ([("bf16", torch.bfloat16)] if bf16 else []):
+        jobs = _kernel_jobs(steps, signals, hidden_layers, batch, dtype, train)
+        big = torch.randn(4096, 4096, dtype=dtype)
+
+        def square(big: torch.Tensor = big) -> None:
+            big @ big
+
+        jobs["4096^2 matmul"] = (square, 2.0 * 4096**3, 0.0)
+        out[pname] = jobs
+    return out
+
+
+def ceilings(jobs: dict[str, CeilingJobs], times: dict[str, float], mode: str) -> dict[str, float]:
+    """GFLOP/s of (a) the flow's kernels and (b) a 4096^2 matmul from the median ``times`` of
+    ``jobs`` (keys ``"ceiling {mode} {kernel} {precision}"``).
 
     (a) per precision and mode (inference = forward, training = forward + backward): each of the
     flow's kernel shapes alone (its wide convolution in the channels-last layout the network
@@ -148,24 +168,26 @@ def ceilings(steps: int, signals: int, hidden_layers: int, batch: int, infer_bat
     combination ``kernels``: the flow's FLOPs divided by the time its kernels would take if each
     ran at its own measured speed -- what the flow would reach with no other work at all.
     """
-    precisions = [("fp32", torch.float32)] + ([("bf16", torch.bfloat16)] if bf16 else [])
     out: dict[str, float] = {}
-    for pname, dtype in precisions:
-        for mode, train in (("inference", False), ("training", True)):
-            jobs = _kernel_jobs(steps, signals, hidden_layers, batch if train else infer_batch, dtype, train)
-            times = interleaved({k: v[0] for k, v in jobs.items()}, max(3, repeats))
-            speed = {k: jobs[k][1] / times[k] / 1e9 for k in jobs}
-            total = sum(v[2] for v in jobs.values())
-            out[f"{mode} kernels {pname}"] = total / sum(jobs[k][2] / speed[k] for k in jobs if jobs[k][2] > 0)
-            for k, v in speed.items():
-                out[f"{mode} {k} {pname}"] = v
-        big = torch.randn(4096, 4096, dtype=dtype)
-
-        def square(big: torch.Tensor = big) -> None:
-            big @ big
-
-        out[f"4096^2 matmul {pname}"] = 2.0 * 4096**3 / interleaved({"mm": square}, max(3, repeats))["mm"] / 1e9
+    for pname, by_kernel in jobs.items():
+        speed = {k: v[1] / times[f"ceiling {mode} {k} {pname}"] / 1e9 for k, v in by_kernel.items()}
+        flow_jobs = {k: v for k, v in by_kernel.items() if v[2] > 0}
+        total = sum(v[2] for v in flow_jobs.values())
+        out[f"{mode} kernels {pname}"] = total / sum(v[2] / speed[k] for k, v in flow_jobs.items())
+        for k in flow_jobs:
+            out[f"{mode} {k} {pname}"] = speed[k]
+        out[f"4096^2 matmul {pname}"] = speed["4096^2 matmul"]
     return out
+
+
+def ceiling_fns(jobs: dict[str, CeilingJobs], mode: str) -> dict[str, Callable[[], None]]:
+    """``jobs`` as named functions for ``interleaved``."""
+    return {f"ceiling {mode} {k} {pname}": v[0] for pname, by_kernel in jobs.items() for k, v in by_kernel.items()}
+
+
+def print_ceilings(ceil: dict[str, float], what: str) -> None:
+    for name, value in ceil.items():
+        print(f"ceiling {name:<30} {value:8.1f} GFLOP/s   (timed with the {what})")
 
 
 def share(name: str, gflops: float, ceil: dict[str, float], precision: str, mode: str) -> str:
@@ -293,13 +315,11 @@ def main() -> None:
     if args.profile:
         profile_training_step(build(args.hidden), 32, args.steps, _torch.bf16_fast())
         return
-    ceil: dict[str, float] = {}
     infer_batch = min(32, max(1, MVTFlow.infer_chunk_steps // args.steps))  # the network's own sub-batches
-    if not args.no_ceilings:
-        ceil = ceilings(args.steps, 130, args.hidden, 32, infer_batch, args.repeats, _torch.bf16_fast())
-        for name, value in ceil.items():
-            print(f"ceiling {name:<30} {value:8.1f} GFLOP/s")
-    achieved: list[tuple[str, float, str, str]] = []  # (name, GFLOP/s, precision, mode)
+    # The ceilings' kernels run in the same interleaved rounds as the flow, so that both see the
+    # same moments of this VM, whose speed drifts by 10-30 % within minutes.
+    infer_ceil_jobs = {} if args.no_ceilings else ceiling_jobs(args.steps, 130, args.hidden, infer_batch, _torch.bf16_fast(), False)
+    achieved: list[str] = []
 
     flow = build(args.hidden)
     flows: dict[int | None, MVTFlow] = {}  # one copy per convolution path (keeps each FFT weight cache)
@@ -332,17 +352,22 @@ def main() -> None:
 
         fns = {k: infer(*v) for k, v in variants.items()}
         fns.update({k: infer(*v, compile_=True) for k, v in compiled.items()})
+        fns.update(ceiling_fns(infer_ceil_jobs, "inference"))
         res = interleaved(fns, args.repeats)
+        ceil = ceilings(infer_ceil_jobs, res, "inference")
+        print_ceilings(ceil, f"inference at batch {batch}")
+        res = {k: v for k, v in res.items() if not k.startswith("ceiling")}
         base = res["fp32 direct"]
         flops = count_flops(fns["fp32 direct"])
         for name, sec in res.items():
             print(f"inference batch {batch:>2}  {name:<12} {1000 * sec / batch:8.1f} ms/cycle   x{base / sec:4.2f} vs fp32 direct"
                   f"{_vs_chfirst(name, res)}")
             if name.endswith("direct"):
-                achieved.append((f"inference batch {batch:>2} {name}", flops / sec / 1e9, name.split()[0], "inference"))
+                achieved.append(share(f"inference batch {batch:>2} {name}", flops / sec / 1e9, ceil, name.split()[0], "inference"))
 
     if args.no_train:
-        print_shares(achieved, ceil, args, infer_batch)
+        for line in achieved:
+            print(line)
         return
     # -- training -------------------------------------------------------------------------------
     x = torch.randn(32, args.steps, 130)
@@ -368,34 +393,24 @@ def main() -> None:
 
     fns = {k: train(*v) for k, v in variants.items()}
     fns.update({k: train(*v, compile_=True) for k, v in compiled.items()})
+    train_ceil_jobs = {} if args.no_ceilings else ceiling_jobs(args.steps, 130, args.hidden, 32, _torch.bf16_fast(), True)
+    fns.update(ceiling_fns(train_ceil_jobs, "training"))
     res = interleaved(fns, max(1, args.repeats - 1))
+    ceil = ceilings(train_ceil_jobs, res, "training")
+    print_ceilings(ceil, "training steps")
+    res = {k: v for k, v in res.items() if not k.startswith("ceiling")}
     base = res["fp32 direct"]
     flops = count_flops(fns["fp32 direct"])
     for name, sec in res.items():
         if "direct" in name:
-            achieved.append((f"training step {name}", flops / sec / 1e9, name.split()[0], "training"))
+            achieved.append(share(f"training step {name}", flops / sec / 1e9, ceil, name.split()[0], "training"))
     batches = -(-PAPER_TRAIN_CYCLES // 32)
     for name, sec in res.items():
         epoch = sec * batches
         print(f"training step (32 cycles) {name:<12} {sec:6.2f} s   epoch of {PAPER_TRAIN_CYCLES} ~ {epoch / 60:5.1f} min"
               f"   {PAPER_EPOCHS} epochs ~ {epoch * PAPER_EPOCHS / 3600:5.2f} h   x{base / sec:4.2f} vs fp32 direct{_vs_chfirst(name, res)}")
-    print_shares(achieved, ceil, args, infer_batch)
-
-
-def print_shares(achieved: list[tuple[str, float, str, str]], ceil: dict[str, float], args: argparse.Namespace,
-                 infer_batch: int) -> None:
-    """Print each achieved speed with its share of the ceilings. The ceilings are measured again
-    after the flow's timings and the faster of the two measurements counts: this VM's speed
-    drifts by 10-30 % within minutes, and a ceiling caught in a slow moment would overstate
-    every share."""
-    if ceil:
-        after = ceilings(args.steps, 130, args.hidden, 32, infer_batch, args.repeats, _torch.bf16_fast())
-        for name, value in after.items():
-            print(f"ceiling {name:<30} {value:8.1f} GFLOP/s after the flow (before {ceil[name]:.1f}; the faster counts)")
-        ceil = {k: max(v, after[k]) for k, v in ceil.items()}
-    for name, gflops, precision, mode in achieved:
-        print(share(name, gflops, ceil, precision, mode))
-
+    for line in achieved:
+        print(line)
 
 if __name__ == "__main__":
     main()

@@ -82,3 +82,21 @@ def test_bench_mvt_flow_times_the_channel_first_baseline() -> None:
                           "--threads", "1", "--no-ceilings"], capture_output=True, text=True, env=env, timeout=300)
     assert res.returncode == 0, res.stderr
     assert "vs fp32 chfirst" in res.stdout and "training step (32 cycles) fp32 chfirst" in res.stdout
+
+
+def test_bench_mvt_flow_ceilings_from_interleaved_times() -> None:
+    """The kernels' ceiling is the FLOP-weighted harmonic combination of each kernel's own speed,
+    from the times of the same interleaved rounds as the flow (keys named by mode and precision)."""
+    bench = _bench_mvt_flow()
+    jobs = bench.ceiling_jobs(20, 130, 1, 1, False, False)  # type: ignore[attr-defined]
+    fns = bench.ceiling_fns(jobs, "inference")  # type: ignore[attr-defined]
+    assert set(fns) == {f"ceiling inference {k} fp32" for k in ("wide conv", "hidden 1x1", "output 1x1", "4096^2 matmul")}
+    speeds = {"wide conv": 100e9, "hidden 1x1": 50e9, "output 1x1": 25e9, "4096^2 matmul": 200e9}
+    times = {f"ceiling inference {k} fp32": jobs["fp32"][k][1] / v for k, v in speeds.items()}
+    ceil = bench.ceilings(jobs, times, "inference")  # type: ignore[attr-defined]
+    assert ceil["inference wide conv fp32"] == pytest.approx(100.0)
+    assert ceil["4096^2 matmul fp32"] == pytest.approx(200.0)
+    flop = {k: jobs["fp32"][k][2] for k in ("wide conv", "hidden 1x1", "output 1x1")}
+    expected = sum(flop.values()) / sum(flop[k] / speeds[k] for k in flop) / 1e9
+    assert ceil["inference kernels fp32"] == pytest.approx(expected)
+    assert 25.0 < ceil["inference kernels fp32"] < 100.0
