@@ -29,7 +29,9 @@ measured speed; and (b) the machine's practical peak, a 4096 x 4096 matmul; each
 (where fast) bf16. The flow's FLOPs are counted by
 ``torch.utils.flop_counter.FlopCounterMode`` (forward; a training step counts forward and
 backward), and its achieved GFLOP/s is printed as a share of (a) and (b). CPU: ``lscpu``'s model
-name is printed with the numbers.
+name is printed with the numbers. Like the detectors' ``fit`` and ``score``, the script first
+lets malloc keep freed memory (``models._torch.retain_freed_memory``; what that buys:
+``benchmarks/bench_malloc.py``).
 """
 
 from __future__ import annotations
@@ -308,7 +310,8 @@ def main() -> None:
     ap.add_argument("--compile", action="store_true", help="also time inference and training through torch.compile (inductor; needs a C++ compiler, compiling takes minutes)")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
-    print(f"CPU: {cpu_name()}")
+    retained = _torch.retain_freed_memory()  # as the detectors' fit and score do
+    print(f"CPU: {cpu_name()}; malloc keeps freed memory: {retained}")
     if args.sub_batches:
         time_sub_batches(build(args.hidden), args.steps, max(3, args.repeats), _torch.bf16_fast())
         return

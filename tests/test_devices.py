@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import platform
 from pathlib import Path
 from typing import Any
 
@@ -172,3 +173,60 @@ def test_compile_mode_is_a_runtime_parameter(make_dataset: Any, tmp_path: Path, 
     assert compile_params(get_detector_class("pca"), "default") == {} and compile_params(get_detector_class("cae"), None) == {}
     res = CliRunner().invoke(cli, ["benchmark", "--compile", "turbo"])
     assert res.exit_code == 2 and "turbo" in res.output
+
+
+def _retain_in_child(env_value: str | None) -> tuple[bool, int]:
+    """(retain_freed_memory()'s answer, page faults of 20 rounds of allocating three 40 MB torch
+    arrays and freeing them, after 3 rounds of warm-up) in a fresh process, with
+    VORAUSAD_RETAIN_MEMORY set to ``env_value``."""
+    import json
+    import os
+    import subprocess
+    import sys
+
+    code = (
+        "import json, resource, torch\n"
+        "from vorausad.models import _torch\n"
+        "on = _torch.retain_freed_memory()\n"
+        "def step():\n"
+        "    return [float(torch.full((5 << 20,), 1.0, dtype=torch.float64)[-1]) for _ in range(3)]\n"
+        "for _ in range(3):\n"
+        "    step()\n"
+        "f0 = resource.getrusage(resource.RUSAGE_SELF).ru_minflt\n"
+        "for _ in range(20):\n"
+        "    step()\n"
+        "print(json.dumps([on, resource.getrusage(resource.RUSAGE_SELF).ru_minflt - f0]))\n"
+    )
+    env = {k: v for k, v in os.environ.items() if k != "VORAUSAD_RETAIN_MEMORY"}
+    env["PYTHONPATH"] = str(Path(__file__).resolve().parents[1] / "src")
+    if env_value is not None:
+        env["VORAUSAD_RETAIN_MEMORY"] = env_value
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True, timeout=120)
+    on, faults = json.loads(out.stdout)
+    return bool(on), int(faults)
+
+
+@pytest.mark.skipif(platform.system() != "Linux" or platform.libc_ver()[0] != "glibc", reason="glibc's mallopt")
+def test_retained_memory_saves_the_page_faults_of_large_arrays() -> None:
+    """With glibc's defaults every 40 MB array is mapped fresh and faulted in page by page (10,240
+    faults of 4 KiB each time, fewer where the kernel gives huge pages unasked); with the switches
+    set the freed blocks are reused without faults. ``=0`` opts out."""
+    on, faults = _retain_in_child(None)
+    off, faults_off = _retain_in_child("0")
+    assert on and not off
+    assert faults < 100
+    assert faults_off > 60 * 10  # at least 10 faults per array, even in 2 MB huge pages
+
+
+@pytest.mark.parametrize("name", TORCH_DETECTORS)
+def test_fit_and_score_keep_freed_memory(name: str, make_dataset: Any, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Every torch detector's training and scoring set malloc's switches first (models._engine)."""
+    from vorausad.models import _torch
+
+    calls: list[str] = []
+    monkeypatch.setattr(_torch, "retain_freed_memory", lambda: calls.append("retain") or True)
+    ds = make_dataset(n_train=8, n_test_normal=2, n_anomalous=2, n_steps=16, n_signals=4)
+    det = get_detector_class(name)(**TINY[name], precision="fp32").fit(ds.train)
+    assert calls == ["retain"]
+    det.score(ds.test)
+    assert calls == ["retain", "retain"]

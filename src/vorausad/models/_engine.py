@@ -185,6 +185,7 @@ class TorchDetector(Detector, Generic[N]):
         """
         self._remember_data(train)
         self._check_data(train)
+        _torch.retain_freed_memory()
         if self.any_length:
             _check_prefix_mask(train, self.name)
         device = self._device()
@@ -339,6 +340,7 @@ class TorchDetector(Detector, Generic[N]):
         T' is the data's length for ``any_length`` networks and the training length otherwise.
         """
         self.check_compatible(episodes)
+        _torch.retain_freed_memory()
         prepared = self._prepare(episodes)
         device = self._device()
         amp = self._amp(device)

@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import functools
 import os
+import platform
 import random
 from collections.abc import Callable, Iterator
 
@@ -57,6 +59,43 @@ def masked_step_scores(
             x = x_all[idx] * m.unsqueeze(-1)
             out[idx.numpy()] = step_score(x, m).numpy()
     return out
+
+
+_M_TRIM_THRESHOLD = -1  # glibc mallopt parameters (malloc.h)
+_M_MMAP_MAX = -4
+
+
+@functools.cache
+def retain_freed_memory() -> bool:
+    """Let glibc's malloc serve large blocks from its heap and keep freed memory for reuse.
+
+    By default glibc maps every block above 32 MB (and, until its threshold adapts, above
+    128 KiB) fresh from the kernel and returns it on ``free``. A training step allocates and frees
+    hundreds of such arrays (MVT-Flow's fp32 activations at batch 32 are 37 MB each), so every
+    step pays hundreds of thousands of page faults again: on the 2-core Zen 4 EPYC VM,
+    ``benchmarks/bench_malloc.py`` counts 360,000 faults per fp32 training step of the paper
+    network (700,000 with the FFT path) and none once freed memory is kept. This is the remedy
+    PyTorch's CPU tuning guides reach with jemalloc or tcmalloc, done with glibc's own switches:
+    ``mallopt(M_MMAP_MAX, 0)`` (no per-block mappings) and ``mallopt(M_TRIM_THRESHOLD, -1)``
+    (never give the heap's top back). The process keeps its peak memory until it exits, and the
+    peak grows by the heap's fragmentation: MVT-Flow's paper network, 8 training steps of 29-32
+    cycles, peak RSS 2.4 GB against 2.0 GB in fp32, 1.6 against 1.6 in bf16 (same VM).
+
+    Process-wide and once per process; called by the torch detectors' ``fit`` and ``score``.
+    ``VORAUSAD_RETAIN_MEMORY=0`` leaves malloc alone. Returns True where the switches were set
+    (Linux with glibc), False elsewhere.
+    """
+    if os.environ.get("VORAUSAD_RETAIN_MEMORY", "1").strip() in ("0", "false", "no", ""):
+        return False
+    if platform.system() != "Linux" or platform.libc_ver()[0] != "glibc":
+        return False
+    try:
+        libc = ctypes.CDLL(None)
+        mallopt = libc.mallopt
+    except (OSError, AttributeError):
+        return False
+    mallopt.argtypes, mallopt.restype = [ctypes.c_int, ctypes.c_int], ctypes.c_int
+    return bool(mallopt(_M_MMAP_MAX, 0)) and bool(mallopt(_M_TRIM_THRESHOLD, -1))
 
 
 @functools.cache

@@ -79,7 +79,14 @@ class _AffineHalfStep(torch.autograd.Function):
 
 def affine_half_step(x: torch.Tensor, h: torch.Tensor, clamp: float) -> tuple[torch.Tensor, torch.Tensor]:
     """x: (..., C), h: (..., 2C) the subnet's output ``[s_raw, t]`` (any float dtype) ->
-    ``y = x * exp(s) + t`` and ``s = soft_clamp(s_raw, clamp)``, both (..., C) in x's dtype."""
+    ``y = x * exp(s) + t`` and ``s = soft_clamp(s_raw, clamp)``, both (..., C) in x's dtype.
+
+    Under ``torch.compile`` the plain chain of operations (the compiler fuses it by itself; and
+    dynamo cannot trace the Function with dynamic shapes after a graph break)."""
+    if torch.compiler.is_compiling():
+        c = x.shape[-1]
+        s = soft_clamp(h[..., :c].to(x.dtype), clamp)
+        return x * torch.exp(s) + h[..., c:].to(x.dtype), s
     return _AffineHalfStep.apply(x, h, clamp)
 
 
