@@ -6,8 +6,8 @@ The switch is process-wide, so the two variants run in child processes, alternat
 signals, 1,100 steps) and times, after one warm-up call each, a training step of 32 cycles
 (forward, backward) in fp32 with the direct and with the FFT convolution, in bf16 where the CPU
 has bf16 units (``_torch.bf16_fast``), and gradient-free scoring of 32 cycles in fp32. Printed:
-the median seconds over all rounds, the minor page faults per call, and the ratio default /
-retained (above 1 = keeping freed memory is faster).
+the median seconds over all rounds, the minor page faults per call, the ratio default /
+retained (above 1 = keeping freed memory is faster), and each variant's peak resident memory.
 
     .venv/bin/python benchmarks/bench_malloc.py                 # 2 threads, 3 rounds
     .venv/bin/python benchmarks/bench_malloc.py --rounds 5 --threads 1
@@ -67,6 +67,7 @@ def child(steps: int, threads: int, calls: int) -> None:
             times.append(time.perf_counter() - t0)
             faults.append(resource.getrusage(resource.RUSAGE_SELF).ru_minflt - f0)
         out[name] = [times, faults]
+    out["peak RSS MB"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024  # Linux: KiB
     print(json.dumps(out))
 
 
@@ -86,6 +87,7 @@ def main() -> None:
 
     print(f"CPU: {cpu_name()}, {args.threads} thread(s), MVT-Flow paper network, 32 cycles x {args.steps} steps")
     results: dict[str, dict[str, list[list[float]]]] = {v: {} for v in VARIANTS}
+    peaks: dict[str, list[float]] = {}
     for _ in range(args.rounds):
         for variant, flag in VARIANTS.items():
             env = {**os.environ, "VORAUSAD_RETAIN_MEMORY": flag, "PYTHONPATH": str(ROOT / "src")}
@@ -97,6 +99,7 @@ def main() -> None:
             data = json.loads(res.stdout.strip().splitlines()[-1])
             if bool(data.pop("retained")) != (flag == "1"):
                 sys.exit("error: malloc's switches could not be set here (not Linux with glibc?)")
+            peaks.setdefault(variant, []).append(float(data.pop("peak RSS MB")))
             for name, (times, faults) in data.items():
                 slot = results[variant].setdefault(name, [[], []])
                 slot[0] += times
@@ -107,6 +110,8 @@ def main() -> None:
         f0, f1 = statistics.median(base[name][1]), statistics.median(kept[name][1])
         print(f"{name:<22} default {t0:6.2f} s ({f0:>9,.0f} faults)   retained {t1:6.2f} s ({f1:>9,.0f} faults)"
               f"   x{t0 / t1:4.2f}")
+    print(f"peak RSS of a child (all workloads): default {max(peaks['default malloc']):,.0f} MB, "
+          f"retained {max(peaks['retained']):,.0f} MB")
 
 
 if __name__ == "__main__":

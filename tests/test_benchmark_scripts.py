@@ -100,3 +100,16 @@ def test_bench_mvt_flow_ceilings_from_interleaved_times() -> None:
     expected = sum(flop.values()) / sum(flop[k] / speeds[k] for k in flop) / 1e9
     assert ceil["inference kernels fp32"] == pytest.approx(expected)
     assert 25.0 < ceil["inference kernels fp32"] < 100.0
+
+
+@pytest.mark.skipif(sys.platform != "linux", reason="glibc's mallopt")
+def test_bench_malloc_compares_both_variants() -> None:
+    """A tiny run: every workload with both variants, its page faults, the ratio and the peak memory."""
+    env = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
+    res = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "bench_malloc.py"), "--steps", "20", "--rounds", "1",
+                          "--calls", "1", "--threads", "1"], capture_output=True, text=True, env=env, timeout=300)
+    assert res.returncode == 0, res.stderr
+    rows = [line for line in res.stdout.splitlines() if " faults)" in line]
+    assert {r.split()[0] + " " + r.split()[1] for r in rows} >= {"training fp32", "scoring fp32"}
+    assert all(r.count(" faults)") == 2 and " retained " in r and r.split()[-1].startswith("x") for r in rows)
+    assert "peak RSS of a child" in res.stdout
