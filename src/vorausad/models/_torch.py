@@ -73,13 +73,13 @@ def retain_freed_memory() -> bool:
     128 KiB) fresh from the kernel and returns it on ``free``. A training step allocates and frees
     hundreds of such arrays (MVT-Flow's fp32 activations at batch 32 are 37 MB each), so every
     step pays hundreds of thousands of page faults again: on the 2-core Zen 4 EPYC VM,
-    ``benchmarks/bench_malloc.py`` counts 360,000 faults per fp32 training step of the paper
-    network (700,000 with the FFT path) and none once freed memory is kept. This is the remedy
+    ``benchmarks/bench_malloc.py`` counts 384,000-395,000 faults per fp32 training step of the
+    paper network (635,000-708,000 with the FFT path) and 9,000-26,000 once freed memory is kept. This is the remedy
     PyTorch's CPU tuning guides reach with jemalloc or tcmalloc, done with glibc's own switches:
     ``mallopt(M_MMAP_MAX, 0)`` (no per-block mappings) and ``mallopt(M_TRIM_THRESHOLD, -1)``
     (never give the heap's top back). The process keeps its peak memory until it exits, and the
-    peak grows by the heap's fragmentation: MVT-Flow's paper network, 8 training steps of 29-32
-    cycles, peak RSS 2.4 GB against 2.0 GB in fp32, 1.6 against 1.6 in bf16 (same VM).
+    peak grows by the heap's fragmentation (``bench_malloc.py``, same VM: fp32 training steps
+    ×1.6-1.8 faster, bf16 and scoring unchanged, peak memory 2.5 against 2.0 GB).
 
     Process-wide and once per process; called by the torch detectors' ``fit`` and ``score``.
     ``VORAUSAD_RETAIN_MEMORY=0`` leaves malloc alone. Returns True where the switches were set
