@@ -76,9 +76,11 @@ class MVTFlowDetector(TorchDetector[MVTFlow]):
             (``network.direct_conv1d``). The same function up to float rounding (~1e-6 relative;
             equal AUROC in ``benchmarks/mvt_flow_conv_paths.py``). Used in fp32 only, i.e. where
             the CPU has no bf16 units: there FFT trained 1.4-1.5x faster than the channel-first
-            direct convolution (2-core Intel Xeon and AVX2 AMD EPYC, ``benchmarks/bench_mvt_flow.py``);
-            on the Zen 4 EPYC (which runs bf16 by default) the time-major direct path is the
-            faster one in fp32. Ignored under autocast.
+            direct convolution (2-core Intel Xeon and AVX2 AMD EPYC, ``benchmarks/bench_mvt_flow.py``).
+            Against the time-major direct path, with malloc keeping freed memory, on the Zen 4
+            EPYC in fp32: training x1.18, scoring x0.96 / x1.16 at batch 1 / 32; with the Zen 4
+            restricted to AVX2 kernels (an emulation, not an AVX2-only CPU) x1.04 / x0.99 / x1.07.
+            Ignored under autocast.
         score_reduce: "window_max" (default) = the largest mean NLL per step over
             ``score_window_s`` seconds; "mean" = the cycle's NLL per real step; "sum" = summed over
             the real steps (the score before; see the module docstring). Training is the same.
