@@ -482,3 +482,25 @@ def test_affine_half_step_reads_a_bf16_subnet_output_in_the_input_dtype() -> Non
     assert torch.allclose(y, y_ref, atol=1e-6) and torch.allclose(s, s_ref, atol=1e-6)
     assert torch.allclose(gx, gx_ref, atol=1e-6)
     assert torch.allclose(gh.float(), gh_ref, rtol=2**-7, atol=1e-6)  # bf16 rounding of the same gradient
+
+
+def test_cached_low_precision_weights_follow_the_weights() -> None:
+    """Gradient-free scoring under bf16 autocast uses cached bf16 weights: the same numbers as
+    autocast's own casts (the grad-enabled path), also after the weights change in place."""
+    flow = _random_flow(6, n_blocks=2, kernels=(5, 1, 1), dilations=(2, 1, 1)).float()
+    x = torch.randn(2, 30, 6)
+
+    def both() -> tuple[torch.Tensor, torch.Tensor]:
+        with torch.autocast("cpu", dtype=torch.bfloat16):
+            with torch.no_grad():
+                cached = flow.nll_steps(x)
+            fresh = flow.nll_steps(x).detach()
+        return cached, fresh
+
+    cached, fresh = both()
+    assert torch.equal(cached, fresh)
+    with torch.no_grad():
+        for p in flow.parameters():
+            p.mul_(1.5)
+    cached2, fresh2 = both()
+    assert torch.equal(cached2, fresh2) and not torch.equal(cached2, cached)

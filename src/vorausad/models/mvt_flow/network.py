@@ -210,16 +210,31 @@ class _Conv(nn.Conv1d):
     forward: x (N, T, C) -> (N, T, O), 'same' length with replicate padding (``direct_conv1d``).
     ``fft_block`` (set by ``MVTFlow.set_fft``) switches kernels wider than 1 to ``fft_conv1d``
     (fp32 only: not under autocast on the input's device, not for bf16 / fp16 input). In
-    inference (no grad) the weight spectrum is cached until the weight changes.
+    inference (no grad) the weight spectrum is cached until the weight changes, and so, under
+    autocast, is the weight's low-precision copy (autocast would cast it again at every call:
+    2.6 M parameters per scored batch for the paper network).
     """
 
     def __init__(self, c_in: int, c_out: int, kernel: int, dilation: int) -> None:
         super().__init__(c_in, c_out, kernel, dilation=dilation)
         self.fft_block: int | None = None
         self._cache: tuple[tuple[object, ...], torch.Tensor] | None = None
+        self._low_cache: tuple[tuple[object, ...], torch.Tensor, torch.Tensor | None] | None = None
+
+    def _low_precision(self, dtype: torch.dtype) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """(weight, bias) in ``dtype``, cached until either changes (in place or replaced)."""
+        b = self.bias
+        key = (self.weight.data_ptr(), self.weight._version, None if b is None else (b.data_ptr(), b._version), dtype)
+        if self._low_cache is None or self._low_cache[0] != key:
+            self._low_cache = (key, self.weight.detach().to(dtype), None if b is None else b.detach().to(dtype))
+        return self._low_cache[1], self._low_cache[2]
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         d = int(self.dilation[0])
+        device = x.device.type
+        if (torch.is_autocast_enabled(device) and self.weight.dtype == torch.float32 and not torch.is_grad_enabled()
+                and not torch.compiler.is_compiling()):  # autocast casts fp32 weights only
+            return direct_conv1d(x, *self._low_precision(torch.get_autocast_dtype(device)), d)
         if (self.fft_block is None or self.kernel_size[0] == 1 or x.dtype in (torch.bfloat16, torch.float16)
                 or torch.is_autocast_enabled(x.device.type)):
             return direct_conv1d(x, self.weight, self.bias, d)
