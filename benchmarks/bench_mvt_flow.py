@@ -20,7 +20,8 @@ compiles).
 
 Hardware ceilings, timed in the same interleaved rounds as the flow (so that both see the same
 moments of a VM whose speed drifts; on unless ``--no-ceilings``): (a) the flow's own
-kernels, forward (for inference, at the network's sub-batch of 8 cycles) and forward + backward
+kernels, forward (for inference, at the shapes the network runs: one cycle at batch 1, its
+sub-batch of 8 cycles at batch 32) and forward + backward
 (for training, at batch 32): its wide
 convolution (S/2 -> 2S channels, kernel 13, dilation 2, channels-last as the network runs it)
 and its 1x1 convolutions as matmuls (2S -> 2S, 2S -> S), combined by the flow's FLOP mix into
@@ -321,7 +322,6 @@ def main() -> None:
     infer_batch = min(32, max(1, MVTFlow.infer_chunk_steps // args.steps))  # the network's own sub-batches
     # The ceilings' kernels run in the same interleaved rounds as the flow, so that both see the
     # same moments of this VM, whose speed drifts by 10-30 % within minutes.
-    infer_ceil_jobs = {} if args.no_ceilings else ceiling_jobs(args.steps, 130, args.hidden, infer_batch, _torch.bf16_fast(), False)
     achieved: list[str] = []
 
     flow = build(args.hidden)
@@ -355,10 +355,13 @@ def main() -> None:
 
         fns = {k: infer(*v) for k, v in variants.items()}
         fns.update({k: infer(*v, compile_=True) for k, v in compiled.items()})
+        # the kernels at the shapes the network runs for this batch: all of it, or its sub-batches
+        kernel_batch = min(batch, infer_batch)
+        infer_ceil_jobs = {} if args.no_ceilings else ceiling_jobs(args.steps, 130, args.hidden, kernel_batch, _torch.bf16_fast(), False)
         fns.update(ceiling_fns(infer_ceil_jobs, "inference"))
         res = interleaved(fns, args.repeats)
         ceil = ceilings(infer_ceil_jobs, res, "inference")
-        print_ceilings(ceil, f"inference at batch {batch}")
+        print_ceilings(ceil, f"inference at batch {batch}, kernels at {kernel_batch} cycle(s)")
         res = {k: v for k, v in res.items() if not k.startswith("ceiling")}
         base = res["fp32 direct"]
         flops = count_flops(fns["fp32 direct"])
