@@ -236,7 +236,7 @@ class _Conv(nn.Conv1d):
                 and not torch.compiler.is_compiling()):  # autocast casts fp32 weights only
             return direct_conv1d(x, *self._low_precision(torch.get_autocast_dtype(device)), d)
         if (self.fft_block is None or self.kernel_size[0] == 1 or x.dtype in (torch.bfloat16, torch.float16)
-                or torch.is_autocast_enabled(x.device.type)):
+                or torch.is_autocast_enabled(device)):
             return direct_conv1d(x, self.weight, self.bias, d)
         if torch.is_grad_enabled():
             self._cache = None
