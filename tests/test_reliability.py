@@ -598,9 +598,12 @@ def test_concurrent_saves_to_one_folder_both_succeed(make_dataset, tmp_path):
 
     ds = make_dataset(n_train=6, n_test_normal=2, n_anomalous=2, n_steps=16, n_signals=3)
     det = PCADetector(n_components=2).fit(ds.train)
+    # Many rounds: the checks before the lock once looked at the path twice and lost a race with
+    # another save's swap about one round in nine.
     with ThreadPoolExecutor(4) as pool:
-        paths = list(pool.map(lambda _: det.save(tmp_path / "m"), range(8)))
-    assert paths == [tmp_path / "m"] * 8
+        for _ in range(30):
+            paths = list(pool.map(lambda _: det.save(tmp_path / "m"), range(8)))
+            assert paths == [tmp_path / "m"] * 8
     np.testing.assert_array_equal(Detector.load(tmp_path / "m").score(ds.test), det.score(ds.test))
     assert sorted(p.name for p in tmp_path.iterdir()) == ["m"]
 

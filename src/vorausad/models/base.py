@@ -58,6 +58,7 @@ import inspect
 import json
 import os
 import shutil
+import stat
 from abc import ABC, abstractmethod
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, ClassVar, TypeVar
@@ -357,12 +358,26 @@ def check_save_target(path: str | os.PathLike[str], *, probe: bool = True) -> Pa
     ``vorausad train`` fails before the training, not after it.
     """
     target = Path(path)
-    if target.exists() and not target.is_dir():
-        raise ModelFileError(f"{target} exists and is not a folder")
+    # The checks look at one opened folder (its fd), not at the path again and again: a
+    # concurrent save may swap the folder at ``path`` between two separate looks.
     try:
-        foreign = target.is_dir() and not (target / _CONFIG_FILE).is_file() and any(target.iterdir())
-    except FileNotFoundError:  # replaced by a concurrent save just now
-        foreign = False
+        fd = os.open(target, os.O_RDONLY | os.O_DIRECTORY)
+    except FileNotFoundError:
+        fd = None
+    except PermissionError:  # cannot look inside, so cannot know it may be replaced
+        raise ModelFileError(f"cannot read folder {target}: permission denied") from None
+    except NotADirectoryError:
+        raise ModelFileError(f"{target} exists and is not a folder") from None
+    foreign = False
+    if fd is not None:
+        try:
+            try:
+                has_config = stat.S_ISREG(os.stat(_CONFIG_FILE, dir_fd=fd).st_mode)
+            except FileNotFoundError:
+                has_config = False
+            foreign = not has_config and bool(os.listdir(fd))
+        finally:
+            os.close(fd)
     if foreign:
         raise ModelFileError(f"{target} is a folder that holds no vorausad model; refusing to replace it (choose a new or empty folder)")
     if not probe:
