@@ -368,7 +368,7 @@ def main() -> None:
         for name, sec in res.items():
             print(f"inference batch {batch:>2}  {name:<12} {1000 * sec / batch:8.1f} ms/cycle   x{base / sec:4.2f} vs fp32 direct"
                   f"{_vs_chfirst(name, res)}")
-            if name.endswith("direct"):
+            if "direct" in name:
                 achieved.append(share(f"inference batch {batch:>2} {name}", flops / sec / 1e9, ceil, name.split()[0], "inference"))
 
     if args.no_train:

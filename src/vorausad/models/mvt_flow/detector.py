@@ -123,7 +123,9 @@ class MVTFlowDetector(TorchDetector[MVTFlow]):
         # epoch 25, x0.01 after). The best of three settings with at least 5x less training on
         # the development set (simulator seed 1, full scale): 94.2 % against the paper preset's
         # 96.6 % there, 6.3x faster (the steps at 4 and 24 gave 93.6 %, 100 Hz for 14 epochs
-        # 90.3 %); it misses the 1-point goal: docs/experiments/mvt-flow-fast-preset.md.
+        # 90.3 %), 2.4 points short of the 1-point goal on simulator version 4; on version 5's
+        # development set 72.8 % against the paper preset's 71.9 %, 7.2x faster:
+        # docs/experiments/mvt-flow-fast-preset.md.
         "fast": Preset({"epochs": 28, "decay_epochs": (11, 25)}, frequency_divider=2,
                        note="the paper's network at 50 Hz for 28 epochs: about 5x less training time"),
     }
