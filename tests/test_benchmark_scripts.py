@@ -113,3 +113,18 @@ def test_bench_malloc_compares_both_variants() -> None:
     assert {r.split()[0] + " " + r.split()[1] for r in rows} >= {"training fp32", "scoring fp32"}
     assert all(r.count(" faults)") == 2 and " retained " in r and r.split()[-1].startswith("x") for r in rows)
     assert "peak RSS of a child" in res.stdout
+
+
+def test_bench_compile_scoring_compares_compiled_scores_with_eager_ones() -> None:
+    """A tiny run (traced by the eager backend): both modes timed, the compiled scores equal to the eager ones."""
+    env = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
+    res = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "bench_compile_scoring.py"), "--steps", "30", "--cycles", "5",
+                          "--repeats", "1", "--threads", "1", "--precision", "fp32", "--backend", "eager"],
+                         capture_output=True, text=True, env=env, timeout=300)
+    assert res.returncode == 0, res.stderr
+    diffs = [float(line.rsplit(" ", 1)[1]) for line in res.stdout.splitlines() if "max relative difference" in line]
+    assert len(diffs) == 2 and diffs[0] == 0.0 and diffs[1] < 1e-5
+    assert sum(" ms/cycle (median of 1)" in line for line in res.stdout.splitlines()) == 2
+    res = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "bench_compile_scoring.py"), "--cycles", "0"],
+                         capture_output=True, text=True, env=env, timeout=120)
+    assert res.returncode == 2 and res.stderr.strip().splitlines()[-1].startswith("bench_compile_scoring.py: error:")
