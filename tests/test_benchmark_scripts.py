@@ -128,3 +128,16 @@ def test_bench_compile_scoring_compares_compiled_scores_with_eager_ones() -> Non
     res = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "bench_compile_scoring.py"), "--cycles", "0"],
                          capture_output=True, text=True, env=env, timeout=120)
     assert res.returncode == 2 and res.stderr.strip().splitlines()[-1].startswith("bench_compile_scoring.py: error:")
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [(("nofile.parquet", "--features", "mean:nosuch"), "not a published feature: mean:nosuch"), (("nofile.parquet",), "nofile.parquet")],
+)
+def test_pca_feature_drift_refuses_bad_input_with_one_error_line(args: tuple[str, ...], message: str, tmp_path: Path) -> None:
+    env = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
+    res = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "pca_feature_drift.py"), *(str(tmp_path / a) if a.endswith(".parquet") else a for a in args)],
+                         capture_output=True, text=True, env=env, timeout=120)
+    assert res.returncode == 2
+    last = res.stderr.strip().splitlines()[-1]
+    assert "error:" in last and message in last and "Traceback" not in res.stderr
