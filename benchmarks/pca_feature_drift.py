@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from vorausad.benchmark.audit import cycle_statistics, published_feature_names, published_features, published_split
+from vorausad.benchmark.audit import _standardised_residuals, cycle_statistics, published_feature_names, published_features, published_split
 from vorausad.errors import VorausadError
 
 DEFAULT_FEATURES = "mean:motor_iq_4,mean:motor_iq_5,mean:motor_iq_6,std:motor_iq_3,mean:torque_sensor_a_6"
@@ -47,18 +47,13 @@ def main() -> int:
         x = published_features(stats)
         fit, calib = published_split(stats)
         normals = np.flatnonzero(~stats.train & ~stats.anomaly)
-        mu, sd = x[fit].mean(0), x[fit].std(0)
-        keep = sd > 1e-12 * np.maximum(1.0, np.abs(mu))
-        pca = PCA(n_components=0.95, svd_solver="full").fit((x[fit][:, keep] - mu[keep]) / sd[keep])
-
-        def z_and_residual(idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-            z = (x[idx][:, keep] - mu[keep]) / sd[keep]
-            return z, z - pca.inverse_transform(pca.transform(z))
-
-        z_test, r_test = z_and_residual(normals)
-        _, r_cal = z_and_residual(calib)
+        sd = x[fit].std(0)
+        z_test, r_test, keep = _standardised_residuals(x[fit], x[normals], 0.95)
+        _, r_cal, _ = _standardised_residuals(x[fit], x[calib], 0.95)
+        z_fit = (x[fit][:, keep] - x[fit][:, keep].mean(0)) / sd[keep]
+        n_components = PCA(n_components=0.95, svd_solver="full").fit(z_fit).n_components_
         threshold = np.quantile((r_cal**2).sum(1), 0.95)
-        print(f"{path.name}: {pca.n_components_} components, false alarms {np.mean((r_test**2).sum(1) > threshold):.3f} "
+        print(f"{path.name}: {n_components} components, false alarms {np.mean((r_test**2).sum(1) > threshold):.3f} "
               f"({len(normals)} test normals)")
         kept = [n for n, k in zip(names, keep) if k]
         for f in wanted:
