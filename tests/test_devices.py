@@ -173,6 +173,27 @@ def test_compile_mode_is_a_runtime_parameter(make_dataset: Any, tmp_path: Path, 
     assert compile_params(get_detector_class("pca"), "default") == {} and compile_params(get_detector_class("cae"), None) == {}
     res = CliRunner().invoke(cli, ["benchmark", "--compile", "turbo"])
     assert res.exit_code == 2 and "turbo" in res.output
+    res = CliRunner().invoke(cli, ["score", "--model", str(tmp_path / "m"), "--data", "x.parquet", "--out", "s.csv", "--compile", "turbo"])
+    assert res.exit_code == 2 and "turbo" in res.output
+
+
+def test_score_compile_sets_the_loaded_models_runtime_parameter(make_dataset: Any, monkeypatch: pytest.MonkeyPatch) -> None:
+    """``vorausad score --compile MODE`` sets ``compile_mode`` on a loaded torch model (it is not
+    saved with it), and leaves detectors without one alone; the compiled scores are the plain ones."""
+    from vorausad.benchmark.single import set_compile
+    from vorausad.models import _engine
+
+    torch.set_num_threads(1)
+    monkeypatch.setattr(_engine, "COMPILE_BACKEND", "eager")
+    torch._dynamo.reset()
+    ds = make_dataset(n_train=8, n_test_normal=4, n_anomalous=3, n_steps=32, n_signals=4)
+    det = get_detector_class("cae")(**TINY["cae"], device="cpu", precision="fp32").fit(ds.train)
+    plain = det.score(ds.test)
+    assert set_compile(det, None).compile_mode == "off"
+    assert set_compile(det, "default").compile_mode == "default"
+    np.testing.assert_allclose(det.score(ds.test), plain, rtol=1e-5, atol=1e-6)
+    pca = get_detector_class("pca")(n_components=2).fit(ds.train)
+    assert set_compile(pca, "default") is pca and not hasattr(pca, "compile_mode")
 
 
 def _retain_in_child(env_value: str | None) -> tuple[bool, int]:

@@ -106,6 +106,14 @@ def set_device(detector: Detector, device: str | None) -> Detector:
     return detector
 
 
+def set_compile(detector: Detector, mode: str | None) -> Detector:
+    """``detector`` set to compile its scores in ``mode`` (a loaded model: ``compile_mode`` is a
+    runtime parameter, not saved); detectors without it and ``mode`` None are left as they are."""
+    for key, value in compile_params(type(detector), mode).items():
+        setattr(detector, key, value)
+    return detector
+
+
 def save_model(detector: Detector, folder: str | os.PathLike[str], scaler: Scaler, info: dict[str, Any] | None = None) -> Path:
     """Save ``detector`` and the training scaler (and what it was trained on) into ``folder``."""
     payload = {"scaler": scaler.to_json(), "trained_on": info or {}}

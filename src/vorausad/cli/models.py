@@ -423,18 +423,20 @@ def _load_for_model(model: str, data: str, fmt: str, signals: str | None) -> tup
 @FORMAT_OPTION
 @THREADS_OPTION
 @DEVICE_OPTION
+@COMPILE_OPTION
 @user_errors
-def score(model: str, data: str, out: str, fmt: str, threads: int | None, device: str | None) -> None:
+def score(model: str, data: str, out: str, fmt: str, threads: int | None, device: str | None, compile_mode: str | None) -> None:
     """Score every cycle of a file with a saved model; write sample, split, labels and score as CSV."""
     import numpy as np
 
     from vorausad._io import check_writable
-    from vorausad.benchmark.single import score_rows, set_device, write_scores
+    from vorausad.benchmark.single import score_rows, set_compile, set_device, write_scores
 
     check_writable(out)  # before loading and scoring
     _set_threads(threads)
     det, ds = _load_for_model(model, data, fmt, None)
     set_device(det, device)
+    set_compile(det, compile_mode)
     with console.status(f"scoring {len(ds.train) + len(ds.test)} cycles", spinner="dots"):
         rows = score_rows(det, ds)
     bad = [r for r in rows if not np.isfinite(r["score"])]
