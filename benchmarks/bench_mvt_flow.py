@@ -39,15 +39,14 @@ from __future__ import annotations
 
 import argparse
 import copy
-import platform
 import statistics
-import subprocess
 import time
 from collections.abc import Callable
 
 import torch
 from torch.utils.flop_counter import FlopCounterMode
 
+from vorausad.benchmark.runner import cpu_model as cpu_name
 from vorausad.models import _torch
 from vorausad.models.mvt_flow.detector import FFT_BLOCK
 from vorausad.models.mvt_flow.network import MVTFlow, Subnet, count_parameters, soft_clamp
@@ -76,18 +75,6 @@ def interleaved(fns: dict[str, Callable[[], None]], repeats: int) -> dict[str, f
             fn()
             times[name].append(time.perf_counter() - start)
     return {k: statistics.median(v) for k, v in times.items()}
-
-
-def cpu_name() -> str:
-    """The CPU's model name (``lscpu``), or what ``platform`` knows."""
-    try:
-        out = subprocess.run(["lscpu"], capture_output=True, text=True, timeout=10).stdout
-    except (OSError, subprocess.SubprocessError):
-        out = ""
-    for line in out.splitlines():
-        if line.lower().startswith("model name"):
-            return line.split(":", 1)[1].strip()
-    return platform.processor() or platform.machine()
 
 
 def count_flops(fn: Callable[[], None]) -> int:

@@ -26,24 +26,15 @@ every cycle strided through the whole array), as the baseline of its time-major 
 from __future__ import annotations
 
 import argparse
-import platform
-import subprocess
 import time
 
 import numpy as np
 import torch
 from threadpoolctl import threadpool_limits
 
+from vorausad.benchmark.runner import cpu_model as cpu_name
 from vorausad.deploy.streaming import MVTFlowStream, NearestNeighborStream
 from vorausad.models.mvt_flow.network import MVTFlow
-
-
-def cpu_name() -> str:
-    try:
-        out = subprocess.run(["lscpu"], capture_output=True, text=True, check=True).stdout
-        return next(line.split(":", 1)[1].strip() for line in out.splitlines() if line.startswith("Model name"))
-    except (OSError, subprocess.CalledProcessError, StopIteration):
-        return platform.processor() or "unknown CPU"
 
 
 class CycleMajorNearestNeighborStream(NearestNeighborStream):

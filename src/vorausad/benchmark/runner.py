@@ -134,6 +134,19 @@ def in_memory_loader(dataset: Dataset) -> DataLoader:
     return load
 
 
+def cpu_model() -> str:
+    """The CPU's model name (``/proc/cpuinfo``'s, as ``lscpu`` prints it), or what ``platform``
+    knows elsewhere: printed beside every timing, since the machines' CPUs differ."""
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
 def environment() -> dict[str, Any]:
     """Versions, CPU, threads: what the timings depend on."""
     import sklearn
@@ -142,14 +155,6 @@ def environment() -> dict[str, Any]:
     from vorausad import __version__
     from vorausad.models._torch import bf16_fast
 
-    cpu = platform.processor() or platform.machine()
-    try:
-        for line in open("/proc/cpuinfo"):
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
     return {
         "vorausad": __version__,
         "python": platform.python_version(),
@@ -157,7 +162,7 @@ def environment() -> dict[str, Any]:
         "numpy": np.__version__,
         "scikit-learn": sklearn.__version__,
         "device": "cpu",
-        "cpu": cpu,
+        "cpu": cpu_model(),
         "cpu_count": os.cpu_count(),
         "torch_threads": torch.get_num_threads(),
         "bf16_fast": bf16_fast(),
