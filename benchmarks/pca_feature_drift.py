@@ -36,8 +36,6 @@ def main() -> int:
     unknown = [f for f in wanted if f not in names]
     if unknown or not wanted:
         ap.error(f"not a published feature: {', '.join(unknown) or '(none given)'} (e.g. {names[0]})")
-    from sklearn.decomposition import PCA
-
     for path in args.files:
         try:
             stats = cycle_statistics(path)
@@ -48,10 +46,8 @@ def main() -> int:
         fit, calib = published_split(stats)
         normals = np.flatnonzero(~stats.train & ~stats.anomaly)
         sd = x[fit].std(0)
-        z_test, r_test, keep = _standardised_residuals(x[fit], x[normals], 0.95)
-        _, r_cal, _ = _standardised_residuals(x[fit], x[calib], 0.95)
-        z_fit = (x[fit][:, keep] - x[fit][:, keep].mean(0)) / sd[keep]
-        n_components = PCA(n_components=0.95, svd_solver="full").fit(z_fit).n_components_
+        z, r, keep, n_components = _standardised_residuals(x[fit], x, 0.95)  # every cycle, one fit
+        z_test, r_test, r_cal = z[normals], r[normals], r[calib]
         threshold = np.quantile((r_cal**2).sum(1), 0.95)
         print(f"{path.name}: {n_components} components, false alarms {np.mean((r_test**2).sum(1) > threshold):.3f} "
               f"({len(normals)} test normals)")

@@ -161,13 +161,14 @@ def max_abs_z(train: np.ndarray, test: np.ndarray) -> np.ndarray:
 def pca_residual(train: np.ndarray, test: np.ndarray, variance: float = 0.95) -> np.ndarray:
     """Squared reconstruction error of standardised ``test`` with the components of ``train``
     that explain ``variance`` of its variance (scikit-learn's PCA). (N, F), (M, F) -> (M,)."""
-    _, residual, _ = _standardised_residuals(train, test, variance)
+    _, residual, _, _ = _standardised_residuals(train, test, variance)
     return (residual**2).sum(1)
 
 
-def _standardised_residuals(train: np.ndarray, test: np.ndarray, variance: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(z of ``test`` (M, F'), its PCA residual (M, F'), the (F,) mask of the F' features kept):
-    standardised with ``train``'s mean / std, features constant over ``train`` left out."""
+def _standardised_residuals(train: np.ndarray, test: np.ndarray, variance: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+    """(z of ``test`` (M, F'), its PCA residual (M, F'), the (F,) mask of the F' features kept,
+    the number of components): standardised with ``train``'s mean / std, features constant over
+    ``train`` left out."""
     from sklearn.decomposition import PCA
 
     mu, sd = train.mean(0), train.std(0)
@@ -175,7 +176,7 @@ def _standardised_residuals(train: np.ndarray, test: np.ndarray, variance: float
     z_train = (train[:, keep] - mu[keep]) / sd[keep]
     z_test = (test[:, keep] - mu[keep]) / sd[keep]
     pca = PCA(n_components=variance, svd_solver="full").fit(z_train)
-    return z_test, z_test - pca.inverse_transform(pca.transform(z_test)), keep
+    return z_test, z_test - pca.inverse_transform(pca.transform(z_test)), keep, int(pca.n_components_)
 
 
 def published_features(stats: CycleStatistics) -> np.ndarray:
@@ -222,7 +223,7 @@ def drift_profile(stats: CycleStatistics, *, seed: int = 0, top: int = 5, varian
     published 108 features, z-scored against the 570 fitting cycles (``published_split``)."""
     fit, calib = published_split(stats, seed)
     feats = published_features(stats)
-    z, residual, keep = _standardised_residuals(feats[fit], feats, variance)
+    z, residual, keep, _ = _standardised_residuals(feats[fit], feats, variance)
     names = np.array(published_feature_names())[keep]
     normal_test = ~stats.train & ~stats.anomaly
     groups = {g: np.array([n.split(":")[1].rsplit("_", 1)[0] == g for n in names]) for g in _GROUPS}
