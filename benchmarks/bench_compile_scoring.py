@@ -14,6 +14,7 @@ moments of a VM whose speed drifts. The network is the paper preset's (2,574,000
 from __future__ import annotations
 
 import argparse
+import copy
 import statistics
 import sys
 import time
@@ -26,6 +27,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _synthetic import random_cycles  # noqa: E402
 from bench_online_latency import cpu_name  # noqa: E402
 
+from vorausad.benchmark.single import set_compile  # noqa: E402
 from vorausad.models import _engine  # noqa: E402
 from vorausad.models.mvt_flow.detector import MVTFlowDetector  # noqa: E402
 
@@ -47,9 +49,7 @@ def main() -> None:
     train = random_cycles(32, args.steps, 130, seed=0)
     test = random_cycles(args.cycles, args.steps, 130, seed=1)
     det = MVTFlowDetector.from_preset("paper", epochs=1, precision=args.precision).fit(train)
-    compiled = MVTFlowDetector.from_preset("paper", epochs=1, precision=args.precision, compile_mode="default")
-    compiled.__dict__.update({k: v for k, v in det.__dict__.items() if k.endswith("_")})  # the same fitted state
-    dets = {"off": det, "default": compiled}
+    dets = {"off": det, "default": set_compile(copy.copy(det), "default")}  # the same fitted network
     print(f"CPU: {cpu_name()}; torch {torch.__version__}, {args.threads} thread(s), precision={args.precision}, "
           f"{args.cycles} cycles of {int(0.9 * args.steps)}-{args.steps} steps, batch {det.batch_size}, backend {args.backend}")
     ref = det.score(test)
