@@ -141,3 +141,29 @@ def test_pca_feature_drift_refuses_bad_input_with_one_error_line(args: tuple[str
     assert res.returncode == 2
     last = res.stderr.strip().splitlines()[-1]
     assert "error:" in last and message in last and "Traceback" not in res.stderr
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [(("--axes", "9"), "axes must be 1-6"), (("--rows", "x"), "--rows START:STOP"), (("--f-min", "0"), "--f-min"),
+     (("nofile.parquet",), "file not found")],
+)
+def test_torque_ringing_refuses_bad_input_with_one_error_line(args: tuple[str, ...], message: str, tmp_path: Path) -> None:
+    env = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
+    res = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "torque_ringing.py"), *(str(tmp_path / a) if a.endswith(".parquet") else a for a in args)],
+                         capture_output=True, text=True, env=env, timeout=120)
+    assert res.returncode == 2
+    last = res.stderr.strip().splitlines()[-1]
+    assert "error:" in last and message in last and "Traceback" not in res.stderr
+
+
+def test_torque_ringing_finds_a_known_damped_sine() -> None:
+    """The fit recovers frequency, damping and amplitude of a damped sine on a quadratic trend."""
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    import numpy as np
+    from torque_ringing import PERIOD_S, fit_ringing
+
+    t = np.arange(41) * PERIOD_S
+    x = 3.0 + 2.0 * t - 4.0 * t**2 + 0.8 * np.exp(-0.02 * 2 * np.pi * 9.0 * t) * np.sin(2 * np.pi * 9.0 * t + 0.3)
+    f, zeta, amp, r2 = fit_ringing(x, np.arange(5.0, 15.0, 0.05), np.arange(0.0, 0.2, 0.005))
+    assert abs(f - 9.0) < 0.03 and abs(zeta - 0.02) < 0.003 and abs(amp - 0.8) < 0.01 and r2 > 0.999
