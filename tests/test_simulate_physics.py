@@ -185,3 +185,25 @@ def test_500hz_output_is_the_bus_rate_of_the_same_cycle() -> None:
     np.testing.assert_array_equal(fast.signals["target_position_1"][start::SUBSTEPS][: slow.n_rows], slow.signals["target_position_1"])
     np.testing.assert_allclose(np.diff(fast.time).mean(), np.diff(slow.time).mean() / SUBSTEPS, rtol=1e-3)
     np.testing.assert_array_equal(fast.action[start::SUBSTEPS][: slow.n_rows], slow.action)
+
+
+def test_jerk_limited_ramp_takes_the_fixtures_values_on_the_planner_ticks() -> None:
+    """The fixture's target accelerations (axis 1, scan move; cycle 755 at phase 0) ramp as
+    0.025 k^2, +0.2 per row, 1 - 0.025 (9 - k)^2 of the plateau, k rows from the ramp's start; the
+    profile has those values at every 5th tick, and exact zeros / ones once the move is done."""
+    from vorausad.simulate.trajectory import DT, SUBSTEPS, smooth_profile
+
+    total, ta = 1.2, 0.4
+    s, sd, sdd = smooth_profile(total, ta)
+    plateau = 1.0 / ((total - ta) * ta)
+    rows = sdd[SUBSTEPS - 1 : 10 * SUBSTEPS : SUBSTEPS] / plateau
+    np.testing.assert_allclose(rows, [0.025, 0.1, 0.225, 0.4, 0.6, 0.775, 0.9, 0.975, 1.0, 1.0], atol=1e-12)
+    # one tick after a row (phase 0.2 rows) the last value below the plateau is 0.1 % under it, as in cycle 1702
+    assert 1.0 - sdd[9 * SUBSTEPS - 1 - 1] / plateau == pytest.approx(0.001, abs=1e-12)
+    done = np.arange(1, len(s) + 1) * DT >= total + 9 * DT * SUBSTEPS
+    assert done.sum() >= 1 and np.all(s[done] == 1.0) and np.all(sd[done] == 0.0) and np.all(sdd[done] == 0.0)
+    coast = (np.arange(1, len(s) + 1) * DT > ta + 9 * DT * SUBSTEPS) & (np.arange(1, len(s) + 1) * DT < total - ta)
+    assert coast.sum() > 10 and np.all(sdd[coast] == 0.0)
+    # s, s' and s'' are one function's derivatives (trapezoid rule on the 2 ms ticks)
+    np.testing.assert_allclose(np.diff(s) / DT, (sd[1:] + sd[:-1]) / 2, atol=1e-4)
+    np.testing.assert_allclose(np.diff(sd) / DT, (sdd[1:] + sdd[:-1]) / 2, atol=2e-3 * plateau)

@@ -75,14 +75,8 @@ def test_drift_stays_in_the_documented_ranges(full_plan: list[CycleSpec]) -> Non
     for b in np.unique(blocks)[:20]:
         t = joint[blocks == b, 0]
         assert np.all(np.diff(t) > 0)
-    # the day's friction factor: one draw per joint and day, constant within the day, of the
-    # documented spread (log std), and the same for the Coulomb and the viscous part
-    days = np.array([c.day for c in cond])
-    per_day = np.array([day_factor[days == d][0] for d in np.unique(days)])
-    for d in np.unique(days):
-        assert (day_factor[days == d] == per_day[d]).all()
-    assert len({tuple(f) for f in per_day}) == len(per_day)
-    assert np.abs(np.log(per_day)).max() < 5 * ses.FRICTION_DAY_STD
+    # the day's friction factor is off since version 6 (its mechanics: the next test)
+    assert ses.FRICTION_DAY_STD == 0.0 and (day_factor == 1.0).all()
     # the torque sensors are not re-zeroed at power-on: their zero follows the joint temperature
     # alone, by at most the temperature coefficient per kelvin from the calibration temperature
     zero = np.array([c.zero_a for c in cond])
@@ -90,6 +84,27 @@ def test_drift_stays_in_the_documented_ranges(full_plan: list[CycleSpec]) -> Non
     assert (np.abs(zero) <= bound + 1e-12).all()
     slope = zero / (joint - ses.AMBIENT_C)
     np.testing.assert_allclose(slope, np.broadcast_to(slope[0], slope.shape), rtol=1e-9)
+
+
+def test_the_day_friction_factor_is_one_draw_per_joint_and_day(monkeypatch: pytest.MonkeyPatch) -> None:
+    # off by default (version 6), kept for development grids: when set, one draw per joint at each
+    # day's power-on, constant within the day, of the set spread, the same for both friction parts
+    monkeypatch.setattr(ses, "FRICTION_DAY_STD", 0.02)
+    plan = sorted(plan_cycles(1.0, seed=0), key=lambda s: s.order)
+    cond = [s.conditions for s in plan]
+    days = np.array([c.day for c in cond])
+    factor = np.array([c.friction_day for c in cond])
+    per_day = np.array([factor[days == d][0] for d in np.unique(days)])
+    for d in np.unique(days):
+        assert (factor[days == d] == per_day[d]).all()
+    assert len({tuple(f) for f in per_day}) == len(per_day)
+    assert 0.0 < np.abs(np.log(per_day)).max() < 5 * 0.02
+    c = cond[-1]
+    np.testing.assert_allclose(c.viscous_scale / c.coulomb_scale, (1 + ses.VISCOUS_PER_K * c.warm_delta_k) / (1 + ses.COULOMB_PER_K * c.warm_delta_k))
+    # the other draws do not move with it: the sessions' temperatures are the default plan's
+    monkeypatch.setattr(ses, "FRICTION_DAY_STD", 0.0)
+    joint = np.array([s.conditions.joint_c for s in sorted(plan_cycles(1.0, seed=0), key=lambda s: s.order)])
+    np.testing.assert_array_equal(joint, np.array([c.joint_c for c in cond]))
 
 
 def test_ambient_differs_between_days_but_not_within(full_plan: list[CycleSpec]) -> None:

@@ -42,6 +42,8 @@ class Drive:
         resistance: winding resistance, Ohm. inductance: H (joint-side equivalent).
         mode_hz / mode_zeta: frequency (gear stiffness against the axis' effective inertia) and
             damping of the lightly damped elastic mode seen by the torque sensors.
+        mode_share: the share of that mode's oscillation in the transmitted torque (1: all of it;
+            below 1 where the mode is the arm's, in which each joint takes part only partly).
         kp / kd / ki: joint PID gains, Nm/rad, Nm s/rad and Nm/(rad s). The integral part
             (corner at 1.5 Hz) brings a standing joint onto its target whatever the payload, as
             the real joints do (the fixture's joint positions at rest equal the targets to an
@@ -58,6 +60,7 @@ class Drive:
     inductance: np.ndarray
     mode_hz: np.ndarray
     mode_zeta: np.ndarray
+    mode_share: np.ndarray
     kp: np.ndarray
     kd: np.ndarray
     ki: np.ndarray
@@ -85,9 +88,22 @@ def default_drive() -> Drive:
         k_emf=_a(8.5, 8.5, 6.6, 5.2, 5.2, 4.7),
         resistance=_a(0.9, 0.9, 1.1, 1.6, 1.6, 1.8),
         inductance=_a(2.0e-3, 2.0e-3, 2.4e-3, 3.0e-3, 3.0e-3, 3.2e-3),
-        # gear stiffness against the effective inertia: sqrt(k / J) / 2 pi = 19-60 Hz
-        mode_hz=_a(*(np.sqrt(np.array([4.5e4, 4.5e4, 3.5e4, 1.2e4, 1.2e4, 1.0e4]) / j_eff) / (2 * np.pi))),
-        mode_zeta=_a(0.12, 0.10, 0.12, 0.15, 0.15, 0.15),
+        # Axes 1, 5, 6: gear stiffness against the effective inertia, sqrt(k / J) / 2 pi = 19, 39,
+        # 60 Hz. Axes 2-4: the arm's first structural mode, which the fixture's torque sensors
+        # show ringing after the scan move's jerk in all three normal cycles, in both sensors a and
+        # b: a damped sine fitted to rows 58-98 (trend removed) gives 8.6-8.9 Hz on axis 2, 9.1-10.2
+        # on axis 3 (one fit of six at 6.4) and 9.5-10.2 on axis 4, with damping 0-0.025 in most
+        # fits; the fits' medians 8.8 / 9.6 / 9.95 Hz, damping 0.02 (versions 1-5 had
+        # 17, 30 and 35 Hz at damping 0.10-0.15 there).
+        mode_hz=_a(*np.where(
+            [False, True, True, True, False, False], [0.0, 8.8, 9.6, 9.95, 0.0, 0.0],
+            np.sqrt(np.array([4.5e4, 4.5e4, 3.5e4, 1.2e4, 1.2e4, 1.0e4]) / j_eff) / (2 * np.pi))),
+        mode_zeta=_a(0.12, 0.02, 0.02, 0.02, 0.15, 0.15),
+        # The ringing's amplitude in those fits is 0.67-0.81 Nm on axis 2, 0.42-0.91 on axis 3 and
+        # 0.09-0.14 on axis 4; the whole mode on the simulated link torque rings at 1.25-2.55,
+        # 1.1-1.7 and 0.43-0.84 Nm (six training normals of the development set, seed 1, the same
+        # fit): each joint takes that share of the arm's mode (the ratios of the medians).
+        mode_share=_a(1.0, 0.43, 0.46, 0.2, 1.0, 1.0),
         kp=_a(*(j_eff * w * w)),
         kd=_a(*(j_eff * 2 * 0.8 * w)),
         ki=_a(*(j_eff * w * w * 2 * np.pi * 1.5)),

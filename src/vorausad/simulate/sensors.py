@@ -355,7 +355,7 @@ def machine_signals(
 
     # transmitted torque at the gear output (what the sensors see), with the elastic mode
     tau_link = motion.tau_motor - d.armature * motion.a - motion.friction
-    tau_s = _elastic_mode(tau_link, d.mode_hz, d.mode_zeta)
+    tau_s = tau_link + d.mode_share * (_elastic_mode(tau_link, d.mode_hz, d.mode_zeta) - tau_link)
     deflection = tau_s / d.stiffness
     joint_pos = motion.q - deflection
     joint_vel = motion.v - np.gradient(deflection, DT, axis=0)

@@ -98,12 +98,14 @@ SENSOR_ZERO_TC_FS = 0.00005
 CURRENT_OFFSET_STD_A, CURRENT_DRIFT_A_PER_K = 0.0005, 0.0001
 #: Day-to-day change of each joint's friction at equal temperature (std of the log of a factor on
 #: its Coulomb and viscous parts, drawn per joint at each day's power-on). E: the grease film of a
-#: strain-wave gear redistributes during a night's standstill and the lubricant's state is not
-#: the same from day to day; no published magnitude was found. Its size is set from the real file:
-#: its test normals drift in the motor-current features by a median |z| of 0.97-1.51 against the
-#: training cycles while the velocity features do not (facts file, real-file analysis), chosen on
-#: the development set (seed 1, docs/experiments/simulator-drift-dev.md).
-FRICTION_DAY_STD = 0.02
+#: strain-wave gear redistributes during a night's standstill; no published magnitude was found.
+#: 0 since version 6. Version 5 had 0.02, chosen on the development set (seed 1) to give the test
+#: normals the real file's drift of the motor currents; but seed 1's test campaign ran 5.3 K
+#: warmer than its training day, which cancels the warm-up deficit of the test recordings, so that
+#: value made up for one draw of the lab temperature, and with version 6's exact jerk profile the
+#: independent per-joint jumps put the published PCA detector's false alarms at 0.85 (real 0.27;
+#: docs/experiments/simulator-v6-dev.md). Kept as a constant for development grids.
+FRICTION_DAY_STD = 0.0
 #: 48 V supply: temperature coefficient of the set point (datasheets: 0.02 %/K).
 SUPPLY_PER_K = 0.0002
 

@@ -8,7 +8,6 @@ LIN up. Joint targets come from a damped least-squares IK with limited steps and
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from functools import lru_cache
 
 import numpy as np
 import pinocchio as pin
@@ -46,10 +45,11 @@ SCAN_RATIOS = np.array([1.0, -0.17, -0.24, -0.27, -0.19, 0.91])
 SCAN_TURN = -1.63
 PRESS_DEPTH = 0.003
 
-#: Jerk limit of every move: the acceleration of the real file's moves ramps up and down over
-#: about 9 rows (0.09 s) in a piecewise-quadratic S (the fixture), i.e. the trapezoid filtered
-#: by a triangular window of that length (two boxes of half its length).
-T_JERK = 0.0906
+#: Jerk limit of every move: the acceleration of the real file's moves ramps up and down over 9
+#: rows (0.09 s), quadratic for 4 rows, linear for 1, quadratic for 4 (the fixture, axis 1's scan
+#: move; ``smooth_profile``), i.e. the trapezoid filtered by two boxes of 5 and 4 rows.
+JERK_BOXES_S = (5 * OUTPUT_PERIOD_100HZ, 4 * OUTPUT_PERIOD_100HZ)
+T_JERK = sum(JERK_BOXES_S)
 
 # Timing (s). The fixture's first moves start 0.52 s into the recording (the target velocity
 # of axis 1 leaves zero at 0.52-0.53 s; its linear ramp extrapolates to zero at 0.558-0.568 s).
@@ -124,26 +124,43 @@ def profile(t: np.ndarray, total: float, ta: float) -> tuple[np.ndarray, np.ndar
     return np.clip(s, 0, 1), sd, sdd
 
 
-@lru_cache(maxsize=1)
-def _jerk_kernel() -> np.ndarray:
-    box = np.full(max(1, int(round(T_JERK / 2 / DT))), 1.0)
-    tri = np.convolve(box, box)
-    return tri / tri.sum()
+def _window_step(tau: np.ndarray, order: int) -> np.ndarray:
+    """Step response of the jerk window (``order`` 0) and its first two integrals (1, 2), tau: (n,) s.
+
+    The window is the convolution of two boxes of ``JERK_BOXES_S`` (L1, L2): a trapezoid over
+    [0, L1 + L2]. Inside it the response is a sum of truncated powers; beyond it, its exact
+    asymptote (1; tau - mean; (tau - mean)^2 / 2 + variance / 2), so that a profile whose corners
+    are all passed has exact zeros and ones, not their rounding.
+    """
+    l1, l2 = JERK_BOXES_S
+    span, mean, var = l1 + l2, (l1 + l2) / 2, (l1**2 + l2**2) / 12
+    p, fact = order + 2, (1, 1, 2, 6, 24)[order + 2]
+    inside = sum(sign * np.clip(tau - at, 0.0, None) ** p for at, sign in ((0.0, 1), (l1, -1), (l2, -1), (span, 1)))
+    inside = inside / (fact * l1 * l2)
+    after = (np.ones_like(tau), tau - mean, (tau - mean) ** 2 / 2 + var / 2)[order]
+    return np.where(tau >= span, after, np.where(tau > 0, inside, 0.0))
 
 
 def smooth_profile(total: float, ta: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Jerk-limited path s(t), s', s'' on the grid t = DT, 2 DT, ...: the trapezoid of ``total``
-    s (acceleration time ``ta``) filtered by the triangular jerk window, so the move lasts about
-    ``total + T_JERK`` and its acceleration ramps in a piecewise-quadratic S."""
-    k = int(np.ceil(total / DT))
+    """Jerk-limited path s(t), s', s'' on the planner's ticks t = DT, 2 DT, ...: the trapezoid of
+    ``total`` s (acceleration time ``ta``) filtered by the jerk window (``JERK_BOXES_S``), so the
+    move lasts ``total + T_JERK``.
+
+    Evaluated in closed form at each tick, as a planner computes its profile. The fixture's target
+    accelerations take exactly these values on the 2 ms ticks: a / A = 0.025 k^2 for the first 4
+    rows of a ramp (k in rows from its start, phases 0, 0.2 and 0.4 rows in the four cycles), then
+    +0.2 per row for one row, then 1 - 0.025 (9 - k)^2, i.e. a step filtered by boxes of 5 and 4
+    rows (0.025 = 1 / (2 * 5 * 4)), and the last value below the plateau is 0.1 % of it at a
+    phase of one tick. Simulator versions 1-5 convolved the sampled trapezoid with a discrete
+    triangular window instead, whose ramp put that value at 0.2 %.
+    """
+    k = int(np.ceil((total + T_JERK) / DT))
     t = np.arange(1, k + 1) * DT
-    raw = profile(np.minimum(t, total), total, ta)
-    w = _jerk_kernel()
-    m = len(w)
-    out = []
-    for x, end in zip(raw, (1.0, 0.0, 0.0)):
-        out.append(np.convolve(np.r_[x, np.full(m - 1, end)], w)[: k + m - 1])
-    return out[0], out[1], out[2]
+    acc = 1.0 / ((total - ta) * ta)
+    corners = ((0.0, 1.0), (ta, -1.0), (total - ta, -1.0), (total, 1.0))
+    s, sd, sdd = (acc * sum(sign * _window_step(t - at, order) for at, sign in corners) for order in (2, 1, 0))
+    done = t >= total + T_JERK  # every corner passed: at the target, exactly
+    return np.where(done, 1.0, np.clip(s, 0.0, 1.0)), np.where(done, 0.0, sd), np.where(done, 0.0, sdd)
 
 
 @dataclass
