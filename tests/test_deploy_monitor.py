@@ -186,10 +186,13 @@ class Cell:
         self.server = None
 
     async def _subscribed(self, timeout: float) -> None:
+        # until a subscription monitors every node: the subscription exists before its items
+        # (the client creates them in a second request), and a row written in between is lost
         end = time.monotonic() + timeout
-        while not self.server.iserver.subscription_service.subscriptions:
+        while not any(len(sub.monitored_item_srv._monitored_items) >= len(self.nodes)
+                      for sub in self.server.iserver.subscription_service.subscriptions.values()):
             if time.monotonic() > end:
-                raise TimeoutError("the monitor did not subscribe")
+                raise TimeoutError("the monitor did not subscribe to every node")
             await asyncio.sleep(0.05)
         await asyncio.sleep(0.3)
 
@@ -294,11 +297,11 @@ def test_opcua_monitor_on_a_simulated_cell_scores_as_its_replay(sim_cell, tmp_pa
     out = tmp_path / "alarms.jsonl"
     box: dict = {}
     th = _run_monitor(["monitor", "--model", str(m), "--opcua", srv.url, "--nodes", str(nodes), "--max-cycles", str(len(published)),
-                       "--duration", "120", "--out", str(out), "--no-view"], box)
-    try:
-        srv.call(srv._subscribed(20))
-        srv.call(srv._publish(table, [*published, 43]), timeout=90)
-        th.join(90)
+                       "--duration", "400", "--out", str(out), "--no-view"], box)
+    try:  # the monitor stops at --max-cycles; the long --duration only bounds a hang (with the CPU shared it took over 120 s)
+        srv.call(srv._subscribed(60))
+        srv.call(srv._publish(table, [*published, 43]), timeout=240)
+        th.join(300)
         assert not th.is_alive(), "the monitor did not stop"
     finally:
         srv.close()

@@ -192,7 +192,11 @@ async def monitor_opcua(url: str, node_map: NodeMap, monitor: CycleMonitor, emit
     while not done.is_set():
         if deadline is not None and loop.time() >= deadline:
             break
-        client = Client(url, timeout=timeout_s)
+        # asyncua's own watchdog probes the server every watchdog_intervall seconds and, when one
+        # probe takes longer than that (1 s by default), drops the connection itself: on a busy
+        # machine that tore down healthy connections (the monitor saw "client is disconnected").
+        # The health check below decides; asyncua's probe waits as long as all its misses together.
+        client = Client(url, timeout=timeout_s, watchdog_intervall=timeout_s * misses)
         assembler = RowAssembler(len(node_map.signals), on_row)
         try:
             await client.connect()
