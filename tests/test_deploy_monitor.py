@@ -279,6 +279,53 @@ def test_opcua_monitor_alarms_as_the_replay_does_and_reconnects(cell, tmp_path) 
     _assert_as_replayed(live, replayed)
 
 
+def test_opcua_monitor_keeps_a_connection_through_a_slow_answer(cell, tmp_path) -> None:
+    """A server that answers one read of its state 3 s late (a busy controller, or a busy machine
+    running the monitor) has not gone away: the monitor's health check allows 4 s per answer and
+    3 misses, so no cycle may be dropped for it. asyncua's own watchdog, with its default 1 s
+    probe, tore such a connection down ("client is disconnected") and the cycles in flight were lost."""
+    from asyncua.common.callback import CallbackType
+
+    f, m = cell
+    signals = _signals(m)
+    table = _table(f, signals)
+    samples = [int(s) for s in sorted(set(table["sample"])) if s >= 40][:7]
+    srv = Cell(_free_port(), signals)
+    srv.call(srv._start())
+    stalled: list[float] = []
+
+    async def stall_once(event, _dispatcher) -> None:
+        reads = event.request_params.NodesToRead
+        if not stalled and any(r.NodeId.Identifier == 2259 and r.NodeId.NamespaceIndex == 0 for r in reads):  # ServerState
+            stalled.append(time.monotonic())
+            await asyncio.sleep(3.0)
+
+    nodes = srv.node_map(tmp_path / "map.json")
+    out = tmp_path / "alarms.jsonl"
+    box: dict = {}
+    th = _run_monitor(["monitor", "--model", str(m), "--opcua", srv.url, "--nodes", str(nodes), "--max-cycles", str(len(samples) - 1),
+                       "--reconnect", "0.2", "--duration", "120", "--out", str(out), "--no-view"], box)
+    try:
+        srv.call(srv._subscribed(60))
+        srv.call(srv._publish(table, samples[:3]))
+        srv.loop.call_soon_threadsafe(srv.server.iserver.callback_service.addListener, CallbackType.PreRead, stall_once)
+        end = time.monotonic() + 30
+        while not stalled and time.monotonic() < end:
+            time.sleep(0.05)
+        time.sleep(3.5)  # the stall is over
+        srv.call(srv._publish(table, samples[3:]))
+        th.join(150)
+        assert not th.is_alive(), "the monitor did not stop"
+    finally:
+        srv.close()
+    assert stalled, "the monitor never read the server's state"
+    res = box["result"]
+    assert res.exit_code == 0, res.output
+    kinds = [json.loads(line)["event"] for line in _read(out)]
+    assert "disconnected" not in kinds and "gap" not in kinds[:-1], kinds
+    assert kinds.count("cycle") == len(samples) - 1
+
+
 def test_opcua_monitor_on_a_simulated_cell_scores_as_its_replay(sim_cell, tmp_path) -> None:
     """A simulated cell's rows (1,000-1,170 per cycle) published over OPC UA: two test normals and
     one cycle of each anomaly, then the next cycle to end the last; the monitor (1-NN on axis 1's
