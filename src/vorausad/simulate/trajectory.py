@@ -135,8 +135,8 @@ def _window_step(tau: np.ndarray, order: int) -> np.ndarray:
     l1, l2 = JERK_BOXES_S
     span, mean, var = l1 + l2, (l1 + l2) / 2, (l1**2 + l2**2) / 12
     p, fact = order + 2, (1, 1, 2, 6, 24)[order + 2]
-    inside = sum(sign * np.clip(tau - at, 0.0, None) ** p for at, sign in ((0.0, 1), (l1, -1), (l2, -1), (span, 1)))
-    inside = inside / (fact * l1 * l2)
+    powers = sum((sign * np.clip(tau - at, 0.0, None) ** p for at, sign in ((0.0, 1), (l1, -1), (l2, -1), (span, 1))), np.zeros_like(tau))
+    inside = powers / (fact * l1 * l2)
     after = (np.ones_like(tau), tau - mean, (tau - mean) ** 2 / 2 + var / 2)[order]
     return np.where(tau >= span, after, np.where(tau > 0, inside, 0.0))
 
