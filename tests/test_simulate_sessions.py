@@ -86,7 +86,7 @@ def test_drift_stays_in_the_documented_ranges(full_plan: list[CycleSpec]) -> Non
     np.testing.assert_allclose(slope, np.broadcast_to(slope[0], slope.shape), rtol=1e-9)
 
 
-def test_the_day_friction_factor_is_one_draw_per_joint_and_day(monkeypatch: pytest.MonkeyPatch) -> None:
+def test_the_day_friction_factor_is_one_draw_per_joint_and_day(full_plan: list[CycleSpec], monkeypatch: pytest.MonkeyPatch) -> None:
     # off by default (version 6), kept for development grids: when set, one draw per joint at each
     # day's power-on, constant within the day, of the set spread, the same for both friction parts
     monkeypatch.setattr(ses, "FRICTION_DAY_STD", 0.02)
@@ -102,8 +102,7 @@ def test_the_day_friction_factor_is_one_draw_per_joint_and_day(monkeypatch: pyte
     c = cond[-1]
     np.testing.assert_allclose(c.viscous_scale / c.coulomb_scale, (1 + ses.VISCOUS_PER_K * c.warm_delta_k) / (1 + ses.COULOMB_PER_K * c.warm_delta_k))
     # the other draws do not move with it: the sessions' temperatures are the default plan's
-    monkeypatch.setattr(ses, "FRICTION_DAY_STD", 0.0)
-    joint = np.array([s.conditions.joint_c for s in sorted(plan_cycles(1.0, seed=0), key=lambda s: s.order)])
+    joint = np.array([s.conditions.joint_c for s in full_plan])
     np.testing.assert_array_equal(joint, np.array([c.joint_c for c in cond]))
 
 
