@@ -167,3 +167,20 @@ def test_torque_ringing_finds_a_known_damped_sine() -> None:
     x = 3.0 + 2.0 * t - 4.0 * t**2 + 0.8 * np.exp(-0.02 * 2 * np.pi * 9.0 * t) * np.sin(2 * np.pi * 9.0 * t + 0.3)
     f, zeta, amp, r2 = fit_ringing(x, np.arange(5.0, 15.0, 0.05), np.arange(0.0, 0.2, 0.005))
     assert abs(f - 9.0) < 0.03 and abs(zeta - 0.02) < 0.003 and abs(amp - 0.8) < 0.01 and r2 > 0.999
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (("--signs", "+,-"), "--signs needs six of + or -"),
+        (("--signs", "+,-,-,-,+,x"), "--signs needs six of + or -"),
+        (("--fixture", "/nonexistent/fixture.parquet"), "fixture not found"),
+    ],
+)
+def test_arm_model_fit_refuses_bad_input_before_fitting(args: tuple[str, ...], message: str) -> None:
+    env = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
+    res = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "arm_model_fit.py"), *args], capture_output=True, text=True, env=env, timeout=120)
+    assert res.returncode == 2, res.stderr
+    errors = [line for line in res.stderr.splitlines() if "error:" in line]
+    assert len(errors) == 1 and message in errors[0], res.stderr
+    assert "Traceback" not in res.stderr and res.stdout == ""

@@ -1,0 +1,141 @@
+"""Which published arm model can produce the fixture's own model values at its start pose?
+
+The fixture's controller writes its rigid-body model's values: at rest (the first 0.45 s, the
+start pose) ``computed_torque`` is the gravity torque and ``computed_inertia`` the diagonal of
+the mass matrix (joint side). The joint-angle convention of the Yu-Cobot is unknown, so for each
+``example-robot-data`` arm the script searches the pose (any joint angles, ``--starts`` random
+starts of a least-squares fit) whose gravity torques and mass-matrix diagonal come closest to
+the real twelve numbers, with the simulator's gripper (0.35 kg) at the flange, and prints the
+best pose's values and the fit's cost (half the sum of squared residuals in units of 5 Nm and
+0.5 kg m^2). It says whether a model can be posed to match, not which pose the cell uses.
+
+``--motion``: also fit the joint convention (q_model = sign * q_real + offset, ``--signs``, or
+all 32 sign patterns with ``--search-signs``: slow) so that the model's inverse dynamics of the
+fixture's own target trajectory (rest and the scan move's first 0.45 s) reproduces its
+computed_torque on axes 1-4 and computed_inertia on axes 1-3, and print both along the move.
+
+    python benchmarks/arm_model_fit.py [--arms ur5,ur10] [--starts 300] [--motion [--signs +,-,-,-,+,+ | --search-signs]]
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import sys
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+from scipy.optimize import least_squares
+
+from vorausad import schema
+from vorausad.benchmark.realism import read_windows
+from vorausad.simulate.arm import GRIPPER_COM, GRIPPER_MASS
+
+FIXTURE = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "voraus-ad-fixture-4samples.parquet"
+REST_ROWS = 45  # the arm stands for the first 0.52 s of every fixture cycle
+
+
+def real_model_values(path: Path) -> tuple[np.ndarray, np.ndarray]:
+    """Median over the fixture's normal cycles' rest rows of computed_torque and computed_inertia: (6,), (6,)."""
+    windows = read_windows(path)
+    rest = np.concatenate([w[:, :REST_ROWS] for w in windows.values()]).reshape(-1, len(schema.MACHINE_SIGNALS))
+    cols = {stem: [schema.MACHINE_SIGNALS.index(f"{stem}_{i}") for i in range(1, 7)] for stem in ("computed_torque", "computed_inertia")}
+    return np.median(rest[:, cols["computed_torque"]], 0), np.median(rest[:, cols["computed_inertia"]], 0)
+
+
+def fit_arm(name: str, gravity: np.ndarray, inertia: np.ndarray, starts: int) -> tuple[float, np.ndarray, np.ndarray, np.ndarray, list[float]]:
+    """(cost, pose, gravity torques, mass-matrix diagonal, link masses) of the best pose of arm ``name``."""
+    import example_robot_data as erd
+
+    model = erd.load(name).model
+    last = model.njoints - 1
+    model.inertias[last] = model.inertias[last] + pin.Inertia(GRIPPER_MASS, np.array([0.0, 0.0, GRIPPER_COM]), np.eye(3) * GRIPPER_MASS * 0.04**2 / 2)
+    data = model.createData()
+
+    def residual(q: np.ndarray) -> np.ndarray:
+        g = pin.computeGeneralizedGravity(model, data, q)
+        m = np.diag(pin.crba(model, data, q))
+        return np.r_[(np.abs(g) - np.abs(gravity)) / 5.0, (m - inertia) / 0.5]  # signs follow the unknown convention
+
+    rng = np.random.default_rng(0)
+    best = min((least_squares(residual, rng.uniform(-np.pi, np.pi, model.nq)) for _ in range(starts)), key=lambda r: r.cost)
+    q = (best.x + np.pi) % (2 * np.pi) - np.pi
+    return float(best.cost), q, pin.computeGeneralizedGravity(model, data, q), np.diag(pin.crba(model, data, q)), [model.inertias[j].mass for j in range(1, model.njoints)]
+
+
+def fit_convention(name: str, path: Path, signs: list[np.ndarray], starts: int = 8) -> None:
+    """Fit the joint offsets (and pick the best of ``signs``) of arm ``name`` to the fixture's
+    model values along its first cycle's first second; print the fit and both torques."""
+    import example_robot_data as erd
+
+    model = erd.load(name).model
+    last = model.njoints - 1
+    model.inertias[last] = model.inertias[last] + pin.Inertia(GRIPPER_MASS, np.array([0.0, 0.0, GRIPPER_COM]), np.eye(3) * GRIPPER_MASS * 0.04**2 / 2)
+    data = model.createData()
+    windows = np.concatenate(list(read_windows(path).values()))
+    cols = {st: [schema.MACHINE_SIGNALS.index(f"{st}_{i}") for i in range(1, 7)] for st in ("target_position", "target_velocity", "target_acceleration", "computed_torque", "computed_inertia")}
+    q, qd, qdd, tau, inertia = (windows[:, :, cols[st]] for st in cols)
+    rows = np.r_[0, 20, np.arange(56, 99, 3)]
+
+    def model_values(sign: np.ndarray, offset: np.ndarray, c: int, k: int) -> tuple[np.ndarray, np.ndarray]:
+        qq = sign * q[c, k] + offset
+        return sign * pin.rnea(model, data, qq, sign * qd[c, k], sign * qdd[c, k]), np.diag(pin.crba(model, data, qq))
+
+    def residual(offset: np.ndarray, sign: np.ndarray) -> np.ndarray:
+        out = []
+        for k in rows:
+            t, m = model_values(sign, offset, 0, k)
+            out.append(np.r_[(t - tau[0, k])[:4] / 2.0, (m - inertia[0, k])[:3] / 0.3])
+        return np.concatenate(out)
+
+    rng = np.random.default_rng(2)
+    fits = []
+    for sign in signs:
+        for _ in range(starts):
+            r = least_squares(residual, np.r_[0.0, rng.uniform(-np.pi, np.pi, 5)], args=(sign,), max_nfev=300)
+            fits.append((float(r.cost), sign, r.x))
+    cost, sign, offset = min(fits, key=lambda f: f[0])
+    print(f"{name} along the move: signs {sign.astype(int)}, offsets {(offset + np.pi) % (2 * np.pi) - np.pi} rad, cost {cost:.1f}")
+    shown = np.arange(56, 99, 6)
+    for c in range(len(windows)):
+        values = [model_values(sign, offset, c, k) for k in shown]
+        for a in range(4):
+            print(f"  cycle {c} axis {a + 1} computed_torque real {tau[c, shown, a]} model {np.array([v[0][a] for v in values])}")
+        print(f"  cycle {c} axis 1 computed_inertia real {inertia[c, shown, 0]} model {np.array([v[1][0] for v in values])}")
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--arms", default="ur5,ur10")
+    parser.add_argument("--starts", type=int, default=300)
+    parser.add_argument("--fixture", type=Path, default=FIXTURE)
+    parser.add_argument("--motion", action="store_true", help="also fit the joint convention along the scan move")
+    parser.add_argument("--signs", default="+,-,-,-,+,+", help="joint signs of the convention (--motion)")
+    parser.add_argument("--search-signs", action="store_true", help="try all 32 sign patterns (axis 1 +; slow)")
+    args = parser.parse_args()
+    if not args.fixture.is_file():
+        print(f"error: fixture not found: {args.fixture}", file=sys.stderr)
+        return 2
+    if len(args.signs.split(",")) != 6 or any(c.strip() not in "+-" or not c.strip() for c in args.signs.split(",")):
+        print(f"error: --signs needs six of + or -, comma-separated: {args.signs!r}", file=sys.stderr)
+        return 2
+    gravity, inertia = real_model_values(args.fixture)
+    np.set_printoptions(precision=3, suppress=True)
+    print(f"fixture at rest: gravity torque {gravity} Nm, mass-matrix diagonal {inertia} kg m^2")
+    for name in args.arms.split(","):
+        cost, q, g, m, masses = fit_arm(name.strip(), gravity, inertia, args.starts)
+        print(f"{name}: link masses {np.round(masses, 2)} kg (+ gripper {GRIPPER_MASS} kg)")
+        print(f"  best pose {q} rad, cost {cost:.3f}")
+        print(f"  gravity torque {g} Nm, mass-matrix diagonal {m} kg m^2")
+        if args.motion:
+            if args.search_signs:
+                signs = [np.r_[1.0, np.array(p, float)] for p in itertools.product((1, -1), repeat=5)]
+            else:
+                signs = [np.array([1.0 if c.strip() == "+" else -1.0 for c in args.signs.split(",")])]
+            fit_convention(name.strip(), args.fixture, signs)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
