@@ -239,3 +239,27 @@ def test_synthetic_official_file(official_parquet):
     ds = load_voraus(official_parquet)
     assert len(ds.train) == 6 and len(ds.test) == 7
     assert set(ds.test.category[ds.test.anomaly].tolist()) == {0, 1, 2}
+
+
+def test_same_table_ignores_layout_and_metadata_but_not_values(tmp_path):
+    from vorausad.data.files import same_table
+
+    x = np.arange(1000, dtype=np.float64)
+    x[7] = np.nan
+    table = pa.table({"sample": np.repeat(np.arange(10), 100), "v": x, "w": x.astype(np.float32)})
+    pq.write_table(table, tmp_path / "a.parquet", row_group_size=100)
+    # another layout, compression and key-value metadata, the same rows: the same table
+    pq.write_table(table.replace_schema_metadata({"simulator": "other build"}), tmp_path / "b.parquet", row_group_size=333, compression="zstd")
+    assert same_table(tmp_path / "a.parquet", tmp_path / "b.parquet")
+    assert same_table(tmp_path / "a.parquet", tmp_path / "b.parquet", batch_rows=64)
+    changed = x.copy()
+    changed[999] += 1e-9
+    pq.write_table(table.set_column(1, "v", pa.array(changed)), tmp_path / "c.parquet")
+    assert not same_table(tmp_path / "a.parquet", tmp_path / "c.parquet")
+    pq.write_table(table.select(["sample", "w", "v"]), tmp_path / "d.parquet")  # other column order
+    assert not same_table(tmp_path / "a.parquet", tmp_path / "d.parquet")
+    pq.write_table(table.slice(0, 999), tmp_path / "e.parquet")
+    assert not same_table(tmp_path / "a.parquet", tmp_path / "e.parquet")
+    (tmp_path / "f.parquet").write_text("not parquet")
+    with pytest.raises(DataError):
+        same_table(tmp_path / "a.parquet", tmp_path / "f.parquet")

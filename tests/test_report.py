@@ -1,6 +1,7 @@
 """Paper comparison (rank correlation, mean difference) and the report command."""
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -108,3 +109,39 @@ def test_report_merges_runs_done_apart(tmp_path):
     Results(runs=flow.runs, config={"preset": "paper"}, data={"path": "/data/y.parquet"}).save(tmp_path / "d")
     out = CliRunner().invoke(cli, ["report", str(tmp_path / "a"), str(tmp_path / "d"), "--out", str(tmp_path / "x")])
     assert out.exit_code == 2 and "ran on /data/y.parquet" in out.output
+
+
+def test_report_merges_parts_run_on_a_moved_file_or_a_file_holding_the_same_table(tmp_path):
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    res = _results()
+    table = pa.table({"sample": np.repeat(np.arange(4), 5), "v": np.arange(20, dtype=np.float64)})
+    pq.write_table(table, tmp_path / "x.parquet")
+    pq.write_table(table.replace_schema_metadata({"build": "2"}), tmp_path / "x2.parquet", row_group_size=7)
+    pq.write_table(table.set_column(1, "v", pa.array(np.arange(20, dtype=np.float64) + 1)), tmp_path / "z.parquet")
+
+    def part(name: str, method: str, data: dict) -> Path:
+        Results(runs=[r for r in res.runs if r.method == method], config={"preset": "paper", "methods": [method]}, data=data).save(tmp_path / name)
+        return tmp_path / name
+
+    a = part("a", "1nn", {"path": str(tmp_path / "x.parquet")})
+    # the same file moved: same fingerprint, other path
+    moved = part("m", "mvt-flow", {"path": "/elsewhere/x.parquet", "fingerprint": {"bytes": 1, "blake2b": "ab"}})
+    a_fp = part("afp", "1nn", {"path": str(tmp_path / "x.parquet"), "fingerprint": {"bytes": 1, "blake2b": "ab"}})
+    out = CliRunner().invoke(cli, ["report", str(a_fp), str(moved), "--out", str(tmp_path / "all1")])
+    assert out.exit_code == 0, out.output
+    assert "a file with the same fingerprint" in out.output
+    # another file holding the same table (other metadata and row groups): compared, merged, noted
+    same = part("s", "mvt-flow", {"path": str(tmp_path / "x2.parquet")})
+    out = CliRunner().invoke(cli, ["report", str(a), str(same), "--out", str(tmp_path / "all2")])
+    assert out.exit_code == 0, out.output
+    assert "another file holding the same table" in out.output
+    merged = json.loads((tmp_path / "all2" / "results.json").read_text())
+    assert merged["data"]["path"] == str(tmp_path / "x.parquet") and [r["method"] for r in merged["runs"]] == ["1nn", "mvt-flow", "mvt-flow"]
+    assert [d["path"] for d in merged["config"]["merged_data"]] == [str(tmp_path / "x.parquet"), str(tmp_path / "x2.parquet")]
+    # other values, or a file that is gone: refused as before
+    for name, path in (("z", tmp_path / "z.parquet"), ("g", tmp_path / "gone.parquet")):
+        other = part(name, "mvt-flow", {"path": str(path)})
+        out = CliRunner().invoke(cli, ["report", str(a), str(other), "--out", str(tmp_path / f"no-{name}")])
+        assert out.exit_code == 2 and f"ran on {path}" in out.output, out.output

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import click
 
@@ -43,7 +44,7 @@ def report(results_dirs: tuple[Path, ...], out: Path | None) -> None:
         if out is None:
             raise ConfigError("several results folders are merged: name the folder for the merged results with --out")
         try:
-            results, notes = merge_results(parts)
+            results, notes = merge_results(parts, same_data=_same_table_on_disk)
         except ValueError as exc:
             raise DataError(f"cannot merge {', '.join(map(str, results_dirs))}: {exc}") from None
         for note in notes:
@@ -55,3 +56,16 @@ def report(results_dirs: tuple[Path, ...], out: Path | None) -> None:
         console.print(f"note: {note}")
     console.print(rep.comparison_md)
     console.print(f"wrote {', '.join(str(p) for p in rep.figures)}, {rep.comparison} and {rep.html}")
+
+
+def _same_table_on_disk(a: dict[str, Any], b: dict[str, Any]) -> bool:
+    """Whether the data files two results parts ran on hold the same table (both still on this
+    machine); False when either is gone or is not a parquet file."""
+    from vorausad.data.files import same_table
+
+    path_a, path_b = a.get("path"), b.get("path")
+    if not path_a or not path_b or not all(Path(p).is_file() and Path(p).suffix == ".parquet" for p in (path_a, path_b)):
+        return False
+    console.print(f"note: the parts ran on different files; comparing {path_b} with {path_a} row by row")
+    return same_table(path_a, path_b)
+

@@ -158,3 +158,27 @@ def file_fingerprint(path: str | os.PathLike[str]) -> dict[str, object]:
     except OSError as exc:
         raise DataError(f"cannot read {p}: {exc.strerror or exc}") from None
     return {"bytes": size, "blake2b": h.hexdigest(), "method": method}
+
+
+def same_table(path_a: str | os.PathLike[str], path_b: str | os.PathLike[str], *, batch_rows: int = 65536) -> bool:
+    """Whether two parquet files hold the same table: the same column names and types in the same
+    order and the same values row by row (NaN equal to NaN), whatever their row groups,
+    compression and key-value metadata (e.g. the same simulated set written by two builds of the
+    simulator whose code differed only in comments or typing). Reads both files once, in
+    batches of ``batch_rows``; raises ``DataError`` when either is not a readable parquet file.
+    """
+    import numpy as np
+
+    a, b = open_parquet(path_a), open_parquet(path_b)
+    sa, sb = a.schema_arrow, b.schema_arrow
+    if sa.names != sb.names or [f.type for f in sa] != [f.type for f in sb] or a.metadata.num_rows != b.metadata.num_rows:
+        return False
+    for x, y in zip(a.iter_batches(batch_size=batch_rows), b.iter_batches(batch_size=batch_rows), strict=True):
+        for cx, cy in zip(x.columns, y.columns, strict=True):
+            if cx.equals(cy):
+                continue
+            if not pa.types.is_floating(cx.type) or cx.null_count or cy.null_count:
+                return False
+            if not np.array_equal(cx.to_numpy(zero_copy_only=False), cy.to_numpy(zero_copy_only=False), equal_nan=True):
+                return False
+    return True

@@ -12,6 +12,7 @@ import csv
 import io
 import json
 import os
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -264,8 +265,12 @@ def same_params(a: dict[str, Any], b: dict[str, Any]) -> bool:
     return bool(json.loads(json.dumps(a, default=str)) == json.loads(json.dumps(b, default=str)))
 
 
-def merge_results(parts: list[Results]) -> tuple[Results, list[str]]:
+def merge_results(parts: list[Results], *, same_data: Callable[[dict[str, Any], dict[str, Any]], bool] | None = None) -> tuple[Results, list[str]]:
     """One ``Results`` from benchmark runs of the same data and preset done separately.
+
+    Parts count as run on the same data when their data files have the same path or the same
+    content fingerprint (a moved or copied file); otherwise ``same_data(part 1's data, part
+    i's data)``, when given, decides (e.g. by comparing the two files' tables), with a note.
 
     For a table whose methods ran in different processes (e.g. a long MVT-Flow run next to the
     baselines). A (method, seed) run found in several parts with *different* parameters is
@@ -284,7 +289,11 @@ def merge_results(parts: list[Results]) -> tuple[Results, list[str]]:
         if part.config.get("preset") != first.config.get("preset"):
             raise ValueError(f"part {i + 1} used preset {part.config.get('preset')!r}, part 1 {first.config.get('preset')!r}")
         if part.data.get("path") != first.data.get("path"):
-            raise ValueError(f"part {i + 1} ran on {part.data.get('path')}, part 1 on {first.data.get('path')}")
+            moved = part.data.get("fingerprint") is not None and part.data.get("fingerprint") == first.data.get("fingerprint")
+            if not moved and (same_data is None or not same_data(first.data, part.data)):
+                raise ValueError(f"part {i + 1} ran on {part.data.get('path')}, part 1 on {first.data.get('path')}")
+            how = "a file with the same fingerprint" if moved else "another file holding the same table"
+            notes.append(f"part {i + 1} ran on {part.data.get('path')}, {how} as part 1's {first.data.get('path')}")
         for r in part.runs:
             key = (r.method, r.seed)
             label = f"{r.method}{'' if r.seed is None else f' seed {r.seed}'}"
@@ -299,6 +308,8 @@ def merge_results(parts: list[Results]) -> tuple[Results, list[str]]:
     config["methods"] = list(dict.fromkeys(m for p in parts for m in p.config.get("methods", p.methods())))
     config["frequency_divider"] = {k: v for p in parts for k, v in p.config.get("frequency_divider", {}).items()}
     config["merged_environments"] = [p.environment for p in parts]
+    if len({p.data.get("path") for p in parts}) > 1:
+        config["merged_data"] = [{"path": p.data.get("path"), "fingerprint": p.data.get("fingerprint")} for p in parts]
     merged = Results(runs=runs, config=config, environment=dict(first.environment), data=dict(first.data),
                      category_names=dict(first.category_names or next((p.category_names for p in parts if p.category_names), {})))
     return merged, notes
