@@ -263,3 +263,14 @@ def test_same_table_ignores_layout_and_metadata_but_not_values(tmp_path):
     (tmp_path / "f.parquet").write_text("not parquet")
     with pytest.raises(DataError):
         same_table(tmp_path / "a.parquet", tmp_path / "f.parquet")
+
+
+def test_aligned_batches_cut_two_streams_to_the_same_rows():
+    from vorausad.data.files import _aligned_batches
+
+    rows = pa.record_batch({"v": np.arange(10)})
+    xs = iter([rows.slice(0, 3), rows.slice(3, 7)])
+    ys = iter([rows.slice(0, 5), rows.slice(5, 1), rows.slice(6, 4)])
+    pairs = list(_aligned_batches(xs, ys))
+    assert [len(x) for x, _ in pairs] == [3, 2, 1, 4]
+    assert all(x.equals(y) for x, y in pairs)

@@ -132,6 +132,10 @@ def test_report_merges_parts_run_on_a_moved_file_or_a_file_holding_the_same_tabl
     out = CliRunner().invoke(cli, ["report", str(a_fp), str(moved), "--out", str(tmp_path / "all1")])
     assert out.exit_code == 0, out.output
     assert "a file with the same fingerprint" in out.output
+    # the same fingerprint but another data description (another scale): not the same data
+    other_scale = part("os", "mvt-flow", {"path": "/elsewhere/x.parquet", "fingerprint": {"bytes": 1, "blake2b": "ab"}, "scale": 0.5})
+    out = CliRunner().invoke(cli, ["report", str(a_fp), str(other_scale), "--out", str(tmp_path / "no-scale")])
+    assert out.exit_code == 2 and "ran on /elsewhere/x.parquet" in out.output
     # another file holding the same table (other metadata and row groups): compared, merged, noted
     same = part("s", "mvt-flow", {"path": str(tmp_path / "x2.parquet")})
     out = CliRunner().invoke(cli, ["report", str(a), str(same), "--out", str(tmp_path / "all2")])

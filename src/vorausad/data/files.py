@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Literal
 
@@ -173,7 +174,7 @@ def same_table(path_a: str | os.PathLike[str], path_b: str | os.PathLike[str], *
     sa, sb = a.schema_arrow, b.schema_arrow
     if sa.names != sb.names or [f.type for f in sa] != [f.type for f in sb] or a.metadata.num_rows != b.metadata.num_rows:
         return False
-    for x, y in zip(a.iter_batches(batch_size=batch_rows), b.iter_batches(batch_size=batch_rows), strict=True):
+    for x, y in _aligned_batches(a.iter_batches(batch_size=batch_rows), b.iter_batches(batch_size=batch_rows)):
         for cx, cy in zip(x.columns, y.columns, strict=True):
             if cx.equals(cy):
                 continue
@@ -182,3 +183,21 @@ def same_table(path_a: str | os.PathLike[str], path_b: str | os.PathLike[str], *
             if not np.array_equal(cx.to_numpy(zero_copy_only=False), cy.to_numpy(zero_copy_only=False), equal_nan=True):
                 return False
     return True
+
+
+def _aligned_batches(xs: Iterator[pa.RecordBatch], ys: Iterator[pa.RecordBatch]) -> Iterator[tuple[pa.RecordBatch, pa.RecordBatch]]:
+    """Pairs of batches of two streams of the same rows, cut to the same rows whatever the
+    streams' own batch boundaries (row groups may cut them)."""
+    x: pa.RecordBatch | None = None
+    y: pa.RecordBatch | None = None
+    while True:
+        if x is None or len(x) == 0:
+            x = next(xs, None)
+        if y is None or len(y) == 0:
+            y = next(ys, None)
+        if x is None or y is None:
+            return
+        n = min(len(x), len(y))
+        yield x.slice(0, n), y.slice(0, n)
+        x, y = x.slice(n), y.slice(n)
+

@@ -265,12 +265,18 @@ def same_params(a: dict[str, Any], b: dict[str, Any]) -> bool:
     return bool(json.loads(json.dumps(a, default=str)) == json.loads(json.dumps(b, default=str)))
 
 
+#: Entries of a results file's data description that name the file rather than the data.
+_FILE_KEYS = ("path", "fingerprint", "source")
+
+
 def merge_results(parts: list[Results], *, same_data: Callable[[dict[str, Any], dict[str, Any]], bool] | None = None) -> tuple[Results, list[str]]:
     """One ``Results`` from benchmark runs of the same data and preset done separately.
 
-    Parts count as run on the same data when their data files have the same path or the same
-    content fingerprint (a moved or copied file); otherwise ``same_data(part 1's data, part
-    i's data)``, when given, decides (e.g. by comparing the two files' tables), with a note.
+    Parts count as run on the same data when their data files have the same path, or when the
+    rest of their data description (scale, seed, rate, counts...) is the same and the files
+    have the same content fingerprint (a moved or copied file) or ``same_data(part 1's data,
+    part i's data)``, when given, says so (e.g. by comparing the two files' tables); a note
+    says which.
 
     For a table whose methods ran in different processes (e.g. a long MVT-Flow run next to the
     baselines). A (method, seed) run found in several parts with *different* parameters is
@@ -289,8 +295,9 @@ def merge_results(parts: list[Results], *, same_data: Callable[[dict[str, Any], 
         if part.config.get("preset") != first.config.get("preset"):
             raise ValueError(f"part {i + 1} used preset {part.config.get('preset')!r}, part 1 {first.config.get('preset')!r}")
         if part.data.get("path") != first.data.get("path"):
+            described = {k: v for k, v in part.data.items() if k not in _FILE_KEYS} == {k: v for k, v in first.data.items() if k not in _FILE_KEYS}
             moved = part.data.get("fingerprint") is not None and part.data.get("fingerprint") == first.data.get("fingerprint")
-            if not moved and (same_data is None or not same_data(first.data, part.data)):
+            if not described or (not moved and (same_data is None or not same_data(first.data, part.data))):
                 raise ValueError(f"part {i + 1} ran on {part.data.get('path')}, part 1 on {first.data.get('path')}")
             how = "a file with the same fingerprint" if moved else "another file holding the same table"
             notes.append(f"part {i + 1} ran on {part.data.get('path')}, {how} as part 1's {first.data.get('path')}")
