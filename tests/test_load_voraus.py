@@ -260,6 +260,17 @@ def test_same_table_ignores_layout_and_metadata_but_not_values(tmp_path):
     assert not same_table(tmp_path / "a.parquet", tmp_path / "d.parquet")
     pq.write_table(table.slice(0, 999), tmp_path / "e.parquet")
     assert not same_table(tmp_path / "a.parquet", tmp_path / "e.parquet")
+    # ground-truth events in the metadata are data: other events, another table
+    events = table.replace_schema_metadata({"vorausad.events": "[1, 2]"})
+    pq.write_table(events, tmp_path / "g.parquet")
+    pq.write_table(events.replace_schema_metadata({"vorausad.events": "[1, 3]"}), tmp_path / "h.parquet")
+    assert not same_table(tmp_path / "g.parquet", tmp_path / "h.parquet") and not same_table(tmp_path / "a.parquet", tmp_path / "g.parquet")
+    # nulls and NaN at the same rows: the same table
+    with_null = table.set_column(1, "v", pa.array([None if i == 3 else v for i, v in enumerate(x.tolist())], pa.float64()))
+    pq.write_table(with_null, tmp_path / "n1.parquet")
+    pq.write_table(with_null, tmp_path / "n2.parquet", row_group_size=250)
+    assert same_table(tmp_path / "n1.parquet", tmp_path / "n2.parquet")
+    assert not same_table(tmp_path / "n1.parquet", tmp_path / "a.parquet")
     (tmp_path / "f.parquet").write_text("not parquet")
     with pytest.raises(DataError):
         same_table(tmp_path / "a.parquet", tmp_path / "f.parquet")

@@ -144,6 +144,17 @@ def test_report_merges_parts_run_on_a_moved_file_or_a_file_holding_the_same_tabl
     merged = json.loads((tmp_path / "all2" / "results.json").read_text())
     assert merged["data"]["path"] == str(tmp_path / "x.parquet") and [r["method"] for r in merged["runs"]] == ["1nn", "mvt-flow", "mvt-flow"]
     assert [d["path"] for d in merged["config"]["merged_data"]] == [str(tmp_path / "x.parquet"), str(tmp_path / "x2.parquet")]
+    # a file rewritten since its run (its recorded fingerprint no longer matches): not compared, refused
+    from vorausad.data.files import file_fingerprint
+
+    stale = part("st", "mvt-flow", {"path": str(tmp_path / "x2.parquet"), "fingerprint": {**file_fingerprint(tmp_path / "x2.parquet"), "blake2b": "00"}})
+    out = CliRunner().invoke(cli, ["report", str(a), str(stale), "--out", str(tmp_path / "no-stale")])
+    assert out.exit_code == 2 and "ran on" in out.output and "comparing" not in out.output
+    # the same path with two different recorded fingerprints: rewritten between the runs
+    fa = part("fa", "1nn", {"path": "/data/q.parquet", "fingerprint": {"bytes": 1, "blake2b": "aa"}})
+    fb = part("fb", "mvt-flow", {"path": "/data/q.parquet", "fingerprint": {"bytes": 1, "blake2b": "bb"}})
+    out = CliRunner().invoke(cli, ["report", str(fa), str(fb), "--out", str(tmp_path / "no-rewrite")])
+    assert out.exit_code == 2 and "rewritten between the runs" in out.output
     # other values, or a file that is gone: refused as before
     for name, path in (("z", tmp_path / "z.parquet"), ("g", tmp_path / "gone.parquet")):
         other = part(name, "mvt-flow", {"path": str(path)})

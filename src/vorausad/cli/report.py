@@ -59,13 +59,12 @@ def report(results_dirs: tuple[Path, ...], out: Path | None) -> None:
 
 
 def _same_table_on_disk(a: dict[str, Any], b: dict[str, Any]) -> bool:
-    """Whether the data files two results parts ran on hold the same table (both still on this
-    machine); False when either is gone or is not a parquet file."""
-    from vorausad.data.files import same_table
+    """Whether the data files two results parts ran on are both still as their runs recorded
+    them and hold the same table."""
+    from vorausad.data.files import same_data_file, same_table
 
     path_a, path_b = a.get("path"), b.get("path")
-    if not path_a or not path_b or not all(Path(p).is_file() and Path(p).suffix == ".parquet" for p in (path_a, path_b)):
+    if not path_a or not path_b or not all(same_data_file(d["path"], d.get("fingerprint")) for d in (a, b)):
         return False
     console.print(f"note: the parts ran on different files; comparing {path_b} with {path_a} row by row")
     return same_table(path_a, path_b)
-

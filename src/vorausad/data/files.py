@@ -161,28 +161,64 @@ def file_fingerprint(path: str | os.PathLike[str]) -> dict[str, object]:
     return {"bytes": size, "blake2b": h.hexdigest(), "method": method}
 
 
+#: Key-value metadata of a parquet file that the loaders read as data (``data.voraus.EVENTS_KEY``:
+#: the anomalies' ground-truth onsets and ends); other metadata (e.g. which simulator build wrote
+#: the file) does not make two tables different.
+DATA_METADATA_KEYS = (b"vorausad.events",)
+
+
 def same_table(path_a: str | os.PathLike[str], path_b: str | os.PathLike[str], *, batch_rows: int = 65536) -> bool:
     """Whether two parquet files hold the same table: the same column names and types in the same
-    order and the same values row by row (NaN equal to NaN), whatever their row groups,
-    compression and key-value metadata (e.g. the same simulated set written by two builds of the
-    simulator whose code differed only in comments or typing). Reads both files once, in
-    batches of ``batch_rows``; raises ``DataError`` when either is not a readable parquet file.
+    order, the same values row by row (NaN equal to NaN, nulls at the same rows) and the same
+    ``DATA_METADATA_KEYS``, whatever their row groups, compression and other key-value metadata
+    (e.g. the same simulated set written by two builds of the simulator whose code differed only
+    in comments or typing). Reads both files once, in batches of ``batch_rows``; raises
+    ``DataError`` when either is not a readable parquet file.
     """
-    import numpy as np
-
     a, b = open_parquet(path_a), open_parquet(path_b)
     sa, sb = a.schema_arrow, b.schema_arrow
     if sa.names != sb.names or [f.type for f in sa] != [f.type for f in sb] or a.metadata.num_rows != b.metadata.num_rows:
         return False
-    for x, y in _aligned_batches(a.iter_batches(batch_size=batch_rows), b.iter_batches(batch_size=batch_rows)):
-        for cx, cy in zip(x.columns, y.columns, strict=True):
-            if cx.equals(cy):
-                continue
-            if not pa.types.is_floating(cx.type) or cx.null_count or cy.null_count:
+    ma, mb = sa.metadata or {}, sb.metadata or {}
+    if any(ma.get(k) != mb.get(k) for k in DATA_METADATA_KEYS):
+        return False
+    try:
+        for x, y in _aligned_batches(a.iter_batches(batch_size=batch_rows), b.iter_batches(batch_size=batch_rows)):
+            if not all(_same_column(cx, cy) for cx, cy in zip(x.columns, y.columns, strict=True)):
                 return False
-            if not np.array_equal(cx.to_numpy(zero_copy_only=False), cy.to_numpy(zero_copy_only=False), equal_nan=True):
-                return False
+    except (pa.ArrowException, OSError) as exc:
+        raise DataError(f"cannot compare {path_a} with {path_b}: {str(exc).splitlines()[0]}") from None
     return True
+
+
+def same_data_file(path: str | os.PathLike[str], recorded: dict[str, object] | None) -> bool:
+    """Whether the file at ``path`` is still the one a run recorded: a parquet file whose
+    fingerprint (``file_fingerprint``) equals ``recorded``, or any parquet file when nothing was
+    recorded. False when it is gone or is not a parquet file."""
+    p = Path(path)
+    if not p.is_file():
+        return False
+    try:
+        if table_kind(p) != "parquet":
+            return False
+        return recorded is None or file_fingerprint(p) == recorded
+    except DataError:
+        return False
+
+
+def _same_column(x: pa.Array, y: pa.Array) -> bool:
+    """Equal arrays, floats NaN-equal (Arrow's own equality counts NaN as unequal to itself)."""
+    if x.equals(y):
+        return True
+    if not pa.types.is_floating(x.type):
+        return False
+    import numpy as np
+    import pyarrow.compute as pc
+
+    if not pc.is_null(x).equals(pc.is_null(y)):
+        return False
+    fx, fy = pc.fill_null(x, 0.0), pc.fill_null(y, 0.0)
+    return bool(np.array_equal(fx.to_numpy(zero_copy_only=False), fy.to_numpy(zero_copy_only=False), equal_nan=True))
 
 
 def _aligned_batches(xs: Iterator[pa.RecordBatch], ys: Iterator[pa.RecordBatch]) -> Iterator[tuple[pa.RecordBatch, pa.RecordBatch]]:

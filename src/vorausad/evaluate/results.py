@@ -265,8 +265,19 @@ def same_params(a: dict[str, Any], b: dict[str, Any]) -> bool:
     return bool(json.loads(json.dumps(a, default=str)) == json.loads(json.dumps(b, default=str)))
 
 
-#: Entries of a results file's data description that name the file rather than the data.
+#: Entries of a results file's data description (and of its ``source``) that name the file or
+#: describe how it was read into steps rather than which data and split it holds.
 _FILE_KEYS = ("path", "fingerprint", "source")
+_SOURCE_FILE_KEYS = ("path", "bytes", "mtime", "notes", "frequency_divider", "n_steps", "truncated_test_cycles")
+
+
+def _described(data: dict[str, Any]) -> dict[str, Any]:
+    """A data description without the entries that name the file (path, size, time, fingerprint)."""
+    out = {k: v for k, v in data.items() if k not in _FILE_KEYS}
+    source = data.get("source")
+    if isinstance(source, dict):
+        out["source"] = {k: v for k, v in source.items() if k not in _SOURCE_FILE_KEYS}
+    return out
 
 
 def merge_results(parts: list[Results], *, same_data: Callable[[dict[str, Any], dict[str, Any]], bool] | None = None) -> tuple[Results, list[str]]:
@@ -294,10 +305,12 @@ def merge_results(parts: list[Results], *, same_data: Callable[[dict[str, Any], 
     for i, part in enumerate(parts):
         if part.config.get("preset") != first.config.get("preset"):
             raise ValueError(f"part {i + 1} used preset {part.config.get('preset')!r}, part 1 {first.config.get('preset')!r}")
+        fp, fp_first = part.data.get("fingerprint"), first.data.get("fingerprint")
+        if part.data.get("path") == first.data.get("path") and fp is not None and fp_first is not None and fp != fp_first:
+            raise ValueError(f"part {i + 1} ran on {part.data.get('path')} with other content than part 1 (the file was rewritten between the runs)")
         if part.data.get("path") != first.data.get("path"):
-            described = {k: v for k, v in part.data.items() if k not in _FILE_KEYS} == {k: v for k, v in first.data.items() if k not in _FILE_KEYS}
-            moved = part.data.get("fingerprint") is not None and part.data.get("fingerprint") == first.data.get("fingerprint")
-            if not described or (not moved and (same_data is None or not same_data(first.data, part.data))):
+            moved = fp is not None and fp == fp_first
+            if _described(part.data) != _described(first.data) or (not moved and (same_data is None or not same_data(first.data, part.data))):
                 raise ValueError(f"part {i + 1} ran on {part.data.get('path')}, part 1 on {first.data.get('path')}")
             how = "a file with the same fingerprint" if moved else "another file holding the same table"
             notes.append(f"part {i + 1} ran on {part.data.get('path')}, {how} as part 1's {first.data.get('path')}")
