@@ -31,9 +31,13 @@ from scipy.optimize import least_squares
 from vorausad import schema
 from vorausad.benchmark.realism import read_windows
 from vorausad.simulate.arm import GRIPPER_COM, GRIPPER_MASS
+from vorausad.simulate.trajectory import SCAN_RATIOS, SCAN_TURN
 
 FIXTURE = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "voraus-ad-fixture-4samples.parquet"
 REST_ROWS = 45  # the arm stands for the first 0.52 s of every fixture cycle
+#: A scan turn of axis 1 of the simulator's size in the fixture's direction (positive), along
+#: the fixture's joint ratios (real convention, ``SCAN_RATIOS``).
+SCAN_TURN_FIXTURE = abs(SCAN_TURN)
 
 
 def real_model_values(path: Path) -> tuple[np.ndarray, np.ndarray]:
@@ -97,6 +101,12 @@ def fit_convention(name: str, path: Path, signs: list[np.ndarray], starts: int =
             fits.append((float(r.cost), sign, r.x))
     cost, sign, offset = min(fits, key=lambda f: f[0])
     print(f"{name} along the move: signs {sign.astype(int)}, offsets {(offset + np.pi) % (2 * np.pi) - np.pi} rad, cost {cost:.1f}")
+    flange = model.getFrameId("tool0")
+    for label, q_real in (("start pose", q[0, 0]), (f"after a scan turn of {SCAN_TURN_FIXTURE:+.2f} rad", q[0, 0] + SCAN_TURN_FIXTURE * SCAN_RATIOS)):
+        qq = sign * q_real + offset
+        pin.framesForwardKinematics(model, data, qq)
+        pose = data.oMf[flange]
+        print(f"  {label}: q_{name} {(qq + np.pi) % (2 * np.pi) - np.pi} rad, flange at {pose.translation} m, its z axis {pose.rotation[:, 2]}")
     shown = np.arange(56, 99, 6)
     for c in range(len(windows)):
         values = [model_values(sign, offset, c, k) for k in shown]
