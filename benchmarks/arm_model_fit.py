@@ -48,14 +48,19 @@ def real_model_values(path: Path) -> tuple[np.ndarray, np.ndarray]:
     return np.median(rest[:, cols["computed_torque"]], 0), np.median(rest[:, cols["computed_inertia"]], 0)
 
 
-def fit_arm(name: str, gravity: np.ndarray, inertia: np.ndarray, starts: int) -> tuple[float, np.ndarray, np.ndarray, np.ndarray, list[float]]:
-    """(cost, pose, gravity torques, mass-matrix diagonal, link masses) of the best pose of arm ``name``."""
+def arm_with_gripper(name: str) -> tuple[pin.Model, pin.Data]:
+    """The ``example-robot-data`` arm ``name`` with the simulator's gripper at its flange."""
     import example_robot_data as erd
 
     model = erd.load(name).model
     last = model.njoints - 1
     model.inertias[last] = model.inertias[last] + pin.Inertia(GRIPPER_MASS, np.array([0.0, 0.0, GRIPPER_COM]), np.eye(3) * GRIPPER_MASS * 0.04**2 / 2)
-    data = model.createData()
+    return model, model.createData()
+
+
+def fit_arm(name: str, gravity: np.ndarray, inertia: np.ndarray, starts: int) -> tuple[float, np.ndarray, np.ndarray, np.ndarray, list[float]]:
+    """(cost, pose, gravity torques, mass-matrix diagonal, link masses) of the best pose of arm ``name``."""
+    model, data = arm_with_gripper(name)
 
     def residual(q: np.ndarray) -> np.ndarray:
         g = pin.computeGeneralizedGravity(model, data, q)
@@ -71,12 +76,7 @@ def fit_arm(name: str, gravity: np.ndarray, inertia: np.ndarray, starts: int) ->
 def fit_convention(name: str, path: Path, signs: list[np.ndarray], starts: int = 8) -> None:
     """Fit the joint offsets (and pick the best of ``signs``) of arm ``name`` to the fixture's
     model values along its first cycle's first second; print the fit and both torques."""
-    import example_robot_data as erd
-
-    model = erd.load(name).model
-    last = model.njoints - 1
-    model.inertias[last] = model.inertias[last] + pin.Inertia(GRIPPER_MASS, np.array([0.0, 0.0, GRIPPER_COM]), np.eye(3) * GRIPPER_MASS * 0.04**2 / 2)
-    data = model.createData()
+    model, data = arm_with_gripper(name)
     windows = np.concatenate(list(read_windows(path).values()))
     cols = {st: [schema.MACHINE_SIGNALS.index(f"{st}_{i}") for i in range(1, 7)] for st in ("target_position", "target_velocity", "target_acceleration", "computed_torque", "computed_inertia")}
     q, qd, qdd, tau, inertia = (windows[:, :, cols[st]] for st in cols)

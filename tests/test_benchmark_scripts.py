@@ -12,9 +12,9 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def _run(*args: str) -> subprocess.CompletedProcess[str]:
+def _run(*args: str, script: str = "drift_grid.py") -> subprocess.CompletedProcess[str]:
     env = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
-    return subprocess.run([sys.executable, str(ROOT / "benchmarks" / "drift_grid.py"), *args], capture_output=True, text=True, env=env, timeout=120)
+    return subprocess.run([sys.executable, str(ROOT / "benchmarks" / script), *args], capture_output=True, text=True, env=env, timeout=120)
 
 
 @pytest.mark.parametrize(
@@ -178,8 +178,7 @@ def test_torque_ringing_finds_a_known_damped_sine() -> None:
     ],
 )
 def test_arm_model_fit_refuses_bad_input_before_fitting(args: tuple[str, ...], message: str) -> None:
-    env = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
-    res = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "arm_model_fit.py"), *args], capture_output=True, text=True, env=env, timeout=120)
+    res = _run(*args, script="arm_model_fit.py")
     assert res.returncode == 2, res.stderr
     errors = [line for line in res.stderr.splitlines() if "error:" in line]
     assert len(errors) == 1 and message in errors[0], res.stderr
