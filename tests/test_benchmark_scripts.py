@@ -183,3 +183,20 @@ def test_arm_model_fit_refuses_bad_input_before_fitting(args: tuple[str, ...], m
     errors = [line for line in res.stderr.splitlines() if "error:" in line]
     assert len(errors) == 1 and message in errors[0], res.stderr
     assert "Traceback" not in res.stderr and res.stdout == ""
+
+
+def test_drive_fit_reads_the_fixtures_torque_constants_and_held_torques(tmp_path: Path) -> None:
+    res = _run(script="drive_fit.py")
+    assert res.returncode == 0, res.stderr
+    lines = res.stdout.splitlines()
+    assert lines[0].startswith("voraus-ad-fixture-4samples.parquet: 3 normal cycles")
+    axis2 = next(line for line in lines if line.startswith("  axis 2:"))
+    assert "[13.46 16.   16.08] Nm/A" in axis2  # the controller's torque constant of axis 2
+    axis1 = next(line for line in lines if line.startswith("  axis 1:"))
+    assert "held at rest [5.99 7.46 6.76] Nm" in axis1 and "moving: extra torque 20.15 Nm + 8.74 Nm s/rad" in axis1
+    foreign = tmp_path / "notes.parquet"
+    foreign.write_text("not a parquet file")
+    for path, message in ((tmp_path / "none.parquet", "file not found"), (foreign, "cannot read")):
+        bad = _run(str(path), script="drive_fit.py")
+        last = bad.stderr.strip().splitlines()[-1]
+        assert bad.returncode == 2 and "error:" in last and message in last and "Traceback" not in bad.stderr
