@@ -121,7 +121,10 @@ def test_replay_of_a_simulated_cell_alarms_on_its_anomalies(sim_cell) -> None:
     events = _lines(res.output)
     cycles = {e["cycle"]: e for e in events if e["event"] == "cycle"}
     assert set(cycles) == set(range(len(plan)))
-    assert all(1000 <= cycles[i]["rows"] <= 1200 for i in cycles)
+    samples = pq.read_table(f, columns=["sample"]).column("sample").to_numpy()
+    file_rows = np.bincount(samples, minlength=len(plan))  # the file's own cycle lengths
+    assert [cycles[i]["rows"] for i in range(len(plan))] == file_rows.tolist()
+    assert all(1000 <= cycles[i]["rows"] <= 1300 for i in cycles)
     anomalous = [cycles[i]["alarm"] for i, (c, _) in enumerate(plan) if c != 12]
     test_normal = [cycles[i]["alarm"] for i, (c, s) in enumerate(plan) if s == 73]
     assert np.mean(anomalous) >= 0.7 and np.mean(test_normal) <= 0.25
