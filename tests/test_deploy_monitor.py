@@ -361,7 +361,8 @@ def test_opcua_monitor_on_a_simulated_cell_scores_as_its_replay(sim_cell, tmp_pa
     live = {e["cycle"]: e for e in events if e["event"] == "cycle"}
     replayed = {e["cycle"]: e for e in _replay((f, m)) if e["event"] == "cycle"}
     assert sorted(live) == published
-    assert all(1000 <= e["rows"] <= 1200 for e in live.values())
+    samples = pq.read_table(f, columns=["sample"]).column("sample").to_numpy()
+    assert all(e["rows"] == int(np.sum(samples == c)) for c, e in live.items())  # the file's own cycle lengths
     _assert_as_replayed(live, replayed)
     first_alarm = {e["cycle"]: e["time"] for e in reversed(events) if e["event"] == "alarm"}
     alarmed = [s for s in (36, 39, 42) if live[s]["alarm"]]

@@ -111,6 +111,11 @@ def test_report_merges_runs_done_apart(tmp_path):
     assert out.exit_code == 2 and "ran on /data/y.parquet" in out.output
 
 
+def _flat(text: str) -> str:
+    """``text`` with every run of whitespace as one space: the console wraps long notes (paths)."""
+    return " ".join(text.split())
+
+
 def test_report_merges_parts_run_on_a_moved_file_or_a_file_holding_the_same_table(tmp_path):
     import pyarrow as pa
     import pyarrow.parquet as pq
@@ -131,16 +136,16 @@ def test_report_merges_parts_run_on_a_moved_file_or_a_file_holding_the_same_tabl
     a_fp = part("afp", "1nn", {"path": str(tmp_path / "x.parquet"), "fingerprint": {"bytes": 1, "blake2b": "ab"}})
     out = CliRunner().invoke(cli, ["report", str(a_fp), str(moved), "--out", str(tmp_path / "all1")])
     assert out.exit_code == 0, out.output
-    assert "a file with the same fingerprint" in out.output
+    assert "a file with the same fingerprint" in _flat(out.output)
     # the same fingerprint but another data description (another scale): not the same data
     other_scale = part("os", "mvt-flow", {"path": "/elsewhere/x.parquet", "fingerprint": {"bytes": 1, "blake2b": "ab"}, "scale": 0.5})
     out = CliRunner().invoke(cli, ["report", str(a_fp), str(other_scale), "--out", str(tmp_path / "no-scale")])
-    assert out.exit_code == 2 and "ran on /elsewhere/x.parquet" in out.output
+    assert out.exit_code == 2 and "ran on /elsewhere/x.parquet" in _flat(out.output)
     # another file holding the same table (other metadata and row groups): compared, merged, noted
     same = part("s", "mvt-flow", {"path": str(tmp_path / "x2.parquet")})
     out = CliRunner().invoke(cli, ["report", str(a), str(same), "--out", str(tmp_path / "all2")])
     assert out.exit_code == 0, out.output
-    assert "another file holding the same table" in out.output
+    assert "another file holding the same table" in _flat(out.output)
     merged = json.loads((tmp_path / "all2" / "results.json").read_text())
     assert merged["data"]["path"] == str(tmp_path / "x.parquet") and [r["method"] for r in merged["runs"]] == ["1nn", "mvt-flow", "mvt-flow"]
     assert [d["path"] for d in merged["config"]["merged_data"]] == [str(tmp_path / "x.parquet"), str(tmp_path / "x2.parquet")]
@@ -149,14 +154,14 @@ def test_report_merges_parts_run_on_a_moved_file_or_a_file_holding_the_same_tabl
 
     stale = part("st", "mvt-flow", {"path": str(tmp_path / "x2.parquet"), "fingerprint": {**file_fingerprint(tmp_path / "x2.parquet"), "blake2b": "00"}})
     out = CliRunner().invoke(cli, ["report", str(a), str(stale), "--out", str(tmp_path / "no-stale")])
-    assert out.exit_code == 2 and "ran on" in out.output and "comparing" not in out.output
+    assert out.exit_code == 2 and "ran on" in _flat(out.output) and "comparing" not in out.output
     # the same path with two different recorded fingerprints: rewritten between the runs
     fa = part("fa", "1nn", {"path": "/data/q.parquet", "fingerprint": {"bytes": 1, "blake2b": "aa"}})
     fb = part("fb", "mvt-flow", {"path": "/data/q.parquet", "fingerprint": {"bytes": 1, "blake2b": "bb"}})
     out = CliRunner().invoke(cli, ["report", str(fa), str(fb), "--out", str(tmp_path / "no-rewrite")])
-    assert out.exit_code == 2 and "rewritten between the runs" in out.output
+    assert out.exit_code == 2 and "rewritten between the runs" in _flat(out.output)
     # other values, or a file that is gone: refused as before
     for name, path in (("z", tmp_path / "z.parquet"), ("g", tmp_path / "gone.parquet")):
         other = part(name, "mvt-flow", {"path": str(path)})
         out = CliRunner().invoke(cli, ["report", str(a), str(other), "--out", str(tmp_path / f"no-{name}")])
-        assert out.exit_code == 2 and f"ran on {path}" in out.output, out.output
+        assert out.exit_code == 2 and f"ran on {path}" in _flat(out.output), out.output
