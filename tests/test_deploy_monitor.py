@@ -45,6 +45,11 @@ def _labels(f: Path) -> dict[int, bool]:
     return {int(k): bool(v) for k, v in t.items()}
 
 
+def _file_cycle_rows(path: Path) -> np.ndarray:
+    """(cycles,) rows of each cycle of an official-layout file, by its ``sample`` column."""
+    return np.bincount(pq.read_table(path, columns=["sample"]).column("sample").to_numpy())
+
+
 def _replay(cell) -> list[dict]:
     f, m = cell
     res = CliRunner().invoke(cli, ["monitor", "--model", str(m), "--replay", str(f), "--speed", "0", "--no-view"])
@@ -121,10 +126,8 @@ def test_replay_of_a_simulated_cell_alarms_on_its_anomalies(sim_cell) -> None:
     events = _lines(res.output)
     cycles = {e["cycle"]: e for e in events if e["event"] == "cycle"}
     assert set(cycles) == set(range(len(plan)))
-    samples = pq.read_table(f, columns=["sample"]).column("sample").to_numpy()
-    file_rows = np.bincount(samples, minlength=len(plan))  # the file's own cycle lengths
-    assert [cycles[i]["rows"] for i in range(len(plan))] == file_rows.tolist()
-    assert all(1000 <= cycles[i]["rows"] <= 1300 for i in cycles)
+    assert [cycles[i]["rows"] for i in range(len(plan))] == _file_cycle_rows(f).tolist()
+    assert all(1000 <= cycles[i]["rows"] <= 1200 for i in cycles)
     anomalous = [cycles[i]["alarm"] for i, (c, _) in enumerate(plan) if c != 12]
     test_normal = [cycles[i]["alarm"] for i, (c, s) in enumerate(plan) if s == 73]
     assert np.mean(anomalous) >= 0.7 and np.mean(test_normal) <= 0.25
@@ -361,8 +364,8 @@ def test_opcua_monitor_on_a_simulated_cell_scores_as_its_replay(sim_cell, tmp_pa
     live = {e["cycle"]: e for e in events if e["event"] == "cycle"}
     replayed = {e["cycle"]: e for e in _replay((f, m)) if e["event"] == "cycle"}
     assert sorted(live) == published
-    samples = pq.read_table(f, columns=["sample"]).column("sample").to_numpy()
-    assert all(e["rows"] == int(np.sum(samples == c)) for c, e in live.items())  # the file's own cycle lengths
+    file_rows = _file_cycle_rows(f)
+    assert all(e["rows"] == file_rows[c] and 1000 <= e["rows"] <= 1200 for c, e in live.items())
     _assert_as_replayed(live, replayed)
     first_alarm = {e["cycle"]: e["time"] for e in reversed(events) if e["event"] == "alarm"}
     alarmed = [s for s in (36, 39, 42) if live[s]["alarm"]]
