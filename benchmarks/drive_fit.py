@@ -28,7 +28,7 @@ import numpy as np
 from vorausad import schema
 from vorausad.benchmark.realism import read_windows
 
-FIXTURE = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "voraus-ad-fixture-4samples.parquet"
+FIXTURE = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "voraus-ad-fixture-4samples.parquet"
 REST_ROWS = slice(0, 40)
 MOVE_ROWS = slice(60, 99)
 
@@ -45,11 +45,11 @@ def drive_facts(path: Path, cycles: int = 3) -> list[str]:
         iq, mt, tau, v, acc = (sig(s, axis) for s in ("motor_iq", "motor_torque", "computed_torque", "joint_velocity", "target_acceleration"))
         moving = np.abs(iq) > 0.1
         ratio = np.percentile(mt[moving] / iq[moving], [5, 50, 95]) if moving.any() else np.full(3, np.nan)
-        held = (mt - tau)[:, REST_ROWS].mean(1)
+        extra = mt - tau  # the torque beyond the controller's rigid-body model
+        held = extra[:, REST_ROWS].mean(1)
         line = f"  axis {axis}: motor_torque / iq 5/50/95 % {ratio.round(2)} Nm/A; held at rest {held.round(2)} Nm"
         if axis in (1, 6):
-            extra, vel = (mt - tau)[:, MOVE_ROWS].ravel(), v[:, MOVE_ROWS].ravel()
-            slope, intercept = np.polyfit(vel, extra, 1)
+            slope, intercept = np.polyfit(v[:, MOVE_ROWS].ravel(), extra[:, MOVE_ROWS].ravel(), 1)
             line += f"; moving: extra torque {intercept:.2f} Nm + {slope:.2f} Nm s/rad x v (acceleration {np.median(acc[:, MOVE_ROWS]):.2f} rad/s^2)"
         lines.append(line)
     return lines
