@@ -200,3 +200,26 @@ def test_drive_fit_reads_the_fixtures_torque_constants_and_held_torques(tmp_path
         bad = _run(str(path), script="drive_fit.py")
         last = bad.stderr.strip().splitlines()[-1]
         assert bad.returncode == 2 and "error:" in last and message in last and "Traceback" not in bad.stderr
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [(("--data", "nofile.parquet"), "file not found: nofile.parquet"), (("--data", "x.parquet", "--top", "0"), "--top must be at least 1")],
+)
+def test_single_statistic_signals_refuses_bad_input_with_one_error_line(args: tuple[str, ...], message: str) -> None:
+    res = _run(*args, script="single_statistic_signals.py")
+    last = res.stderr.strip().splitlines()[-1]
+    assert res.returncode == 2 and "error:" in last and message in last and "Traceback" not in res.stderr
+
+
+def test_single_statistic_signals_prints_a_line_per_test_group(tmp_path: Path) -> None:
+    from conftest import write_official_parquet
+
+    data = write_official_parquet(tmp_path / "tiny.parquet", n_train=8, n_test_normal=4, categories=(0, 7))
+    res = _run("--data", str(data), "--stat", "mean", "--top", "2", script="single_statistic_signals.py")
+    assert res.returncode == 0, res.stderr
+    lines = res.stdout.splitlines()
+    assert lines[0].startswith("signal means, max |z| detector")
+    groups = [line.split()[0] for line in lines[1:4]]
+    assert groups == ["normal", "AXIS_FRICTION", "CAN_WEIGHT"]
+    assert "their mean over the training normals, std / |mean|:" in res.stdout

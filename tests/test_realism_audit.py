@@ -12,8 +12,10 @@ from vorausad.benchmark.audit import (
     PUBLISHED_CHANNELS,
     CycleStatistics,
     cycle_statistics,
+    deciding_signals,
     drift_profile,
     format_audit,
+    format_deciding,
     format_drift,
     max_abs_z,
     pca_residual,
@@ -111,6 +113,30 @@ def test_audit_finds_a_shift_in_one_mean_and_nothing_in_noise() -> None:
         assert row.false_alarms is not None and set(row.false_alarms_per_setting) == {73, 74, 75, 76}
     text = format_audit(audit)
     assert "strongest single statistic" in text and "108-feature PCA" in text
+
+
+def test_deciding_signals_names_the_shifted_signal_for_the_anomalies_only() -> None:
+    stats = _synthetic_stats(n_anom=24, shift=20.0)  # signal 7's mean moves by 20 sigma on every anomaly
+    # and gets a known training spread
+    mean = stats.mean.copy()
+    mean[:, 7] += 10.0  # |mean| 10 over the training normals, std about 1: std / |mean| about 0.1
+    result = deciding_signals(CycleStatistics(**{**stats.__dict__, "mean": mean}), "mean", top=2)
+    name = schema.MACHINE_SIGNALS[7]
+    assert result.stat == "mean" and result.groups["normal"][0] == 20
+    for c in range(12):  # two anomalies per category, each decided by the shifted signal
+        n, median, pairs = result.groups[schema.category_name(c)]
+        assert n == 2 and pairs == [(name, 2)] and median > 10.0
+    assert result.groups["normal"][2][0][1] <= 5  # the test normals' maxima: noise, spread over the signals
+    assert 0.05 < result.train_cv[name] < 0.2
+    text = format_deciding(result)
+    assert text.splitlines()[0].startswith("signal means, max |z| detector") and name in text
+    constant = CycleStatistics(**{**stats.__dict__, "zeros": np.zeros_like(stats.zeros)})
+    with pytest.raises(DataError, match="constant over the training normals"):
+        deciding_signals(constant, "zeros")
+    other = schema.MACHINE_SIGNALS[0]
+    assert other in deciding_signals(stats, "mean", also=(other,)).train_cv
+    with pytest.raises(DataError, match="no such signal: nope"):
+        deciding_signals(stats, "mean", also=("nope",))
 
 
 def test_drift_profile_finds_the_setting_and_the_channel_that_drift() -> None:

@@ -146,16 +146,76 @@ def cycle_statistics(path: str | os.PathLike[str]) -> CycleStatistics:
     )
 
 
+def _abs_z(train: np.ndarray, test: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(|z| of ``test`` (M, F'), the (F,) mask of the F' features kept): z standardised with the
+    mean / std of ``train`` (N, F); features constant over ``train`` are left out."""
+    mu, sd = train.mean(0), train.std(0)
+    keep = sd > 1e-12 * np.maximum(1.0, np.abs(mu))
+    return np.abs((test[:, keep] - mu[keep]) / sd[keep]), keep
+
+
 def max_abs_z(train: np.ndarray, test: np.ndarray) -> np.ndarray:
     """Max over features of |z|, z standardised with the mean / std of ``train`` (fit rows, F feats).
 
     train: (N, F), test: (M, F) -> (M,). Features constant over ``train`` are left out.
     """
-    mu, sd = train.mean(0), train.std(0)
-    keep = sd > 1e-12 * np.maximum(1.0, np.abs(mu))
+    z, keep = _abs_z(train, test)
     if not keep.any():
         return np.zeros(test.shape[0])
-    return np.max(np.abs((test[:, keep] - mu[keep]) / sd[keep]), axis=1)
+    return np.max(z, axis=1)
+
+
+@dataclass(frozen=True)
+class DecidingSignals:
+    """Which signal decides a per-signal statistic's max |z| detector, per test group.
+
+    Attributes:
+        stat: the statistic (``mean``, ``std``, ``min``, ``max``, ``rms``, ``zeros``).
+        groups: group name (``normal`` or an anomaly category's name) -> (its cycles, their median
+            max |z|, the most frequent deciding signals with their counts, largest first).
+        train_cv: signal -> std / |mean| of the statistic over the training normals, for the
+            signals listed in ``groups``.
+    """
+
+    stat: str
+    groups: dict[str, tuple[int, float, list[tuple[str, int]]]]
+    train_cv: dict[str, float]
+
+
+def deciding_signals(stats: CycleStatistics, stat: str = "std", top: int = 3, also: tuple[str, ...] = ()) -> DecidingSignals:
+    """For the single-statistic detector of ``stat`` (max over signals of |z| against the training
+    normals, as in ``run_audit``): per test group the ``top`` signals that most often give a
+    cycle's maximum, so that a detector which is too strong can be traced to its signals.
+    ``train_cv`` covers those signals and the ones named in ``also`` (to compare two files)."""
+    unknown = [name for name in also if name not in stats.signals]
+    if unknown:
+        raise DataError(f"no such signal: {', '.join(unknown)}")
+    values = getattr(stats, stat)
+    z, keep = _abs_z(values[stats.train], values[~stats.train])
+    if not keep.any():
+        raise DataError(f"every signal's {stat} is constant over the training normals")
+    names = np.asarray(stats.signals)[keep]
+    winner = names[z.argmax(1)]
+    best = z.max(1)
+    category, anomaly = stats.category[~stats.train], stats.anomaly[~stats.train]
+    groups: dict[str, tuple[int, float, list[tuple[str, int]]]] = {}
+    for label, member in [("normal", ~anomaly)] + [(schema.category_name(c), anomaly & (category == c)) for c in sorted(set(category[anomaly].tolist()))]:
+        found, counts = np.unique(winner[member], return_counts=True)
+        order = np.argsort(-counts, kind="stable")[:top]
+        groups[label] = (int(member.sum()), float(np.median(best[member])), [(str(found[i]), int(counts[i])) for i in order])
+    listed = sorted({name for _, _, pairs in groups.values() for name, _ in pairs} | set(also))
+    train = values[stats.train]
+    cv = {name: float(train[:, stats.signals.index(name)].std() / max(abs(train[:, stats.signals.index(name)].mean()), 1e-12)) for name in listed}
+    return DecidingSignals(stat, groups, cv)
+
+
+def format_deciding(result: DecidingSignals) -> str:
+    """The table of ``deciding_signals``: one line per test group, then the training spread."""
+    lines = [f"signal {result.stat}s, max |z| detector: which signal decides (test group: cycles, median max |z|, deciding signals)"]
+    lines += [f"  {label:28s} {n:4d}  {median:7.1f}  " + ", ".join(f"{name} {count}" for name, count in pairs) for label, (n, median, pairs) in result.groups.items()]
+    lines.append(f"their {result.stat} over the training normals, std / |mean|:")
+    lines += [f"  {name:28s} {cv:.3f}" for name, cv in result.train_cv.items()]
+    return "\n".join(lines)
 
 
 def pca_residual(train: np.ndarray, test: np.ndarray, variance: float = 0.95) -> np.ndarray:
