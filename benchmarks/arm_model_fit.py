@@ -14,7 +14,17 @@ all 32 sign patterns with ``--search-signs``: slow) so that the model's inverse 
 fixture's own target trajectory (rest and the scan move's first 0.45 s) reproduces its
 computed_torque on axes 1-4 and computed_inertia on axes 1-3, and print both along the move.
 
+``--wrist``: the masses of the simulator's arm (``simulate.arm.YU_COBOT_MASSES``). The UR10's
+wrist carries 0.6 Nm of gravity torque on axis 4 at the simulator's start pose, the fixture's
+6.1. With the start pose fixed (axes 1-3 from the convention fit, the tool pointing down), fit a
+point mass on link 5 (mass and point in the joint-5 frame) and the mass and centre-of-mass lever
+factors of the upper arm and forearm to the fixture's gravity torques of axes 2-5 (units of 1
+Nm) and its mass-matrix diagonal (units of 0.2 kg m^2 on axes 1-3, 0.02 on axes 4-6; rotor
+inertia excluded), 60 random starts within the bounds printed; then print the fitted arm's link
+inertias over six normal cycles (``simulate.arm.LINK_INERTIA``, the position loops' gains).
+
     python benchmarks/arm_model_fit.py [--arms ur5,ur10] [--starts 300] [--motion [--signs +,-,-,-,+,+ | --search-signs]]
+    python benchmarks/arm_model_fit.py --wrist
 """
 
 from __future__ import annotations
@@ -30,8 +40,8 @@ from scipy.optimize import least_squares
 
 from vorausad import schema
 from vorausad.benchmark.realism import read_windows
-from vorausad.simulate.arm import GRIPPER_COM, GRIPPER_MASS
-from vorausad.simulate.trajectory import SCAN_RATIOS, SCAN_TURN
+from vorausad.simulate.arm import GRIPPER_COM, GRIPPER_MASS, UR10_MASSES, LinkMasses, load_arm
+from vorausad.simulate.trajectory import JOINT_SIGNS, SCAN_RATIOS, SCAN_TURN, Planner, start_pose
 
 FIXTURE = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "voraus-ad-fixture-4samples.parquet"
 REST_ROWS = 45  # the arm stands for the first 0.52 s of every fixture cycle
@@ -115,6 +125,69 @@ def fit_convention(name: str, path: Path, signs: list[np.ndarray], starts: int =
         print(f"  cycle {c} axis 1 computed_inertia real {inertia[c, shown, 0]} model {np.array([v[1][0] for v in values])}")
 
 
+#: Bounds of the wrist fit: link-5 mass (kg), its point (m, joint-5 frame), then the (mass, lever)
+#: factors of the upper arm and of the forearm.
+WRIST_LOW = np.array([0.0, -0.3, -0.3, -0.3, 0.3, 0.5, 0.3, 0.5])
+WRIST_HIGH = np.array([5.0, 0.3, 0.3, 0.3, 1.5, 1.5, 1.5, 1.5])
+
+
+def masses_of(p: np.ndarray) -> LinkMasses:
+    """The ``LinkMasses`` of the wrist fit's parameter vector ``p``: (8,)."""
+    m, x, y, z, s2, c2, s3, c3 = (float(v) for v in p)
+    return LinkMasses(upper_arm=(s2, c2), forearm=(s3, c3), wrist_mass=m, wrist_point=(x, y, z))
+
+
+def rest_values(masses: LinkMasses) -> tuple[np.ndarray, np.ndarray]:
+    """Gravity torques (real convention's signs) and mass-matrix diagonal without rotor inertia
+    of the simulator's arm with ``masses`` at the start pose: (6,), (6,)."""
+    arm = load_arm(masses=masses)
+    q = start_pose()
+    g = pin.computeGeneralizedGravity(arm.model, arm.data, q)
+    return JOINT_SIGNS * g, np.diag(pin.crba(arm.model, arm.data, q)) - arm.model.armature
+
+
+def fit_wrist(gravity: np.ndarray, inertia: np.ndarray, starts: int = 60) -> tuple[float, np.ndarray]:
+    """(cost, parameters) of the wrist fit (module docstring) to the fixture's rest values."""
+
+    def residual(p: np.ndarray) -> np.ndarray:
+        g, m = rest_values(masses_of(p))
+        return np.r_[g[1:5] - gravity[1:5], (m - inertia) / np.array([0.2, 0.2, 0.2, 0.02, 0.02, 0.02])]
+
+    rng = np.random.default_rng(0)
+    best = min((least_squares(residual, rng.uniform(WRIST_LOW, WRIST_HIGH), bounds=(WRIST_LOW, WRIST_HIGH)) for _ in range(starts)), key=lambda r: r.cost)
+    return float(best.cost), best.x
+
+
+def link_inertia_medians(masses: LinkMasses, cycles: int = 6) -> np.ndarray:
+    """Median over ``cycles`` planned normal cycles' targets, every 0.1 s, of the mass-matrix
+    diagonal without rotor inertia (gripper mounted, nothing held): (6,)."""
+    arm = load_arm(masses=masses)
+    planner = Planner(arm)
+    rng = np.random.default_rng(0)
+    diag = []
+    for _ in range(cycles):
+        plan = planner.plan(*planner.random_can(rng))
+        for q in plan.q[::10]:
+            diag.append(np.diag(pin.crba(arm.model, arm.data, q)) - arm.model.armature)
+    return np.median(np.array(diag), 0)
+
+
+def wrist_report(gravity: np.ndarray, inertia: np.ndarray) -> None:
+    """Print the wrist fit, the fitted arm's rest values against the fixture's and UR10's, and
+    its link inertias."""
+    print(f"wrist fit bounds: low {WRIST_LOW}, high {WRIST_HIGH} (link-5 mass kg, point m, upper arm mass / lever, forearm mass / lever)")
+    cost, p = fit_wrist(gravity, inertia)
+    masses = masses_of(p)
+    print(f"fit: cost {cost:.3f}, parameters {np.round(p, 3)}")
+    print(f"  {masses}")
+    for label, m in (("UR10", UR10_MASSES), ("fitted", masses)):
+        g, diag = rest_values(m)
+        arm = load_arm(masses=m)
+        total = sum(arm.model.inertias[j].mass for j in range(1, arm.model.njoints))
+        print(f"  {label}: gravity torque {g} Nm, mass-matrix diagonal {diag} kg m^2, link masses {np.round([arm.model.inertias[j].mass for j in range(1, 7)], 2)} kg ({total:.1f} in all, gripper included)")
+    print(f"  fitted arm's link inertias, median over six normal cycles: {link_inertia_medians(masses)} kg m^2")
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--arms", default="ur5,ur10")
@@ -123,6 +196,7 @@ def main() -> int:
     parser.add_argument("--motion", action="store_true", help="also fit the joint convention along the scan move")
     parser.add_argument("--signs", default="+,-,-,-,+,+", help="joint signs of the convention (--motion)")
     parser.add_argument("--search-signs", action="store_true", help="try all 32 sign patterns (axis 1 +; slow)")
+    parser.add_argument("--wrist", action="store_true", help="fit the simulator's arm masses at its start pose (and nothing else)")
     args = parser.parse_args()
     if not args.fixture.is_file():
         print(f"error: fixture not found: {args.fixture}", file=sys.stderr)
@@ -133,6 +207,9 @@ def main() -> int:
     gravity, inertia = real_model_values(args.fixture)
     np.set_printoptions(precision=3, suppress=True)
     print(f"fixture at rest: gravity torque {gravity} Nm, mass-matrix diagonal {inertia} kg m^2")
+    if args.wrist:
+        wrist_report(gravity, inertia)
+        return 0
     for name in args.arms.split(","):
         cost, q, g, m, masses = fit_arm(name.strip(), gravity, inertia, args.starts)
         print(f"{name}: link masses {np.round(masses, 2)} kg (+ gripper {GRIPPER_MASS} kg)")

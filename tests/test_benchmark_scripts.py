@@ -185,6 +185,26 @@ def test_arm_model_fit_refuses_bad_input_before_fitting(args: tuple[str, ...], m
     assert "Traceback" not in res.stderr and res.stdout == ""
 
 
+def test_arm_model_fit_wrist_gives_the_simulators_masses() -> None:
+    """The simulator's arm masses are the wrist fit's result (rounded to 3 decimals), so the
+    constant cannot drift from the script that justifies it."""
+    from vorausad.simulate.arm import LINK_INERTIA, YU_COBOT_MASSES
+
+    res = _run("--wrist", script="arm_model_fit.py")
+    assert res.returncode == 0, res.stderr
+    fit = next(line for line in res.stdout.splitlines() if line.startswith("fit: cost"))
+    params = [float(v) for v in fit.split("parameters [")[1].rstrip("]").split()]
+    m = YU_COBOT_MASSES
+    expected = [m.wrist_mass, *m.wrist_point, *m.upper_arm, *m.forearm]
+    assert params == pytest.approx(expected, abs=1.5e-3)
+    medians = next(line for line in res.stdout.splitlines() if "median over six normal cycles" in line)
+    values = [float(v) for v in medians.split("[")[1].split("]")[0].split()]
+    assert values == pytest.approx(LINK_INERTIA, abs=6e-3)
+    fitted = next(line for line in res.stdout.splitlines() if line.strip().startswith("fitted: gravity torque"))
+    torques = [float(v) for v in fitted.split("[")[1].split("]")[0].split()]
+    assert torques[1:4] == pytest.approx([36.36, -37.90, -4.12], abs=0.01)  # fixture: 36.95 / -37.71 / -6.11
+
+
 def test_drive_fit_reads_the_fixtures_torque_constants_and_held_torques(tmp_path: Path) -> None:
     res = _run(script="drive_fit.py")
     assert res.returncode == 0, res.stderr

@@ -127,7 +127,8 @@ def test_replay_of_a_simulated_cell_alarms_on_its_anomalies(sim_cell) -> None:
     cycles = {e["cycle"]: e for e in events if e["event"] == "cycle"}
     assert set(cycles) == set(range(len(plan)))
     assert [cycles[i]["rows"] for i in range(len(plan))] == _file_cycle_rows(f).tolist()
-    assert all(1000 <= cycles[i]["rows"] <= 1200 for i in cycles)
+    # version 7: invalid-gripping cycles run to 1,239 rows (the real file's longest cycle: 1,164)
+    assert all(1000 <= cycles[i]["rows"] <= 1260 for i in cycles)
     anomalous = [cycles[i]["alarm"] for i, (c, _) in enumerate(plan) if c != 12]
     test_normal = [cycles[i]["alarm"] for i, (c, s) in enumerate(plan) if s == 73]
     assert np.mean(anomalous) >= 0.7 and np.mean(test_normal) <= 0.25
@@ -365,7 +366,7 @@ def test_opcua_monitor_on_a_simulated_cell_scores_as_its_replay(sim_cell, tmp_pa
     replayed = {e["cycle"]: e for e in _replay((f, m)) if e["event"] == "cycle"}
     assert sorted(live) == published
     file_rows = _file_cycle_rows(f)
-    assert all(e["rows"] == file_rows[c] and 1000 <= e["rows"] <= 1200 for c, e in live.items())
+    assert all(e["rows"] == file_rows[c] and 1000 <= e["rows"] <= 1260 for c, e in live.items())  # version 7: up to 1,239
     _assert_as_replayed(live, replayed)
     first_alarm = {e["cycle"]: e["time"] for e in reversed(events) if e["event"] == "alarm"}
     alarmed = [s for s in (36, 39, 42) if live[s]["alarm"]]

@@ -8,9 +8,9 @@ import pytest
 
 from vorausad import schema
 from vorausad.simulate.anomalies import CATEGORY_SETTINGS, COMMUTATION
-from vorausad.simulate.arm import CAN_HEIGHT, GRAVITY, TCP_OFFSET, load_arm
+from vorausad.simulate.arm import CAN_HEIGHT, GRAVITY, LINK_INERTIA, TCP_OFFSET, load_arm
 from vorausad.simulate.cycle import CycleSpec, _workspace, draw_normal, simulate_cycles
-from vorausad.simulate.trajectory import DT, SUBSTEPS, wrap_near
+from vorausad.simulate.trajectory import DT, JOINT_SIGNS, PLACE_HEIGHT, SUBSTEPS, wrap_near
 
 
 def _point_jacobian(arm, q: np.ndarray, joint: int, point: np.ndarray) -> np.ndarray:
@@ -207,3 +207,96 @@ def test_jerk_limited_ramp_takes_the_fixtures_values_on_the_planner_ticks() -> N
     # s, s' and s'' are one function's derivatives (trapezoid rule on the 2 ms ticks)
     np.testing.assert_allclose(np.diff(s) / DT, (sd[1:] + sd[:-1]) / 2, atol=1e-4)
     np.testing.assert_allclose(np.diff(sd) / DT, (sdd[1:] + sdd[:-1]) / 2, atol=2e-3 * plateau)
+
+
+def test_brake_glitches_recur_at_the_fixtures_beat_and_rate() -> None:
+    """Version 7: the fixture's brake voltages glitch in single rows every 37 rows (each beat's
+    glitch sometimes followed by a second 4 or 6 rows later), 2-5 times in a first second."""
+    from vorausad.simulate.sensors import BRAKE_GLITCH_BEAT_S, brake_glitches
+
+    row = DT * SUBSTEPS
+    assert round(BRAKE_GLITCH_BEAT_S / row) == 37
+    counts, gaps = [], set()
+    for seed in range(200):
+        g = brake_glitches(99, row, np.random.default_rng(seed))
+        for axis in range(6):
+            rows = np.flatnonzero(g[:, axis])
+            counts.append(len(rows))
+            sizes = np.abs(g[rows, axis])
+            assert np.all((sizes > 0.3) & (sizes < 1.7))
+            if len(rows) > 1:
+                assert sizes.max() / sizes.min() < 1.6  # one size per axis and cycle, jittered
+            gaps.update(np.abs(rows[:, None] - rows[None, :])[np.triu_indices(len(rows), 1)].tolist())
+    assert 2.8 < np.mean(counts) < 4.4
+    assert 0 < np.mean(np.array(counts) == 0) < 0.05
+    # every gap between two glitches of an axis is a multiple of the beat plus 0, 4 or 6 rows
+    allowed = {k * 37 + d for k in range(3) for d in (0, 4, 6, -4, -6)}
+    assert gaps and gaps <= allowed, sorted(gaps - allowed)
+    # at 500 Hz the same beat holds in time, still one row per glitch
+    g5 = brake_glitches(495, DT, np.random.default_rng(1))
+    assert np.all(np.diff(np.flatnonzero(g5[:, 0])) > 1)
+
+
+def test_brake_voltage_of_a_cycle_has_its_glitches_and_the_fixtures_noise() -> None:
+    """Version 7: between its glitches a brake voltage scatters by the fixture's 0.1 V (version 6: 0.24 V)."""
+    out = simulate_cycles([CycleSpec(0, schema.NORMAL_CATEGORY, schema.TRAIN_SETTING, np.random.SeedSequence(5, spawn_key=(0,)))])[0]
+    for axis in range(1, 7):
+        x = out.signals[f"brake_voltage_{axis}"][:99].astype(float)
+        off = np.abs(x - np.median(x)) > 0.4
+        assert 1 <= off.sum() <= 8
+        core = np.where(off, np.median(x), x)
+        core = core - core.mean()
+        assert 0.07 < core.std() < 0.15  # fixture: 0.098-0.120 V without the glitches
+
+
+def test_start_pose_carries_the_fixtures_model_torques_and_points_the_tool_down() -> None:
+    """Version 7's arm (UR10 kinematics, masses fitted to the fixture): at the start pose the
+    rigid-body model gives the gravity torques and inertias the real controller logs at rest
+    (computed_torque 36.95 / -37.71 / -6.11 Nm on axes 2-4, computed_inertia 2.25 / 4.00 / 2.57 /
+    0.165 / 0.068 kg m^2 on axes 1-5; the UR5 of versions 1-6 gave 18.4 / 17.0 Nm on axes 2-3, the
+    UR10's own wrist 0.6 Nm and 0.025 kg m^2 on axis 4), and the suction cup points straight down,
+    0.12 m above a placed can's top."""
+    ws = _workspace()
+    arm, planner = ws.arm.copy(), ws.planner
+    arm.reset_payloads()
+    q = planner.q_init
+    gravity = pin.computeGeneralizedGravity(arm.model, arm.data, q)
+    np.testing.assert_allclose(np.abs(gravity[1:3]), [36.95, 37.71], atol=1.5)
+    assert 3.5 < abs(gravity[3]) < 6.5  # the wrist fit stops short of the fixture's 6.11 at this pose
+    assert np.sign(gravity[1:4]).tolist() == (JOINT_SIGNS[1:4] * np.sign([36.95, -37.71, -6.11])).tolist()
+    links = np.diag(pin.crba(arm.model, arm.data, q)) - arm.model.armature  # computed_inertia has no rotor inertia
+    np.testing.assert_allclose(links[1:5], [4.00, 2.57, 0.165, 0.068], rtol=0.1)
+    np.testing.assert_allclose(links[0], 2.25, rtol=0.2)
+    up = arm.tcp(q)
+    np.testing.assert_allclose(up.rotation[:, 2], [0.0, 0.0, -1.0], atol=1e-9)
+    np.testing.assert_allclose(up.translation[2], CAN_HEIGHT + PLACE_HEIGHT, atol=2e-3)
+    np.testing.assert_allclose(planner.place_pose.translation[:2], up.translation[:2])
+    # the scan move turns axis 1 the fixture's way and the pick strip lies within reach, below the scan pose
+    assert planner.q_scan[0] - q[0] == pytest.approx(1.63)
+    assert 0.4 < np.linalg.norm(planner.pick_center) < 0.8
+
+
+def test_link_inertias_of_the_loop_gains_are_the_arms_own_without_rotor_inertia() -> None:
+    """``LINK_INERTIA`` (which sets the position loops' gains) is the fitted arm's mass-matrix
+    diagonal over normal cycles, without the rotor inertia that the gains add themselves."""
+    ws = _workspace()
+    arm, planner = ws.arm.copy(), ws.planner
+    arm.reset_payloads()
+    rng = np.random.default_rng(5)
+    diag = [np.diag(pin.crba(arm.model, arm.data, q)) - arm.model.armature for _ in range(3) for q in planner.plan(*planner.random_can(rng)).q[::10]]
+    np.testing.assert_allclose(np.median(diag, 0), LINK_INERTIA, rtol=0.05, atol=2e-3)
+
+
+def test_a_simulated_cycles_drives_show_the_fixtures_constants_and_held_torques() -> None:
+    """What ``benchmarks/drive_fit.py`` reads from the fixture, on a simulated normal cycle:
+    motor_torque / iq is the controller's torque constant (16.0 / 11.7 / 9.6 Nm/A on axes 2-4),
+    and axis 1 holds 0.6-0.8 x its Coulomb friction at rest (fixture: 6.0-7.5 Nm)."""
+    out = simulate_cycles([CycleSpec(0, schema.NORMAL_CATEGORY, schema.TRAIN_SETTING, np.random.SeedSequence(6, spawn_key=(0,)))])[0]
+    sig = out.signals
+    for axis, k_t in ((2, 16.0), (3, 11.7), (4, 9.6)):
+        iq, torque = sig[f"motor_iq_{axis}"].astype(float), sig[f"motor_torque_{axis}"].astype(float)
+        big = np.abs(iq) > 0.1
+        assert big.sum() > 100
+        np.testing.assert_allclose(np.median(torque[big] / iq[big]), k_t, rtol=0.02)
+    held = float(np.mean(sig["motor_torque_1"][:40].astype(float) - sig["computed_torque_1"][:40]))
+    assert 0.55 * 9.6 < abs(held) < 0.85 * 9.6

@@ -1,6 +1,6 @@
 """Physics-based simulator of the voraus-AD pick-and-place cell (the toolkit's default data).
 
-A UR5 rigid-body model (pinocchio) with rotor inertia, joint friction, gear elasticity, torque
+A UR10 rigid-body model (pinocchio) with rotor inertia, joint friction, gear elasticity, torque
 sensors and a motor electrical model runs the paper's pick-and-place cycle at 500 Hz under a
 feed-forward + PD controller; the 12 anomaly types are induced by their physical mechanisms.
 See docs/simulator.md.

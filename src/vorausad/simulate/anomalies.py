@@ -27,7 +27,7 @@ from scipy.signal import bilinear, lfilter
 from vorausad.schema import SETTINGS
 from vorausad.simulate.arm import CAN_MASS, GRAVITY, Arm
 from vorausad.simulate.dynamics import Motion, Scenario
-from vorausad.simulate.trajectory import DT, PICK_CENTER, PICK_HALF_RANGE, Plan, Planner
+from vorausad.simulate.trajectory import DT, PICK_HALF_RANGE, Plan, Planner
 
 if TYPE_CHECKING:
     from vorausad.simulate.cycle import Draw
@@ -374,8 +374,8 @@ def apply_anomaly(
         delay = rng.uniform(0.25, 0.7)
         mod.detect_delay = delay
         # the belt ran on during the delay: the can lies beyond the usual pick area
-        mod.can_xy[0] = PICK_CENTER[0] + PICK_HALF_RANGE[0] + rng.uniform(0.005, 0.035)
-        mod.can_xy[1] = PICK_CENTER[1] + rng.uniform(-1, 1) * PICK_HALF_RANGE[1]
+        mod.can_xy[0] = planner.pick_center[0] + PICK_HALF_RANGE[0] + rng.uniform(0.005, 0.035)
+        mod.can_xy[1] = planner.pick_center[1] + rng.uniform(-1, 1) * PICK_HALF_RANGE[1]
         mod.truth = lambda plan, scenario, motion: (plan.events["detected"] - delay, None)
     elif category == 10:
         _commutation(setting, scenario, rng)

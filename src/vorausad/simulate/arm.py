@@ -1,8 +1,17 @@
-"""The arm: a UR5 rigid-body model (pinocchio) plus the drive parameters of each axis.
+"""The arm: a UR10 rigid-body model (pinocchio) plus the drive parameters of each axis.
 
-The link masses, centres of mass and inertias are the published UR5 values shipped with
-``example-robot-data``. The drive side (gears, rotor inertia, friction, gear stiffness, motor
-constants) is a UR5-class set chosen so that torques, currents and voltages fall in the ranges of
+The kinematics and the base, shoulder and wrist links are the published UR10 values shipped with
+``example-robot-data``. Why a UR10 (versions 1-6 had a UR5): the real controller logs its own
+rigid-body model's values (``computed_torque``: gravity 0 / 36.95 / -37.71 Nm on axes 1-3 at
+rest; ``computed_inertia``: 2.25 / 4.00 / 2.57 kg m^2), and of the arms of
+``example-robot-data`` only the UR10 reproduces them, at rest and along the fixture's first move
+(``benchmarks/arm_model_fit.py``, docs/experiments/arm-model-fit.txt; a UR5 carries about half
+of those torques in any pose). Its wrist does not: the fixture's axis 4 holds 6.1 Nm of gravity
+torque at rest and has 0.165 kg m^2 of inertia, a UR10 with the gripper 0.6 Nm and 0.025 kg m^2.
+The Yu-Cobot's wrist (its integrated camera, the vacuum generator) is heavier, so the upper
+arm's and forearm's masses and a wrist body are fitted to the fixture's model values at the
+start pose (``YU_COBOT_MASSES``; ``benchmarks/arm_model_fit.py --wrist``). The drive side (gears, rotor inertia, friction, gear stiffness,
+motor constants) is a set chosen so that torques, currents and voltages fall in the ranges of
 the real voraus-AD recordings (see docs/simulator.md).
 """
 
@@ -20,12 +29,61 @@ GRAVITY = 9.81
 #: Tool (vacuum gripper) mass in kg and its centre of mass along the flange z axis (m).
 GRIPPER_MASS = 0.35
 GRIPPER_COM = 0.045
+#: Height of the robot's base below the conveyor and place-table surfaces (m; the world frame's z = 0
+#: is the surfaces). It puts the start pose's suction cup 0.12 m above a placed can's top
+#: (``trajectory.PLACE_HEIGHT``), as in versions 1-6, so that the cycle keeps the real file's
+#: length (median 1096 rows at 100 Hz, ../shared/data/README.md); the real cell's heights are not
+#: published (E).
+BASE_BELOW_SURFACE = 0.215
 #: Distance from the flange to the suction cup (the TCP) along the flange z axis (m).
 TCP_OFFSET = 0.10
 #: The can: nominal mass (kg), radius and height (m). Its centre hangs below the TCP.
 CAN_MASS = 0.241
 CAN_RADIUS = 0.033
 CAN_HEIGHT = 0.115
+
+
+@dataclass(frozen=True)
+class LinkMasses:
+    """Where the simulated arm's masses differ from the UR10's.
+
+    Attributes:
+        upper_arm: (mass factor, centre-of-mass lever factor) of link 2 (its inertia scales with
+            the mass).
+        forearm: the same for link 3.
+        wrist_mass: a point mass (kg) on link 5 (the wrist-2 body, which carries the wrist-3
+            motor and, in the Yu-Cobot, the camera) ...
+        wrist_point: ... at this point of the joint-5 frame (m), (3,).
+    """
+
+    upper_arm: tuple[float, float] = (1.0, 1.0)
+    forearm: tuple[float, float] = (1.0, 1.0)
+    wrist_mass: float = 0.0
+    wrist_point: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    def apply(self, model: pin.Model) -> None:
+        """Change ``model``'s link inertias (joints 2, 3, 5) in place."""
+        for joint, (mass, lever) in ((2, self.upper_arm), (3, self.forearm)):
+            link = model.inertias[joint]
+            model.inertias[joint] = pin.Inertia(link.mass * mass, link.lever * lever, link.inertia * mass)
+        if self.wrist_mass > 0:
+            model.inertias[5] = model.inertias[5] + pin.Inertia(self.wrist_mass, np.array(self.wrist_point, float), np.eye(3) * 1e-6)
+
+
+#: The published UR10's masses, unchanged.
+UR10_MASSES = LinkMasses()
+#: The least-squares fit of the gravity torques of axes 2-4 and the mass-matrix diagonal (joint
+#: side, rotor inertia excluded) at the simulator's start pose to the fixture's model values at
+#: rest (``python benchmarks/arm_model_fit.py --wrist``, docs/experiments/arm-wrist-fit.txt;
+#: gripper mounted). With it: gravity 0 / 36.4 / -37.9 / -4.1 / 0.4 Nm on axes 1-5 (fixture 0 /
+#: 36.95 / -37.71 / -6.11 / 0.03; UR10 0 / 35.8 / -35.4 / -0.6 / 0), inertias 2.65 / 4.04 / 2.53 /
+#: 0.170 / 0.064 / 0.001 kg m^2 (fixture 2.25 / 4.00 / 2.57 / 0.165 / 0.068 / 0.002; UR10 2.12 /
+#: 3.86 / 1.97 / 0.025 / 0.013 / 0.001). Axis 4 stays short of the fixture at this pose (one-off
+#: fits with a mass on link 4 too stopped at 4.2 Nm; with axes 2-3 of the pose free, 0.2 rad from
+#: the convention fit, at 5.3 Nm, a pose that no longer follows the fixture's first move). Link
+#: masses 15.5 kg upper arm (UR10 12.9), 1.63 kg forearm (3.87), 3.30 kg wrist 2 (1.96): 30.7 kg
+#: in all with the gripper (UR10 29.1).
+YU_COBOT_MASSES = LinkMasses(upper_arm=(1.200, 1.033), forearm=(0.421, 0.513), wrist_mass=1.336, wrist_point=(-0.028, 0.194, 0.267))
 
 
 @dataclass(frozen=True)
@@ -67,6 +125,13 @@ class Drive:
     friction_eps: float = 0.05
 
 
+#: The links' inertia per axis (kg m^2): the median of the arm's mass-matrix diagonal without the
+#: rotor inertia (gripper mounted, nothing held) over six normal cycles' targets, sampled every
+#: 0.1 s (``benchmarks/arm_model_fit.py --wrist``). The candidate's UR10 values before the wrist
+#: fit, 2.65 / 5.34 / 2.22 / 0.085 / 0.073 / 0.051, held the rotor inertia on axes 4-6.
+LINK_INERTIA = (2.74, 5.32, 2.69, 0.170, 0.064, 0.001)
+
+
 def _a(*values: float) -> np.ndarray:
     out = np.array(values, dtype=np.float64)
     out.flags.writeable = False
@@ -75,35 +140,64 @@ def _a(*values: float) -> np.ndarray:
 
 def default_drive() -> Drive:
     """The drive parameter set used by the simulator."""
-    armature = _a(0.45, 0.45, 0.22, 0.06, 0.06, 0.05)
-    # effective inertia per axis (typical link inertia + armature) sets a ~9 Hz position loop
-    j_eff = _a(3.2, 3.8, 1.0, 0.25, 0.2, 0.07)
+    # Rotor inertia and friction: where the fixture shows them (``benchmarks/drive_fit.py``,
+    # docs/experiments/drive-fit.txt), from it, the rest estimates (E) kept from versions 1-6
+    # (armature 0.45 / 0.45 / 0.22 / 0.06 / 0.06 / 0.05 kg m^2, Coulomb 5.0 / 5.5 / 3.5 / 1.2 / 1.1
+    # / 0.9 Nm, viscous 6.0 / 6.5 / 4.0 / 1.5 / 1.4 / 1.1 Nm s/rad).
+    # - Coulomb: a standing joint holds 0.6-0.8 x its Coulomb friction (``dynamics.standstill_hold``);
+    #   the fixture's held torques (motor torque minus the model's torque at rest, three normal
+    #   cycles) average 6.74 / 3.95 / 1.83 / 1.66 / 0.65 / 0.96 Nm, i.e. Coulomb = held / 0.7.
+    # - Axes 1 and 6, the two that move fast in the fixture's first second: the extra torque of the
+    #   scan move (constant acceleration 3.67 / 3.34 rad/s^2) is 20.15 + 8.74 v Nm on axis 1 and
+    #   3.38 + 2.73 v on axis 6 (least squares over rows 60-98): viscous 8.7 / 2.7 Nm s/rad, and on
+    #   axis 1 the rotor inertia = (intercept - Coulomb) / acceleration = 2.9 kg m^2. On axis 6 the
+    #   same reading gives 0.59 kg m^2; with the position loop's gains scaled to it the simulated
+    #   wrist sensor oscillated (std 0.29 Nm over a cycle against 0.07) in the warm training
+    #   session only (development seed 1), an artefact of the loop model, so axis 6 keeps versions
+    #   1-6's 0.05 kg m^2 (E) and its extra torque at zero speed stays short of the fixture's
+    #   (1.6 against 3.4 Nm).
+    armature = _a(2.9, 0.45, 0.22, 0.06, 0.06, 0.05)
+    # effective inertia per axis (link inertia + armature) sets a ~9 Hz position loop (versions
+    # 1-6, UR5: 3.2, 3.8, 1.0, 0.25, 0.2, 0.07)
+    link = _a(*LINK_INERTIA)
+    j_eff = link + armature
+    stiffness = _a(4.5e4, 4.5e4, 3.5e4, 1.2e4, 1.2e4, 1.0e4)
     w = 2 * np.pi * 9.0
     return Drive(
         armature=armature,
-        coulomb=_a(5.0, 5.5, 3.5, 1.2, 1.1, 0.9),
-        viscous=_a(6.0, 6.5, 4.0, 1.5, 1.4, 1.1),
-        stiffness=_a(4.5e4, 4.5e4, 3.5e4, 1.2e4, 1.2e4, 1.0e4),
-        k_torque=_a(15.5, 15.5, 12.0, 9.4, 9.4, 8.5),
-        k_emf=_a(8.5, 8.5, 6.6, 5.2, 5.2, 4.7),
+        coulomb=_a(9.6, 5.6, 2.6, 2.4, 0.93, 1.4),
+        viscous=_a(8.7, 6.5, 4.0, 1.5, 1.4, 2.7),
+        stiffness=stiffness,
+        # The controller's own torque constants: its motor-torque estimate over its iq, 16.0 /
+        # 11.7 / 9.6 Nm/A on axes 2-4 (the medians of the ratio, at which most rows sit; drive_fit.py). Axis 1
+        # is the shoulder's drive size and axis 5 the wrist's (their ratios scatter, 13.6-24.4 and
+        # 6.3-13.4); axis 6 is an estimate (E). The back-EMF constants keep the ratio k_e / k_t =
+        # 0.55 of one motor type (versions 1-6: 15.5 / 15.5 / 12 / 9.4 / 9.4 / 8.5 Nm/A, set
+        # against the UR5's torques).
+        k_torque=_a(16.0, 16.0, 11.7, 9.6, 9.6, 8.5),
+        k_emf=_a(8.8, 8.8, 6.4, 5.3, 5.3, 4.7),
         resistance=_a(0.9, 0.9, 1.1, 1.6, 1.6, 1.8),
         inductance=_a(2.0e-3, 2.0e-3, 2.4e-3, 3.0e-3, 3.0e-3, 3.2e-3),
-        # Axes 1, 5, 6: gear stiffness against the effective inertia, sqrt(k / J) / 2 pi = 19, 39,
-        # 60 Hz. Axes 2-4: the arm's first structural mode, which the fixture's torque sensors
-        # show ringing after the scan move's jerk in all three normal cycles, in both sensors a and
-        # b: a damped sine fitted to rows 58-98 (trend removed) gives 8.6-8.9 Hz on axis 2, 9.1-10.2
-        # on axis 3 (one fit of six at 6.4) and 9.5-10.2 on axis 4, with damping 0-0.025 in most
-        # fits; the fits' medians 8.8 / 9.6 / 9.95 Hz, damping 0.02 (versions 1-5 had
-        # 17, 30 and 35 Hz at damping 0.10-0.15 there).
-        mode_hz=_a(*np.where(
-            [False, True, True, True, False, False], [0.0, 8.8, 9.6, 9.95, 0.0, 0.0],
-            np.sqrt(np.array([4.5e4, 4.5e4, 3.5e4, 1.2e4, 1.2e4, 1.0e4]) / j_eff) / (2 * np.pi))),
+        # The frequency of the lightly damped mode each torque sensor shows, from the fixture: a
+        # damped sine fitted to rows 58-98 of its three normal cycles, both sensors a and b
+        # (``benchmarks/torque_ringing.py``), the fits' medians. Axes 2-4 ring with the arm's first
+        # structural mode after the scan move's jerk: 8.6-8.9 Hz on axis 2, 9.1-10.2 on axis 3 (one
+        # fit of six at 6.4), 9.5-10.2 on axis 4, damping 0-0.025 in most fits; medians 8.8 / 9.6 /
+        # 9.95 Hz, damping 0.02 (version 6; versions 1-5 had 17, 30 and 35 Hz at damping 0.10-0.15).
+        # Axes 1, 5, 6, the gears' own modes (version 7; searched within 12-30 Hz on axis 1 and
+        # 25-49 Hz on axes 5 and 6): axis 1 16.7-17.8 Hz in sensor a and 12.0-12.5 in sensor b
+        # (median 14.6), axis 5 38.6-39.2 in four fits, 42.5 and 46 (median 39.0), axis 6 43-49 in
+        # four fits and 29.3 in two (median 44.0). Versions 1-6 computed them as sqrt(k / J_eff):
+        # 19, 39, 60 Hz; with version 7's inertias that would give 14, 48 and 50 Hz.
+        mode_hz=_a(14.6, 8.8, 9.6, 9.95, 39.0, 44.0),
         mode_zeta=_a(0.12, 0.02, 0.02, 0.02, 0.15, 0.15),
-        # The ringing's amplitude in those fits is 0.67-0.81 Nm on axis 2, 0.42-0.91 on axis 3 and
-        # 0.09-0.14 on axis 4; the whole mode on the simulated link torque rings at 1.25-2.55,
-        # 1.1-1.7 and 0.43-0.84 Nm (six training normals of the development set, seed 1, the same
-        # fit): each joint takes that share of the arm's mode (the ratios of the medians).
-        mode_share=_a(1.0, 0.43, 0.46, 0.2, 1.0, 1.0),
+        # The ringing's amplitude in those fits is 0.67-0.81 Nm on axis 2 (median 0.80), 0.42-0.91
+        # on axis 3 (0.63) and 0.09-0.14 on axis 4 (0.115). Each joint takes that share of the
+        # arm's mode: the share that gave the simulated sensors' median amplitude times the ratio of
+        # the medians, real to simulated (the same fit on the development set, seed 1, six training
+        # normals: with the UR10 and shares 0.43 / 0.46 / 0.2, the simulated medians were 0.43 /
+        # 1.19 / 0.12 Nm; version 6, UR5, had 0.43 / 0.46 / 0.2 from the same procedure).
+        mode_share=_a(1.0, 0.80, 0.245, 0.2, 1.0, 1.0),
         kp=_a(*(j_eff * w * w)),
         kd=_a(*(j_eff * 2 * 0.8 * w)),
         ki=_a(*(j_eff * w * w * 2 * np.pi * 1.5)),
@@ -179,16 +273,26 @@ class Arm:
 
 
 @lru_cache(maxsize=1)
-def _base_model() -> tuple[pin.Model, int]:
+def _ur10() -> pin.Model:
     import example_robot_data as erd
 
-    model = erd.load("ur5").model
+    model = erd.load("ur10").model
+    base = model.jointPlacements[1]
+    model.jointPlacements[1] = pin.SE3(base.rotation, base.translation - np.array([0.0, 0.0, BASE_BELOW_SURFACE]))
+    return model
+
+
+@lru_cache(maxsize=4)
+def _base_model(masses: LinkMasses) -> tuple[pin.Model, int]:
+    model = _ur10().copy()
+    masses.apply(model)
     return model, model.getFrameId("tool0")
 
 
-def load_arm(drive: Drive | None = None) -> Arm:
-    """A fresh UR5 arm with gripper, rotor inertia and a TCP frame 0.10 m below the flange."""
-    base, flange = _base_model()
+def load_arm(drive: Drive | None = None, masses: LinkMasses = YU_COBOT_MASSES) -> Arm:
+    """A fresh arm (UR10 kinematics, ``masses``) with gripper, rotor inertia and a TCP frame 0.10 m
+    below the flange."""
+    base, flange = _base_model(masses)
     model = base.copy()
     drive = drive or default_drive()
     model.armature = np.array(drive.armature, dtype=np.float64)

@@ -13,7 +13,7 @@ from vorausad.simulate.arm import CAN_MASS, Arm, load_arm
 from vorausad.simulate.dynamics import Feedforward, Motion, Scenario, feedforward, simulate_batch, standstill_hold
 from vorausad.simulate.sensors import machine_signals
 from vorausad.simulate.sessions import NOMINAL, Conditions
-from vorausad.simulate.trajectory import DT, OUTPUT_PERIOD_100HZ, SUBSTEPS, Plan, Planner, grasp_yaw
+from vorausad.simulate.trajectory import DT, OUTPUT_PERIOD_100HZ, SUBSTEPS, Plan, Planner
 
 if TYPE_CHECKING:
     from vorausad.simulate.anomalies import Modification
@@ -145,7 +145,7 @@ def _prepare(spec: CycleSpec, anomaly: bool) -> _Prepared:
 
         mod = apply_anomaly(spec.category, spec.setting, arm, planner, draw, scenario, np.random.default_rng(s_anom))
         can_xy, detect = mod.can_xy, detect + mod.detect_delay
-    yaw = draw.yaw if mod is None else grasp_yaw(can_xy)
+    yaw = draw.yaw if mod is None else planner.grasp_yaw(can_xy)
     plan = planner.plan(can_xy, yaw, detect_extra=detect, end_extra=draw.end_extra, start_delay=draw.start_delay)
     if mod is not None:
         mod.finish(arm, plan, scenario)

@@ -1,6 +1,6 @@
 """Closed-loop rigid-body simulation of one cycle at the 500 Hz bus rate.
 
-Plant: pinocchio's articulated-body algorithm (``aba``) on the UR5 model with reflected rotor
+Plant: pinocchio's articulated-body algorithm (``aba``) on the UR10 model with reflected rotor
 inertia (armature), tanh-smoothed Coulomb plus viscous joint friction on moving joints and
 static friction on standing ones (a standing joint stays until the torque that would move it
 exceeds ``STATIC_FRICTION_RATIO`` x Coulomb; the free joints then follow the constrained dynamics),

@@ -20,7 +20,7 @@ from vorausad.schema import AXIS_SIGNAL_STEMS, MACHINE_SIGNALS
 from vorausad.simulate.arm import Arm
 from vorausad.simulate.dynamics import MOTOR_COUNT, Feedforward, Hold, Motion, Scenario
 from vorausad.simulate.sessions import SENSOR_FULL_SCALE, Conditions
-from vorausad.simulate.trajectory import DT, Plan
+from vorausad.simulate.trajectory import DT, OUTPUT_PERIOD_100HZ, Plan
 
 BUS_VOLTAGE = 48.58
 
@@ -115,7 +115,31 @@ IQ_NOISE = np.array([0.0127, 0.0213, 0.0252, 0.0106, 0.0091, 0.0102])
 ID_NOISE = np.array([0.0085, 0.009, 0.0085, 0.008, 0.007, 0.009])
 VOLT_NOISE = np.array([0.047, 0.062, 0.069, 0.10, 0.14, 0.10])
 ROBOT_CURRENT_NOISE, SYSTEM_CURRENT_NOISE, IO_CURRENT_NOISE = 0.17, 0.08, 0.0045
-ROBOT_VOLTAGE_NOISE, SUPPLY_NOISE, BRAKE_NOISE = 0.006, 0.011, 0.24
+ROBOT_VOLTAGE_NOISE, SUPPLY_NOISE = 0.006, 0.011
+#: The brake voltage between its glitches (below): the fixture's within-window std with the
+#: glitches left out is 0.098-0.120 V (all 24 axis-cycles, median 0.106; the 20.1 mV
+#: quantisation is 0.006 of it). Modelled white. It is not: the real readings alternate (lag-1
+#: autocorrelation -0.4...-0.7, 60-70 % of the variance at 0.4-0.5 cycles per row, a quarter
+#: near 9/37 or 10/37), the brake chopper seen stroboscopically by the recorder (the readings
+#: repeat every 37 rows: correlation of x[k] and x[k + 37] +0.2...+0.8). A square wave sampled
+#: at 18/37 of its period a row alternates far more than the real readings (residual lag-1
+#: autocorrelation -0.63 against -0.16...-0.26 with the glitches): docs/experiments/simulator-v7-dev.md.
+BRAKE_NOISE = 0.106
+
+#: Brake-voltage glitches (the fixture, all 24 axis-cycles): single rows 0.4-1.35 V off the
+#: level, recurring every 37 rows (0.372 s, the chopper's beat against the recorder's period)
+#: at a phase of their own per axis and cycle, each beat's glitch often followed by a second 4
+#: or 6 rows later; 2-5 glitches in a first second (mean 3.6). The size
+#: is nearly the same within an axis-cycle (e.g. -1.27 / -1.27, -0.63 / -0.63, -0.51...-0.55)
+#: and differs between them. Axes 1-5 dip (1 of 20 axis-cycles also rises); axis 6 rises in
+#: three of the fixture's four cycles. Each beat's first glitch shows with probability
+#: ``BRAKE_GLITCH_P[0]``, its second with ``BRAKE_GLITCH_P[1]`` (0.36 extra glitches a beat
+#: if the first always showed; the fixture has beats without one).
+BRAKE_GLITCH_BEAT_S = 37 * OUTPUT_PERIOD_100HZ
+BRAKE_GLITCH_SECOND_ROWS = (4, 6)
+BRAKE_GLITCH_P = (0.85, 0.5)
+BRAKE_GLITCH_SIZE_V = (0.5, 1.3)
+BRAKE_GLITCH_RISE_P = np.array([0.05, 0.05, 0.05, 0.05, 0.05, 0.75])
 
 
 #: Phase currents: the drives measure two phase currents with this ADC step (A; E, from the
@@ -124,6 +148,24 @@ ROBOT_VOLTAGE_NOISE, SUPPLY_NOISE, BRAKE_NOISE = 0.006, 0.011, 0.24
 #: at rest as the real ones do (about a quarter of the fixture's values are repeats).
 PHASE_CURRENT_STEP = np.array([0.0025, 0.0025, 0.0025, 0.0035, 0.0035, 0.0035])
 POLE_PAIRS, GEAR_RATIO = 5, 101
+
+
+def brake_glitches(m: int, row_period: float, rng: np.random.Generator) -> np.ndarray:
+    """(m, 6) glitches (V) of the six brake voltages over ``m`` rows ``row_period`` s apart
+    (``BRAKE_GLITCH_*``): per axis a comb with the beat's period at a random phase, each tooth
+    one row wide (at 500 Hz the fixture's 100 Hz pattern is assumed to hold per beat, E)."""
+    out = np.zeros((m, 6))
+    beat = BRAKE_GLITCH_BEAT_S / row_period  # rows
+    teeth = np.arange(-1, int(np.ceil(m / beat)) + 1)
+    for axis in range(6):
+        phase = rng.uniform(0.0, beat)
+        second = float(rng.choice(BRAKE_GLITCH_SECOND_ROWS)) * OUTPUT_PERIOD_100HZ / row_period
+        size = rng.uniform(*BRAKE_GLITCH_SIZE_V) * (1.0 if rng.random() < BRAKE_GLITCH_RISE_P[axis] else -1.0)
+        for offset, p in zip((0.0, second), BRAKE_GLITCH_P):
+            rows = np.floor(phase + offset + beat * teeth[rng.random(len(teeth)) < p]).astype(np.int64)
+            rows = rows[(rows >= 0) & (rows < m)]
+            out[rows, axis] = size * rng.normal(1.0, 0.08, len(rows))
+    return out
 
 
 def measured_currents(iq: np.ndarray, i_d: np.ndarray, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -411,6 +453,7 @@ def machine_signals(
     brake = 11.0 + c.brake_offset + 0.25 * (supply - nominal_supply) - 0.08 * robot_current[:, None] + noise(BRAKE_NOISE)
     # the same 20.1 mV converter as the supply voltage; its float conversion leaves one-ulp
     # differences between readings of the same level (the fixture's levels differ by 9.5e-7 V)
+    brake = brake + brake_glitches(m, DT * substeps, rng)
     brake = quantise(brake, SUPPLY_STEP, c.phase["brake_voltage"]) + noise(6e-7)
     valve = vacuum_valve(motion.vacuum, motion.holding)[idx].astype(float)
     electronics = GRIPPER_ELECTRONICS if scenario.vacuum_on else 0.0  # a switched-off gripper draws nothing

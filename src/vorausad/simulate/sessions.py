@@ -75,7 +75,10 @@ THERMAL_TAU_S = 40 * 60.0
 VISCOUS_PER_K, COULOMB_PER_K = -0.015, -0.006
 #: Copper winding resistance +0.393 %/K; NdFeB magnets (torque and back-EMF constant) -0.12 %/K.
 COPPER_PER_K, MAGNET_PER_K = 0.00393, -0.0012
-#: Torque-sensor full scale (Nm): UR5-class joints, 150 Nm (axes 1-3) and 28 Nm (axes 4-6).
+#: Torque-sensor full scale (Nm): 150 Nm (axes 1-3) and 28 Nm (axes 4-6), the UR5's joint torque
+#: limits, kept in version 7 with the UR10 arm (E: the Yu-Cobot's sensor ranges are not published;
+#: the hysteresis and zero drift scale with them, and the fixture's wrist sensors carry tiny
+#: signals, axis 6: 0.07 Nm rms in the scan move).
 SENSOR_FULL_SCALE = np.array([150.0, 150.0, 150.0, 28.0, 28.0, 28.0])
 #: The joint torque sensors are not zeroed at power-on: a joint under gravity load has no known
 #: zero, so their offsets are the calibration's (``sensors.SensorChannels.sensor_a_offset``, fixed

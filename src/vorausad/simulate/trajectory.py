@@ -7,6 +7,7 @@ LIN up. Joint targets come from a damped least-squares IK with limited steps and
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -32,17 +33,30 @@ A_MAX = np.array([3.6652, 3.7, 4.2, 6.0, 6.0, 6.5])
 V_LIN = 0.38
 A_LIN = 1.8
 
-# Cell geometry (m, robot base frame). The conveyor surface is at z = 0.
-PICK_CENTER = np.array([0.42, -0.36])
+# Cell geometry (m, world frame: the robot's axis 1 at x = y = 0, the conveyor and the place table
+# surfaces at z = 0, the base ``arm.BASE_BELOW_SURFACE`` below them). The belt runs along x.
+#: The start pose (init = place-up pose), UR10 convention (model q = sign * real q + offset).
+#: Shoulder and elbow (axes 1-3) come from the fit of that convention to the fixture's own model
+#: values along its first move (``benchmarks/arm_model_fit.py --motion``: q_UR10 = -0.341,
+#: -0.643, -2.238 rad at the fixture's first row). The fit does not identify the wrist; it is set
+#: so that the tool points straight down (``Planner``: axis 5 at +pi/2, axis 4 levelling the
+#: flange, 0.06 rad from the fit's value), as the place pose below it needs.
+START_SHOULDER_ELBOW = np.array([-0.341, -0.643, -2.238])
+#: Signs of the joint convention, real to UR10 (the same fit): the scan move's real directions map
+#: onto the model through them.
+JOINT_SIGNS = np.array([1.0, -1.0, -1.0, -1.0, 1.0, 1.0])
+#: The cans are picked in a strip of the belt, centred PICK_RADIUS from the base axis in the
+#: direction the arm faces at the scan pose (E), over +-PICK_HALF_RANGE in x and y.
+PICK_RADIUS = 0.60
 PICK_HALF_RANGE = np.array([0.12, 0.04])
-PLACE_XY = np.array([0.30, 0.40])
 APPROACH_HEIGHT = 0.11
+#: Height of the suction cup over a placed can's top at the start pose (E; versions 1-6 too).
 PLACE_HEIGHT = 0.12
 #: The scan move's joint travel: the fixture's first move runs the joints in the ratios
-#: 1 : -0.17 : -0.24 : -0.27 : -0.19 : 0.91 (velocities of axes 1-6 during its acceleration);
-#: axis 1 turns by SCAN_TURN towards the conveyor.
+#: 1 : -0.17 : -0.24 : -0.27 : -0.19 : 0.91 (velocities of axes 1-6 during its acceleration, real
+#: convention); axis 1 turns by SCAN_TURN towards the conveyor, in the fixture's direction.
 SCAN_RATIOS = np.array([1.0, -0.17, -0.24, -0.27, -0.19, 0.91])
-SCAN_TURN = -1.63
+SCAN_TURN = 1.63
 PRESS_DEPTH = 0.003
 
 #: Jerk limit of every move: the acceleration of the real file's moves ramps up and down over 9
@@ -65,14 +79,6 @@ ACTION_IDS = {
     "VOID_4": 6, "UP_PICK_LIN": 7, "VOID_5": 8, "TO_PLACE_PTP": 9, "VOID_6": 10, "DOWN_PLACE_LIN": 11,
     "VOID_7": 12, "UP_PLACE_LIN": 13, "VOID_8": 14,
 }  # fmt: skip
-
-
-def _down(yaw: float, tilt: float = 0.0) -> np.ndarray:
-    """Rotation of a tool pointing down (tool z = -world z), turned by ``yaw`` about world z."""
-    base = np.array([[0.0, -1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
-    rz = pin.utils.rotate("z", yaw)
-    rx = pin.utils.rotate("x", tilt)
-    return rz @ rx @ base
 
 
 def wrap_near(q: np.ndarray, ref: np.ndarray) -> np.ndarray:
@@ -114,16 +120,6 @@ def trapezoid(duration_min_axes: np.ndarray, distance: np.ndarray, v_max: np.nda
     return total, ta
 
 
-def profile(t: np.ndarray, total: float, ta: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Normalised trapezoidal path s(t) in [0, 1] with its first two derivatives."""
-    vs = 1.0 / (total - ta)
-    acc = vs / ta
-    s = np.where(t < ta, 0.5 * acc * t**2, np.where(t < total - ta, 0.5 * acc * ta**2 + vs * (t - ta), 1 - 0.5 * acc * (total - t) ** 2))
-    sd = np.where(t < ta, acc * t, np.where(t < total - ta, vs, acc * (total - t)))
-    sdd = np.where(t < ta, acc, np.where(t < total - ta, 0.0, -acc))
-    return np.clip(s, 0, 1), sd, sdd
-
-
 def _window_step(tau: np.ndarray, order: int) -> np.ndarray:
     """Step response of the jerk window (``order`` 0) and its first two integrals (1, 2), tau: (n,) s.
 
@@ -134,9 +130,9 @@ def _window_step(tau: np.ndarray, order: int) -> np.ndarray:
     """
     l1, l2 = JERK_BOXES_S
     span, mean, var = l1 + l2, (l1 + l2) / 2, (l1**2 + l2**2) / 12
-    p, fact = order + 2, (1, 1, 2, 6, 24)[order + 2]
+    p = order + 2
     powers = sum((sign * np.clip(tau - at, 0.0, None) ** p for at, sign in ((0.0, 1), (l1, -1), (l2, -1), (span, 1))), np.zeros_like(tau))
-    inside = powers / (fact * l1 * l2)
+    inside = powers / (math.factorial(p) * l1 * l2)
     after = (np.ones_like(tau), tau - mean, (tau - mean) ** 2 / 2 + var / 2)[order]
     return np.where(tau >= span, after, np.where(tau > 0, inside, 0.0))
 
@@ -254,20 +250,36 @@ class _Builder:
         )
 
 
-_SEED = np.array([0.0, -1.25, 1.7, -2.02, -1.5708, 0.0])
+def start_pose() -> np.ndarray:
+    """The cycle's start (init / place-up) pose q: (6,): ``START_SHOULDER_ELBOW`` with the wrist
+    that points the tool straight down (axis 5 at +pi/2, axes 2 + 3 + 4 = -3 pi / 2, axis 6 at 0)."""
+    q2, q3 = START_SHOULDER_ELBOW[1:]
+    return np.r_[START_SHOULDER_ELBOW, -1.5 * np.pi - q2 - q3, 0.5 * np.pi, 0.0]
+
+
+def _facing(q1: float, q_ref: np.ndarray, arm: Arm) -> float:
+    """The base-frame direction (rad) in which the TCP lies when axis 1 stands at ``q1`` and the
+    other axes as in ``q_ref``."""
+    xy = arm.tcp(q_ref).translation[:2]
+    return float(np.arctan2(xy[1], xy[0]) + q1 - q_ref[0])
 
 
 class Planner:
-    """Plans cycles for one arm; the fixed poses (init/place, scan) are solved once."""
+    """Plans cycles for one arm; the fixed poses (init/place, scan) are solved once.
+
+    The start pose is the init pose and the place-up pose (the program's last move returns there);
+    the place point lies straight below it on the table.
+    """
 
     def __init__(self, arm: Arm) -> None:
         self.arm = arm
-        seed = _SEED.copy()
-        seed[0] = np.arctan2(PLACE_XY[1], PLACE_XY[0]) - np.pi / 2
-        self.place_up_pose = pin.SE3(_down(0.0), np.r_[PLACE_XY, CAN_HEIGHT + PLACE_HEIGHT])
-        self.q_init = ik(arm, self.place_up_pose, seed)
-        self.q_scan = self.q_init + SCAN_TURN * SCAN_RATIOS
-        self.place_pose = pin.SE3(_down(0.0), np.r_[PLACE_XY, CAN_HEIGHT - PRESS_DEPTH])
+        self.q_init = start_pose()
+        self.place_up_pose = arm.tcp(self.q_init)
+        self.place_pose = pin.SE3(self.place_up_pose.rotation, np.r_[self.place_up_pose.translation[:2], CAN_HEIGHT - PRESS_DEPTH])
+        self.q_scan = self.q_init + SCAN_TURN * JOINT_SIGNS * SCAN_RATIOS
+        facing = _facing(self.q_scan[0], self.q_init, arm)
+        self.pick_center = PICK_RADIUS * np.array([np.cos(facing), np.sin(facing)])
+        self._start_facing = _facing(self.q_init[0], self.q_init, arm)  # the same for every plan
 
     def plan(
         self, can_xy: np.ndarray, yaw: float, *, detect_extra: float = 0.0, end_extra: float = 0.0, pick_dz: float = 0.0, start_delay: float = 0.0
@@ -284,12 +296,12 @@ class Planner:
         b.ptp(self.q_scan, "TO_SCAN_PTP")
         b.wait(T_DETECTED - b.n * DT + detect_extra, "VOID_2")
         b.mark("detected")
-        rot = _down(yaw)
+        # the tool turned with axis 1 from the start pose towards the can, then by the grasp yaw
+        seed = self.q_init.copy()
+        seed[0] += np.arctan2(can_xy[1], can_xy[0]) - self._start_facing
+        rot = pin.utils.rotate("z", yaw + seed[0] - self.q_init[0]) @ self.place_up_pose.rotation
         over = pin.SE3(rot, np.r_[can_xy, CAN_HEIGHT + APPROACH_HEIGHT])
-        seed = self.q_scan.copy()
-        seed[0] = np.arctan2(can_xy[1], can_xy[0]) - np.pi / 2
-        seed[3], seed[4] = -2.02, -1.5708
-        q_over = ik(arm, over, seed)
+        q_over = ik(arm, over, wrap_near(seed, self.q_scan))
         b.ptp(q_over, "OVER_OBJECT_PTP")
         b.wait(T_SETTLE, "VOID_3")
         b.lin(arm, pin.SE3(rot, np.r_[can_xy, CAN_HEIGHT - PRESS_DEPTH + pick_dz]), "DOWN_PICK_LIN")
@@ -308,11 +320,10 @@ class Planner:
 
     def random_can(self, rng: np.random.Generator) -> tuple[np.ndarray, float]:
         """A uniformly random can position on the conveyor and its grasp yaw."""
-        xy = PICK_CENTER + rng.uniform(-1, 1, 2) * PICK_HALF_RANGE
-        return xy, grasp_yaw(xy)
+        xy = self.pick_center + rng.uniform(-1, 1, 2) * PICK_HALF_RANGE
+        return xy, self.grasp_yaw(xy)
 
-
-def grasp_yaw(can_xy: np.ndarray) -> float:
-    """The program turns the gripper with the can's place on the belt (so axes 4-6 all move)."""
-    u = (np.asarray(can_xy) - PICK_CENTER) / PICK_HALF_RANGE
-    return float(0.45 * u[0] + 0.25 * u[1])
+    def grasp_yaw(self, can_xy: np.ndarray) -> float:
+        """The program turns the gripper with the can's place on the belt (so axes 4-6 all move)."""
+        u = (np.asarray(can_xy) - self.pick_center) / PICK_HALF_RANGE
+        return float(0.45 * u[0] + 0.25 * u[1])
