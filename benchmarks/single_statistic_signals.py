@@ -4,7 +4,7 @@
 the |z| of one per-cycle statistic); this says which signal gives each test cycle its maximum,
 per test group, and how much that statistic varies between training normals (std / |mean|). A
 signal that wins for an anomaly category while barely varying between normals is the place to
-look (the version-7 candidate: power_load_mech_4's std, docs/experiments/simulator-v7-dev.md)::
+look (version 7 before its wrist fit: power_load_mech_4's std, docs/experiments/simulator-v7-dev.md)::
 
     python benchmarks/single_statistic_signals.py --data FILE [--stat std] [--top 3] [--cv SIGNAL,...]
 """
