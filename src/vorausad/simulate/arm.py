@@ -10,9 +10,10 @@ of those torques in any pose). Its wrist does not: the fixture's axis 4 holds 6.
 torque at rest and has 0.165 kg m^2 of inertia, a UR10 with the gripper 0.6 Nm and 0.025 kg m^2.
 The Yu-Cobot's wrist (its integrated camera, the vacuum generator) is heavier, so the upper
 arm's and forearm's masses and a wrist body are fitted to the fixture's model values at the
-start pose (``YU_COBOT_MASSES``; ``benchmarks/arm_model_fit.py --wrist``). The drive side (gears, rotor inertia, friction, gear stiffness,
-motor constants) is a set chosen so that torques, currents and voltages fall in the ranges of
-the real voraus-AD recordings (see docs/simulator.md).
+start pose (``YU_COBOT_MASSES``; ``benchmarks/arm_model_fit.py --wrist``). The drive side
+(gears, rotor inertia, friction, gear stiffness, motor constants) is read off the fixture where
+it shows them (``benchmarks/drive_fit.py``) and elsewhere a set chosen so that torques, currents
+and voltages fall in the ranges of the real voraus-AD recordings (see docs/simulator.md).
 """
 
 from __future__ import annotations
@@ -72,7 +73,7 @@ class LinkMasses:
 
 #: The published UR10's masses, unchanged.
 UR10_MASSES = LinkMasses()
-#: The least-squares fit of the gravity torques of axes 2-4 and the mass-matrix diagonal (joint
+#: The least-squares fit of the gravity torques of axes 2-5 and the mass-matrix diagonal (joint
 #: side, rotor inertia excluded) at the simulator's start pose to the fixture's model values at
 #: rest (``python benchmarks/arm_model_fit.py --wrist``, docs/experiments/arm-wrist-fit.txt;
 #: gripper mounted). With it: gravity 0 / 36.4 / -37.9 / -4.1 / 0.4 Nm on axes 1-5 (fixture 0 /
