@@ -300,3 +300,54 @@ def test_a_simulated_cycles_drives_show_the_fixtures_constants_and_held_torques(
         np.testing.assert_allclose(np.median(torque[big] / iq[big]), k_t, rtol=0.02)
     held = float(np.mean(sig["motor_torque_1"][:40].astype(float) - sig["computed_torque_1"][:40]))
     assert 0.55 * 9.6 < abs(held) < 0.85 * 9.6
+
+
+def _stuck_reference(model, data, q, v, net, stuck, static, coulomb):
+    """One arm's stuck-joint dynamics written plainly: the specification of the batched solver."""
+    r = net - pin.nonLinearEffects(model, data, q, v)
+    full = pin.crba(model, data, q).copy()
+    lower = np.tril_indices(6, -1)
+    full[lower] = full.T[lower]
+    held, acc, hold = stuck.copy(), np.zeros(6), np.zeros(6)
+    for _ in range(7):
+        free = ~held
+        acc[:] = 0.0
+        if free.any():
+            acc[free] = np.linalg.solve(full[np.ix_(free, free)], r[free])
+            hold[held] = r[held] - full[np.ix_(held, free)] @ acc[free]
+        else:
+            hold[held] = r[held]
+        over = held & (np.abs(hold) > static)
+        if not over.any():
+            break
+        r[over] -= np.sign(hold[over]) * coulomb[over]
+        held &= ~over
+    hold[~held] = 0.0
+    return acc, held, hold
+
+
+def test_batched_stuck_joint_dynamics_equal_each_arm_solved_alone_bit_for_bit() -> None:
+    from vorausad.simulate.dynamics import stuck_accelerations
+
+    rng = np.random.default_rng(11)
+    g = 40
+    arms = [load_arm() for _ in range(g)]
+    q = rng.uniform(-2.5, 2.5, (g, 6))
+    stuck = rng.random((g, 6)) < 0.6
+    stuck[:5] = True  # whole arms at rest
+    stuck[5:10] = [True, False, False, False, True, True]  # a shared pattern
+    v = np.where(stuck, 0.0, rng.normal(0.0, 0.5, (g, 6)))
+    coulomb = rng.uniform(2.0, 12.0, (g, 6))
+    static = 1.2 * coulomb
+    gravity = np.stack([pin.computeGeneralizedGravity(a.model, a.data, q[i]).copy() for i, a in enumerate(arms)])
+    # torques near what holds each arm, so that some joints stay and some break away
+    net = gravity + rng.normal(0.0, 1.0, (g, 6)) * static
+    acc, held, hold = stuck_accelerations([(a.model, a.data) for a in arms], q, v, net, stuck, static, coulomb)
+    for i, a in enumerate(arms):
+        ref = _stuck_reference(a.model, a.data, q[i], v[i], net[i].copy(), stuck[i], static[i], coulomb[i])
+        for got, want in zip((acc[i], held[i], hold[i]), ref):
+            assert np.array_equal(got, want), i
+    assert (held != stuck).any() and (held == stuck).all(axis=1).any()  # break-aways and arms that hold
+    assert len({s.tobytes() for s in stuck}) > 10
+    assert np.all(acc[held] == 0.0) and np.all(hold[~held] == 0.0)
+    assert np.all(np.abs(hold[held]) <= static[held])

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -350,34 +351,103 @@ class _Slot:
                     self.set_payload(0.0)
 
 
-def _stuck_accelerations(model: pin.Model, data: pin.Data, q: np.ndarray, v: np.ndarray, net: np.ndarray, stuck: np.ndarray, static: np.ndarray, coulomb: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Accelerations (6,) of an arm whose ``stuck`` joints are held by static friction.
+#: Index arrays of a pattern of stuck joints, keyed by the mask's bytes: (free, held, flat
+#: indices of M_FF and of M_HF into the upper triangle of the mass matrix, any free). The CRBA
+#: fills the upper triangle; taking the symmetric entries from there gives the values of the
+#: full matrix without writing its lower half at every step.
+_PATTERNS: dict[bytes, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, bool]] = {}
 
-    ``net``: joint torques less the smooth friction (0 on a standing joint). The stuck joints'
-    accelerations are 0; the others follow the constrained dynamics M_FF a_F = (tau - h)_F; the
-    friction that holds a stuck joint is (tau - h)_S - M_SF a_F. A joint whose holding torque
-    exceeds its ``static`` friction breaks away (kinetic friction ``coulomb`` against it) and
-    the rest is solved again. Returns (acceleration, still stuck, holding friction torque)."""
-    r = net - pin.nonLinearEffects(model, data, q, v)
+try:  # the gufunc behind np.linalg.solve for one right-hand side: the same LAPACK call
+    from numpy.linalg import _umath_linalg
+
+    _solve1: Any = _umath_linalg.solve1
+except (ImportError, AttributeError):  # pragma: no cover - a numpy without it
+    _solve1 = None
+
+
+def _solve(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """x (..., n) with a x = b for symmetric positive definite a (..., n, n), bit for bit what
+    ``np.linalg.solve`` returns for each matrix alone. The public function's checks and floating-point-error context
+    cost three times the solve itself for the 1x1-6x6 mass matrices of the stuck-joint dynamics,
+    which run at every step of every arm with a standing joint (~1e5 times per batch); a mass
+    matrix is never singular, so those checks have nothing to catch."""
+    if _solve1 is None:  # pragma: no cover
+        return np.linalg.solve(a, b)
+    return _solve1(a, b, signature="dd->d")
+
+
+def _upper_flat(rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+    """(len(rows), len(cols)) flat indices of a 6x6 matrix's entries (rows x cols), each taken
+    from the upper triangle."""
+    r, c = np.broadcast_arrays(rows[:, None], cols[None, :])
+    return np.minimum(r, c) * 6 + np.maximum(r, c)
+
+
+def _pattern(held: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, bool]:
+    key = held.tobytes()
+    found = _PATTERNS.get(key)
+    if found is None:
+        free, hold = np.flatnonzero(~held), np.flatnonzero(held)
+        found = _PATTERNS[key] = (free, hold, _upper_flat(free, free), _upper_flat(hold, free), len(free) > 0)
+    return found
+
+
+def stuck_accelerations(arms: list[tuple[pin.Model, pin.Data]], q: np.ndarray, v: np.ndarray, net: np.ndarray, stuck: np.ndarray, static: np.ndarray, coulomb: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Accelerations of arms some of whose joints are held by static friction.
+
+    arms: (model, data) of each of g arms. q, v, net: (g, 6) joint angles, velocities and
+    torques less the smooth friction (0 on a standing joint). stuck, static, coulomb: (g, 6),
+    the standing joints and their static and kinetic friction. The stuck joints' accelerations are 0; the others
+    follow the constrained dynamics M_FF a_F = (tau - h)_F; the friction that holds a stuck
+    joint is (tau - h)_S - M_SF a_F. A joint whose holding torque exceeds its static friction
+    breaks away (kinetic friction against it) and the rest is solved again. Returns
+    (acceleration, still stuck, holding friction torque), each (g, 6).
+
+    Runs at every step for every arm with a standing joint, so the arms that share a pattern
+    of stuck joints are solved in one stacked call; each arm's arithmetic is the same as solving
+    it alone (the same LAPACK solve per matrix, the same matrix-vector product per arm), so the
+    result does not depend on which other arms are in the batch."""
+    g = len(arms)
+    r = net - np.stack([pin.nonLinearEffects(model, data, q[p], v[p]) for p, (model, data) in enumerate(arms)])
     held = stuck.copy()
-    full = None
-    acc = np.zeros(6)
-    hold = np.zeros(6)
+    acc = np.zeros((g, 6))
+    hold = np.zeros((g, 6))
+    upper: list[Any] = [None] * g  # each arm's mass matrix (6, 6) once it is needed
+    todo = list(range(g))
     for _ in range(7):
-        free = ~held
-        acc[:] = 0.0
-        if free.any():
-            if full is None:
-                full = _mass_matrix(model, data, q)
-            acc[free] = np.linalg.solve(full[np.ix_(free, free)], r[free])
-            hold[held] = r[held] - full[np.ix_(held, free)] @ acc[free]
-        else:
-            hold[held] = r[held]
-        over = held & (np.abs(hold) > static)
-        if not over.any():
+        groups: dict[bytes, list[int]] = {}
+        for p in todo:
+            groups.setdefault(held[p].tobytes(), []).append(p)
+        for ps in groups.values():
+            fi, hi, m_ff, m_hf, any_free = _pattern(held[ps[0]])
+            pa = np.array(ps)
+            rp = r[pa]
+            if any_free:
+                for p in ps:
+                    if upper[p] is None:
+                        model, data = arms[p]
+                        upper[p] = pin.crba(model, data, q[p]).copy()
+                flat = np.stack([upper[p] for p in ps]).reshape(len(ps), 36)
+                a_free = _solve(flat[:, m_ff], rp[:, fi])
+                coupling = flat[:, m_hf]
+                acc[pa] = 0.0
+                acc[pa[:, None], fi] = a_free
+                # each product on fresh (aligned) copies, as for an arm alone: BLAS's matrix-vector
+                # kernel sums in an order that depends on where a view starts
+                hold[pa[:, None], hi] = rp[:, hi] - np.stack([coupling[j].copy() @ a_free[j].copy() for j in range(len(ps))])
+            else:
+                hold[pa[:, None], hi] = rp[:, hi]
+        ta = np.array(todo)
+        over = held[ta] & (np.abs(hold[ta]) > static[ta])
+        again = over.any(axis=1)
+        if not again.any():
             break
-        r[over] -= np.sign(hold[over]) * coulomb[over]
-        held &= ~over
+        ta, over = ta[again], over[again]
+        r_t, hold_t = r[ta], hold[ta]
+        r_t[over] -= np.sign(hold_t[over]) * coulomb[ta][over]
+        r[ta] = r_t
+        held[ta] &= ~over
+        todo = ta.tolist()
     hold[~held] = 0.0
     return acc, held, hold
 
@@ -436,6 +506,7 @@ def simulate_batch(arms: list[Arm], plans: list[Plan], scenarios: list[Scenario]
     out_tau = np.empty((n_max, b, 6))
     out_quant = np.empty((n_max, b, 6))
     rows = [(arms[i].model, arms[i].data, qs[i], vs[i], net[i]) for i in range(b)]
+    pairs = [(arms[i].model, arms[i].data) for i in range(b)]
     g0 = np.array([0.0, 0.0, -GRAVITY])
     zero3 = np.zeros(3)
     releases: dict[int, list[tuple[int, int, float]]] = {}
@@ -494,11 +565,13 @@ def simulate_batch(arms: list[Arm], plans: list[Plan], scenarios: list[Scenario]
                 else:
                     slots[i].ext[k] += float(np.abs(extra).sum())
         acc = np.empty((b, 6))
+        any_stuck: list[bool] = np.any(stuck, axis=1).tolist()
         for i, (model, data, q, v, tn) in enumerate(rows):
-            if stuck[i].any():
-                acc[i], stuck[i], out_hold[k, i] = _stuck_accelerations(model, data, q, v, tn, stuck[i], static[i], coulomb[i])
-            else:
+            if not any_stuck[i]:
                 acc[i] = aba(model, data, q, v, tn)
+        if True in any_stuck:
+            held = np.flatnonzero(any_stuck)
+            acc[held], stuck[held], out_hold[k, held] = stuck_accelerations([pairs[i] for i in held], qs[held], vs[held], net[held], stuck[held], static[held], coulomb[held])
         vs += dt * acc
         # a joint whose target stands sticks once it has (nearly) stopped
         stick = ~moving[k] & ~stuck & (np.abs(vs) < V_STICK)
