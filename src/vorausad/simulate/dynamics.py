@@ -408,11 +408,15 @@ def stuck_accelerations(arms: list[tuple[pin.Model, pin.Data]], q: np.ndarray, v
     it alone (the same LAPACK solve per matrix, the same matrix-vector product per arm), so the
     result does not depend on which other arms are in the batch."""
     g = len(arms)
-    r = net - np.stack([pin.nonLinearEffects(model, data, q[p], v[p]) for p, (model, data) in enumerate(arms)])
+    bias = np.empty((g, 6))
+    for p, (model, data) in enumerate(arms):
+        bias[p] = pin.nonLinearEffects(model, data, q[p], v[p])
+    r = net - bias
     held = stuck.copy()
     acc = np.zeros((g, 6))
     hold = np.zeros((g, 6))
-    upper: list[Any] = [None] * g  # each arm's mass matrix (6, 6) once it is needed
+    upper = np.empty((g, 36))  # each arm's mass matrix, flat, once it is needed
+    have = [False] * g
     todo = list(range(g))
     for _ in range(7):
         groups: dict[bytes, list[int]] = {}
@@ -424,17 +428,21 @@ def stuck_accelerations(arms: list[tuple[pin.Model, pin.Data]], q: np.ndarray, v
             rp = r[pa]
             if any_free:
                 for p in ps:
-                    if upper[p] is None:
+                    if not have[p]:
                         model, data = arms[p]
-                        upper[p] = pin.crba(model, data, q[p]).copy()
-                flat = np.stack([upper[p] for p in ps]).reshape(len(ps), 36)
+                        upper[p] = pin.crba(model, data, q[p]).reshape(36)
+                        have[p] = True
+                flat = upper[pa]
                 a_free = _solve(flat[:, m_ff], rp[:, fi])
                 coupling = flat[:, m_hf]
                 acc[pa] = 0.0
                 acc[pa[:, None], fi] = a_free
                 # each product on fresh (aligned) copies, as for an arm alone: BLAS's matrix-vector
                 # kernel sums in an order that depends on where a view starts
-                hold[pa[:, None], hi] = rp[:, hi] - np.stack([coupling[j].copy() @ a_free[j].copy() for j in range(len(ps))])
+                product = np.empty((len(ps), len(hi)))
+                for j in range(len(ps)):
+                    product[j] = coupling[j].copy() @ a_free[j].copy()
+                hold[pa[:, None], hi] = rp[:, hi] - product
             else:
                 hold[pa[:, None], hi] = rp[:, hi]
         ta = np.array(todo)
