@@ -243,3 +243,13 @@ def test_single_statistic_signals_prints_a_line_per_test_group(tmp_path: Path) -
     groups = [line.split()[0] for line in lines[1:4]]
     assert groups == ["normal", "AXIS_FRICTION", "CAN_WEIGHT"]
     assert "their mean over the training normals, std / |mean|:" in res.stdout
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [(("--data", "nofile.parquet"), "file not found: nofile.parquet"), (("--data", "x.parquet", "--cycles", "0"), "--cycles must be at least 1")],
+)
+def test_following_error_refuses_bad_input_with_one_error_line(args: tuple[str, ...], message: str) -> None:
+    res = _run(*args, script="following_error.py")
+    last = res.stderr.strip().splitlines()[-1]
+    assert res.returncode == 2 and "error:" in last and message in last and "Traceback" not in res.stderr

@@ -23,7 +23,7 @@ from vorausad.benchmark.audit import (
     published_features,
     run_audit,
 )
-from vorausad.benchmark.realism import WINDOW_ROWS, format_report, percentile, read_windows, realism_report, trio_values, window_stats
+from vorausad.benchmark.realism import WINDOW_ROWS, following_lag, format_report, percentile, read_windows, realism_report, trio_values, window_stats
 from vorausad.errors import DataError
 from vorausad.simulate import dataset as ds_mod
 from vorausad.simulate import simulate_dataset
@@ -208,3 +208,32 @@ def test_read_windows_names_a_missing_setting(tmp_path: Path, few: None) -> None
     path = simulate_dataset(tmp_path / "sim.parquet", seed=7)
     with pytest.raises(DataError, match="no normal cycle of setting"):
         read_windows(path, settings=(72, 73, 75, 99))
+
+
+def test_following_lag_reads_a_known_delay_and_the_offset_at_rest() -> None:
+    s = len(schema.MACHINE_SIGNALS)
+    t = np.arange(WINDOW_ROWS) * 0.01
+    windows = np.zeros((2, WINDOW_ROWS, s))
+    acc = np.where(t >= 0.52, 3.0, 0.0)
+    for a in range(5):  # axis 6 stands: NaN
+        sign = 1.0 if a % 2 == 0 else -1.0
+        for k, delay in enumerate((0.004, 0.009)):
+            target = sign * 0.5 * acc * (t - 0.52) ** 2
+            measured = sign * 0.5 * acc * np.clip(t - 0.52 - delay, 0.0, None) ** 2 + 0.01 * (a + 1)
+            windows[k, :, schema.MACHINE_SIGNALS.index(f"target_position_{a + 1}")] = target
+            windows[k, :, schema.MACHINE_SIGNALS.index(f"target_velocity_{a + 1}")] = sign * acc * (t - 0.52)
+            windows[k, :, schema.MACHINE_SIGNALS.index(f"joint_position_{a + 1}")] = measured
+    lag = following_lag(windows, "joint_position")
+    np.testing.assert_allclose(lag[:, :5], [[0.004] * 5, [0.009] * 5], atol=2e-4)
+    assert np.isnan(lag[:, 5]).all()
+    with pytest.raises(ValueError, match="windows must be"):
+        following_lag(windows[:, :50])
+
+
+@pytest.mark.skipif(not FIXTURE.is_file(), reason="the real fixture ../shared/data/voraus-ad-fixture-4samples.parquet is absent")
+def test_the_fixtures_measured_positions_trail_their_targets_by_about_ten_ms() -> None:
+    real = np.concatenate(list(read_windows(FIXTURE).values()))
+    for measured in ("motor_position", "joint_position"):
+        lag = following_lag(real, measured)
+        assert lag.shape == (3, 6)
+        assert ((lag > 0.0085) & (lag < 0.0112)).all(), lag

@@ -285,3 +285,32 @@ def format_report(report: RealismReport, *, per_signal: bool = False) -> str:
                 flag = "" if 5 <= p <= 95 else "  <-- outside"
                 lines.append(f"  {n:<24}{r:12.4g}{m:12.4g}{p:7.1f}{flag}")
     return "\n".join(lines)
+
+
+#: Rows of the windows over which the following error is read: the fixture's first move
+#: accelerates at a constant rate there (it starts at rows 52-53), so the error of a tracking
+#: delay is the target velocity times that delay.
+FOLLOWING_ROWS = slice(80, WINDOW_ROWS)
+
+
+def following_lag(windows: np.ndarray, measured: str = "motor_position") -> np.ndarray:
+    """How far a measured position trails its target, as a time (s) per window and axis.
+
+    windows: (K, WINDOW_ROWS, 130) machine signals (``read_windows``). The following error
+    ``measured_i - target_position_i``, less its mean at rest (rows 30-44: the encoder's offset),
+    is fitted over ``FOLLOWING_ROWS`` by least squares as ``-lag * target_velocity_i``; an axis
+    whose target does not move there gives NaN. Returns (K, 6) lags in s.
+    """
+    if windows.ndim != 3 or windows.shape[1] < FOLLOWING_ROWS.stop or windows.shape[2] != len(schema.MACHINE_SIGNALS):
+        raise ValueError(f"windows must be (K, >= {FOLLOWING_ROWS.stop}, {len(schema.MACHINE_SIGNALS)}), got {windows.shape}")
+    out = np.full((windows.shape[0], 6), np.nan)
+    for a in range(6):
+        x = windows[:, :, schema.MACHINE_SIGNALS.index(f"{measured}_{a + 1}")]
+        t = windows[:, :, schema.MACHINE_SIGNALS.index(f"target_position_{a + 1}")]
+        v = windows[:, FOLLOWING_ROWS, schema.MACHINE_SIGNALS.index(f"target_velocity_{a + 1}")]
+        e = x - t
+        e = (e - e[:, 30:45].mean(1, keepdims=True))[:, FOLLOWING_ROWS]
+        vv = (v * v).sum(1)
+        ok = vv > 1e-8
+        out[ok, a] = -(e[ok] * v[ok]).sum(1) / vv[ok]
+    return out
