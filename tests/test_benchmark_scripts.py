@@ -223,11 +223,16 @@ def test_drive_fit_reads_the_fixtures_torque_constants_and_held_torques(tmp_path
 
 
 @pytest.mark.parametrize(
-    ("args", "message"),
-    [(("--data", "nofile.parquet"), "file not found: nofile.parquet"), (("--data", "x.parquet", "--top", "0"), "--top must be at least 1")],
+    ("script", "args", "message"),
+    [
+        ("single_statistic_signals.py", ("--data", "nofile.parquet"), "file not found: nofile.parquet"),
+        ("single_statistic_signals.py", ("--data", "x.parquet", "--top", "0"), "--top must be at least 1"),
+        ("following_error.py", ("--data", "nofile.parquet"), "file not found: nofile.parquet"),
+        ("following_error.py", ("--data", "x.parquet", "--cycles", "0"), "--cycles must be at least 1"),
+    ],
 )
-def test_single_statistic_signals_refuses_bad_input_with_one_error_line(args: tuple[str, ...], message: str) -> None:
-    res = _run(*args, script="single_statistic_signals.py")
+def test_signal_scripts_refuse_bad_input_with_one_error_line(script: str, args: tuple[str, ...], message: str) -> None:
+    res = _run(*args, script=script)
     last = res.stderr.strip().splitlines()[-1]
     assert res.returncode == 2 and "error:" in last and message in last and "Traceback" not in res.stderr
 
@@ -244,12 +249,3 @@ def test_single_statistic_signals_prints_a_line_per_test_group(tmp_path: Path) -
     assert groups == ["normal", "AXIS_FRICTION", "CAN_WEIGHT"]
     assert "their mean over the training normals, std / |mean|:" in res.stdout
 
-
-@pytest.mark.parametrize(
-    ("args", "message"),
-    [(("--data", "nofile.parquet"), "file not found: nofile.parquet"), (("--data", "x.parquet", "--cycles", "0"), "--cycles must be at least 1")],
-)
-def test_following_error_refuses_bad_input_with_one_error_line(args: tuple[str, ...], message: str) -> None:
-    res = _run(*args, script="following_error.py")
-    last = res.stderr.strip().splitlines()[-1]
-    assert res.returncode == 2 and "error:" in last and message in last and "Traceback" not in res.stderr
