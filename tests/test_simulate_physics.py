@@ -10,6 +10,7 @@ from vorausad import schema
 from vorausad.simulate.anomalies import CATEGORY_SETTINGS, COMMUTATION
 from vorausad.simulate.arm import CAN_HEIGHT, GRAVITY, LINK_INERTIA, TCP_OFFSET, load_arm
 from vorausad.simulate.cycle import CycleSpec, _workspace, draw_normal, simulate_cycles
+from vorausad.simulate.dynamics import _mass_matrix
 from vorausad.simulate.trajectory import DT, JOINT_SIGNS, PLACE_HEIGHT, SUBSTEPS, wrap_near
 
 
@@ -305,9 +306,7 @@ def test_a_simulated_cycles_drives_show_the_fixtures_constants_and_held_torques(
 def _stuck_reference(model, data, q, v, net, stuck, static, coulomb):
     """One arm's stuck-joint dynamics written plainly: the specification of the batched solver."""
     r = net - pin.nonLinearEffects(model, data, q, v)
-    full = pin.crba(model, data, q).copy()
-    lower = np.tril_indices(6, -1)
-    full[lower] = full.T[lower]
+    full = _mass_matrix(model, data, q)
     held, acc, hold = stuck.copy(), np.zeros(6), np.zeros(6)
     for _ in range(7):
         free = ~held
