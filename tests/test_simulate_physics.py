@@ -11,7 +11,7 @@ from vorausad.simulate.anomalies import CATEGORY_SETTINGS, COMMUTATION
 from vorausad.simulate.arm import CAN_HEIGHT, GRAVITY, LINK_INERTIA, TCP_OFFSET, load_arm
 from vorausad.simulate.cycle import CycleSpec, _workspace, draw_normal, simulate_cycles
 from vorausad.simulate.dynamics import _mass_matrix
-from vorausad.simulate.trajectory import DT, JOINT_SIGNS, PLACE_HEIGHT, SUBSTEPS, wrap_near
+from vorausad.simulate.trajectory import ACTION_IDS, DT, JOINT_SIGNS, PLACE_HEIGHT, SUBSTEPS, wrap_near
 
 
 def _point_jacobian(arm, q: np.ndarray, joint: int, point: np.ndarray) -> np.ndarray:
@@ -154,17 +154,47 @@ def test_collision_torque_deviation_starts_at_recorded_onset(setting: int) -> No
     assert dev[near].max() > 0.05  # a real deviation, not round-off
 
 
-def test_misgrip_removes_payload_and_keeps_path() -> None:
+def test_misgrip_removes_payload_keeps_path_and_skips_the_gripper_waits() -> None:
+    """The switched-off gripper: the same path until the grip, no payload, no waits for the
+    gripper at the pick and the place (the real misgrips are 0.4-0.8 s shorter)."""
     spec = _spec(5, 45)
     anomalous, = simulate_cycles([spec])
     twin, = simulate_cycles([spec], anomaly=False)
-    np.testing.assert_array_equal(anomalous.signals["target_position_2"], twin.signals["target_position_2"])
-    t = anomalous.time
     assert anomalous.onset is not None and anomalous.end is not None
-    carry = (t > anomalous.onset + 0.8) & (t < anomalous.end - 0.5)
-    diff = anomalous.signals["torque_sensor_a_2"][carry] - twin.signals["torque_sensor_a_2"][carry]
+    before = int(np.searchsorted(anomalous.time, anomalous.onset))
+    assert before > 400
+    np.testing.assert_array_equal(anomalous.signals["target_position_2"][:before], twin.signals["target_position_2"][:before])
+    shorter = (twin.n_rows - anomalous.n_rows) * 0.010066
+    assert 0.3 < shorter < 0.65, shorter
+    # the carry to the place, aligned on its start: the same path without the can's weight
+    move = ACTION_IDS["TO_PLACE_PTP"]
+    a0, t0 = np.flatnonzero(anomalous.action == move), np.flatnonzero(twin.action == move)
+    n = min(len(a0), len(t0))
+    assert abs(len(a0) - len(t0)) <= 1 and n > 50
+    np.testing.assert_allclose(anomalous.signals["target_position_2"][a0[:n]], twin.signals["target_position_2"][t0[:n]], atol=0.02)
+    diff = anomalous.signals["torque_sensor_a_2"][a0[:n]] - twin.signals["torque_sensor_a_2"][t0[:n]]
     assert np.abs(diff).mean() > 0.3  # about the can's weight times the lever arm
     assert anomalous.signals["io_current"].mean() != twin.signals["io_current"].mean()
+
+
+def test_recordings_stop_on_the_real_files_grid_of_cycle_durations() -> None:
+    """The real file's cycle durations take the levels 10.60, 10.74, ..., 11.58 s (period
+    0.1393 s); a recording the host stops late lies between them."""
+    from vorausad.simulate.cycle import STOP_PERIOD_S, STOP_PHASE_S
+
+    planner = _workspace().planner
+    on_grid = []
+    for seed in range(60):
+        d = draw_normal(planner, np.random.default_rng(seed))
+        plan = planner.plan(d.can_xy, d.yaw, detect_extra=d.detect_extra, end_extra=d.end_extra, start_delay=d.start_delay, stop_grid=(STOP_PERIOD_S, STOP_PHASE_S))
+        k = (plan.duration - STOP_PHASE_S) / STOP_PERIOD_S
+        assert 10.3 < plan.duration < 11.8
+        if d.end_extra == 0.0:
+            assert abs(k - round(k)) * STOP_PERIOD_S < 0.0021, (seed, plan.duration)  # one 2 ms step
+            on_grid.append(round(k))
+    real_levels = np.round(STOP_PHASE_S + STOP_PERIOD_S * np.array(sorted(set(on_grid))), 2)
+    assert set(real_levels) <= {10.46, 10.6, 10.74, 10.88, 11.02, 11.16, 11.3, 11.44, 11.58, 11.72}, real_levels
+    assert len(on_grid) >= 50 and len(set(on_grid)) >= 4
 
 
 def test_recorded_action_and_active_columns() -> None:
@@ -240,14 +270,19 @@ def test_brake_glitches_recur_at_the_fixtures_beat_and_rate() -> None:
 
 def test_brake_voltage_of_a_cycle_has_its_glitches_and_the_fixtures_noise() -> None:
     """Version 7: between its glitches a brake voltage scatters by the fixture's 0.1 V (version 6: 0.24 V)."""
-    out = simulate_cycles([CycleSpec(0, schema.NORMAL_CATEGORY, schema.TRAIN_SETTING, np.random.SeedSequence(5, spawn_key=(0,)))])[0]
-    for axis in range(1, 7):
-        x = out.signals[f"brake_voltage_{axis}"][:99].astype(float)
-        off = np.abs(x - np.median(x)) > 0.4
-        assert 1 <= off.sum() <= 8
-        core = np.where(off, np.median(x), x)
-        core = core - core.mean()
-        assert 0.07 < core.std() < 0.15  # fixture: 0.098-0.120 V without the glitches
+    outs = simulate_cycles([CycleSpec(i, schema.NORMAL_CATEGORY, schema.TRAIN_SETTING, np.random.SeedSequence(5, spawn_key=(i,))) for i in range(2)])
+    counts = []
+    for out in outs:
+        for axis in range(1, 7):
+            x = out.signals[f"brake_voltage_{axis}"][:99].astype(float)
+            off = np.abs(x - np.median(x)) > 0.4
+            counts.append(int(off.sum()))
+            core = np.where(off, np.median(x), x)
+            core = core - core.mean()
+            assert 0.07 < core.std() < 0.15  # fixture: 0.098-0.120 V without the glitches
+    # the fixture: 2-5 glitches in a first second (mean 3.6), every axis-cycle has one; a glitch
+    # may be smaller than 0.4 V or its beat may show none, so a few axis-cycles here have none
+    assert max(counts) <= 8 and 2.0 <= np.mean(counts) <= 5.0 and sum(c == 0 for c in counts) <= 2, counts
 
 
 def test_start_pose_carries_the_fixtures_model_torques_and_points_the_tool_down() -> None:

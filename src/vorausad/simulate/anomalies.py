@@ -37,9 +37,9 @@ CATEGORY_SETTINGS: dict[int, tuple[int, ...]] = {
     0: tuple(range(0, 14)),
     1: tuple(range(14, 32)),
     2: tuple(range(32, 38)),
-    3: tuple(range(38, 41)),
-    4: tuple(range(41, 44)),
-    5: (44, 45),
+    3: (38, 39, 40, 41),
+    4: (42, 43, 44),
+    5: (45,),
     6: tuple(range(46, 54)),
     7: tuple(range(54, 60)),
     8: (60,),
@@ -60,11 +60,13 @@ PLATFORM_ZETA = {69: 0.035, 70: 0.07, 71: 0.14}
 
 @dataclass
 class Modification:
-    """What an anomaly changes beyond the scenario: the pick position, a program delay, and
-    steps that need the final plan (``finish``) or the simulated motion (``ground_truth``)."""
+    """What an anomaly changes beyond the scenario: the pick position, a program delay, whether
+    the program waits for the gripper, and steps that need the final plan (``finish``) or the
+    simulated motion (``ground_truth``)."""
 
     can_xy: np.ndarray
     detect_delay: float = 0.0
+    gripper_waits: bool = True
     on_plan: list[Callable[[Arm, Plan, Scenario], None]] = field(default_factory=list)
     truth: Callable[[Plan, Scenario, Motion], tuple[float | None, float | None]] | None = None
 
@@ -172,7 +174,7 @@ def _obstacle(setting: int, rng: np.random.Generator) -> Obstacle:
             pendulum=u(0.3, 0.6) if "HANGING" in name else None,
             restitution=u(0.35, 0.6),
         )
-    if setting in (38, 39, 40):  # hanging cables: soft, dragging, long contact
+    if setting in (38, 39, 40, 41):  # hanging cables: soft, dragging, long contact
         connector = name.startswith("CONNECTOR")
         return Obstacle(
             stiffness=u(160, 300),
@@ -183,13 +185,13 @@ def _obstacle(setting: int, rng: np.random.Generator) -> Obstacle:
             pendulum=u(0.5, 0.9),
             restitution=u(0.4, 0.7) if connector else u(0.15, 0.35),
         )
-    # empty cardboard boxes: stiff impact, then the box slides along
-    stripe = name == "STRIPE"
+    # empty cardboard boxes (FULL_A, FULL_B, and one standing on the conveyor): stiff impact,
+    # then the box slides along
     return Obstacle(
         stiffness=u(1500, 2500),
         damping=u(15, 30),
-        give_way=u(7, 11) if stripe else u(12, 21),
-        depth=u(0.02, 0.04) if stripe else u(0.2, 0.45),
+        give_way=u(12, 21),
+        depth=u(0.2, 0.45),
         frames=(tcp, wrist, elbow),
     )
 
@@ -352,8 +354,15 @@ def apply_anomaly(
         mod.on_plan.append(_collision(setting, rng))
         mod.truth = _from_disturbance
     elif category == 5:
+        # NO_VACUUM, the only variant: the gripper is switched off, so nothing is gripped. The
+        # real file's 11 misgrip cycles last 9.92-10.75 s (986-1069 rows, median 1014), 0.4-0.8 s
+        # less than the normal ones (median 1083 rows; the per-cycle table of the real-file
+        # analysis, ``cycle.STOP_PERIOD_S``); 8 of the 11 are shorter than every training cycle.
+        # The simulator's reading (E): with the gripper off the program does not wait for it at
+        # the pick (``trajectory.T_GRIP``) and the place (``T_RELEASE``).
         scenario.grip = False
-        scenario.vacuum_on = SETTINGS[setting] != "NO_VACUUM"
+        scenario.vacuum_on = False
+        mod.gripper_waits = False
         mod.truth = _grip_to_release
     elif category == 6:
 
@@ -371,7 +380,9 @@ def apply_anomaly(
     elif category == 8:
         _cable_at_robot(arm, scenario, rng)
     elif category == 9:
-        delay = rng.uniform(0.25, 0.7)
+        # the real file's 12 invalid-position cycles last 1082-1151 rows (median 1116.5), about
+        # 0.3 s more than the normal ones (median 1083; the real-file analysis' per-cycle table)
+        delay = rng.uniform(0.1, 0.5)
         mod.detect_delay = delay
         # the belt ran on during the delay: the can lies beyond the usual pick area
         mod.can_xy[0] = planner.pick_center[0] + PICK_HALF_RANGE[0] + rng.uniform(0.005, 0.035)

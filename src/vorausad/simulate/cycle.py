@@ -84,10 +84,20 @@ FIRST_STAMP_ZERO_P = 0.5
 #: first moves start within 10 ms of each other (std about 4 ms); the facts file's estimate of
 #: the start-timing jitter is +-10-50 ms.
 START_JITTER_S = 0.010
-#: The recorder stops up to this long after the last move (uniform). With it, T_SETTLE and
-#: T_END_WAIT the cycle lengths follow the real file's (training cycles 1028-1164 rows at
-#: 100 Hz, median 1083; all cycles 986-1164).
-STOP_LATENCY_S = 0.7
+#: The recording stops on a grid: at the first instant ``STOP_PHASE_S + k * STOP_PERIOD_S`` after
+#: the last move. The real file's cycle durations (time of the last row, all 2,122 cycles; the
+#: published per-cycle table of the real-file analysis, reports/cycle_metadata.csv) take a few
+#: levels only: 10.60, 10.74, 10.88, 11.02, 11.16, 11.30, 11.44, 11.58, 11.71 s (9.92-10.47 s
+#: in the misgrips, 10.34-10.47 s in a few normals), each level spread over one 10 ms row, with a
+#: few dozen cycles between the levels. The recording host starts and stops the recorder from a
+#: loop with this period, so a cycle lasts a whole number of its periods plus a constant
+#: (levels fitted: period 0.1393 s, phase 0.017 s). Lengths at 100 Hz then follow the real file's
+#: (training cycles 1028-1164 rows, median 1083).
+STOP_PERIOD_S = 0.1393
+STOP_PHASE_S = 0.017
+#: Share of recordings whose stop the host delays beyond the grid (uniformly up to one period):
+#: the real cycles that lie between the levels (a few dozen of 2,122).
+STOP_LATE_P = 0.02
 #: Spread of the can's mass around the nominal 241 g (E: +-2-5 g between cans and fillings).
 CAN_MASS_STD_KG = 0.003
 
@@ -110,10 +120,12 @@ def _children(seed: np.random.SeedSequence, k: int) -> list[np.random.SeedSequen
 
 
 def draw_normal(planner: Planner, rng: np.random.Generator) -> Draw:
-    """Random can position and grasp yaw, detection time, the latency with which the recording
-    stops after the last move, the start of the first move within the recording, the can's mass."""
+    """Random can position and grasp yaw, detection time, the host's extra delay of the stop (0
+    for most recordings, ``STOP_LATE_P``), the start of the first move within the recording, the
+    can's mass."""
     xy, yaw = planner.random_can(rng)
-    detect, end = float(rng.uniform(0.3, 0.95)), float(rng.uniform(0.0, STOP_LATENCY_S))
+    detect = float(rng.uniform(0.3, 0.95))
+    end = float(rng.uniform(0.0, STOP_PERIOD_S)) if rng.random() < STOP_LATE_P else 0.0
     start = float(rng.uniform(-START_JITTER_S, START_JITTER_S))
     mass = CAN_MASS + float(np.clip(rng.normal(0.0, CAN_MASS_STD_KG), -3 * CAN_MASS_STD_KG, 3 * CAN_MASS_STD_KG))
     return Draw(xy, yaw, detect, end, start, mass)
@@ -146,7 +158,10 @@ def _prepare(spec: CycleSpec, anomaly: bool) -> _Prepared:
         mod = apply_anomaly(spec.category, spec.setting, arm, planner, draw, scenario, np.random.default_rng(s_anom))
         can_xy, detect = mod.can_xy, detect + mod.detect_delay
     yaw = draw.yaw if mod is None else planner.grasp_yaw(can_xy)
-    plan = planner.plan(can_xy, yaw, detect_extra=detect, end_extra=draw.end_extra, start_delay=draw.start_delay)
+    waits = mod is None or mod.gripper_waits
+    plan = planner.plan(
+        can_xy, yaw, detect_extra=detect, end_extra=draw.end_extra, start_delay=draw.start_delay, stop_grid=(STOP_PERIOD_S, STOP_PHASE_S), gripper_waits=waits
+    )
     if mod is not None:
         mod.finish(arm, plan, scenario)
     coulomb = arm.drive.coulomb * scenario.coulomb_scale + scenario.extra_coulomb

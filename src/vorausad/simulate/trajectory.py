@@ -282,13 +282,26 @@ class Planner:
         self._start_facing = _facing(self.q_init[0], self.q_init, arm)  # the same for every plan
 
     def plan(
-        self, can_xy: np.ndarray, yaw: float, *, detect_extra: float = 0.0, end_extra: float = 0.0, pick_dz: float = 0.0, start_delay: float = 0.0
+        self,
+        can_xy: np.ndarray,
+        yaw: float,
+        *,
+        detect_extra: float = 0.0,
+        end_extra: float = 0.0,
+        pick_dz: float = 0.0,
+        start_delay: float = 0.0,
+        stop_grid: tuple[float, float] | None = None,
+        gripper_waits: bool = True,
     ) -> Plan:
         """The target trajectory for a can at ``can_xy`` gripped with ``yaw``.
 
         ``start_delay`` (s) shifts the first move within the recording, ``detect_extra`` (s)
         lengthens the detection wait, ``end_extra`` (s) the idle time before the recording stops;
-        ``pick_dz`` (m) shifts the pick height.
+        ``pick_dz`` (m) shifts the pick height. ``stop_grid`` = (period, phase) in s: the
+        recording then stops at the first instant ``phase + k * period`` (k integer) at least
+        ``end_extra`` after the last move (``cycle.STOP_PERIOD_S``). ``gripper_waits=False``: the
+        program does not wait for the gripper at the pick and the place (a switched-off gripper:
+        the misgrip of ``anomalies``); those pauses last ``T_SETTLE``.
         """
         arm = self.arm
         b = _Builder(self.q_init)
@@ -306,16 +319,21 @@ class Planner:
         b.wait(T_SETTLE, "VOID_3")
         b.lin(arm, pin.SE3(rot, np.r_[can_xy, CAN_HEIGHT - PRESS_DEPTH + pick_dz]), "DOWN_PICK_LIN")
         b.mark("grip")
-        b.wait(T_GRIP, "VOID_4")
+        b.wait(T_GRIP if gripper_waits else T_SETTLE, "VOID_4")
         b.lin(arm, over, "UP_PICK_LIN")
         b.wait(T_SETTLE, "VOID_5")
         b.ptp(self.q_init, "TO_PLACE_PTP")
         b.wait(T_SETTLE, "VOID_6")
         b.lin(arm, self.place_pose, "DOWN_PLACE_LIN")
         b.mark("release")
-        b.wait(T_RELEASE, "VOID_7")
+        b.wait(T_RELEASE if gripper_waits else T_SETTLE, "VOID_7")
         b.lin(arm, self.place_up_pose, "UP_PLACE_LIN")
-        b.wait(T_END_WAIT + end_extra, "VOID_8")
+        idle = T_END_WAIT + end_extra
+        if stop_grid is not None:
+            period, phase = stop_grid
+            earliest = b.n * DT + idle
+            idle = phase + period * np.ceil((earliest - phase) / period - 1e-9) - b.n * DT
+        b.wait(idle, "VOID_8")
         return b.build(can_xy, yaw)
 
     def random_can(self, rng: np.random.Generator) -> tuple[np.ndarray, float]:
