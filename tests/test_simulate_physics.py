@@ -183,7 +183,7 @@ def test_recordings_stop_on_the_real_files_grid_of_cycle_durations() -> None:
     from vorausad.simulate.cycle import STOP_PERIOD_S, STOP_PHASE_S
 
     planner = _workspace().planner
-    on_grid = []
+    on_grid, late = [], []
     for seed in range(60):
         d = draw_normal(planner, np.random.default_rng(seed))
         plan = planner.plan(d.can_xy, d.yaw, detect_extra=d.detect_extra, end_extra=d.end_extra, start_delay=d.start_delay, stop_grid=(STOP_PERIOD_S, STOP_PHASE_S))
@@ -192,9 +192,16 @@ def test_recordings_stop_on_the_real_files_grid_of_cycle_durations() -> None:
         if d.end_extra == 0.0:
             assert abs(k - round(k)) * STOP_PERIOD_S < 0.0021, (seed, plan.duration)  # one 2 ms step
             on_grid.append(round(k))
+        late.append(d.end_extra > 0.0)
     real_levels = np.round(STOP_PHASE_S + STOP_PERIOD_S * np.array(sorted(set(on_grid))), 2)
     assert set(real_levels) <= {10.46, 10.6, 10.74, 10.88, 11.02, 11.16, 11.3, 11.44, 11.58, 11.72}, real_levels
-    assert len(on_grid) >= 50 and len(set(on_grid)) >= 4
+    assert len(on_grid) >= 50 and len(set(on_grid)) >= 4 and sum(late) <= 6  # STOP_LATE_P = 0.02
+    # a late stop leaves the grid: the same draw a period's fraction later
+    d = next(d for d in (draw_normal(planner, np.random.default_rng(s)) for s in range(2000)) if d.end_extra > 0.01)
+    grid = (STOP_PERIOD_S, STOP_PHASE_S)
+    on = planner.plan(d.can_xy, d.yaw, detect_extra=d.detect_extra, start_delay=d.start_delay, stop_grid=grid)
+    off = planner.plan(d.can_xy, d.yaw, detect_extra=d.detect_extra, end_extra=d.end_extra, start_delay=d.start_delay, stop_grid=grid)
+    assert abs(off.duration - on.duration - d.end_extra) < 0.0021
 
 
 def test_recorded_action_and_active_columns() -> None:

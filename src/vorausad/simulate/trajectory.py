@@ -298,8 +298,8 @@ class Planner:
         ``start_delay`` (s) shifts the first move within the recording, ``detect_extra`` (s)
         lengthens the detection wait, ``end_extra`` (s) the idle time before the recording stops;
         ``pick_dz`` (m) shifts the pick height. ``stop_grid`` = (period, phase) in s: the
-        recording then stops at the first instant ``phase + k * period`` (k integer) at least
-        ``end_extra`` after the last move (``cycle.STOP_PERIOD_S``). ``gripper_waits=False``: the
+        recording then stops at the first instant ``phase + k * period`` (k integer) after the
+        last move, plus ``end_extra`` (``cycle.STOP_PERIOD_S``). ``gripper_waits=False``: the
         program does not wait for the gripper at the pick and the place (a switched-off gripper:
         the misgrip of ``anomalies``); those pauses last ``T_SETTLE``.
         """
@@ -328,12 +328,12 @@ class Planner:
         b.mark("release")
         b.wait(T_RELEASE if gripper_waits else T_SETTLE, "VOID_7")
         b.lin(arm, self.place_up_pose, "UP_PLACE_LIN")
-        idle = T_END_WAIT + end_extra
+        idle = T_END_WAIT
         if stop_grid is not None:
             period, phase = stop_grid
             earliest = b.n * DT + idle
             idle = phase + period * np.ceil((earliest - phase) / period - 1e-9) - b.n * DT
-        b.wait(idle, "VOID_8")
+        b.wait(idle + end_extra, "VOID_8")
         return b.build(can_xy, yaw)
 
     def random_can(self, rng: np.random.Generator) -> tuple[np.ndarray, float]:
