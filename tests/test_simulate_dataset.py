@@ -35,6 +35,19 @@ def test_full_scale_counts_match_the_paper() -> None:
     assert sorted(s.sample for s in specs) == list(range(2122))
 
 
+def test_settings_belong_to_the_real_files_categories() -> None:
+    """The real file's per-cycle table (real-file analysis, reports/cycle_metadata.csv): the
+    cable collisions are settings 38-41, the cardboard ones 42-44, the misgrip only 45; every
+    setting 0-71 belongs to exactly one anomaly category."""
+    assert CATEGORY_SETTINGS[3] == (38, 39, 40, 41)
+    assert CATEGORY_SETTINGS[4] == (42, 43, 44)
+    assert CATEGORY_SETTINGS[5] == (45,)
+    flat = [s for c in schema.ANOMALY_CATEGORIES for s in CATEGORY_SETTINGS[c]]
+    assert sorted(flat) == list(range(72))
+    assert [schema.SETTINGS[s] for s in CATEGORY_SETTINGS[3]] == ["CONNECTOR_TOP", "CONNECTOR_SIDE", "LAN", "STRIPE"]
+    assert schema.SETTINGS[45] == "NO_VACUUM"
+
+
 def test_small_scale_keeps_every_category() -> None:
     specs = plan_cycles(0.05, seed=3)
     cats = [s.category for s in specs]
