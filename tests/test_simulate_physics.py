@@ -62,7 +62,10 @@ def test_wrap_near_keeps_angles_within_pi_of_reference() -> None:
 
 def test_normal_cycles_identical_until_detection_then_vary_and_have_real_lengths() -> None:
     planner = _workspace().planner
-    plans = [planner.plan(d.can_xy, d.yaw, detect_extra=d.detect_extra, end_extra=d.end_extra) for d in (draw_normal(planner, np.random.default_rng(s)) for s in range(8))]
+    from vorausad.simulate.cycle import STOP_PERIOD_S, STOP_PHASE_S
+
+    grid = (STOP_PERIOD_S, STOP_PHASE_S)
+    plans = [planner.plan(d.can_xy, d.yaw, detect_extra=d.detect_extra, end_extra=d.end_extra, stop_grid=grid) for d in (draw_normal(planner, np.random.default_rng(s)) for s in range(8))]
     upto = int(4.5 / DT)
     for p in plans[1:]:
         np.testing.assert_array_equal(p.q[:upto], plans[0].q[:upto])
@@ -164,8 +167,12 @@ def test_misgrip_removes_payload_keeps_path_and_skips_the_gripper_waits() -> Non
     before = int(np.searchsorted(anomalous.time, anomalous.onset))
     assert before > 400
     np.testing.assert_array_equal(anomalous.signals["target_position_2"][:before], twin.signals["target_position_2"][:before])
+    # both stop on the recording host's grid: the misgrip 0.48 s of waits earlier, i.e. three or
+    # four of its periods
+    from vorausad.simulate.cycle import STOP_PERIOD_S
+
     shorter = (twin.n_rows - anomalous.n_rows) * 0.010066
-    assert 0.3 < shorter < 0.65, shorter
+    assert min(abs(shorter - k * STOP_PERIOD_S) for k in (3, 4)) < 0.015, shorter
     # the carry to the place, aligned on its start: the same path without the can's weight
     move = ACTION_IDS["TO_PLACE_PTP"]
     a0, t0 = np.flatnonzero(anomalous.action == move), np.flatnonzero(twin.action == move)
@@ -189,9 +196,13 @@ def test_recordings_stop_on_the_real_files_grid_of_cycle_durations() -> None:
         plan = planner.plan(d.can_xy, d.yaw, detect_extra=d.detect_extra, end_extra=d.end_extra, start_delay=d.start_delay, stop_grid=(STOP_PERIOD_S, STOP_PHASE_S))
         k = (plan.duration - STOP_PHASE_S) / STOP_PERIOD_S
         assert 10.3 < plan.duration < 11.8
+        idle = plan.duration - plan.events["VOID_8"]  # from the last move to the stop
         if d.end_extra == 0.0:
             assert abs(k - round(k)) * STOP_PERIOD_S < 0.0021, (seed, plan.duration)  # one 2 ms step
+            assert 0.0 < idle <= STOP_PERIOD_S + DT  # the first grid instant, not a later one
             on_grid.append(round(k))
+        else:
+            assert idle <= 2 * STOP_PERIOD_S + DT
         late.append(d.end_extra > 0.0)
     real_levels = np.round(STOP_PHASE_S + STOP_PERIOD_S * np.array(sorted(set(on_grid))), 2)
     assert set(real_levels) <= {10.46, 10.6, 10.74, 10.88, 11.02, 11.16, 11.3, 11.44, 11.58, 11.72}, real_levels
@@ -202,6 +213,24 @@ def test_recordings_stop_on_the_real_files_grid_of_cycle_durations() -> None:
     on = planner.plan(d.can_xy, d.yaw, detect_extra=d.detect_extra, start_delay=d.start_delay, stop_grid=grid)
     off = planner.plan(d.can_xy, d.yaw, detect_extra=d.detect_extra, end_extra=d.end_extra, start_delay=d.start_delay, stop_grid=grid)
     assert abs(off.duration - on.duration - d.end_extra) < 0.0021
+    # and the simulated recordings go through the grid: the last row within a row of a level
+    result, = simulate_cycles([_spec(12, 72)])
+    k = (result.time[-1] - STOP_PHASE_S) / STOP_PERIOD_S
+    assert abs(k - round(k)) * STOP_PERIOD_S < 0.0125, result.time[-1]
+
+
+def test_setting_41_is_a_cable_and_44_a_cardboard_box() -> None:
+    """The real file's categories: STRIPE (41) hangs like the other cables, CONVEYOR (44) is a
+    stiff box like FULL_A / FULL_B."""
+    from vorausad.simulate.anomalies import _obstacle
+
+    rng = np.random.default_rng(0)
+    for setting in (38, 41):
+        cable = _obstacle(setting, rng)
+        assert cable.pendulum is not None and cable.stiffness <= 300
+    for setting in (42, 44):
+        box = _obstacle(setting, rng)
+        assert box.pendulum is None and box.stiffness >= 1500
 
 
 def test_recorded_action_and_active_columns() -> None:

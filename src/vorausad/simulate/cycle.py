@@ -91,8 +91,12 @@ START_JITTER_S = 0.010
 #: in the misgrips, 10.34-10.47 s in a few normals), each level spread over one 10 ms row, with a
 #: few dozen cycles between the levels. The recording host starts and stops the recorder from a
 #: loop with this period, so a cycle lasts a whole number of its periods plus a constant
-#: (levels fitted: period 0.1393 s, phase 0.017 s). Lengths at 100 Hz then follow the real file's
-#: (training cycles 1028-1164 rows, median 1083).
+#: (levels fitted: period 0.1393 s, phase 0.017 s). Lengths at 100 Hz then come close to the real
+#: file's (training cycles 1028-1164 rows, median 1083; version 8, seed 0: 1039-1137, median 1082).
+#: The phase is fitted to the real last rows' times but applied to the plan's end, whose last
+#: recorded row comes 2-10 ms earlier: the simulated levels sit about one row early (1053 / 1054
+#: rows where the real file has 1054 / 1055). Since VOID_8 now lasts 2 ms to one period, a few
+#: per cent of the 100 Hz recordings end on UP_PLACE_LIN without a VOID_8 row.
 STOP_PERIOD_S = 0.1393
 STOP_PHASE_S = 0.017
 #: Share of recordings whose stop the host delays beyond the grid (uniformly up to one period):
@@ -104,7 +108,7 @@ CAN_MASS_STD_KG = 0.003
 
 @dataclass
 class Draw:
-    """The normal (continuous) variance of one cycle."""
+    """The normal variance of one cycle (continuous draws; ``end_extra`` is 0 but for a late stop)."""
 
     can_xy: np.ndarray
     yaw: float

@@ -340,8 +340,8 @@ def vacuum_valve(command: np.ndarray, holding: np.ndarray) -> np.ndarray:
     """Valve state (n,) bool of a vacuum generator with air-saving control.
 
     Commanded on: the valve evacuates for EVACUATE_S; once the can seals the cup it only pulses
-    briefly every PULSE_EVERY_S to make up for leakage; with no can sealing the cup (misgrip, can
-    lost) it stays open. Commanded off: one blow-off pulse of BLOW_OFF_S.
+    briefly every PULSE_EVERY_S to make up for leakage; with no can sealing the cup (a can lost
+    with the valve left on) it stays open. Commanded off: one blow-off pulse of BLOW_OFF_S.
     """
     n = len(command)
     valve = command & ~holding
