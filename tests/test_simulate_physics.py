@@ -9,7 +9,7 @@ import pytest
 from vorausad import schema
 from vorausad.simulate.anomalies import CATEGORY_SETTINGS, COMMUTATION
 from vorausad.simulate.arm import CAN_HEIGHT, GRAVITY, LINK_INERTIA, TCP_OFFSET, load_arm
-from vorausad.simulate.cycle import CycleSpec, _workspace, draw_normal, simulate_cycles
+from vorausad.simulate.cycle import STOP_PERIOD_S, STOP_PHASE_S, CycleSpec, _workspace, draw_normal, simulate_cycles
 from vorausad.simulate.dynamics import _mass_matrix
 from vorausad.simulate.trajectory import ACTION_IDS, DT, JOINT_SIGNS, PLACE_HEIGHT, SUBSTEPS, wrap_near
 
@@ -62,8 +62,6 @@ def test_wrap_near_keeps_angles_within_pi_of_reference() -> None:
 
 def test_normal_cycles_identical_until_detection_then_vary_and_have_real_lengths() -> None:
     planner = _workspace().planner
-    from vorausad.simulate.cycle import STOP_PERIOD_S, STOP_PHASE_S
-
     grid = (STOP_PERIOD_S, STOP_PHASE_S)
     plans = [planner.plan(d.can_xy, d.yaw, detect_extra=d.detect_extra, end_extra=d.end_extra, stop_grid=grid) for d in (draw_normal(planner, np.random.default_rng(s)) for s in range(8))]
     upto = int(4.5 / DT)
@@ -169,8 +167,6 @@ def test_misgrip_removes_payload_keeps_path_and_skips_the_gripper_waits() -> Non
     np.testing.assert_array_equal(anomalous.signals["target_position_2"][:before], twin.signals["target_position_2"][:before])
     # both stop on the recording host's grid: the misgrip 0.48 s of waits earlier, i.e. three or
     # four of its periods
-    from vorausad.simulate.cycle import STOP_PERIOD_S
-
     shorter = (twin.n_rows - anomalous.n_rows) * 0.010066
     assert min(abs(shorter - k * STOP_PERIOD_S) for k in (3, 4)) < 0.015, shorter
     # the carry to the place, aligned on its start: the same path without the can's weight
@@ -187,8 +183,6 @@ def test_misgrip_removes_payload_keeps_path_and_skips_the_gripper_waits() -> Non
 def test_recordings_stop_on_the_real_files_grid_of_cycle_durations() -> None:
     """The real file's cycle durations take the levels 10.60, 10.74, ..., 11.58 s (period
     0.1393 s); a recording the host stops late lies between them."""
-    from vorausad.simulate.cycle import STOP_PERIOD_S, STOP_PHASE_S
-
     planner = _workspace().planner
     on_grid, late = [], []
     for seed in range(60):
