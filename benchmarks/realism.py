@@ -1,13 +1,15 @@
 """Realism report and trivial-statistics audit of a simulated (or any official-layout) file.
 
-    python benchmarks/realism.py [--data FILE | --seed 1 --scale 1.0] [--per-signal] [--audit-only | --report-only]
+    python benchmarks/realism.py [--data FILE | --seed 1 --scale 1.0] [--per-signal] [--settings] [--audit-only | --report-only]
 
 1. Realism report (``vorausad.benchmark.realism``): the fixture's three real normal cycles
    against simulated trios (two PRE_A, one PRE_B), statistic by statistic over the fixture's
    first second; per statistic the share of signals whose real value lies inside the
    simulator's 5-95 % band, overall and per signal group (``--per-signal``: every signal).
 2. Trivial-statistics audit (``vorausad.benchmark.audit``): single per-cycle statistics as
-   detectors, and the published 108-feature max |z| / PCA detectors with their protocol.
+   detectors, and the published 108-feature max |z| / PCA detectors with their protocol; for
+   these two the per-category AUROC beside the real file's (``--settings``: the median max |z|
+   of every setting beside the real file's).
 3. Drift profile (``audit.drift_profile``): per normal setting, the median |z| of the current,
    velocity and torque-sensor features against the real file's, and the features that carry the
    PCA detector's residual.
@@ -24,7 +26,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from vorausad.benchmark.audit import CycleStatistics, cycle_statistics, drift_profile, format_audit, format_drift, run_audit
+from vorausad.benchmark.audit import CycleStatistics, cycle_statistics, drift_profile, format_audit, format_drift, format_setting_medians, run_audit
 from vorausad.benchmark.realism import format_report, read_windows, realism_report
 from vorausad.errors import VorausadError
 from vorausad.simulate import SIMULATOR_VERSION, simulate_dataset
@@ -44,9 +46,12 @@ def simulated(seed: int, scale: float) -> Path:
     return path
 
 
-def audit_report(stats: CycleStatistics) -> str:
-    """The trivial-statistics audit and the drift profile of a file's cycle statistics."""
-    return f"{format_audit(run_audit(stats))}\n\n{format_drift(drift_profile(stats))}"
+def audit_report(stats: CycleStatistics, settings: bool = False) -> str:
+    """The trivial-statistics audit and the drift profile of a file's cycle statistics
+    (``settings``: also the median max |z| per setting against the real file's)."""
+    audit = run_audit(stats)
+    text = f"{format_audit(audit)}\n\n{format_drift(drift_profile(stats))}"
+    return f"{text}\n\n{format_setting_medians(audit)}" if settings else text
 
 
 def main() -> int:
@@ -56,6 +61,7 @@ def main() -> int:
     parser.add_argument("--scale", type=float, default=1.0)
     parser.add_argument("--fixture", type=Path, default=FIXTURE)
     parser.add_argument("--per-signal", action="store_true")
+    parser.add_argument("--settings", action="store_true", help="the median max |z| per setting against the real file's")
     parser.add_argument("--audit-only", action="store_true")
     parser.add_argument("--report-only", action="store_true")
     args = parser.parse_args()
@@ -70,7 +76,7 @@ def main() -> int:
             print(format_report(report, per_signal=args.per_signal))
             print()
         if not args.report_only:
-            print(audit_report(cycle_statistics(path)))
+            print(audit_report(cycle_statistics(path), settings=args.settings))
     except VorausadError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

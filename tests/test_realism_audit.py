@@ -10,6 +10,10 @@ import pytest
 from vorausad import schema
 from vorausad.benchmark.audit import (
     PUBLISHED_CHANNELS,
+    REAL_PER_CATEGORY,
+    REAL_PUBLISHED,
+    REAL_SETTING_MEDIAN_MAX_Z,
+    AuditRow,
     CycleStatistics,
     cycle_statistics,
     deciding_signals,
@@ -17,18 +21,22 @@ from vorausad.benchmark.audit import (
     format_audit,
     format_deciding,
     format_drift,
+    format_setting_medians,
     max_abs_z,
     pca_residual,
     published_feature_names,
     published_features,
+    real_agreement,
     run_audit,
 )
 from vorausad.benchmark.realism import WINDOW_ROWS, following_lag, format_report, percentile, read_windows, realism_report, trio_values, window_stats
 from vorausad.errors import DataError
 from vorausad.simulate import dataset as ds_mod
 from vorausad.simulate import simulate_dataset
+from vorausad.simulate.anomalies import CATEGORY_SETTINGS
 
 FIXTURE = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "voraus-ad-fixture-4samples.parquet"
+REAL_SCORES = Path(__file__).resolve().parents[1] / "docs" / "experiments" / "real-file-published-scores.txt"
 
 
 @pytest.fixture
@@ -237,3 +245,49 @@ def test_the_fixtures_measured_positions_trail_their_targets_by_about_ten_ms() -
         lag = following_lag(real, measured)
         assert lag.shape == (3, 6)
         assert ((lag > 0.0085) & (lag < 0.0112)).all(), lag
+
+
+def _real_scores() -> dict[int, np.ndarray]:
+    """setting -> (n, 2) published real-file scores (max |z|, PCA) of the test cycles."""
+    rows = {}
+    for line in REAL_SCORES.read_text().splitlines():
+        if line.strip() and not line.startswith("#"):
+            setting, rest = line.split(":", 1)
+            rows[int(setting)] = np.array([[float(v) for v in pair.split("/")] for pair in rest.split()])
+    return rows
+
+
+def test_the_real_per_category_numbers_are_those_of_the_published_per_cycle_scores() -> None:
+    from sklearn.metrics import roc_auc_score
+
+    rows = _real_scores()
+    normal = np.concatenate([rows[s] for s in schema.NORMAL_TEST_SETTINGS])
+    anomalous = np.concatenate([rows[s] for s in range(72)])
+    assert len(normal) == 419 and len(anomalous) == 755 and [len(rows[s]) for s in schema.NORMAL_TEST_SETTINGS] == [319, 37, 44, 19]
+    labels = np.r_[np.zeros(len(normal)), np.ones(len(anomalous))]
+    # the transcription reproduces what the analysis published: pooled ROC-AUC, false alarms per setting
+    for j, (name, threshold) in enumerate((("108-feature max |z|", 4.0485), ("108-feature PCA", 0.10401))):
+        pooled = roc_auc_score(labels, np.r_[normal[:, j], anomalous[:, j]])
+        assert pooled == pytest.approx(REAL_PUBLISHED[name]["pooled"], abs=0.001)
+        for s, rate in REAL_PUBLISHED[name]["per_setting"].items():
+            assert (rows[s][:, j] > threshold).mean() == pytest.approx(rate, abs=0.01)
+        for category, settings in CATEGORY_SETTINGS.items():
+            scores = np.concatenate([rows[s] for s in settings])[:, j]
+            auc = roc_auc_score(np.r_[np.zeros(len(normal)), np.ones(len(scores))], np.r_[normal[:, j], scores])
+            assert REAL_PER_CATEGORY[name][category] == pytest.approx(auc, abs=0.0005)
+    for s, median in REAL_SETTING_MEDIAN_MAX_Z.items():
+        assert median == pytest.approx(np.median(rows[s][:, 0]), rel=0.005)
+
+
+def test_real_agreement_and_the_setting_table() -> None:
+    real = REAL_PER_CATEGORY["108-feature max |z|"]
+    same = real_agreement(AuditRow("108-feature max |z|", dict(real), 0.0, 0.0))
+    assert same.spearman == pytest.approx(1.0) and same.mean_abs_difference == pytest.approx(0.0)
+    moved = dict(real)
+    moved[11] = real[11] + 0.2  # one category 20 points easier than on the real file
+    agreement = real_agreement(AuditRow("108-feature max |z|", moved, 0.0, 0.0))
+    assert agreement.largest[0] == (11, pytest.approx(20.0)) and agreement.mean_abs_difference == pytest.approx(20.0 / 12)
+    audit = run_audit(_synthetic_stats())
+    text = format_setting_medians(audit)
+    assert "71 HIGH_DAMPING" in text and "73 PRE_B" in text
+    assert "Spearman rho" in format_audit(audit)

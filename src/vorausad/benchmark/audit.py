@@ -41,6 +41,7 @@ from vorausad.data._assemble import find_cycles
 from vorausad.data.files import open_parquet, require_columns
 from vorausad.errors import DataError
 from vorausad.evaluate.auroc import per_category_auroc, roc_auc
+from vorausad.evaluate.paper import spearman
 
 #: The 18 channels of the published 108-feature analysis.
 PUBLISHED_CHANNELS: tuple[str, ...] = schema.axis_signals(("motor_iq",)) + schema.axis_signals(("joint_velocity",)) + schema.axis_signals(("torque_sensor_a",))
@@ -49,7 +50,27 @@ PUBLISHED_FIT, PUBLISHED_CALIBRATION = 570, 190
 #: Real-file numbers of that analysis (pooled ROC-AUC; false alarms at the 5 % threshold).
 REAL_PUBLISHED: dict[str, dict[str, Any]] = {
     "108-feature max |z|": {"pooled": 0.829, "false_alarms": 0.253, "per_setting": {73: 0.20, 74: 0.11, 75: 0.82, 76: 0.16}},
-    "108-feature PCA": {"pooled": 0.877, "false_alarms": 0.272, "per_setting": {}},
+    "108-feature PCA": {"pooled": 0.877, "false_alarms": 0.272, "per_setting": {73: 0.22, 74: 0.38, 75: 0.66, 76: 0.05}},
+}
+#: Real-file AUROC per anomaly category (each against all 419 test normals, the paper's protocol)
+#: of the published two detectors. Computed from the analysis' per-cycle test scores
+#: (reports/test_scores.csv of the same repository, commit 5cfbc83), rounded there to three
+#: significant digits: docs/experiments/real-file-published-scores.txt, which also reproduces the
+#: published pooled ROC-AUC (0.8295 / 0.8774) and false alarms per setting.
+REAL_PER_CATEGORY: dict[str, dict[int, float]] = {
+    "108-feature max |z|": {0: 0.856, 1: 0.901, 2: 0.788, 3: 0.629, 4: 0.638, 5: 0.966, 6: 0.784, 7: 0.777, 8: 0.992, 9: 0.475, 10: 0.995, 11: 0.713},
+    "108-feature PCA": {0: 0.961, 1: 0.824, 2: 0.824, 3: 0.743, 4: 0.619, 5: 1.0, 6: 0.912, 7: 0.904, 8: 1.0, 9: 0.97, 10: 0.983, 11: 0.728},
+}
+#: Real-file median of the 108-feature max |z| per setting (0-71 anomalies, 73-76 test normals),
+#: from the same per-cycle scores: how strongly each variant of an anomaly moves the published
+#: features, in units of the training normals' spread.
+REAL_SETTING_MEDIAN_MAX_Z: dict[int, float] = {
+    0: 5.89, 1: 5.94, 2: 4.47, 3: 3.03, 4: 3.81, 5: 4.04, 6: 4.56, 7: 40.1, 8: 8.58, 9: 3.85, 10: 4.75, 11: 9.84, 12: 91.7, 13: 20.4,
+    14: 4.48, 15: 4.49, 16: 4.01, 17: 4.82, 18: 4.47, 19: 3.86, 20: 3.83, 21: 4.8, 22: 3.97, 23: 28.8, 24: 14.5, 25: 8.21, 26: 7.04,
+    27: 10.6, 28: 22.6, 29: 69.0, 30: 31.4, 31: 18.9, 32: 41.6, 33: 4.23, 34: 4.26, 35: 4.77, 36: 6.47, 37: 4.11, 38: 4.62, 39: 3.68,
+    40: 3.59, 41: 3.75, 42: 4.54, 43: 3.29, 44: 4.0, 45: 5.58, 46: 4.0, 47: 3.62, 48: 4.1, 49: 6.06, 50: 5.03, 51: 5.75, 52: 6.47,
+    53: 3.78, 54: 3.01, 55: 3.4, 56: 4.63, 57: 6.11, 58: 5.74, 59: 7.52, 60: 7.44, 61: 3.46, 62: 18.7, 63: 14.8, 64: 17.8, 65: 13.7,
+    66: 11.8, 67: 7.56, 68: 6.54, 69: 10.4, 70: 9.03, 71: 3.38, 73: 3.38, 74: 3.22, 75: 4.85, 76: 3.07,
 }
 #: Real-file median |z| of the published features per channel group and setting (72 = the 190
 #: held-out PRE_A cycles); the analysis gives the velocity features as a range over all settings.
@@ -336,6 +357,8 @@ class AuditRow:
     pooled: float
     false_alarms: float | None = None
     false_alarms_per_setting: dict[int, float] = field(default_factory=dict)
+    #: median score of the test cycles per setting (kept for the published two).
+    median_per_setting: dict[int, float] = field(default_factory=dict)
 
 
 @dataclass
@@ -400,6 +423,8 @@ def run_audit(stats: CycleStatistics, *, seed: int = 0) -> Audit:
         row.false_alarms = float(alarm.mean())
         settings = stats.setting[normal_test]
         row.false_alarms_per_setting = {int(s): float(alarm[settings == s].mean()) for s in np.unique(settings)}
+        test_settings = stats.setting[test_idx]
+        row.median_per_setting = {int(s): float(np.median(scores[test_settings == s])) for s in np.unique(test_settings)}
         rows.append(row)
     return Audit(rows, len(train_idx), int((~stats.anomaly[test]).sum()), int(stats.anomaly[test].sum()))
 
@@ -424,6 +449,54 @@ def format_audit(audit: Audit) -> str:
         real_per = ", ".join(f"{schema.SETTINGS[s]} {v:.2f}" for s, v in sorted(real["per_setting"].items()))
         lines.append(f"  {name}: pooled {r.pooled:.3f} (real {real['pooled']:.3f}); false alarms {r.false_alarms:.3f} (real {real['false_alarms']:.3f})")
         lines.append(f"    per setting: {per}" + (f" (real: {real_per})" if real_per else ""))
+    lines.append("")
+    lines.append("per category against the real file (published detectors; AUROC %, each category against all test normals):")
+    lines.append("".join(["".ljust(width + 6)] + [f"{h[:9]:>10}" for h in head[1:-1]]))
+    for name, real in REAL_PER_CATEGORY.items():
+        r = audit.row(name)
+        for label, values in (("sim", r.auroc), ("real", real)):
+            vals = [100 * values.get(c, float("nan")) for c in cats]
+            vals.append(float(np.nanmean(vals)))
+            lines.append((name if label == "sim" else "").ljust(width) + label.ljust(6) + "".join(f"{v:10.1f}" for v in vals))
+        agreement = real_agreement(r)
+        lines.append(
+            "".ljust(width) + f"Spearman rho {agreement.spearman:+.2f}, mean |sim - real| {agreement.mean_abs_difference:.1f} points, "
+            f"largest: {', '.join(f'{schema.CATEGORY_LABELS[c]} {d:+.1f}' for c, d in agreement.largest)}"
+        )
     best = audit.single_statistic_max
     lines.append(f"strongest single statistic: {best.name}, mean AUROC {100 * best.mean:.1f} %")
+    return "\n".join(lines)
+
+
+@dataclass(frozen=True)
+class RealAgreement:
+    """How one published detector's per-category AUROC on a file agrees with the real file's:
+    rank correlation over the categories, mean absolute difference (AUROC points) and the three
+    largest differences (category, sim minus real, points)."""
+
+    spearman: float
+    mean_abs_difference: float
+    largest: tuple[tuple[int, float], ...]
+
+
+def real_agreement(row: AuditRow) -> RealAgreement:
+    """Compare ``row`` (one of the published two detectors) with ``REAL_PER_CATEGORY``."""
+    real = REAL_PER_CATEGORY[row.name]
+    cats = [c for c in real if c in row.auroc]
+    sim = np.array([row.auroc[c] for c in cats])
+    ref = np.array([real[c] for c in cats])
+    diff = 100 * (sim - ref)
+    order = np.argsort(-np.abs(diff))[:3]
+    return RealAgreement(spearman(sim, ref), float(np.abs(diff).mean()), tuple((cats[i], float(diff[i])) for i in order))
+
+
+def format_setting_medians(audit: Audit) -> str:
+    """Per setting, the median 108-feature max |z| of the file's test cycles beside the real file's
+    (``REAL_SETTING_MEDIAN_MAX_Z``) and their ratio: which variant of which anomaly the file makes
+    too strong or too weak in the published features."""
+    r = audit.row("108-feature max |z|")
+    lines = ["median 108-feature max |z| per setting (test cycles):", f"{'setting':<28}{'sim':>8}{'real':>8}{'sim/real':>10}"]
+    for s in sorted(set(r.median_per_setting) | set(REAL_SETTING_MEDIAN_MAX_Z)):
+        sim, real = r.median_per_setting.get(s, float("nan")), REAL_SETTING_MEDIAN_MAX_Z.get(s, float("nan"))
+        lines.append(f"{f'{s} {schema.setting_name(s)}'[:27]:<28}{sim:8.2f}{real:8.2f}{sim / real:10.2f}")
     return "\n".join(lines)
