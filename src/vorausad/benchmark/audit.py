@@ -452,9 +452,9 @@ def format_audit(audit: Audit) -> str:
     lines.append("")
     lines.append("per category against the real file (published detectors; AUROC %, each category against all test normals):")
     lines.append("".join(["".ljust(width + 6)] + [f"{h[:9]:>10}" for h in head[1:-1]]))
-    for name, real in REAL_PER_CATEGORY.items():
+    for name, real_auroc in REAL_PER_CATEGORY.items():
         r = audit.row(name)
-        for label, values in (("sim", r.auroc), ("real", real)):
+        for label, values in (("sim", r.auroc), ("real", real_auroc)):
             vals = [100 * values.get(c, float("nan")) for c in cats]
             vals.append(float(np.nanmean(vals)))
             lines.append((name if label == "sim" else "").ljust(width) + label.ljust(6) + "".join(f"{v:10.1f}" for v in vals))
