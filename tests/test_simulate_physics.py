@@ -9,7 +9,7 @@ import pytest
 from vorausad import schema
 from vorausad.simulate.anomalies import CATEGORY_SETTINGS, COMMUTATION
 from vorausad.simulate.arm import CAN_HEIGHT, GRAVITY, LINK_INERTIA, TCP_OFFSET, load_arm
-from vorausad.simulate.cycle import STOP_PERIOD_S, STOP_PHASE_S, CycleSpec, _workspace, draw_normal, simulate_cycles
+from vorausad.simulate.cycle import STOP_GRID, STOP_MIN_IDLE_S, STOP_PERIOD_S, STOP_PHASE_S, CycleSpec, _workspace, draw_normal, simulate_cycles
 from vorausad.simulate.dynamics import _mass_matrix
 from vorausad.simulate.trajectory import ACTION_IDS, DT, JOINT_SIGNS, PLACE_HEIGHT, SUBSTEPS, wrap_near
 
@@ -62,7 +62,7 @@ def test_wrap_near_keeps_angles_within_pi_of_reference() -> None:
 
 def test_normal_cycles_identical_until_detection_then_vary_and_have_real_lengths() -> None:
     planner = _workspace().planner
-    grid = (STOP_PERIOD_S, STOP_PHASE_S)
+    grid = STOP_GRID
     plans = [planner.plan(d.can_xy, d.yaw, detect_extra=d.detect_extra, end_extra=d.end_extra, stop_grid=grid) for d in (draw_normal(planner, np.random.default_rng(s)) for s in range(8))]
     upto = int(4.5 / DT)
     for p in plans[1:]:
@@ -125,7 +125,7 @@ def test_miscommutation_changes_currents_but_not_positions() -> None:
     big = np.abs(iq_n) > 0.5
     assert big.sum() > 50
     ratio = np.median(iq_a[big] / iq_n[big])
-    expected = 1 / np.cos(COMMUTATION["HIGH"])
+    expected = 1 / np.cos(COMMUTATION[62])
     assert abs(ratio - expected) < 0.15 * (expected - 1), (ratio, expected)
     # the controller's torque estimate (k_t times its current reading) does not know of the error
     ratio = np.median(sig_a["motor_torque_1"][big] / sig_n["motor_torque_1"][big])
@@ -181,36 +181,38 @@ def test_misgrip_removes_payload_keeps_path_and_skips_the_gripper_waits() -> Non
 
 
 def test_recordings_stop_on_the_real_files_grid_of_cycle_durations() -> None:
-    """The real file's cycle durations take the levels 10.60, 10.74, ..., 11.58 s (period
-    0.1393 s); a recording the host stops late lies between them."""
+    """The real file's cycle durations (time of the last row) take the levels 10.60, 10.74, ...,
+    11.58 s (period 0.1393 s); the plan ends half a row after a level, at least one row after the
+    last move; a recording the host stops late lies between them."""
     planner = _workspace().planner
     on_grid, late = [], []
     for seed in range(60):
         d = draw_normal(planner, np.random.default_rng(seed))
-        plan = planner.plan(d.can_xy, d.yaw, detect_extra=d.detect_extra, end_extra=d.end_extra, start_delay=d.start_delay, stop_grid=(STOP_PERIOD_S, STOP_PHASE_S))
+        plan = planner.plan(d.can_xy, d.yaw, detect_extra=d.detect_extra, end_extra=d.end_extra, start_delay=d.start_delay, stop_grid=STOP_GRID)
         k = (plan.duration - STOP_PHASE_S) / STOP_PERIOD_S
         assert 10.3 < plan.duration < 11.8
         idle = plan.duration - plan.events["VOID_8"]  # from the last move to the stop
         if d.end_extra == 0.0:
             assert abs(k - round(k)) * STOP_PERIOD_S < 0.0021, (seed, plan.duration)  # one 2 ms step
-            assert 0.0 < idle <= STOP_PERIOD_S + DT  # the first grid instant, not a later one
+            assert STOP_MIN_IDLE_S <= idle + 1e-9 <= STOP_MIN_IDLE_S + STOP_PERIOD_S + DT  # the first grid instant, not a later one
             on_grid.append(round(k))
         else:
             assert idle <= 2 * STOP_PERIOD_S + DT
         late.append(d.end_extra > 0.0)
-    real_levels = np.round(STOP_PHASE_S + STOP_PERIOD_S * np.array(sorted(set(on_grid))), 2)
+    real_levels = np.round(STOP_PHASE_S - 0.005 + STOP_PERIOD_S * np.array(sorted(set(on_grid))), 2)  # last row: half a row earlier
     assert set(real_levels) <= {10.46, 10.6, 10.74, 10.88, 11.02, 11.16, 11.3, 11.44, 11.58, 11.72}, real_levels
     assert len(on_grid) >= 50 and len(set(on_grid)) >= 4 and sum(late) <= 6  # STOP_LATE_P = 0.02
     # a late stop leaves the grid: the same draw a period's fraction later
     d = next(d for d in (draw_normal(planner, np.random.default_rng(s)) for s in range(2000)) if d.end_extra > 0.01)
-    grid = (STOP_PERIOD_S, STOP_PHASE_S)
+    grid = STOP_GRID
     on = planner.plan(d.can_xy, d.yaw, detect_extra=d.detect_extra, start_delay=d.start_delay, stop_grid=grid)
     off = planner.plan(d.can_xy, d.yaw, detect_extra=d.detect_extra, end_extra=d.end_extra, start_delay=d.start_delay, stop_grid=grid)
     assert abs(off.duration - on.duration - d.end_extra) < 0.0021
     # and the simulated recordings go through the grid: the last row within a row of a level
     result, = simulate_cycles([_spec(12, 72)])
-    k = (result.time[-1] - STOP_PHASE_S) / STOP_PERIOD_S
-    assert abs(k - round(k)) * STOP_PERIOD_S < 0.0125, result.time[-1]
+    k = (result.time[-1] - 0.017) / STOP_PERIOD_S  # the real last rows' phase
+    assert abs(k - round(k)) * STOP_PERIOD_S < 0.0105, result.time[-1]
+    assert result.action[-1] == ACTION_IDS["VOID_8"]
 
 
 def test_setting_41_is_a_cable_and_44_a_cardboard_box() -> None:

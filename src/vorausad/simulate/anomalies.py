@@ -17,7 +17,7 @@ Ground truth per cycle (seconds from the cycle start; ``None`` = not defined):
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -50,12 +50,25 @@ CATEGORY_SETTINGS: dict[int, tuple[int, ...]] = {
 
 #: Can masses (kg) of the can-weight settings: the empty can weighs 41 g, the normal one 241 g.
 CAN_WEIGHT_KG = {54: 0.241 - 0.095, 55: 0.241 - 0.165, 56: 0.041, 57: 0.041 + 0.242, 58: 0.041 + 0.373, 59: 0.041 + 0.407}
-#: Extra output-side friction per level, as a fraction of the axis' nominal friction.
-FRICTION_LEVEL = {"A": 0.35, "B": 0.65, "C": 0.95}
-#: Commutation offsets (rad).
-COMMUTATION = {"HIGH": np.deg2rad(38.0), "MEDIUM": np.deg2rad(24.0)}
+# Magnitudes nobody published (how hard the brake was set, where the weight was clamped, how far
+# the encoder was turned, how stiff the obstacles and how damped the platform were): per setting,
+# fitted to the real file's published feature shift of that setting (the median 108-feature max
+# |z| of its test cycles, ``benchmark.audit.REAL_SETTING_MEDIAN_MAX_Z``) on the development seeds 1
+# and 2, never on the benchmark's seed 0, by ``benchmarks/anomaly_magnitudes.py``
+# (docs/experiments/simulator-v9-dev.md). The real shifts do not follow the setting names' order:
+# A4_A moves the features ten times more than A4_C.
+#: Extra output-side friction per friction setting, as a fraction of the axis' nominal friction.
+FRICTION_LEVEL: dict[int, float] = {0: 0.088, 1: 0.099, 2: 0.281, 3: 0.147, 4: 0.35, 5: 0.282, 6: 0.273, 7: 0.62, 8: 0.136, 9: 0.026, 10: 0.21, 11: 0.481, 12: 0.162, 13: 0.032}
+#: Commutation offset (rad) per miscommutation setting.
+COMMUTATION: dict[int, float] = {62: float(np.deg2rad(39.7))} | {s: float(np.deg2rad(33.4)) for s in range(63, 69)}
+#: Where the extra weight sits, per axis: a factor on its lever (1.3 x the link's centre of mass
+#: plus a radial offset), i.e. how far out on the link it was clamped.
+AXIS_WEIGHT_LEVER: dict[int, float] = {0: 1.0, 1: 1.0, 2: 0.876, 3: 2.836, 4: 0.379, 5: 1.746}
+#: Force scale of the obstacle per collision setting (multiplies its contact stiffness and the
+#: force at which it gives way).
+OBSTACLE_FORCE: dict[int, float] = {32: 11.043, 33: 1.0, 34: 1.0, 35: 1.0, 36: 0.885, 37: 1.0, 38: 1.0, 39: 0.486, 40: 0.29, 41: 0.846, 42: 0.49, 43: 0.07, 44: 0.298}
 #: Platform damping ratios of the unstable-platform levels.
-PLATFORM_ZETA = {69: 0.035, 70: 0.07, 71: 0.14}
+PLATFORM_ZETA: dict[int, float] = {69: 0.067, 70: 0.083, 71: 1.0}
 
 
 @dataclass
@@ -103,7 +116,7 @@ def _from_disturbance(plan: Plan, scenario: Scenario, motion: Motion) -> tuple[f
 # ---------------------------------------------------------------------------------------------
 def _friction(setting: int, arm: Arm, scenario: Scenario, rng: np.random.Generator) -> None:
     axis = _axis(setting)
-    level = FRICTION_LEVEL[SETTINGS[setting][-1]] * rng.uniform(0.8, 1.2)
+    level = FRICTION_LEVEL[setting] * rng.uniform(0.8, 1.2)
     scenario.extra_coulomb[axis] += level * arm.drive.coulomb[axis]
     scenario.extra_viscous[axis] += 0.6 * level * arm.drive.viscous[axis]
 
@@ -114,13 +127,13 @@ def _axis_weight(setting: int, arm: Arm, scenario: Scenario, rng: np.random.Gene
     joint = axis + 1
     com = arm.link_inertias[joint].lever
     radial = np.array([0.12, 0.0, 0.0]) if joint == 1 else np.array([0.0, 0.1, 0.0])
-    scenario.extra_masses.append((joint, grams / 1000.0, 1.3 * com + radial + rng.normal(0, 0.01, 3)))
+    scenario.extra_masses.append((joint, grams / 1000.0, AXIS_WEIGHT_LEVER[axis] * (1.3 * com + radial) + rng.normal(0, 0.01, 3)))
 
 
 def _commutation(setting: int, scenario: Scenario, rng: np.random.Generator) -> None:
     axis = _axis(setting)
     scenario.commutation_error = scenario.commutation_error.copy()
-    scenario.commutation_error[axis] = COMMUTATION[SETTINGS[setting].split("_")[1]] * rng.uniform(0.9, 1.1)
+    scenario.commutation_error[axis] = COMMUTATION[setting] * rng.uniform(0.9, 1.1)
 
 
 def _cable_at_robot(arm: Arm, scenario: Scenario, rng: np.random.Generator) -> None:
@@ -213,6 +226,8 @@ _MOVE_WEIGHTS = np.array([0.3, 0.08, 0.4, 0.07, 0.1, 0.05])
 
 def _collision(setting: int, rng: np.random.Generator) -> Callable[[Arm, Plan, Scenario], None]:
     obstacle = _obstacle(setting, rng)
+    gain = OBSTACLE_FORCE[setting]
+    obstacle = replace(obstacle, stiffness=gain * obstacle.stiffness, damping=gain * obstacle.damping, give_way=gain * obstacle.give_way)
     move = _MOVES[rng.choice(len(_MOVES), p=_MOVE_WEIGHTS)]
     frame_name = obstacle.frames[rng.integers(len(obstacle.frames))]
     where = rng.uniform(0.2, 0.8)

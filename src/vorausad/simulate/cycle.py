@@ -13,7 +13,7 @@ from vorausad.simulate.arm import CAN_MASS, Arm, load_arm
 from vorausad.simulate.dynamics import Feedforward, Motion, Scenario, feedforward, simulate_batch, standstill_hold
 from vorausad.simulate.sensors import machine_signals
 from vorausad.simulate.sessions import NOMINAL, Conditions
-from vorausad.simulate.trajectory import DT, OUTPUT_PERIOD_100HZ, SUBSTEPS, Plan, Planner
+from vorausad.simulate.trajectory import DT, OUTPUT_PERIOD_100HZ, SUBSTEPS, Plan, Planner, StopGrid
 
 if TYPE_CHECKING:
     from vorausad.simulate.anomalies import Modification
@@ -91,14 +91,17 @@ START_JITTER_S = 0.010
 #: in the misgrips, 10.34-10.47 s in a few normals), each level spread over one 10 ms row, with a
 #: few dozen cycles between the levels. The recording host starts and stops the recorder from a
 #: loop with this period, so a cycle lasts a whole number of its periods plus a constant
-#: (levels fitted: period 0.1393 s, phase 0.017 s). Lengths at 100 Hz then come close to the real
-#: file's (training cycles 1028-1164 rows, median 1083; version 8, seed 0: 1039-1137, median 1082).
-#: The phase is fitted to the real last rows' times but applied to the plan's end, whose last
-#: recorded row comes 2-10 ms earlier: the simulated levels sit about one row early (1053 / 1054
-#: rows where the real file has 1054 / 1055). Since VOID_8 now lasts 2 ms to one period, a few
-#: per cent of the 100 Hz recordings end on UP_PLACE_LIN without a VOID_8 row.
+#: (levels fitted to the real last rows' times: period 0.1393 s, phase 0.017 s). Lengths at 100 Hz
+#: then come close to the real file's (training cycles 1028-1164 rows, median 1083; version 8,
+#: seed 0: 1039-1137, median 1082). The grid acts on the plan's end, whose last recorded 10 ms
+#: row comes 0-10 ms earlier, so its phase is the real last rows' 0.017 s plus half a row, 0.022 s
+#: (version 8 used 0.017 s and its levels sat about one row early). The recorder writes at least
+#: one row of the final wait (``STOP_MIN_IDLE_S``): every real cycle has a VOID_8 row, while a
+#: few per cent of version 8's 100 Hz recordings ended on UP_PLACE_LIN.
 STOP_PERIOD_S = 0.1393
-STOP_PHASE_S = 0.017
+STOP_PHASE_S = 0.022
+STOP_MIN_IDLE_S = 0.010
+STOP_GRID = StopGrid(STOP_PERIOD_S, STOP_PHASE_S, STOP_MIN_IDLE_S)
 #: Share of recordings whose stop the host delays beyond the grid (uniformly up to one period):
 #: the real cycles that lie between the levels (a few dozen of 2,122).
 STOP_LATE_P = 0.02
@@ -164,7 +167,7 @@ def _prepare(spec: CycleSpec, anomaly: bool) -> _Prepared:
     yaw = draw.yaw if mod is None else planner.grasp_yaw(can_xy)
     waits = mod is None or mod.gripper_waits
     plan = planner.plan(
-        can_xy, yaw, detect_extra=detect, end_extra=draw.end_extra, start_delay=draw.start_delay, stop_grid=(STOP_PERIOD_S, STOP_PHASE_S), gripper_waits=waits
+        can_xy, yaw, detect_extra=detect, end_extra=draw.end_extra, start_delay=draw.start_delay, stop_grid=STOP_GRID, gripper_waits=waits
     )
     if mod is not None:
         mod.finish(arm, plan, scenario)

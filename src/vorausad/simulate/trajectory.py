@@ -264,6 +264,16 @@ def _facing(q1: float, q_ref: np.ndarray, arm: Arm) -> float:
     return float(np.arctan2(xy[1], xy[0]) + q1 - q_ref[0])
 
 
+@dataclass(frozen=True)
+class StopGrid:
+    """When the recording host stops the recorder: at the first instant ``phase + k * period``
+    (s, k integer) that lies at least ``min_idle`` after the last move."""
+
+    period: float
+    phase: float
+    min_idle: float = 0.0
+
+
 class Planner:
     """Plans cycles for one arm; the fixed poses (init/place, scan) are solved once.
 
@@ -290,16 +300,16 @@ class Planner:
         end_extra: float = 0.0,
         pick_dz: float = 0.0,
         start_delay: float = 0.0,
-        stop_grid: tuple[float, float] | None = None,
+        stop_grid: StopGrid | None = None,
         gripper_waits: bool = True,
     ) -> Plan:
         """The target trajectory for a can at ``can_xy`` gripped with ``yaw``.
 
         ``start_delay`` (s) shifts the first move within the recording, ``detect_extra`` (s)
         lengthens the detection wait, ``end_extra`` (s) the idle time before the recording stops;
-        ``pick_dz`` (m) shifts the pick height. ``stop_grid`` = (period, phase) in s: the
-        recording then stops at the first instant ``phase + k * period`` (k integer) after the
-        last move, plus ``end_extra`` (``cycle.STOP_PERIOD_S``). ``gripper_waits=False``: the
+        ``pick_dz`` (m) shifts the pick height. ``stop_grid``: the recording then stops at the
+        grid's first instant after the last move, plus ``end_extra`` (``cycle.STOP_GRID``).
+        ``gripper_waits=False``: the
         program does not wait for the gripper at the pick and the place (a switched-off gripper:
         the misgrip of ``anomalies``); those pauses last ``T_SETTLE``.
         """
@@ -330,8 +340,8 @@ class Planner:
         b.lin(arm, self.place_up_pose, "UP_PLACE_LIN")
         idle = T_END_WAIT
         if stop_grid is not None:
-            period, phase = stop_grid
-            earliest = b.n * DT + idle
+            period, phase = stop_grid.period, stop_grid.phase
+            earliest = b.n * DT + idle + stop_grid.min_idle
             idle = phase + period * np.ceil((earliest - phase) / period - 1e-9) - b.n * DT
         b.wait(idle + end_extra, "VOID_8")
         return b.build(can_xy, yaw)
