@@ -48,6 +48,25 @@ def test_settings_belong_to_the_real_files_categories() -> None:
     assert schema.SETTINGS[45] == "NO_VACUUM"
 
 
+def test_sample_ids_run_in_the_real_files_order() -> None:
+    """The real file (the analysis' per-cycle tables): ids 0-754 the anomalies by category and
+    setting, 755-1702 the training normals, 1703-2121 the test normals PRE_B, BETWEEN_A..C;
+    within a setting the ids follow the recording order."""
+    specs = plan_cycles(1.0, seed=5)
+    assert [s.sample for s in specs] == list(range(2122))
+    anomalous = [s for s in specs if s.category != schema.NORMAL_CATEGORY]
+    assert [s.sample for s in anomalous] == list(range(755))
+    assert [(s.category, s.setting) for s in anomalous] == sorted((s.category, s.setting) for s in anomalous)
+    assert {s.setting for s in specs[755:1703]} == {schema.TRAIN_SETTING}
+    assert [s.setting for s in specs[1703:]] == sorted(s.setting for s in specs[1703:])
+    assert [sum(1 for s in specs if s.setting == t) for t in schema.NORMAL_TEST_SETTINGS] == [319, 37, 44, 19]
+    for setting in range(77):
+        orders = [s.order for s in specs if s.setting == setting]
+        assert orders == sorted(orders), setting
+    # the training normals were recorded before every test cycle
+    assert max(s.order for s in specs[755:1703]) < min(s.order for s in specs if s.sample < 755 or s.sample >= 1703)
+
+
 def test_small_scale_keeps_every_category() -> None:
     specs = plan_cycles(0.05, seed=3)
     cats = [s.category for s in specs]

@@ -25,9 +25,11 @@ import numpy as np
 from vorausad.errors import ConfigError, DataError
 from vorausad.schema import (
     ANOMALY_CATEGORIES,
+    NORMAL_CATEGORY,
     NORMAL_TEST_SETTINGS,
     PAPER_TEST_COUNTS,
     PAPER_TRAIN_NORMALS,
+    TRAIN_SETTING,
 )
 from vorausad.simulate.anomalies import CATEGORY_SETTINGS
 from vorausad.simulate.cycle import SUBSTEPS_FOR_HZ, CycleResult, CycleSpec, simulate_cycles
@@ -80,8 +82,11 @@ def plan_cycles(scale: float = 1.0, *, hz: int = 100, seed: int = 0) -> list[Cyc
 
     Recording order follows the paper: the train normals first, then the test normals and
     anomaly variants in blocks (``sessions.recording_blocks``); each cycle carries the state of
-    the cell when it was recorded (``sessions.session_conditions``). Sample ids are a random
-    permutation of the recording order.
+    the cell when it was recorded (``sessions.session_conditions``). Sample ids follow the real
+    file's order (its published per-cycle tables): the anomalies first, by category and setting,
+    then the training normals, then the test normals by setting (PRE_B, BETWEEN_A..C); within a
+    setting in recording order (E: the real PRE_B cycles' published max |z| rises along their
+    ids, as a drift in time would; versions 1-8 used a random permutation).
     """
     _check(scale, hz)
     counts = cycle_counts(scale)
@@ -95,7 +100,13 @@ def plan_cycles(scale: float = 1.0, *, hz: int = 100, seed: int = 0) -> list[Cyc
     blocks = recording_blocks(counts["train"], test_normal_counts(scale), variants, rng)
     conditions = session_conditions(blocks, np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(2**31 - 2,))))
     recording = [(b.category, b.setting, cond) for b, conds in zip(blocks, conditions) for cond in conds]
-    ids = rng.permutation(len(recording))
+    def rank(i: int) -> tuple[int, int, int, int]:
+        category, setting, _ = recording[i]
+        block = 0 if category != NORMAL_CATEGORY else (1 if setting == TRAIN_SETTING else 2)
+        return block, category if block == 0 else 0, setting, i
+
+    ids = np.empty(len(recording), dtype=np.int64)
+    ids[sorted(range(len(recording)), key=rank)] = np.arange(len(recording))
     specs = [
         CycleSpec(int(ids[i]), c, s, np.random.SeedSequence(seed, spawn_key=(int(ids[i]),)), hz, cond, i)
         for i, (c, s, cond) in enumerate(recording)
