@@ -58,17 +58,21 @@ CAN_WEIGHT_KG = {54: 0.241 - 0.095, 55: 0.241 - 0.165, 56: 0.041, 57: 0.041 + 0.
 # (docs/experiments/simulator-v9-dev.md). The real shifts do not follow the setting names' order:
 # A4_A moves the features ten times more than A4_C.
 #: Extra output-side friction per friction setting, as a fraction of the axis' nominal friction.
-FRICTION_LEVEL: dict[int, float] = {0: 0.088, 1: 0.099, 2: 0.281, 3: 0.147, 4: 0.35, 5: 0.282, 6: 0.273, 7: 0.62, 8: 0.136, 9: 0.026, 10: 0.21, 11: 0.481, 12: 0.162, 13: 0.032}
+FRICTION_LEVEL: dict[int, float] = {0: 0.104, 1: 0.118, 2: 0.275, 3: 0.079, 4: 0.35, 5: 0.282, 6: 0.273, 7: 0.632, 8: 0.134, 9: 0.026, 10: 0.21, 11: 0.527, 12: 0.186, 13: 0.062}
 #: Commutation offset (rad) per miscommutation setting.
-COMMUTATION: dict[int, float] = {62: float(np.deg2rad(39.7))} | {s: float(np.deg2rad(33.4)) for s in range(63, 69)}
+COMMUTATION: dict[int, float] = {62: float(np.deg2rad(40.5))} | {s: float(np.deg2rad(32.4)) for s in range(63, 69)}
 #: Where the extra weight sits, per axis: a factor on its lever (1.3 x the link's centre of mass
 #: plus a radial offset), i.e. how far out on the link it was clamped.
-AXIS_WEIGHT_LEVER: dict[int, float] = {0: 1.0, 1: 1.0, 2: 0.876, 3: 2.836, 4: 0.379, 5: 1.746}
+AXIS_WEIGHT_LEVER: dict[int, float] = {0: 1.0, 1: 1.0, 2: 1.0, 3: 1.0, 4: 1.0, 5: 1.0}
 #: Force scale of the obstacle per collision setting (multiplies its contact stiffness and the
 #: force at which it gives way).
-OBSTACLE_FORCE: dict[int, float] = {32: 11.043, 33: 1.0, 34: 1.0, 35: 1.0, 36: 0.885, 37: 1.0, 38: 1.0, 39: 0.486, 40: 0.29, 41: 0.846, 42: 0.49, 43: 0.07, 44: 0.298}
+OBSTACLE_FORCE: dict[int, float] = {32: 4.65, 33: 1.0, 34: 1.0, 35: 1.0, 36: 1.051, 37: 1.0, 38: 1.0, 39: 0.228, 40: 0.228, 41: 0.678, 42: 0.49, 43: 0.07, 44: 0.298}
 #: Platform damping ratios of the unstable-platform levels.
-PLATFORM_ZETA: dict[int, float] = {69: 0.067, 70: 0.083, 71: 1.0}
+PLATFORM_ZETA: dict[int, float] = {69: 0.082, 70: 0.089, 71: 1.0}
+#: Platform stiffness factor per level: the elastomer pads that damp the high-damping platform
+#: also stiffen it (E; fitted like the damping, since even critical damping leaves its
+#: quasi-static tilt, 6.5 median max |z| on the development seeds, where the real file shows none).
+PLATFORM_STIFFNESS: dict[int, float] = {69: 1.0, 70: 1.0, 71: 2.5}
 
 
 @dataclass
@@ -126,7 +130,10 @@ def _axis_weight(setting: int, arm: Arm, scenario: Scenario, rng: np.random.Gene
     grams = int(SETTINGS[setting].split("_")[1][:-1])
     joint = axis + 1
     com = arm.link_inertias[joint].lever
-    radial = np.array([0.12, 0.0, 0.0]) if joint == 1 else np.array([0.0, 0.1, 0.0])
+    # the weight is clamped on the link's surface, off the joint's axis: joints 1 and 5 turn
+    # about their z axis, the others about y (version 8 put the offset along y for all but joint
+    # 1, i.e. on the axis of joints 2, 3, 4 and 6, where it adds no torque about that axis)
+    radial = np.array([0.12, 0.0, 0.0]) if joint == 1 else (np.array([0.0, 0.1, 0.0]) if joint == 5 else np.array([0.1, 0.0, 0.0]))
     scenario.extra_masses.append((joint, grams / 1000.0, AXIS_WEIGHT_LEVER[axis] * (1.3 * com + radial) + rng.normal(0, 0.01, 3)))
 
 
@@ -311,7 +318,7 @@ PIVOT_DEPTH = 0.35  # m below the robot base
 def _platform(setting: int, rng: np.random.Generator) -> Callable[[Arm, Plan, Scenario], None]:
     zeta = PLATFORM_ZETA[setting] * rng.uniform(0.85, 1.15)
     hz = rng.uniform(3.2, 4.6)
-    stiffness = rng.uniform(3.5e3, 5.5e3)  # Nm/rad
+    stiffness = rng.uniform(3.5e3, 5.5e3) * PLATFORM_STIFFNESS[setting]  # Nm/rad
     ambient = rng.uniform(3.5, 6.5)  # Nm, floor excitation
 
     def place(arm: Arm, plan: Plan, scenario: Scenario) -> None:
