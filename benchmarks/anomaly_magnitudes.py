@@ -74,6 +74,10 @@ def main() -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     sim = {s: float(np.mean(v)) for s, v in medians.items()}
+    missing = sorted(s for s in list(REAL_SETTING_MEDIAN_MAX_Z) if s not in sim)
+    if missing:
+        print(f"error: the development files lack the test cycles of settings {missing}; simulate them at full scale", file=sys.stderr)
+        return 2
     floor_sim, floor_real = sim[FLOOR_SETTING], REAL_SETTING_MEDIAN_MAX_Z[FLOOR_SETTING]
     drift_real = REAL_SETTING_MEDIAN_MAX_Z[DRIFT_SETTING]
     ratio = {}
@@ -118,7 +122,7 @@ def main() -> int:
     print()
     print(f"FRICTION_LEVEL = {friction}")
     print(f"AXIS_WEIGHT_LEVER = {lever}")
-    print(f"COMMUTATION_DEG = { {s: round(math.degrees(v), 1) for s, v in commutation.items()} }")
+    print(f"COMMUTATION (degrees; the constant holds radians) = { {s: round(math.degrees(v), 1) for s, v in commutation.items()} }")
     print(f"OBSTACLE_FORCE = {force}")
     print(f"PLATFORM_ZETA = {zeta}")
     return 0

@@ -287,7 +287,10 @@ def test_real_agreement_and_the_setting_table() -> None:
     moved[11] = real[11] + 0.2  # one category 20 points easier than on the real file
     agreement = real_agreement(AuditRow("108-feature max |z|", moved, 0.0, 0.0))
     assert agreement.largest[0] == (11, pytest.approx(20.0)) and agreement.mean_abs_difference == pytest.approx(20.0 / 12)
-    audit = run_audit(_synthetic_stats())
+    stats = _synthetic_stats()
+    audit = run_audit(stats)
+    medians = audit.row("108-feature max |z|").median_per_setting
+    assert set(medians) == set(np.unique(stats.setting[~stats.train]))
     text = format_setting_medians(audit)
     assert "71 HIGH_DAMPING" in text and "73 PRE_B" in text
     assert "Spearman rho" in format_audit(audit)

@@ -84,8 +84,8 @@ FIRST_STAMP_ZERO_P = 0.5
 #: first moves start within 10 ms of each other (std about 4 ms); the facts file's estimate of
 #: the start-timing jitter is +-10-50 ms.
 START_JITTER_S = 0.010
-#: The recording stops on a grid: at the first instant ``STOP_PHASE_S + k * STOP_PERIOD_S`` after
-#: the last move. The real file's cycle durations (time of the last row, all 2,122 cycles; the
+#: The recording stops on a grid: at the first instant ``STOP_PHASE_S + k * STOP_PERIOD_S`` at
+#: least ``STOP_MIN_IDLE_S`` after the last move. The real file's cycle durations (time of the last row, all 2,122 cycles; the
 #: published per-cycle table of the real-file analysis, reports/cycle_metadata.csv) take a few
 #: levels only: 10.60, 10.74, 10.88, 11.02, 11.16, 11.30, 11.44, 11.58, 11.71 s (9.92-10.47 s
 #: in the misgrips, 10.34-10.47 s in a few normals), each level spread over one 10 ms row, with a
@@ -94,8 +94,8 @@ START_JITTER_S = 0.010
 #: (levels fitted to the real last rows' times: period 0.1393 s, phase 0.017 s). Lengths at 100 Hz
 #: then come close to the real file's (training cycles 1028-1164 rows, median 1083; version 8,
 #: seed 0: 1039-1137, median 1082). The grid acts on the plan's end, whose last recorded 10 ms
-#: row comes 0-10 ms earlier, so its phase is the real last rows' 0.017 s plus half a row, 0.022 s
-#: (version 8 used 0.017 s and its levels sat about one row early). The recorder writes at least
+#: row comes 2-10 ms earlier, so its phase is the real last rows' 0.017 s plus about half a row,
+#: 0.022 s (version 8 used 0.017 s and its levels sat about one row early). The recorder writes at least
 #: one row of the final wait (``STOP_MIN_IDLE_S``): every real cycle has a VOID_8 row, while a
 #: few per cent of version 8's 100 Hz recordings ended on UP_PLACE_LIN.
 STOP_PERIOD_S = 0.1393

@@ -267,7 +267,7 @@ def _facing(q1: float, q_ref: np.ndarray, arm: Arm) -> float:
 @dataclass(frozen=True)
 class StopGrid:
     """When the recording host stops the recorder: at the first instant ``phase + k * period``
-    (s, k integer) that lies at least ``min_idle`` after the last move."""
+    (s, k integer) that lies at least ``min_idle`` after the last move (and its ``T_END_WAIT``)."""
 
     period: float
     phase: float
@@ -308,7 +308,8 @@ class Planner:
         ``start_delay`` (s) shifts the first move within the recording, ``detect_extra`` (s)
         lengthens the detection wait, ``end_extra`` (s) the idle time before the recording stops;
         ``pick_dz`` (m) shifts the pick height. ``stop_grid``: the recording then stops at the
-        grid's first instant after the last move, plus ``end_extra`` (``cycle.STOP_GRID``).
+        grid's first instant at least ``stop_grid.min_idle`` after the last move, plus
+        ``end_extra`` (``cycle.STOP_GRID``).
         ``gripper_waits=False``: the
         program does not wait for the gripper at the pick and the place (a switched-off gripper:
         the misgrip of ``anomalies``); those pauses last ``T_SETTLE``.
