@@ -60,10 +60,26 @@ def commutation_for(delta: float, ratio: float) -> float:
     return min(math.acos(1.0 / (1.0 + rise)), MAX_COMMUTATION)
 
 
+def simulator_seed(path: Path) -> int | None:
+    """The simulator seed a file was written with (its ``vorausad.simulator`` metadata), if any."""
+    import pyarrow.parquet as pq
+
+    meta = pq.read_schema(path).metadata or {}
+    fields = dict(item.split("=", 1) for item in meta.get(b"vorausad.simulator", b"").decode().split() if "=" in item)
+    return int(fields["seed"]) if "seed" in fields else None
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--data", type=Path, nargs="+", required=True, help="development files (simulator seeds other than 0)")
     args = parser.parse_args()
+    for path in args.data:
+        if not path.is_file():
+            print(f"error: file not found: {path}", file=sys.stderr)
+            return 2
+        if simulator_seed(path) == 0:
+            print(f"error: {path} is simulator seed 0, the benchmark's data; fit on development seeds", file=sys.stderr)
+            return 2
     try:
         medians: dict[int, list[float]] = {}
         for path in args.data:

@@ -229,6 +229,7 @@ def test_drive_fit_reads_the_fixtures_torque_constants_and_held_torques(tmp_path
         ("single_statistic_signals.py", ("--data", "x.parquet", "--top", "0"), "--top must be at least 1"),
         ("following_error.py", ("--data", "nofile.parquet"), "file not found: nofile.parquet"),
         ("following_error.py", ("--data", "x.parquet", "--cycles", "0"), "--cycles must be at least 1"),
+        ("anomaly_magnitudes.py", ("--data", "nofile.parquet"), "file not found: nofile.parquet"),
     ],
 )
 def test_signal_scripts_refuse_bad_input_with_one_error_line(script: str, args: tuple[str, ...], message: str) -> None:
@@ -249,3 +250,27 @@ def test_single_statistic_signals_prints_a_line_per_test_group(tmp_path: Path) -
     assert groups == ["normal", "AXIS_FRICTION", "CAN_WEIGHT"]
     assert "their mean over the training normals, std / |mean|:" in res.stdout
 
+
+
+def test_anomaly_magnitudes_refuses_the_benchmark_seed_and_inverts_its_laws(tmp_path: Path) -> None:
+    import math
+
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    try:
+        import anomaly_magnitudes as am
+    finally:
+        sys.path.remove(str(ROOT / "benchmarks"))
+    seed0 = tmp_path / "seed0.parquet"
+    pq.write_table(pa.table({"x": [1]}).replace_schema_metadata({"vorausad.simulator": "version=9 code=abc scale=1 hz=100 seed=0"}), seed0)
+    res = _run("--data", str(seed0), script="anomaly_magnitudes.py")
+    last = res.stderr.strip().splitlines()[-1]
+    assert res.returncode == 2 and "seed 0, the benchmark's data" in last and "Traceback" not in res.stderr
+    # the shift above the noise floor, at least one spread
+    assert am.effect(5.0, 3.0) == 4.0 and am.effect(3.0, 3.0) == 1.0
+    # the commutation offset whose 1 / cos - 1 current rise is twice that of 30 degrees
+    delta = am.commutation_for(math.radians(30.0), 2.0)
+    assert 1 / math.cos(delta) - 1 == pytest.approx(2 * (1 / math.cos(math.radians(30.0)) - 1))
+    assert am.commutation_for(math.radians(30.0), 100.0) == am.MAX_COMMUTATION
