@@ -38,11 +38,13 @@ import sys
 from pathlib import Path
 
 import numpy as np
+from scipy.stats import gmean
 
 from vorausad import schema
 from vorausad.benchmark.audit import REAL_SETTING_MEDIAN_MAX_Z, cycle_statistics, run_audit
 from vorausad.errors import VorausadError
 from vorausad.simulate import anomalies
+from vorausad.simulate.writer import SIMULATOR_KEY
 
 FLOOR_SETTING = 73  # PRE_B: the bulk of the test normals
 DRIFT_SETTING = 75  # BETWEEN_B: the normal setting the real file's drift moves most
@@ -65,7 +67,7 @@ def simulator_seed(path: Path) -> int | None:
     import pyarrow.parquet as pq
 
     meta = pq.read_schema(path).metadata or {}
-    fields = dict(item.split("=", 1) for item in meta.get(b"vorausad.simulator", b"").decode().split() if "=" in item)
+    fields = dict(item.split("=", 1) for item in meta.get(SIMULATOR_KEY, b"").decode().split() if "=" in item)
     return int(fields["seed"]) if "seed" in fields else None
 
 
@@ -115,15 +117,15 @@ def main() -> int:
         line(s, now, friction[s])
     lever = {}
     for axis, now in anomalies.AXIS_WEIGHT_LEVER.items():
-        settings = [s for s in anomalies.CATEGORY_SETTINGS[1] if int(schema.setting_name(s)[1]) - 1 == axis]
-        r = float(np.exp(np.mean([np.log(ratio[s]) for s in settings])))
+        settings = [s for s in anomalies.CATEGORY_SETTINGS[1] if anomalies._axis(s) == axis]
+        r = float(gmean([ratio[s] for s in settings]))
         lever[axis] = round(now * (math.sqrt(r) if axis == 0 else r), 3)
         for s in settings:
             line(s, now, lever[axis], " (axis lever)")
     commutation = {}
     for group in ([62], list(range(63, 69))):
         now = anomalies.COMMUTATION[group[0]]
-        r = float(np.exp(np.mean([np.log(ratio[s]) for s in group])))
+        r = float(gmean([ratio[s] for s in group]))
         for s in group:
             commutation[s] = commutation_for(now, r)
             line(s, math.degrees(now), math.degrees(commutation[s]), " deg")

@@ -180,6 +180,10 @@ def test_misgrip_removes_payload_keeps_path_and_skips_the_gripper_waits() -> Non
     assert anomalous.signals["io_current"].mean() != twin.signals["io_current"].mean()
 
 
+#: The grid's phase fitted to the real file's last rows (``cycle.STOP_PHASE_S`` is half a row later).
+REAL_LAST_ROW_PHASE_S = 0.017
+
+
 def test_recordings_stop_on_the_real_files_grid_of_cycle_durations() -> None:
     """The real file's cycle durations (time of the last row) take the levels 10.60, 10.74, ...,
     11.58 s (period 0.1393 s); the plan ends half a row after a level, at least one row after the
@@ -199,7 +203,7 @@ def test_recordings_stop_on_the_real_files_grid_of_cycle_durations() -> None:
         else:
             assert idle <= 2 * STOP_PERIOD_S + DT
         late.append(d.end_extra > 0.0)
-    real_levels = np.round(STOP_PHASE_S - 0.005 + STOP_PERIOD_S * np.array(sorted(set(on_grid))), 2)  # last row: half a row earlier
+    real_levels = np.round(REAL_LAST_ROW_PHASE_S + STOP_PERIOD_S * np.array(sorted(set(on_grid))), 2)  # the last row, half a row before the plan's end
     assert set(real_levels) <= {10.46, 10.6, 10.74, 10.88, 11.02, 11.16, 11.3, 11.44, 11.58, 11.72}, real_levels
     assert len(on_grid) >= 50 and len(set(on_grid)) >= 4 and sum(late) <= 6  # STOP_LATE_P = 0.02
     # a late stop leaves the grid: the same draw a period's fraction later
@@ -210,7 +214,7 @@ def test_recordings_stop_on_the_real_files_grid_of_cycle_durations() -> None:
     assert abs(off.duration - on.duration - d.end_extra) < 0.0021
     # and the simulated recordings go through the grid: the last row within a row of a level
     result, = simulate_cycles([_spec(12, 72)])
-    k = (result.time[-1] - 0.017) / STOP_PERIOD_S  # the real last rows' phase
+    k = (result.time[-1] - REAL_LAST_ROW_PHASE_S) / STOP_PERIOD_S
     assert abs(k - round(k)) * STOP_PERIOD_S < 0.0105, result.time[-1]
     assert result.action[-1] == ACTION_IDS["VOID_8"]
 

@@ -309,10 +309,9 @@ class Planner:
         lengthens the detection wait, ``end_extra`` (s) the idle time before the recording stops;
         ``pick_dz`` (m) shifts the pick height. ``stop_grid``: the recording then stops at the
         grid's first instant at least ``stop_grid.min_idle`` after the last move, plus
-        ``end_extra`` (``cycle.STOP_GRID``).
-        ``gripper_waits=False``: the
-        program does not wait for the gripper at the pick and the place (a switched-off gripper:
-        the misgrip of ``anomalies``); those pauses last ``T_SETTLE``.
+        ``end_extra`` (``cycle.STOP_GRID``). ``gripper_waits=False``: the program does not wait
+        for the gripper at the pick and the place (a switched-off gripper: the misgrip of
+        ``anomalies``); those pauses last ``T_SETTLE``.
         """
         arm = self.arm
         b = _Builder(self.q_init)
