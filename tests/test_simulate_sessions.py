@@ -208,3 +208,28 @@ def test_test_weeks_share_one_lab_temperature_offset(monkeypatch) -> None:
     np.testing.assert_array_equal(none[train], some[train])
     shift = some[ses.TRAIN_DAYS:] - none[ses.TRAIN_DAYS:]
     assert len(shift) == ses.TEST_DAYS and np.ptp(shift) < 1e-9 and abs(shift[0]) > 1e-6
+
+
+def test_supply_readings_follow_the_drive_temperature_and_the_bus_the_lab() -> None:
+    """The drives' supply readings drift with their (the joints') temperature at a constant bus,
+    as the fixture's first and last training cycles do; the bus set point follows the lab."""
+    from dataclasses import replace
+
+    from vorausad.simulate.sensors import BUS_VOLTAGE, SUPPLY_READING_PER_K
+
+    spec = next(s for s in plan_cycles(0.1, seed=4) if s.category == schema.NORMAL_CATEGORY)
+    warm = replace(spec.conditions, ambient_c=ses.AMBIENT_C, joint_c=ses.AMBIENT_C + ses.JOINT_RISE_K)
+    cool = replace(warm, joint_c=warm.joint_c - 10.0)
+    lab = replace(warm, ambient_c=ses.AMBIENT_C + 5.0)
+    runs = simulate_cycles([replace(spec, conditions=c) for c in (warm, cool, lab)])
+    mean = lambda r, name: float(np.mean(r.signals[name]))  # noqa: E731
+    for i in range(1, 7):
+        name = f"supply_voltage_{i}"
+        # 10 K cooler drives read their supply higher by |kappa| * V * 10 K (~23 mV), a step or so
+        expect = -SUPPLY_READING_PER_K * mean(runs[0], name) * 10.0
+        assert abs(mean(runs[1], name) - mean(runs[0], name) - expect) < 0.004
+    assert abs(mean(runs[1], "robot_voltage") - mean(runs[0], "robot_voltage")) < 0.003  # the bus reading does not move
+    # 5 K warmer lab: the bus moves by the set point's temperature coefficient (~12 mV)
+    expect = ses.SUPPLY_PER_K * BUS_VOLTAGE * 5.0
+    assert abs(mean(runs[2], "robot_voltage") - mean(runs[0], "robot_voltage") - expect) < 0.003
+    assert 0.0 < -SUPPLY_READING_PER_K < 1e-4 and 0.0 < ses.SUPPLY_PER_K < 1e-4  # ppm-level, as resistor dividers and references drift

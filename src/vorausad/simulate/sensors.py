@@ -116,6 +116,15 @@ ID_NOISE = np.array([0.0085, 0.009, 0.0085, 0.008, 0.007, 0.009])
 VOLT_NOISE = np.array([0.047, 0.062, 0.069, 0.10, 0.14, 0.10])
 ROBOT_CURRENT_NOISE, SYSTEM_CURRENT_NOISE, IO_CURRENT_NOISE = 0.17, 0.08, 0.0045
 ROBOT_VOLTAGE_NOISE, SUPPLY_NOISE = 0.006, 0.011
+#: Gain drift of each drive's supply-voltage measurement (divider and ADC reference) with the
+#: drive's temperature, which is the joint's (the drives sit in the joints), per kelvin from the
+#: fully warm state at nominal lab temperature (where ``supply_drop`` holds). The fixture's axis
+#: supply readings fall by 0.016-0.026 V from the first training cycle (755, 30 min after power-on)
+#: to the last (1702, hours later) while the bus reading stays within 0.001 V; the thermal model
+#: warms the joints by 4.7-11.3 K in between (``sessions``: 47 % of ``JOINT_RISE_K`` left after the
+#: warm-up), and a least-squares fit over the six axes gives -48 ppm/K (largest residual 5 mV, the
+#: noise of a 99-row mean is about 3 mV; resistor dividers and ADC references drift 25-100 ppm/K).
+SUPPLY_READING_PER_K = -48e-6
 #: The brake voltage between its glitches (below): the fixture's within-window std with the
 #: glitches left out is 0.098-0.120 V (all 24 axis-cycles, median 0.106; the 20.1 mV
 #: quantisation is 0.006 of it). Modelled white. It is not: the real readings alternate (lag-1
@@ -447,13 +456,15 @@ def machine_signals(
     bus = BUS_VOLTAGE * conditions.supply_scale
     robot_voltage = bus - 0.02 * robot_current + noise(ROBOT_VOLTAGE_NOISE, (m,))
     supply = robot_voltage[:, None] - c.supply_drop - c.supply_res * robot_current[:, None] + noise(SUPPLY_NOISE)
-    supply = quantise(supply, SUPPLY_STEP, c.phase["supply_voltage"])
+    # the drives measure their supply and brake voltages with a gain that drifts with their temperature
+    reading_gain = 1.0 + SUPPLY_READING_PER_K * conditions.warm_delta_k
     # brake holding voltage: a PWM stage on the axis supply that sags with the bus load
     nominal_supply = bus - c.supply_drop
     brake = 11.0 + c.brake_offset + 0.25 * (supply - nominal_supply) - 0.08 * robot_current[:, None] + noise(BRAKE_NOISE)
+    supply = quantise(supply * reading_gain, SUPPLY_STEP, c.phase["supply_voltage"])
     # the same 20.1 mV converter as the supply voltage; its float conversion leaves one-ulp
     # differences between readings of the same level (the fixture's levels differ by 9.5e-7 V)
-    brake = brake + brake_glitches(m, DT * substeps, rng)
+    brake = brake * reading_gain + brake_glitches(m, DT * substeps, rng)
     brake = quantise(brake, SUPPLY_STEP, c.phase["brake_voltage"]) + noise(6e-7)
     valve = vacuum_valve(motion.vacuum, motion.holding)[idx].astype(float)
     electronics = GRIPPER_ELECTRONICS if scenario.vacuum_on else 0.0  # a switched-off gripper draws nothing

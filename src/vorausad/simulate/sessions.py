@@ -109,8 +109,16 @@ CURRENT_OFFSET_STD_A, CURRENT_DRIFT_A_PER_K = 0.0005, 0.0001
 #: independent per-joint jumps put the published PCA detector's false alarms at 0.85 (real 0.27;
 #: docs/experiments/simulator-v6-dev.md). Kept as a constant for development grids.
 FRICTION_DAY_STD = 0.0
-#: 48 V supply: temperature coefficient of the set point (datasheets: 0.02 %/K).
-SUPPLY_PER_K = 0.0002
+#: 48 V supply: temperature coefficient of the set point with the lab temperature. A switching
+#: supply regulates its output against a TL431-class shunt reference through a resistor divider;
+#: the reference's typical drift is 4-6 mV over 0-70 degC (TI TL431 datasheet, "typical temperature
+#: drift", i.e. an average 23-34 ppm/K, with its maximum near room temperature), the divider's
+#: ratio adds about as much, so 50 ppm/K (0.005 %/K). Versions 4-9 used 0.02 %/K, the bound that
+#: supply datasheets guarantee ("temperature coefficient +-0.02-0.03 %/degC"), not what one unit
+#: does; with it the test campaign's lab temperature (std 4.7 K) moved the bus by 0.046 V (std),
+#: the fixture's one test-campaign cycle (sample 12) sits 0.020 V above the training cycles.
+#: (docs/experiments/simulator-v10-dev.md).
+SUPPLY_PER_K = 0.00005
 
 
 @dataclass(frozen=True)
