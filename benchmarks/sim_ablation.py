@@ -3,12 +3,13 @@
 Simulates a development set (simulator seed 1, default scale 0.3) with one nuisance source
 switched off at a time and prints 1-NN's and PCA's mean AUROC (paper settings) on each:
 
-- ``none``: simulator version 2 as it is;
+- ``none``: the simulator as it is;
 - ``noise``: no velocity-loop quantisation noise (``dynamics.VELOCITY_QUANT_GAIN = 0``);
 - ``drift``: nominal session conditions for every cycle (no thermal drift, no zero errors);
 - ``jitter``: no start jitter of the first move, the recorder's first row always at 0;
 - ``held``: no torque held at standstill;
-- ``play``: no lost motion and no torque-sensor hysteresis.
+- ``play``: no lost motion and no torque-sensor hysteresis;
+- ``supply``: no temperature drift of the bus set point and of the drives' supply readings.
 
     .venv/bin/python benchmarks/sim_ablation.py [--scale 0.3] [--off none,noise,drift,...]
 
@@ -34,7 +35,7 @@ from vorausad.simulate import sensors as sen
 from vorausad.simulate import sessions as ses
 from vorausad.simulate import simulate_dataset
 
-OFF = ("none", "noise", "drift", "jitter", "held", "play")
+OFF = ("none", "noise", "drift", "jitter", "held", "play", "supply")
 
 
 def switch_off(what: str) -> None:
@@ -57,6 +58,9 @@ def switch_off(what: str) -> None:
         sen.LOST_MOTION = np.zeros(6)
         constants = dataclasses.replace(sen.robot_constants(), hysteresis_a=np.zeros(6), hysteresis_b=np.zeros(6))
         sen.robot_constants = lambda: constants
+    elif what == "supply":
+        ses.SUPPLY_PER_K = 0.0
+        sen.SUPPLY_READING_PER_K = 0.0
     elif what != "none":
         raise SystemExit(f"error: unknown source '{what}'; choose from {', '.join(OFF)}")
 

@@ -7,6 +7,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -230,6 +231,9 @@ def test_drive_fit_reads_the_fixtures_torque_constants_and_held_torques(tmp_path
         ("following_error.py", ("--data", "nofile.parquet"), "file not found: nofile.parquet"),
         ("following_error.py", ("--data", "x.parquet", "--cycles", "0"), "--cycles must be at least 1"),
         ("anomaly_magnitudes.py", ("--data", "nofile.parquet"), "file not found: nofile.parquet"),
+        ("knn_distance_shares.py", ("--data", "nofile.parquet"), "file not found: nofile.parquet"),
+        ("knn_distance_shares.py", ("--top", "0"), "--top must be at least 1"),
+        ("knn_distance_shares.py", ("--seed", "0"), "seed 0 is the benchmark's data"),
     ],
 )
 def test_signal_scripts_refuse_bad_input_with_one_error_line(script: str, args: tuple[str, ...], message: str) -> None:
@@ -250,6 +254,26 @@ def test_single_statistic_signals_prints_a_line_per_test_group(tmp_path: Path) -
     assert groups == ["normal", "AXIS_FRICTION", "CAN_WEIGHT"]
     assert "their mean over the training normals, std / |mean|:" in res.stdout
 
+
+
+def test_knn_distance_shares_splits_the_whole_distance(tmp_path: Path) -> None:
+    from conftest import write_official_parquet
+
+    data = write_official_parquet(tmp_path / "tiny.parquet", n_train=8, n_test_normal=6, categories=(0, 3))
+    bad = _run("--data", str(data), "--category", "5", script="knn_distance_shares.py")
+    assert bad.returncode == 2 and "no test cycles of category 5" in bad.stderr
+    res = _run("--data", str(data), "--category", "3", "--top", "200", script="knn_distance_shares.py")
+    assert res.returncode == 0, res.stderr
+    lines = res.stdout.splitlines()
+    assert lines[0].startswith("1-NN distance of 6 test normals") and "category 3" in lines[0]
+    rows = [line.split() for line in lines[2:]]
+    assert len(rows) == len({r[0] for r in rows}) > 1  # one row per signal kind
+    means, shares = np.array([float(r[1]) for r in rows]), np.array([float(r[3]) for r in rows])
+    total = float(lines[0].split("mean ")[1].split(",")[0])
+    # the kinds' parts add up to the whole distance and to the whole variance (rounded output)
+    assert abs(means.sum() - total) <= 0.5 * len(rows) + 1e-9
+    assert abs(shares.sum() - 1.0) <= 0.005 * len(rows)
+    assert (np.diff(shares) <= 1e-9).all()  # sorted by variance share
 
 
 def test_anomaly_magnitudes_refuses_the_benchmark_seed_and_inverts_its_laws(tmp_path: Path) -> None:
