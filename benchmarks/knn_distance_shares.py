@@ -9,7 +9,8 @@ distance, the std of that part over the test normals, its share of the variance 
 (covariance with the total / variance of the total; the shares sum to 1), the category's mean
 minus the normals', and the mean part per test-normal setting (the recording sessions' drift).
 A kind with a large variance share and no anomaly signal is nuisance that hides the anomalies
-(version 9: the supply and bus voltages, 86 % of the variance; docs/experiments/simulator-v10-dev.md)::
+(docs/experiments/simulator-v10-dev.md). The parts add up to the detector's score: the distance
+runs over every step where either cycle is real (the paper's zero-padded comparison)::
 
     python benchmarks/knn_distance_shares.py [--data FILE | --seed 1 --scale 0.3] [--category 3] [--top 12]
 """
@@ -21,12 +22,12 @@ import sys
 from pathlib import Path
 
 import numpy as np
-
 from _devset import development_set
+
 from vorausad import schema
 from vorausad.data import load_voraus
-from vorausad.errors import DataError
-from vorausad.explain.curves import nn_residual
+from vorausad.errors import VorausadError
+from vorausad.models.base import fit_length
 from vorausad.models.knn import NearestNeighborDetector
 
 CHUNK = 32
@@ -38,13 +39,18 @@ def signal_kind(name: str) -> str:
     return stem if axis.isdigit() and stem else name
 
 
-def distance_parts(detector: NearestNeighborDetector, episodes, kinds: list[str], names: tuple[str, ...]) -> np.ndarray:
-    """(N, K) summed |x - x_nn| per signal kind of every cycle of ``episodes``."""
-    column = np.array([kinds.index(signal_kind(n)) for n in names])
+def distance_parts(detector: NearestNeighborDetector, episodes, kinds: list[str]) -> np.ndarray:
+    """(N, K) summed |x - x_nn| per signal kind of every cycle of ``episodes``: the detector's
+    default (``steps="union"``) distance, split; padding is 0 in both cycles, so the steps past
+    the shorter one's end count with the longer one's values, as in the score."""
+    column = np.array([kinds.index(signal_kind(n)) for n in episodes.signal_names])
     out = np.zeros((len(episodes), len(kinds)))
     for a in range(0, len(episodes), CHUNK):
-        diff, _ = nn_residual(detector, episodes[a : a + CHUNK])
-        per_signal = diff.sum(axis=1)  # (n, S)
+        part = episodes[a : a + CHUNK]
+        idx, _ = detector.neighbors(part)
+        fitted = fit_length(part, detector.n_steps_)
+        x = np.where(fitted.mask[..., None], fitted.x, 0.0).astype(np.float64)
+        per_signal = np.abs(x - detector.x_train_[idx].astype(np.float64)).sum(axis=1)  # (n, S)
         for k in range(len(kinds)):
             out[a : a + CHUNK, k] = per_signal[:, column == k].sum(axis=1)
     return out
@@ -61,6 +67,12 @@ def main(argv: list[str] | None = None) -> int:
     if args.top < 1:
         print(f"error: --top must be at least 1, got {args.top}", file=sys.stderr)
         return 2
+    if args.category not in schema.ANOMALY_CATEGORIES:
+        print(f"error: --category must be an anomaly category (0-11), got {args.category}", file=sys.stderr)
+        return 2
+    if args.data is None and args.scale <= 0:
+        print(f"error: --scale must be > 0, got {args.scale}", file=sys.stderr)
+        return 2
     if args.data is None and args.seed == 0:
         print("error: seed 0 is the benchmark's data; pick another seed for a development set", file=sys.stderr)
         return 2
@@ -69,7 +81,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     try:
         ds = load_voraus(args.data) if args.data is not None else development_set(args.seed, args.scale)
-    except DataError as exc:
+    except VorausadError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     test = ds.test
@@ -78,11 +90,14 @@ def main(argv: list[str] | None = None) -> int:
     if not other.any():
         print(f"error: no test cycles of category {args.category}", file=sys.stderr)
         return 2
+    if normal.sum() < 2:
+        print(f"error: {normal.sum()} test normal(s); the variance shares need at least 2", file=sys.stderr)
+        return 2
     detector = NearestNeighborDetector().fit(ds.train)
     names = test.signal_names
     kinds = list(dict.fromkeys(signal_kind(n) for n in names))
     keep = np.where(normal | other)[0]
-    parts = distance_parts(detector, test[keep], kinds, names)
+    parts = distance_parts(detector, test[keep], kinds)
     is_normal = normal[keep]
     total = parts[is_normal].sum(axis=1)
     share = np.array([np.cov(parts[is_normal, k], total, bias=True)[0, 1] for k in range(len(kinds))]) / total.var()

@@ -234,6 +234,8 @@ def test_drive_fit_reads_the_fixtures_torque_constants_and_held_torques(tmp_path
         ("knn_distance_shares.py", ("--data", "nofile.parquet"), "file not found: nofile.parquet"),
         ("knn_distance_shares.py", ("--top", "0"), "--top must be at least 1"),
         ("knn_distance_shares.py", ("--seed", "0"), "seed 0 is the benchmark's data"),
+        ("knn_distance_shares.py", ("--category", "12"), "--category must be an anomaly category"),
+        ("knn_distance_shares.py", ("--scale", "0"), "--scale must be > 0"),
     ],
 )
 def test_signal_scripts_refuse_bad_input_with_one_error_line(script: str, args: tuple[str, ...], message: str) -> None:
@@ -257,9 +259,32 @@ def test_single_statistic_signals_prints_a_line_per_test_group(tmp_path: Path) -
 
 
 def test_knn_distance_shares_splits_the_whole_distance(tmp_path: Path) -> None:
+    from dataclasses import replace
+
     from conftest import write_official_parquet
 
+    from vorausad.data import load_voraus
+    from vorausad.models.knn import NearestNeighborDetector
+
     data = write_official_parquet(tmp_path / "tiny.parquet", n_train=8, n_test_normal=6, categories=(0, 3))
+    # in-process: the parts add up to 1-NN's score, also where a test cycle is shorter than its
+    # neighbour (the neighbour's steps past its end count, as in the paper's zero-padded distance)
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    try:
+        import knn_distance_shares as kds
+    finally:
+        sys.path.remove(str(ROOT / "benchmarks"))
+    ds = load_voraus(data)
+    test = ds.test
+    mask = test.mask.copy()
+    mask[::2, 25:] = False
+    test = replace(test, x=np.where(mask[..., None], test.x, 0.0).astype(np.float32), mask=mask)
+    detector = NearestNeighborDetector().fit(ds.train)
+    kinds = list(dict.fromkeys(kds.signal_kind(n) for n in test.signal_names))
+    parts = kds.distance_parts(detector, test, kinds)
+    np.testing.assert_allclose(parts.sum(axis=1), detector.score(test), rtol=1e-5)
+    assert kds.signal_kind("supply_voltage_3") == "supply_voltage" and kds.signal_kind("robot_voltage") == "robot_voltage"
+    # the printed table: one row per kind, sorted by variance share, the shares sum to 1
     bad = _run("--data", str(data), "--category", "5", script="knn_distance_shares.py")
     assert bad.returncode == 2 and "no test cycles of category 5" in bad.stderr
     res = _run("--data", str(data), "--category", "3", "--top", "200", script="knn_distance_shares.py")
@@ -267,13 +292,10 @@ def test_knn_distance_shares_splits_the_whole_distance(tmp_path: Path) -> None:
     lines = res.stdout.splitlines()
     assert lines[0].startswith("1-NN distance of 6 test normals") and "category 3" in lines[0]
     rows = [line.split() for line in lines[2:]]
-    assert len(rows) == len({r[0] for r in rows}) > 1  # one row per signal kind
-    means, shares = np.array([float(r[1]) for r in rows]), np.array([float(r[3]) for r in rows])
-    total = float(lines[0].split("mean ")[1].split(",")[0])
-    # the kinds' parts add up to the whole distance and to the whole variance (rounded output)
-    assert abs(means.sum() - total) <= 0.5 * len(rows) + 1e-9
+    assert len(rows) == len(kinds) == len({r[0] for r in rows})
+    shares = np.array([float(r[3]) for r in rows])
     assert abs(shares.sum() - 1.0) <= 0.005 * len(rows)
-    assert (np.diff(shares) <= 1e-9).all()  # sorted by variance share
+    assert (np.diff(shares) <= 1e-9).all()
 
 
 def test_anomaly_magnitudes_refuses_the_benchmark_seed_and_inverts_its_laws(tmp_path: Path) -> None:

@@ -229,7 +229,11 @@ def test_supply_readings_follow_the_drive_temperature_and_the_bus_the_lab() -> N
         expect = -SUPPLY_READING_PER_K * mean(runs[0], name) * 10.0
         assert abs(mean(runs[1], name) - mean(runs[0], name) - expect) < 0.004
     assert abs(mean(runs[1], "robot_voltage") - mean(runs[0], "robot_voltage")) < 0.003  # the bus reading does not move
+    # the brake voltages are read by the same converter: 10 K cooler, ~11 V * 48 ppm/K * 10 K = 5 mV higher
+    brake = np.mean([mean(runs[1], f"brake_voltage_{i}") - mean(runs[0], f"brake_voltage_{i}") for i in range(1, 7)])
+    assert 0.002 < brake < 0.009
     # 5 K warmer lab: the bus moves by the set point's temperature coefficient (~12 mV)
     expect = ses.SUPPLY_PER_K * BUS_VOLTAGE * 5.0
     assert abs(mean(runs[2], "robot_voltage") - mean(runs[0], "robot_voltage") - expect) < 0.003
-    assert 0.0 < -SUPPLY_READING_PER_K < 1e-4 and 0.0 < ses.SUPPLY_PER_K < 1e-4  # ppm-level, as resistor dividers and references drift
+    # the documented values: the fixture's fit and a TL431-class reference with its divider
+    assert 40e-6 < -SUPPLY_READING_PER_K < 60e-6 and 40e-6 < ses.SUPPLY_PER_K < 60e-6

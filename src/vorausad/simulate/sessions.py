@@ -115,9 +115,9 @@ FRICTION_DAY_STD = 0.0
 #: drift", i.e. an average 23-34 ppm/K, with its maximum near room temperature), the divider's
 #: ratio adds about as much, so 50 ppm/K (0.005 %/K). Versions 4-9 used 0.02 %/K, the bound that
 #: supply datasheets guarantee ("temperature coefficient +-0.02-0.03 %/degC"), not what one unit
-#: does; with it the test campaign's lab temperature (std 4.7 K) moved the bus by 0.046 V (std),
-#: the fixture's one test-campaign cycle (sample 12) sits 0.020 V above the training cycles.
-#: (docs/experiments/simulator-v10-dev.md).
+#: does. With it the test campaign's lab temperature (std 4.7 K) moved the bus by 0.046 V (std),
+#: whereas the fixture's one test-campaign cycle (sample 12) reads it only 0.020 V above the
+#: training cycles (1.8 std at 50 ppm/K; docs/experiments/simulator-v10-dev.md).
 SUPPLY_PER_K = 0.00005
 
 
