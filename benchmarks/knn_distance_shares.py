@@ -33,17 +33,11 @@ from vorausad.models.knn import NearestNeighborDetector
 CHUNK = 32
 
 
-def signal_kind(name: str) -> str:
-    """``supply_voltage_3`` -> ``supply_voltage``; robot-level signals keep their name."""
-    stem, _, axis = name.rpartition("_")
-    return stem if axis.isdigit() and stem else name
-
-
 def distance_parts(detector: NearestNeighborDetector, episodes, kinds: list[str]) -> np.ndarray:
     """(N, K) summed |x - x_nn| per signal kind of every cycle of ``episodes``: the detector's
     default (``steps="union"``) distance, split; padding is 0 in both cycles, so the steps past
     the shorter one's end count with the longer one's values, as in the score."""
-    column = np.array([kinds.index(signal_kind(n)) for n in episodes.signal_names])
+    column = np.array([kinds.index(schema.signal_stem(n)) for n in episodes.signal_names])
     out = np.zeros((len(episodes), len(kinds)))
     for a in range(0, len(episodes), CHUNK):
         part = episodes[a : a + CHUNK]
@@ -94,8 +88,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {normal.sum()} test normal(s); the variance shares need at least 2", file=sys.stderr)
         return 2
     detector = NearestNeighborDetector().fit(ds.train)
-    names = test.signal_names
-    kinds = list(dict.fromkeys(signal_kind(n) for n in names))
+    kinds = list(dict.fromkeys(schema.signal_stem(n) for n in test.signal_names))
     keep = np.where(normal | other)[0]
     parts = distance_parts(detector, test[keep], kinds)
     is_normal = normal[keep]

@@ -6,6 +6,7 @@ import os
 import subprocess
 import sys
 from pathlib import Path
+from types import ModuleType
 
 import numpy as np
 import pytest
@@ -34,6 +35,17 @@ def test_drift_grid_refuses_bad_settings_before_simulating(args: tuple[str, ...]
     errors = [line for line in res.stderr.splitlines() if "error:" in line]
     assert len(errors) == 1 and message in errors[0], res.stderr
     assert "Traceback" not in res.stderr
+
+
+def _script_module(name: str) -> ModuleType:
+    """Import ``benchmarks/<name>.py`` (its own imports of ``_devset`` etc. resolve there)."""
+    import importlib
+
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    try:
+        return importlib.import_module(name)
+    finally:
+        sys.path.remove(str(ROOT / "benchmarks"))
 
 
 def _bench_mvt_flow() -> object:
@@ -263,27 +275,24 @@ def test_knn_distance_shares_splits_the_whole_distance(tmp_path: Path) -> None:
 
     from conftest import write_official_parquet
 
+    from vorausad import schema
     from vorausad.data import load_voraus
     from vorausad.models.knn import NearestNeighborDetector
 
     data = write_official_parquet(tmp_path / "tiny.parquet", n_train=8, n_test_normal=6, categories=(0, 3))
     # in-process: the parts add up to 1-NN's score, also where a test cycle is shorter than its
     # neighbour (the neighbour's steps past its end count, as in the paper's zero-padded distance)
-    sys.path.insert(0, str(ROOT / "benchmarks"))
-    try:
-        import knn_distance_shares as kds
-    finally:
-        sys.path.remove(str(ROOT / "benchmarks"))
+    kds = _script_module("knn_distance_shares")
     ds = load_voraus(data)
     test = ds.test
     mask = test.mask.copy()
     mask[::2, 25:] = False
     test = replace(test, x=np.where(mask[..., None], test.x, 0.0).astype(np.float32), mask=mask)
     detector = NearestNeighborDetector().fit(ds.train)
-    kinds = list(dict.fromkeys(kds.signal_kind(n) for n in test.signal_names))
+    kinds = list(dict.fromkeys(schema.signal_stem(n) for n in test.signal_names))
     parts = kds.distance_parts(detector, test, kinds)
     np.testing.assert_allclose(parts.sum(axis=1), detector.score(test), rtol=1e-5)
-    assert kds.signal_kind("supply_voltage_3") == "supply_voltage" and kds.signal_kind("robot_voltage") == "robot_voltage"
+    assert schema.signal_stem("supply_voltage_3") == "supply_voltage" and schema.signal_stem("robot_voltage") == "robot_voltage"
     # the printed table: one row per kind, sorted by variance share, the shares sum to 1
     bad = _run("--data", str(data), "--category", "5", script="knn_distance_shares.py")
     assert bad.returncode == 2 and "no test cycles of category 5" in bad.stderr
@@ -304,11 +313,7 @@ def test_anomaly_magnitudes_refuses_the_benchmark_seed_and_inverts_its_laws(tmp_
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    sys.path.insert(0, str(ROOT / "benchmarks"))
-    try:
-        import anomaly_magnitudes as am
-    finally:
-        sys.path.remove(str(ROOT / "benchmarks"))
+    am = _script_module("anomaly_magnitudes")
     seed0 = tmp_path / "seed0.parquet"
     pq.write_table(pa.table({"x": [1]}).replace_schema_metadata({"vorausad.simulator": "version=9 code=abc scale=1 hz=100 seed=0"}), seed0)
     res = _run("--data", str(seed0), script="anomaly_magnitudes.py")

@@ -145,6 +145,13 @@ ACTIONS: Mapping[int, str] = MappingProxyType(
 )
 
 
+def signal_stem(name: str) -> str:
+    """``supply_voltage_3`` -> ``supply_voltage``: a per-axis signal's stem; a robot-level signal
+    (``robot_voltage``) is its own."""
+    stem, _, axis = name.rpartition("_")
+    return stem if axis.isdigit() and stem else name
+
+
 def axis_signals(stems: tuple[str, ...] | list[str], axes: range = range(1, N_AXES + 1)) -> tuple[str, ...]:
     """Per-axis column names for ``stems`` on ``axes``, in file order."""
     wanted = set(stems)

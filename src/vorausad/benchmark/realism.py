@@ -63,7 +63,7 @@ GROUPS: dict[str, tuple[str, ...]] = {
 
 def group_of(signal: str) -> str:
     """The report group of a machine signal."""
-    stem = signal.rsplit("_", 1)[0] if signal[-1].isdigit() else signal
+    stem = schema.signal_stem(signal)
     return next(g for g, stems in GROUPS.items() if stem in stems)
 
 
