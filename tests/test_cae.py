@@ -11,6 +11,7 @@ import torch
 from vorausad.errors import ConfigError, ModelFileError, TrainingError
 from vorausad.models.base import Detector
 from vorausad.models.cae import CAEDetector, ConvAutoencoder
+from vorausad.models.cae.network import coded_length
 from vorausad.models.registry import make_detector
 
 SMALL = {"hidden_channels": 16, "latent_channels": 8, "epochs": 2, "batch_size": 4}
@@ -21,16 +22,71 @@ pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 @pytest.mark.parametrize("t", [1, 37, 40, 64])
 def test_network_shapes_and_paper_layout(t):
-    net = ConvAutoencoder(130)
+    net = ConvAutoencoder(130, n_steps=t)
     convs = [m for m in net.encoder if isinstance(m, torch.nn.Conv1d)]
     deconvs = [m for m in net.decoder if isinstance(m, torch.nn.ConvTranspose1d)]
     assert len(convs) == 3 and len(deconvs) == 3
     assert all(c.kernel_size == (7,) and c.stride == (2,) for c in convs + deconvs)
-    assert [c.out_channels for c in convs] == [220, 220, 200]
+    assert [c.out_channels for c in convs] == [220, 220, 220]
     assert [c.out_channels for c in deconvs] == [220, 220, 130]
+    # the paper's "latent space of 200 dimensions": one code of 200 numbers per cycle
+    assert net.to_code.in_features == 220 * coded_length(t, 3) == 220 * -(-t // 8) and net.to_code.out_features == 200
+    x = torch.randn(2, t, 130)
+    assert net.encode(x).shape == (2, 200)
+    assert net(x).shape == (2, t, 130)
+    with pytest.raises(ValueError, match=f"cycles of {t} steps"):
+        net(torch.randn(2, t + 1, 130))
+
+
+@pytest.mark.parametrize("t", [1, 37, 40, 64])
+def test_convolutional_bottleneck_codes_every_position(t):
+    net = ConvAutoencoder(130, bottleneck="conv")
+    convs = [m for m in net.encoder if isinstance(m, torch.nn.Conv1d)]
+    assert [c.out_channels for c in convs] == [220, 220, 200]
     x = torch.randn(2, t, 130)
     assert net.encode(x).shape == (2, 200, -(-t // 8))
     assert net(x).shape == (2, t, 130)
+
+
+def test_network_arguments_are_checked():
+    with pytest.raises(ValueError, match="n_steps"):
+        ConvAutoencoder(4)  # the vector code needs the cycle length
+    with pytest.raises(ValueError, match="bottleneck"):
+        ConvAutoencoder(4, bottleneck="dense", n_steps=8)
+    with pytest.raises(ValueError, match="odd"):
+        ConvAutoencoder(4, kernel_size=6, n_steps=8)
+
+
+def test_the_vector_code_is_the_only_path_from_input_to_output():
+    """Every output step depends on every input step (through the 200 numbers), while the
+    convolutional code keeps a change local: the reading of the paper's bottleneck that makes
+    a slow change of the whole cycle cost reconstruction error."""
+    torch.manual_seed(0)
+    x = torch.randn(1, 64, 5, requires_grad=True)
+    vec = ConvAutoencoder(5, hidden_channels=8, latent_channels=3, n_steps=64)
+    vec(x)[0, 60].sum().backward()
+    assert x.grad is not None and bool(x.grad[0, :4].abs().sum() > 0)
+    x.grad = None
+    conv = ConvAutoencoder(5, hidden_channels=8, latent_channels=3, bottleneck="conv")
+    conv(x)[0, 60].sum().backward()
+    assert x.grad is not None and float(x.grad[0, :4].abs().sum()) == 0.0
+
+
+def test_model_files_without_the_bottleneck_load_as_convolutional(make_episodes, tmp_path):
+    import json
+
+    train = make_episodes(n_normal=8, n_anomalous=0, n_steps=24, n_signals=3, seed=4)
+    test = make_episodes(n_normal=2, n_anomalous=2, n_steps=24, n_signals=3, seed=5)
+    old = CAEDetector(**SMALL, bottleneck="conv", seed=3).fit(train)
+    old.save(tmp_path / "m")
+    cfg = tmp_path / "m" / "model.json"
+    meta = json.loads(cfg.read_text())
+    del meta["params"]["bottleneck"]  # as written before the parameter existed
+    cfg.write_text(json.dumps(meta))
+    loaded = Detector.load(tmp_path / "m")
+    assert isinstance(loaded, CAEDetector) and loaded.bottleneck == "conv"
+    np.testing.assert_array_equal(loaded.score(test), old.score(test))
+    assert CAEDetector().bottleneck == "vector"
 
 
 def test_training_reduces_loss_and_detects_anomalies(make_episodes):
@@ -85,13 +141,15 @@ def test_contract_and_errors(make_episodes, tmp_path):
     assert not CAEDetector.deterministic and CAEDetector.has_timestep_scores
     assert set(CAEDetector.presets) >= {"quick", "paper"} and CAEDetector.presets["paper"].params == {}
     d = CAEDetector()
-    assert (d.hidden_channels, d.latent_channels, d.n_layers, d.kernel_size) == (220, 200, 3, 7)
+    assert (d.hidden_channels, d.latent_channels, d.n_layers, d.kernel_size, d.bottleneck) == (220, 200, 3, 7, "vector")
     assert (d.epochs, d.lr, d.lr_decay_epoch, d.lr_decay, d.batch_size) == (60, 5.2e-4, 55, 0.1, 32)
     train = make_episodes(n_normal=4, n_anomalous=0, n_steps=16, n_signals=3, seed=0)
     with pytest.raises(ConfigError):
         CAEDetector(kernel_size=6).fit(train)
     with pytest.raises(ConfigError):
         CAEDetector(epochs=0).fit(train)
+    with pytest.raises(ConfigError, match="bottleneck"):
+        CAEDetector(bottleneck="dense").fit(train)
     x = train.x.copy()
     x[1, 3, 0] = np.nan
     with pytest.raises(TrainingError, match="epoch 1"):

@@ -99,6 +99,9 @@ class Detector(ABC):
     presets: ClassVar[dict[str, Preset]] = {"quick": Preset(), "paper": Preset()}
     #: one spec per constructor argument (``params``); see the module docstring.
     hyperparameters: ClassVar[dict[str, Spec]] = {}
+    #: values of parameters added after model files were written: a file that lacks one was
+    #: trained with this value (not with today's constructor default), and loads with it
+    file_defaults: ClassVar[dict[str, Any]] = {}
 
     # Set by fit() through _remember_data().
     signal_names_: tuple[str, ...]
@@ -316,7 +319,7 @@ class Detector(ABC):
             raise ModelFileError(f"{cfg}: field 'detector': {exc}") from None
         if klass.name != meta["detector"]:
             raise ModelFileError(f"{path} holds a {meta['detector']} model, not {klass.name}")
-        params = dict(meta["params"])
+        params = {**klass.file_defaults, **meta["params"]}
         unknown = sorted(set(params) - set(klass.param_names()))
         if unknown:
             raise ModelFileError(f"{cfg}: field 'params': unknown parameter(s) of {klass.name}: {', '.join(unknown)}")

@@ -9,9 +9,16 @@ CAE's is not given).
 
 Choices made here (not fixed by the paper):
 
-* "Latent 200" is read as the channel count of the encoder's last convolution: the latent
-  code is 200 values per position at T/8 positions (a fully convolutional autoencoder, which
-  also fits the paper's 0.43 ms inference time). ReLU between layers, linear latent and output.
+* "The latent space has 200 dimensions" is read as a code of 200 numbers per cycle
+  (``bottleneck="vector"``, the default): the three convolutions keep 220 channels, a linear
+  layer maps their flattened output to the code and another maps it back (``network``). The
+  network is built for the training length, to which every cycle is padded or cut anyway.
+  ``bottleneck="conv"`` is the fully convolutional reading (200 channels at each of T / 8
+  positions, the default before version 0.2 of this module): its code grows with the cycle
+  (about 25 numbers per step for 130 signals), so it passes slow changes of a cycle such as
+  more friction through to the reconstruction, and scored lower than 1-NN on most categories
+  of the simulated set (docs/experiments/cae-bottleneck.md). ReLU between layers, linear code
+  and output.
 * Training loss: mean squared error over the real (unpadded) time steps and all signals.
 * Score: sum of squared errors over the real steps and signals (the squared L2 norm of the
   masked residual; the same ranking as the L2 norm); ``score_timesteps`` is that error per step,
@@ -22,13 +29,13 @@ Choices made here (not fixed by the paper):
 
 from __future__ import annotations
 
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import torch
 
 from vorausad.models._engine import TorchDetector
 from vorausad.models.base import SCORE_REDUCTIONS
-from vorausad.models.cae.network import ConvAutoencoder
+from vorausad.models.cae.network import BOTTLENECKS, ConvAutoencoder
 from vorausad.models.params import COMPILE_MODES, SEED, Choice, Device, Float, Int, Preset, Spec, check_odd
 
 
@@ -40,6 +47,8 @@ class CAEDetector(TorchDetector[ConvAutoencoder]):
         latent_channels: channels of the latent code (paper: 200).
         n_layers: convolutions in the encoder and in the decoder (paper: 3).
         kernel_size: odd kernel size of every convolution (paper: 7).
+        bottleneck: "vector" (default: one code of ``latent_channels`` numbers per cycle) or
+            "conv" (``latent_channels`` channels per coded position); see ``network``.
         epochs: training epochs (paper: 60).
         lr: Adam learning rate (paper: 5.2e-4).
         lr_decay_epoch: epoch after which the learning rate is multiplied by ``lr_decay``
@@ -70,9 +79,11 @@ class CAEDetector(TorchDetector[ConvAutoencoder]):
                         note="laptop / CI setting"),
         "paper": Preset(note="the paper's setting (the constructor defaults)"),
     }
+    #: model files written before ``bottleneck`` existed hold the convolutional code
+    file_defaults: ClassVar[dict[str, Any]] = {"bottleneck": "conv"}
     hyperparameters: ClassVar[dict[str, Spec]] = {
         "hidden_channels": Int(low=1), "latent_channels": Int(low=1), "n_layers": Int(low=1),
-        "kernel_size": check_odd(Int(low=1)), "epochs": Int(low=1), "lr": Float(gt=0),
+        "kernel_size": check_odd(Int(low=1)), "bottleneck": Choice(BOTTLENECKS), "epochs": Int(low=1), "lr": Float(gt=0),
         "lr_decay_epoch": Int(low=0, optional=True), "lr_decay": Float(gt=0), "batch_size": Int(low=1),
         "seed": SEED, "score_reduce": Choice(SCORE_REDUCTIONS), "precision": Choice(("fp32", "bf16", "auto")),
         "device": Device(), "compile_mode": Choice(COMPILE_MODES),
@@ -83,6 +94,7 @@ class CAEDetector(TorchDetector[ConvAutoencoder]):
     latent_channels: int
     n_layers: int
     kernel_size: int
+    bottleneck: str
     epochs: int
     lr: float
     lr_decay_epoch: int | None
@@ -101,6 +113,7 @@ class CAEDetector(TorchDetector[ConvAutoencoder]):
         latent_channels: int = 200,
         n_layers: int = 3,
         kernel_size: int = 7,
+        bottleneck: str = "vector",
         epochs: int = 60,
         lr: float = 5.2e-4,
         lr_decay_epoch: int | None = 55,
@@ -121,6 +134,8 @@ class CAEDetector(TorchDetector[ConvAutoencoder]):
             latent_channels=self.latent_channels,
             n_layers=self.n_layers,
             kernel_size=self.kernel_size,
+            bottleneck=self.bottleneck,
+            n_steps=self.n_steps_,
         )
 
     def _scheduler(self, opt: torch.optim.Optimizer) -> torch.optim.lr_scheduler.LRScheduler:
