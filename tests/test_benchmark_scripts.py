@@ -325,3 +325,56 @@ def test_anomaly_magnitudes_refuses_the_benchmark_seed_and_inverts_its_laws(tmp_
     delta = am.commutation_for(math.radians(30.0), 2.0)
     assert 1 / math.cos(delta) - 1 == pytest.approx(2 * (1 / math.cos(math.radians(30.0)) - 1))
     assert am.commutation_for(math.radians(30.0), 100.0) == am.MAX_COMMUTATION
+
+
+def test_recording_days_separates_the_day_from_the_anomaly(tmp_path: Path) -> None:
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    from vorausad import schema
+    from vorausad.simulate import SIMULATOR_VERSION
+    from vorausad.simulate.dataset import plan_cycles
+    from vorausad.simulate.writer import SIMULATOR_KEY
+
+    rd = _script_module("recording_days")
+    # in-process: normals of day 1 score 0-1, of day 2 score 10-11; anomalies of day 1 score
+    # 0.5-1.5: against all normals they look normal, against their own day they stand out
+    rng = np.random.default_rng(0)
+    day = np.r_[np.ones(20), np.full(20, 2), np.ones(10)].astype(int)
+    score = np.r_[rng.uniform(0, 1, 20), rng.uniform(10, 11, 20), rng.uniform(1.01, 1.5, 10)]
+    arrays = {"category": np.r_[np.full(40, schema.NORMAL_CATEGORY), np.full(10, 3)], "anomaly": np.r_[np.zeros(40, bool), np.ones(10, bool)], "score": score}
+    medians, rows = rd.day_effects(arrays, day)
+    assert set(medians) == {1, 2} and medians[1] < 1 < 10 < medians[2]
+    assert rows == [(3, 0.5, 1.0, [1])]
+
+    # the script on a simulated file's recording plan (scale 0.05, seed 3: planned, not simulated)
+    specs = [s for s in plan_cycles(0.05, hz=100, seed=3) if s.setting != schema.TRAIN_SETTING]
+    anomaly = np.array([s.category != schema.NORMAL_CATEGORY for s in specs])
+    days = np.array([s.conditions.day for s in specs])
+    scores = pa.table({
+        "method": ["m"] * len(specs), "seed": np.zeros(len(specs), dtype=np.int64),
+        "sample": np.array([s.sample for s in specs], dtype=np.int64),
+        "category": np.array([s.category for s in specs], dtype=np.int64),
+        "anomaly": anomaly, "score": 10.0 * days + anomaly + rng.uniform(0, 0.5, len(specs)),
+    })
+    pq.write_table(scores, tmp_path / "scores.parquet")
+    meta = {SIMULATOR_KEY: f"version={SIMULATOR_VERSION} code=x scale=0.05 hz=100 seed=3".encode()}
+    pq.write_table(pa.table({"time": [0.0]}).replace_schema_metadata(meta), tmp_path / "sim.parquet")
+    res = _run("--data", str(tmp_path / "sim.parquet"), "--scores", str(tmp_path / "scores.parquet"), script="recording_days.py")
+    assert res.returncode == 0, res.stderr
+    rows_out = [line.split() for line in res.stdout.splitlines() if line.split() and line.split()[0] in {schema.category_name(c) for c in range(12)}]
+    assert len(rows_out) == len(set(scores.column("category").to_numpy()[anomaly]))
+    assert all(float(r[2]) == 100.0 for r in rows_out)  # same day: every anomaly above its day's normals
+
+    # bad input: one error line, exit 2
+    pq.write_table(pa.table({"time": [0.0]}), tmp_path / "real.parquet")
+    bad = _run("--data", str(tmp_path / "real.parquet"), "--scores", str(tmp_path / "scores.parquet"), script="recording_days.py")
+    assert bad.returncode == 2 and "not a simulated file" in bad.stderr and "Traceback" not in bad.stderr
+    old = {SIMULATOR_KEY: b"version=1 code=x scale=0.05 hz=100 seed=3"}
+    pq.write_table(pa.table({"time": [0.0]}).replace_schema_metadata(old), tmp_path / "old.parquet")
+    bad = _run("--data", str(tmp_path / "old.parquet"), "--scores", str(tmp_path / "scores.parquet"), script="recording_days.py")
+    assert bad.returncode == 2 and "version 1" in bad.stderr
+    bad = _run("--data", str(tmp_path / "sim.parquet"), "--scores", str(tmp_path / "sim.parquet"), script="recording_days.py")
+    assert bad.returncode == 2 and "not a benchmark's scores.parquet" in bad.stderr
+    bad = _run("--data", str(tmp_path / "sim.parquet"), "--scores", str(tmp_path / "scores.parquet"), "--methods", "pca", script="recording_days.py")
+    assert bad.returncode == 2 and "no scores of method(s) pca" in bad.stderr
