@@ -248,6 +248,10 @@ def test_drive_fit_reads_the_fixtures_torque_constants_and_held_torques(tmp_path
         ("knn_distance_shares.py", ("--seed", "0"), "seed 0 is the benchmark's data"),
         ("knn_distance_shares.py", ("--category", "12"), "--category must be an anomaly category"),
         ("knn_distance_shares.py", ("--scale", "0"), "--scale must be > 0"),
+        ("cae_bottleneck.py", ("--seed", "0"), "seed 0 is the benchmark's data"),
+        ("cae_bottleneck.py", ("--bottlenecks", "vector,dense"), "--bottlenecks takes vector, conv"),
+        ("cae_bottleneck.py", ("--scale", "-1"), "--scale must be > 0"),
+        ("recording_days.py", ("--data", "nofile.parquet", "--scores", "s.parquet"), "file not found: nofile.parquet"),
     ],
 )
 def test_signal_scripts_refuse_bad_input_with_one_error_line(script: str, args: tuple[str, ...], message: str) -> None:
