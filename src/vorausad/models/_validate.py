@@ -56,13 +56,17 @@ def check_arrays(source: Path, found: dict[str, np.ndarray], model: dict[str, np
             raise ModelFileError(f"{source}: array '{name}' holds NaN")
 
 
-def _reference_network(detector: str, params: dict[str, Any], tensors: dict[str, torch.Tensor]) -> tuple[Any, torch.nn.Module] | None:
+def _reference_network(
+    detector: str, params: dict[str, Any], tensors: dict[str, torch.Tensor], n_steps: Any, source: str
+) -> tuple[Any, torch.nn.Module] | None:
     """(detector, network): the network ``detector`` builds with ``params`` whose shapes best fit ``tensors``.
 
     The network depends on the number of signals, which the checkpoint key holds only inside
     the data digest; the candidates are the sizes that occur in the saved tensors (one of them
     is the signal count), and the network that matches the saved tensors on the most entries
-    is the reference. None where the detector builds no network (no ``_build``).
+    is the reference. Networks built for one cycle length (the CAE's vector code) take the
+    key's ``n_steps``. None where the detector builds no network (no ``_build``); a
+    ``ModelFileError`` where it builds none for these tensors.
     """
     import torch
 
@@ -75,6 +79,8 @@ def _reference_network(detector: str, params: dict[str, Any], tensors: dict[str,
     build = getattr(det, "_build", None)
     if not callable(build):
         return None
+    if isinstance(n_steps, int) and not isinstance(n_steps, bool) and n_steps >= 1:
+        det.n_steps_ = n_steps
     sizes: dict[int, int] = {}
     for t in tensors.values():
         if isinstance(t, torch.Tensor):
@@ -95,7 +101,9 @@ def _reference_network(detector: str, params: dict[str, Any], tensors: dict[str,
             best, best_score = net, score
         if score == len(ref) == len(tensors):
             break
-    return None if best is None else (det, best)
+    if best is None:
+        raise ModelFileError(f"{source}: field 'network': fits no {detector} network of these parameters")
+    return det, best
 
 
 def _check_tensors(found: Any, ref: dict[str, torch.Tensor], field: str, source: str) -> None:
@@ -187,7 +195,7 @@ def check_checkpoint_state(state: dict[str, Any], key: dict[str, Any], source: s
             raise ModelFileError(f"{source}: field '{field}': missing")
         if not _is(state[field], kind):
             raise ModelFileError(f"{source}: field '{field}': must be a {kind}, got {type(state[field]).__name__}")
-    found = _reference_network(str(key.get("detector")), params, state["network"])
+    found = _reference_network(str(key.get("detector")), params, state["network"], key.get("n_steps"), source)
     if found is not None:
         det, net = found
         ref = net.state_dict()
