@@ -11,12 +11,14 @@ AUROC per category and its wall time (docs/experiments/cae-bottleneck.md).
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
 
 from _devset import development_set
 
 from vorausad.benchmark.runner import run_benchmark
+from vorausad.errors import VorausadError
 from vorausad.models.cae.network import BOTTLENECKS
 
 
@@ -31,16 +33,32 @@ def main(argv: list[str] | None = None) -> int:
     if bad or not chosen:
         print(f"error: --bottlenecks takes {', '.join(BOTTLENECKS)}, got {args.bottlenecks!r}", file=sys.stderr)
         return 2
+    if args.seed < 0:
+        print(f"error: --seed must be >= 0, got {args.seed}", file=sys.stderr)
+        return 2
     if args.seed == 0:
         print("error: seed 0 is the benchmark's data; pick another seed for a development set", file=sys.stderr)
         return 2
-    if args.scale <= 0:
+    if not (math.isfinite(args.scale) and args.scale > 0):
         print(f"error: --scale must be > 0, got {args.scale}", file=sys.stderr)
         return 2
-    data = development_set(args.seed, args.scale)
+    try:
+        data = development_set(args.seed, args.scale)
+    except (VorausadError, OSError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     for bottleneck in chosen:
         start = time.perf_counter()
-        summary = run_benchmark(data, ["cae"], preset="paper", n_seeds=1, overrides={"cae": {"bottleneck": bottleneck}}).results.summary("cae")
+        try:
+            outcome = run_benchmark(data, ["cae"], preset="paper", n_seeds=1, overrides={"cae": {"bottleneck": bottleneck}})
+        except VorausadError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
+        if not outcome.results.runs:
+            reason = outcome.failures[0].error if outcome.failures else "no run recorded"
+            print(f"error: the {bottleneck} CAE did not finish: {reason}", file=sys.stderr)
+            return 2
+        summary = outcome.results.summary("cae")
         per = "  ".join(f"{c}: {100 * v:.1f}" for c, v in summary.mean.items())
         print(f"{bottleneck:<7} mean {100 * summary.overall_mean:.1f}  ({time.perf_counter() - start:.0f} s)  {per}", flush=True)
     return 0

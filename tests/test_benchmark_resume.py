@@ -92,3 +92,23 @@ def test_rerun_redoes_the_named_methods_only(tmp_path):
     assert res.exit_code == 2 and "--rerun works with --resume" in res.output
     res = runner.invoke(cli, ["benchmark", "--data", str(data), "--methods", "pca", "--out", str(out), "--resume", "--rerun", "1nn"])
     assert res.exit_code == 2 and "--rerun names 1nn, which is not among the methods" in res.output
+
+
+def test_resume_reads_a_parameter_added_since_as_the_value_the_run_had(make_dataset):
+    """A CAE run recorded before ``bottleneck`` existed was a convolutional one: resuming keeps it
+    for ``bottleneck=conv`` and refuses it for today's default, the vector code."""
+    import dataclasses
+
+    import pytest
+
+    from vorausad.errors import ConfigError
+
+    ds = make_dataset(n_train=10, n_test_normal=6, n_anomalous=6, n_steps=32, n_signals=6, seed=1)
+    tiny = {"hidden_channels": 8, "latent_channels": 4, "epochs": 1}
+    first = run_benchmark(ds, ["cae"], preset="quick", overrides={"cae": {**tiny, "bottleneck": "conv"}}).results
+    old = dataclasses.replace(first, runs=[dataclasses.replace(r, params={k: v for k, v in r.params.items() if k != "bottleneck"}) for r in first.runs])
+    assert "bottleneck" not in old.runs[0].params
+    kept = run_benchmark(ds, ["cae"], preset="quick", overrides={"cae": {**tiny, "bottleneck": "conv"}}, resume=old).results
+    assert kept.runs[0] is old.runs[0]
+    with pytest.raises(ConfigError, match="ran with other parameters"):
+        run_benchmark(ds, ["cae"], preset="quick", overrides={"cae": tiny}, resume=old)

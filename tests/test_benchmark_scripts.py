@@ -251,6 +251,8 @@ def test_drive_fit_reads_the_fixtures_torque_constants_and_held_torques(tmp_path
         ("cae_bottleneck.py", ("--seed", "0"), "seed 0 is the benchmark's data"),
         ("cae_bottleneck.py", ("--bottlenecks", "vector,dense"), "--bottlenecks takes vector, conv"),
         ("cae_bottleneck.py", ("--scale", "-1"), "--scale must be > 0"),
+        ("cae_bottleneck.py", ("--scale", "nan"), "--scale must be > 0"),
+        ("cae_bottleneck.py", ("--seed", "-3"), "--seed must be >= 0"),
         ("recording_days.py", ("--data", "nofile.parquet", "--scores", "s.parquet"), "file not found: nofile.parquet"),
     ],
 )

@@ -94,3 +94,26 @@ def test_damaged_checkpoint_is_one_clear_error(make_dataset: Any, tmp_path: Path
     torch.save({"weights": torch.zeros(3)}, ckpt)
     with pytest.raises(ModelFileError, match="not a vorausad training checkpoint"):
         _build("cae").fit(ds.train, checkpoint=ckpt)
+
+
+@pytest.mark.parametrize("bottleneck", ["vector", "conv"])
+def test_a_cae_checkpoint_is_checked_against_the_network_of_its_training_length(bottleneck: str, make_dataset: Any, tmp_path: Path) -> None:
+    """The vector code's linear layers depend on the training length: a checkpoint whose code
+    layer has another shape, or whose network fits no CAE at all, is refused by name."""
+    ds = make_dataset(n_train=8, n_test_normal=4, n_anomalous=3, n_steps=24, n_signals=4)
+    ckpt = tmp_path / "state.pt"
+    with pytest.raises(Interrupt):
+        _build("cae", bottleneck=bottleneck).fit(ds.train, checkpoint=ckpt, progress=_stop_after(1))
+    good = torch.load(ckpt, weights_only=True)
+    assert "n_steps" not in good["key"]  # the key is the one of earlier versions: their checkpoints still resume
+    key = "to_code.weight" if bottleneck == "vector" else "encoder.0.weight"
+    state = {**good, "network": {**good["network"], key: torch.cat([good["network"][key], good["network"][key][:, :1]], dim=1)}}
+    torch.save(state, ckpt)
+    with pytest.raises(ModelFileError, match=f"field 'network.{key}': shape"):
+        _build("cae", bottleneck=bottleneck).fit(ds.train, checkpoint=ckpt)
+    torch.save({**good, "network": {}}, ckpt)
+    with pytest.raises(ModelFileError, match="fits no cae network of these parameters"):
+        _build("cae", bottleneck=bottleneck).fit(ds.train, checkpoint=ckpt)
+    torch.save(good, ckpt)
+    resumed = _build("cae", bottleneck=bottleneck).fit(ds.train, checkpoint=ckpt)
+    assert len(resumed.history_["loss"]) == TINY["cae"]["epochs"]

@@ -273,7 +273,8 @@ def run_benchmark(
             prior = done.get((name, seed))
             if prior is None:
                 todo.append(seed)
-            elif same_params(_what_counts({**cls().get_params(), **prior}), _what_counts(expect)):  # a parameter added since: its default
+            # a parameter added since the run: the value it ran with (``file_defaults``), else today's default
+            elif same_params(_what_counts({**cls().get_params(), **cls.file_defaults, **prior}), _what_counts(expect)):
                 index += 1
             else:
                 raise ConfigError(f"cannot resume: {name}{'' if seed is None else f' seed {seed}'} ran with other parameters before")

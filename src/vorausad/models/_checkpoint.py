@@ -65,9 +65,10 @@ class TrainingCheckpoint:
 
     def __init__(self, path: str | os.PathLike[str], detector: str, params: dict[str, Any], train: Episodes) -> None:
         self.path = Path(path)
-        # the training length is in the data's digest too; the key names it for the networks
-        # built for one length (the CAE's vector code), whose saved shapes depend on it
-        self.key = _json({"detector": detector, "params": params, "data": data_fingerprint(train), "n_steps": int(train.n_steps)})
+        self.key = _json({"detector": detector, "params": params, "data": data_fingerprint(train)})
+        #: the training length (in the data's digest too): the networks built for one length
+        #: (the CAE's vector code) are validated against the shapes of that length
+        self.n_steps = int(train.n_steps)
         #: training seconds spent before the saved epoch (set by ``load``; 0 for a fresh run).
         self.prior_seconds = 0.0
         self._since = time.perf_counter()
@@ -107,7 +108,7 @@ class TrainingCheckpoint:
             raise ModelFileError(f"{source}: field 'key': not JSON") from None
         if saved != self.key:
             raise ConfigError(f"{self.path}: this checkpoint was written for {_difference(saved, self.key)}; delete it to start over")
-        check_checkpoint_state(state, self.key, source)
+        check_checkpoint_state(state, self.key, source, n_steps=self.n_steps)
         self.prior_seconds = float(state.get("seconds", 0.0))
         self._since = time.perf_counter()
         return state
@@ -128,8 +129,6 @@ def _difference(saved: dict[str, Any], wanted: dict[str, Any]) -> str:
         return f"detector '{saved.get('detector')}', not '{wanted.get('detector')}'"
     if saved.get("data") != wanted.get("data"):
         return "other training data"
-    if saved.get("n_steps") != wanted.get("n_steps"):
-        return "another version of vorausad (its key has no training length)" if saved.get("n_steps") is None else "other training data"
     a, b = saved.get("params", {}), wanted.get("params", {})
     keys = sorted(k for k in set(a) | set(b) if a.get(k) != b.get(k))
     return "other parameters (" + ", ".join(f"{k}: {a.get(k)!r} there, {b.get(k)!r} here" for k in keys) + ")"

@@ -57,15 +57,15 @@ def check_arrays(source: Path, found: dict[str, np.ndarray], model: dict[str, np
 
 
 def _reference_network(
-    detector: str, params: dict[str, Any], tensors: dict[str, torch.Tensor], n_steps: Any, source: str
+    detector: str, params: dict[str, Any], tensors: dict[str, torch.Tensor], n_steps: int | None, source: str
 ) -> tuple[Any, torch.nn.Module] | None:
     """(detector, network): the network ``detector`` builds with ``params`` whose shapes best fit ``tensors``.
 
     The network depends on the number of signals, which the checkpoint key holds only inside
     the data digest; the candidates are the sizes that occur in the saved tensors (one of them
     is the signal count), and the network that matches the saved tensors on the most entries
-    is the reference. Networks built for one cycle length (the CAE's vector code) take the
-    key's ``n_steps``. None where the detector builds no network (no ``_build``); a
+    is the reference. Networks built for one cycle length (the CAE's vector code) take
+    ``n_steps``, the training length. None where the detector builds no network (no ``_build``); a
     ``ModelFileError`` where it builds none for these tensors.
     """
     import torch
@@ -79,8 +79,8 @@ def _reference_network(
     build = getattr(det, "_build", None)
     if not callable(build):
         return None
-    if isinstance(n_steps, int) and not isinstance(n_steps, bool) and n_steps >= 1:
-        det.n_steps_ = n_steps
+    if n_steps is not None:
+        det.n_steps_ = int(n_steps)
     sizes: dict[int, int] = {}
     for t in tensors.values():
         if isinstance(t, torch.Tensor):
@@ -185,8 +185,9 @@ def _is(value: Any, kind: str) -> bool:
     return isinstance(value, {"dict": dict, "list": list, "bool": bool}[kind])
 
 
-def check_checkpoint_state(state: dict[str, Any], key: dict[str, Any], source: str) -> None:
-    """``ModelFileError`` naming the first field of a checkpoint that does not fit the run of ``key``."""
+def check_checkpoint_state(state: dict[str, Any], key: dict[str, Any], source: str, *, n_steps: int | None = None) -> None:
+    """``ModelFileError`` naming the first field of a checkpoint that does not fit the run of ``key``
+    on training cycles of ``n_steps`` steps (networks built for one length need it)."""
     import torch
 
     params = key.get("params", {})
@@ -195,7 +196,7 @@ def check_checkpoint_state(state: dict[str, Any], key: dict[str, Any], source: s
             raise ModelFileError(f"{source}: field '{field}': missing")
         if not _is(state[field], kind):
             raise ModelFileError(f"{source}: field '{field}': must be a {kind}, got {type(state[field]).__name__}")
-    found = _reference_network(str(key.get("detector")), params, state["network"], key.get("n_steps"), source)
+    found = _reference_network(str(key.get("detector")), params, state["network"], n_steps, source)
     if found is not None:
         det, net = found
         ref = net.state_dict()

@@ -14,11 +14,12 @@ Choices made here (not fixed by the paper):
   layer maps their flattened output to the code and another maps it back (``network``). The
   network is built for the training length, to which every cycle is padded or cut anyway.
   ``bottleneck="conv"`` is the fully convolutional reading (200 channels at each of T / 8
-  positions, the default before version 0.2 of this module): its code grows with the cycle
-  (about 25 numbers per step for 130 signals), so it passes slow changes of a cycle such as
-  more friction through to the reconstruction, and scored lower than 1-NN on most categories
-  of the simulated set (docs/experiments/cae-bottleneck.md). ReLU between layers, linear code
-  and output.
+  positions, the default before 2026-12-24): its code grows with the cycle
+  (about 25 numbers per step for 130 signals), so it can carry a slow change of the whole cycle
+  through to the reconstruction. At the paper preset it scored 64.4 % on the development set
+  (simulator seed 1, scale 0.3) against the vector code's 68.9 %, and 66.4 % against 73.7 % on
+  the benchmark's full set (version 10, seed 0; docs/experiments/cae-bottleneck.md). ReLU
+  between layers, linear code and output.
 * Training loss: mean squared error over the real (unpadded) time steps and all signals.
 * Score: sum of squared errors over the real steps and signals (the squared L2 norm of the
   masked residual; the same ranking as the L2 norm); ``score_timesteps`` is that error per step,
@@ -44,7 +45,8 @@ class CAEDetector(TorchDetector[ConvAutoencoder]):
 
     Args:
         hidden_channels: channels of the hidden convolutions (paper: 220).
-        latent_channels: channels of the latent code (paper: 200).
+        latent_channels: size of the code (paper: 200): numbers per cycle for the "vector"
+            bottleneck, channels per coded step for "conv".
         n_layers: convolutions in the encoder and in the decoder (paper: 3).
         kernel_size: odd kernel size of every convolution (paper: 7).
         bottleneck: "vector" (default: one code of ``latent_channels`` numbers per cycle) or
@@ -135,7 +137,7 @@ class CAEDetector(TorchDetector[ConvAutoencoder]):
             n_layers=self.n_layers,
             kernel_size=self.kernel_size,
             bottleneck=self.bottleneck,
-            n_steps=self.n_steps_,
+            n_steps=getattr(self, "n_steps_", None),  # set by fit / load before any build
         )
 
     def _scheduler(self, opt: torch.optim.Optimizer) -> torch.optim.lr_scheduler.LRScheduler:

@@ -2,7 +2,8 @@
 
 x: (B, T, S) -> reconstruction (B, T, S). Signals are channels. Encoder: ``n_layers``
 Conv1d layers (kernel ``kernel_size``, stride 2, 'same'-style zero padding ``kernel_size // 2``),
-ReLU after each; decoder: the mirror image with ConvTranspose1d (stride 2, output_padding 1, so
+ReLU between them (and after the last one for the ``"vector"`` code, which a linear layer reads);
+decoder: the mirror image with ConvTranspose1d (stride 2, output_padding 1, so
 each layer doubles the length), ReLU between layers and a linear output, cropped to T.
 
 Two bottlenecks:
