@@ -249,6 +249,9 @@ def test_drive_fit_reads_the_fixtures_torque_constants_and_held_torques(tmp_path
         ("knn_distance_shares.py", ("--category", "12"), "--category must be an anomaly category"),
         ("knn_distance_shares.py", ("--scale", "0"), "--scale must be > 0"),
         ("cae_bottleneck.py", ("--seed", "0"), "seed 0 is the benchmark's data"),
+        ("sim_ablation.py", ("--off", "none,foo"), "unknown source 'foo'"),
+        ("sim_ablation.py", ("--category", "12"), "--category must be an anomaly category"),
+        ("sim_ablation.py", ("--seed", "0"), "seed 0 is the benchmark's data"),
         ("cae_bottleneck.py", ("--bottlenecks", "vector,dense"), "--bottlenecks takes vector, conv"),
         ("cae_bottleneck.py", ("--scale", "-1"), "--scale must be > 0"),
         ("cae_bottleneck.py", ("--scale", "nan"), "--scale must be > 0"),
@@ -384,3 +387,19 @@ def test_recording_days_separates_the_day_from_the_anomaly(tmp_path: Path) -> No
     assert bad.returncode == 2 and "not a benchmark's scores.parquet" in bad.stderr
     bad = _run("--data", str(tmp_path / "sim.parquet"), "--scores", str(tmp_path / "scores.parquet"), "--methods", "pca", script="recording_days.py")
     assert bad.returncode == 2 and "no scores of method(s) pca" in bad.stderr
+
+
+def test_sim_ablation_cable_fit_restores_the_prior_force_of_the_cable_obstacles() -> None:
+    """In a separate process (the switch patches the simulator's module constants)."""
+    code = (
+        "import sim_ablation as sa\n"
+        "from vorausad.simulate import anomalies as an\n"
+        "before = dict(an.OBSTACLE_FORCE)\n"
+        "sa.switch_off('cable-fit')\n"
+        "print(sorted(s for s in an.OBSTACLE_FORCE if an.OBSTACLE_FORCE[s] != before[s]), [an.OBSTACLE_FORCE[s] for s in an.CATEGORY_SETTINGS[3]])\n"
+    )
+    env = {**os.environ, "PYTHONPATH": f"{ROOT / 'src'}{os.pathsep}{ROOT / 'benchmarks'}"}
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=120)
+    assert res.returncode == 0, res.stderr
+    changed, forces = res.stdout.strip().split("] [")
+    assert changed == "[39, 40, 41" and forces == "1.0, 1.0, 1.0, 1.0]"
