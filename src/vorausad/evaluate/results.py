@@ -80,11 +80,16 @@ class Results:
 
     # -- queries --------------------------------------------------------------------------------
     def methods(self) -> list[str]:
+        """The methods that have runs, in the benchmark's column order (``config["methods"]``),
+        then any others in the order of their first run: a method redone by ``--rerun`` keeps
+        its column."""
         seen: list[str] = []
         for r in self.runs:
             if r.method not in seen:
                 seen.append(r.method)
-        return seen
+        planned = self.config.get("methods")
+        order = [m for m in planned if isinstance(m, str)] if isinstance(planned, list) else []
+        return sorted(seen, key=lambda m: (order.index(m), 0) if m in order else (len(order), seen.index(m)))
 
     def runs_of(self, method: str) -> list[RunRecord]:
         return [r for r in self.runs if r.method == method]
