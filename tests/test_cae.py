@@ -169,3 +169,20 @@ def test_progress_callback_per_epoch(make_episodes):
     det = CAEDetector(**{**SMALL, "epochs": 3}).fit(train, progress=lambda done, total, info: calls.append((done, total, info["loss"])))
     assert [c[:2] for c in calls] == [(1, 3), (2, 3), (3, 3)]
     assert [c[2] for c in calls] == det.history_["loss"]
+
+
+def test_a_huge_vector_code_is_announced(make_episodes):
+    net = ConvAutoencoder(130, n_steps=1137)
+    lin = sum(p.numel() for m in (net.to_code, net.from_code) for p in m.parameters())
+    assert CAEDetector().code_parameters(1137) == lin  # 12.6 M at the benchmark's length
+    assert CAEDetector(bottleneck="conv").code_parameters(10**6) == 0
+    train = make_episodes(n_normal=4, n_anomalous=0, n_steps=64, n_signals=3, seed=0)
+    det = CAEDetector(**{**SMALL, "epochs": 1})
+    det.LARGE_CODE_PARAMETERS = det.code_parameters(64) - 1  # type: ignore[misc]
+    with pytest.warns(UserWarning, match="vector code for cycles of 64 steps"):
+        det.fit(train)
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        CAEDetector(**{**SMALL, "epochs": 1}).fit(train)  # far below the limit: silent

@@ -30,13 +30,15 @@ Choices made here (not fixed by the paper):
 
 from __future__ import annotations
 
+import warnings
 from typing import Any, ClassVar
 
 import torch
 
+from vorausad.data.episodes import Episodes
 from vorausad.models._engine import TorchDetector
 from vorausad.models.base import SCORE_REDUCTIONS
-from vorausad.models.cae.network import BOTTLENECKS, ConvAutoencoder
+from vorausad.models.cae.network import BOTTLENECKS, ConvAutoencoder, coded_length
 from vorausad.models.params import COMPILE_MODES, SEED, Choice, Device, Float, Int, Preset, Spec, check_odd
 
 
@@ -128,6 +130,29 @@ class CAEDetector(TorchDetector[ConvAutoencoder]):
         compile_mode: str = "off",
     ) -> None:
         self._init_params(locals())
+
+    #: Above this many parameters in the vector code's two linear layers, ``fit`` warns: they grow
+    #: with the cycle length (12.6 M for the paper's setting at 1,137 steps of 100 Hz; a 30 s
+    #: cycle at 1 kHz would need 330 M, with gradients and Adam state about 5 GiB).
+    LARGE_CODE_PARAMETERS: ClassVar[int] = 100_000_000
+
+    def code_parameters(self, n_steps: int) -> int:
+        """Parameters of the vector code's two linear layers for cycles of ``n_steps`` steps
+        (0 for the convolutional code)."""
+        if self.bottleneck != "vector":
+            return 0
+        flat = self.hidden_channels * coded_length(n_steps, self.n_layers)
+        return 2 * flat * self.latent_channels + flat + self.latent_channels
+
+    def _check_data(self, train: Episodes) -> None:
+        n = self.code_parameters(train.n_steps)
+        if n > self.LARGE_CODE_PARAMETERS:
+            warnings.warn(
+                f"cae: the vector code for cycles of {train.n_steps} steps has {n / 1e6:.0f} M parameters"
+                f" (memory about {16 * n / 2**30:.1f} GiB with Adam); bottleneck='conv' or a lower sample"
+                " rate keeps it small",
+                stacklevel=3,
+            )
 
     def _build(self, n_signals: int) -> ConvAutoencoder:
         return ConvAutoencoder(
