@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import math
 import sys
 import tempfile
 from pathlib import Path
@@ -87,7 +88,11 @@ def main() -> None:
     args = ap.parse_args()
     problem = None
     unknown = [w for w in args.off.split(",") if w not in OFF]
-    if args.seed == 0:
+    if not (math.isfinite(args.scale) and args.scale > 0):
+        problem = f"--scale must be > 0, got {args.scale}"
+    elif args.seed < 0:
+        problem = f"--seed must be >= 0, got {args.seed}"
+    elif args.seed == 0:
         problem = "seed 0 is the benchmark's data; pick another seed"
     elif args.category is not None and args.category not in an.CATEGORY_SETTINGS:
         problem = f"--category must be an anomaly category (0-11), got {args.category}"
@@ -104,6 +109,9 @@ def main() -> None:
         proc = ctx.Process(target=_one, args=(what, args.scale, args.seed, args.category))
         proc.start()
         proc.join()
+        if proc.exitcode != 0:
+            print(f"error: variant '{what}' failed (exit code {proc.exitcode}); see above", file=sys.stderr)
+            raise SystemExit(1)
 
 
 def _one(what: str, scale: float, seed: int, category: int | None = None) -> None:
@@ -118,7 +126,7 @@ def _one(what: str, scale: float, seed: int, category: int | None = None) -> Non
     means = {m: 100 * res.summary(m).overall_mean for m in res.methods()}
     print(f"off: {what:<9} " + "  ".join(f"{m} {v:.1f}" for m, v in means.items()), flush=True)
     if category is not None:
-        print(f"    category {category}: " + "  ".join(f"{m} {100 * res.summary(m).mean[category]:.1f}" for m in res.methods()), flush=True)
+        print(f"    category {category}: " + "  ".join(f"{m} {100 * res.summary(m).mean.get(category, float('nan')):.1f}" for m in res.methods()), flush=True)
         shifts = [f"{s} {medians.get(s, float('nan')):.2f} (real {REAL_SETTING_MEDIAN_MAX_Z.get(s, float('nan')):.2f})" for s in an.CATEGORY_SETTINGS[category]]
         print("    median 108-feature max |z| per setting: " + ", ".join(shifts), flush=True)
 

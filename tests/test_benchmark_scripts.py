@@ -252,6 +252,8 @@ def test_drive_fit_reads_the_fixtures_torque_constants_and_held_torques(tmp_path
         ("sim_ablation.py", ("--off", "none,foo"), "unknown source 'foo'"),
         ("sim_ablation.py", ("--category", "12"), "--category must be an anomaly category"),
         ("sim_ablation.py", ("--seed", "0"), "seed 0 is the benchmark's data"),
+        ("sim_ablation.py", ("--seed", "-3"), "--seed must be >= 0"),
+        ("sim_ablation.py", ("--scale", "0"), "--scale must be > 0"),
         ("cae_bottleneck.py", ("--bottlenecks", "vector,dense"), "--bottlenecks takes vector, conv"),
         ("cae_bottleneck.py", ("--scale", "-1"), "--scale must be > 0"),
         ("cae_bottleneck.py", ("--scale", "nan"), "--scale must be > 0"),

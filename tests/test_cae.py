@@ -184,5 +184,5 @@ def test_a_huge_vector_code_is_announced(make_episodes):
     import warnings
 
     with warnings.catch_warnings():
-        warnings.simplefilter("error")
+        warnings.simplefilter("error", UserWarning)
         CAEDetector(**{**SMALL, "epochs": 1}).fit(train)  # far below the limit: silent

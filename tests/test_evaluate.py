@@ -135,3 +135,14 @@ def test_inference_ms_per_cycle_counts_calls(make_episodes) -> None:
 
     ms = inference_ms_per_cycle(Fake(), ep, batch_size=2, repeats=2)
     assert ms >= 0 and calls == [2, 2, 1, 2, 2, 1]
+
+
+def test_results_methods_follow_the_planned_column_order():
+    from vorausad.evaluate.auroc import CategoryAUROC
+    from vorausad.evaluate.results import Results, RunRecord
+
+    auroc = CategoryAUROC(auroc={0: 0.5}, n_anomalous={0: 1}, n_normal=1)
+    runs = [RunRecord(m, None, auroc, 0.0, 0.0) for m in ("b", "a", "c")]
+    assert Results(runs=runs, config={"methods": ["a", "b", "c"]}).methods() == ["a", "b", "c"]
+    assert Results(runs=runs).methods() == ["b", "a", "c"]  # old files: the order of the first runs
+    assert Results(runs=runs, config={"methods": ["c"]}).methods() == ["c", "b", "a"]  # unplanned after, as they came
