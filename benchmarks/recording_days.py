@@ -28,9 +28,9 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
-from sklearn.metrics import roc_auc_score
 
 from vorausad import schema
+from vorausad.evaluate.auroc import per_category_auroc
 from vorausad.simulate import SIMULATOR_VERSION
 from vorausad.simulate.dataset import plan_cycles
 from vorausad.simulate.writer import SIMULATOR_KEY
@@ -52,27 +52,26 @@ def day_effects(scores: dict[str, np.ndarray], day: np.ndarray) -> tuple[dict[in
     against all test normals, against the same day's test normals, the category's days).
 
     scores: "category", "anomaly", "score" arrays of the test cycles (N,); day: (N,) their days.
+    Both AUROCs are the protocol's (``evaluate.per_category_auroc``), once over all test cycles
+    and once over each day's.
     """
-    normal = ~scores["anomaly"]
-    medians = {int(d): float(np.median(scores["score"][normal & (day == d)])) for d in np.unique(day[normal])}
+    score, anomaly, category = scores["score"], scores["anomaly"], scores["category"]
+    normal = ~anomaly
+    medians = {int(d): float(np.median(score[normal & (day == d)])) for d in np.unique(day[normal])}
+    overall = per_category_auroc(score, anomaly, category).auroc
+    by_day = {}
+    for d in np.unique(day):
+        one = day == d
+        if (normal & one).sum() >= 2 and (anomaly & one).any():
+            by_day[int(d)] = per_category_auroc(score[one], anomaly[one], category[one]).auroc
     rows = []
-    for c in sorted(int(v) for v in np.unique(scores["category"][scores["anomaly"]])):
-        this = scores["anomaly"] & (scores["category"] == c)
-        auroc_all = _auroc(scores["score"][normal], scores["score"][this])
-        per_day, weight = [], []
-        for d in np.unique(day[this]):
-            same = normal & (day == d)
-            if same.sum() >= 2:
-                per_day.append(_auroc(scores["score"][same], scores["score"][this & (day == d)]))
-                weight.append(int((this & (day == d)).sum()))
-        same_day = float(np.average(per_day, weights=weight)) if per_day else float("nan")
-        rows.append((c, auroc_all, same_day, sorted(int(d) for d in np.unique(day[this]))))
+    for c in sorted(overall):
+        this = anomaly & (category == c)
+        days = sorted(int(d) for d in np.unique(day[this]))
+        same = [(by_day[d][c], int((this & (day == d)).sum())) for d in days if d in by_day]
+        same_day = float(np.average([a for a, _ in same], weights=[w for _, w in same])) if same else float("nan")
+        rows.append((c, float(overall[c]), same_day, days))
     return medians, rows
-
-
-def _auroc(normal: np.ndarray, anomalous: np.ndarray) -> float:
-    labels = np.r_[np.zeros(len(normal)), np.ones(len(anomalous))]
-    return float(roc_auc_score(labels, np.r_[normal, anomalous]))
 
 
 def main(argv: list[str] | None = None) -> int:
