@@ -38,7 +38,7 @@ import torch
 from vorausad.data.episodes import Episodes
 from vorausad.models._engine import TorchDetector
 from vorausad.models.base import SCORE_REDUCTIONS
-from vorausad.models.cae.network import BOTTLENECKS, ConvAutoencoder, coded_length
+from vorausad.models.cae.network import BOTTLENECKS, ConvAutoencoder, vector_code_parameters
 from vorausad.models.params import COMPILE_MODES, SEED, Choice, Device, Float, Int, Preset, Spec, check_odd
 
 
@@ -141,8 +141,7 @@ class CAEDetector(TorchDetector[ConvAutoencoder]):
         (0 for the convolutional code)."""
         if self.bottleneck != "vector":
             return 0
-        flat = self.hidden_channels * coded_length(n_steps, self.n_layers)
-        return 2 * flat * self.latent_channels + flat + self.latent_channels
+        return vector_code_parameters(self.hidden_channels, self.latent_channels, self.n_layers, n_steps)
 
     def _check_data(self, train: Episodes) -> None:
         n = self.code_parameters(train.n_steps)

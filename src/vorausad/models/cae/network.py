@@ -35,6 +35,13 @@ def coded_length(n_steps: int, n_layers: int) -> int:
     return length
 
 
+def vector_code_parameters(hidden_channels: int, latent_channels: int, n_layers: int, n_steps: int) -> int:
+    """Weights and biases of the ``"vector"`` code's two linear layers for cycles of ``n_steps``
+    steps, without building them (they grow with the cycle length)."""
+    flat = hidden_channels * coded_length(n_steps, n_layers)
+    return 2 * flat * latent_channels + flat + latent_channels
+
+
 class ConvAutoencoder(nn.Module):
     """1-D convolutional autoencoder.
 
