@@ -101,6 +101,7 @@ def main(argv: list[str] | None = None) -> int:
     day_of = {s.sample: s.conditions.day for s in specs}
     category_of = {s.sample: s.category for s in specs}
     cols = {c: table.column(c).to_numpy(zero_copy_only=False) for c in SCORE_COLUMNS}
+    seed = table.column("seed").to_numpy(zero_copy_only=False) if "seed" in table.column_names else None
     unknown = [int(s) for s in cols["sample"] if int(s) not in day_of]
     if unknown or any(category_of[int(s)] != int(c) for s, c in zip(cols["sample"], cols["category"])):
         print(f"error: the scores' cycles are not {args.data}'s (sample {unknown[0] if unknown else 'ids with other categories'})", file=sys.stderr)
@@ -114,9 +115,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{args.scores}: simulator version {origin['version']}, scale {origin['scale']}, seed {origin['seed']}")
     for m in methods:
         pick = cols["method"] == m
-        seeds = np.unique(table.column("seed").to_numpy()[pick]) if "seed" in table.column_names else [None]
-        if len(seeds) > 1:  # the first run's seed: one score per cycle
-            pick &= table.column("seed").to_numpy() == seeds[0]
+        if seed is not None and len(np.unique(seed[pick])) > 1:  # the lowest seed: one score per cycle
+            pick &= seed == np.unique(seed[pick])[0]
         one = {k: cols[k][pick] for k in ("category", "anomaly", "score")}
         one["anomaly"] = one["anomaly"].astype(bool)
         day = np.array([day_of[int(s)] for s in cols["sample"][pick]])
