@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import tempfile
 from pathlib import Path
 
@@ -9,6 +10,18 @@ from vorausad.data import load_voraus
 from vorausad.data.episodes import Dataset
 from vorausad.simulate import SIMULATOR_VERSION, simulate_dataset
 from vorausad.simulate.dataset import source_fingerprint
+
+
+def option_problem(seed: int, scale: float) -> str | None:
+    """What is wrong with a development set's ``--seed`` / ``--scale`` (None if nothing): the
+    scripts' one error line, before anything is simulated."""
+    if seed < 0:
+        return f"--seed must be >= 0, got {seed}"
+    if seed == 0:
+        return "seed 0 is the benchmark's data; pick another seed for a development set"
+    if not (math.isfinite(scale) and scale > 0):
+        return f"--scale must be > 0, got {scale}"
+    return None
 
 
 def development_set(seed: int, scale: float) -> Dataset:

@@ -11,11 +11,10 @@ AUROC per category and its wall time (docs/experiments/cae-bottleneck.md).
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 import time
 
-from _devset import development_set
+from _devset import development_set, option_problem
 
 from vorausad.benchmark.runner import run_benchmark
 from vorausad.errors import VorausadError
@@ -33,14 +32,9 @@ def main(argv: list[str] | None = None) -> int:
     if bad or not chosen:
         print(f"error: --bottlenecks takes {', '.join(BOTTLENECKS)}, got {args.bottlenecks!r}", file=sys.stderr)
         return 2
-    if args.seed < 0:
-        print(f"error: --seed must be >= 0, got {args.seed}", file=sys.stderr)
-        return 2
-    if args.seed == 0:
-        print("error: seed 0 is the benchmark's data; pick another seed for a development set", file=sys.stderr)
-        return 2
-    if not (math.isfinite(args.scale) and args.scale > 0):
-        print(f"error: --scale must be > 0, got {args.scale}", file=sys.stderr)
+    problem = option_problem(args.seed, args.scale)
+    if problem is not None:
+        print(f"error: {problem}", file=sys.stderr)
         return 2
     try:
         data = development_set(args.seed, args.scale)

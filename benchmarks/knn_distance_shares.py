@@ -22,7 +22,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
-from _devset import development_set
+from _devset import development_set, option_problem
 
 from vorausad import schema
 from vorausad.data import load_voraus
@@ -64,11 +64,9 @@ def main(argv: list[str] | None = None) -> int:
     if args.category not in schema.ANOMALY_CATEGORIES:
         print(f"error: --category must be an anomaly category (0-11), got {args.category}", file=sys.stderr)
         return 2
-    if args.data is None and args.scale <= 0:
-        print(f"error: --scale must be > 0, got {args.scale}", file=sys.stderr)
-        return 2
-    if args.data is None and args.seed == 0:
-        print("error: seed 0 is the benchmark's data; pick another seed for a development set", file=sys.stderr)
+    problem = option_problem(args.seed, args.scale) if args.data is None else None
+    if problem is not None:
+        print(f"error: {problem}", file=sys.stderr)
         return 2
     if args.data is not None and not args.data.is_file():
         print(f"error: file not found: {args.data}", file=sys.stderr)

@@ -28,12 +28,12 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import math
 import sys
 import tempfile
 from pathlib import Path
 
 import numpy as np
+from _devset import option_problem
 
 from vorausad.benchmark.audit import REAL_SETTING_MEDIAN_MAX_Z, cycle_statistics, run_audit
 from vorausad.benchmark.runner import run_benchmark
@@ -86,17 +86,11 @@ def main() -> None:
     ap.add_argument("--off", default=",".join(OFF))
     ap.add_argument("--category", type=int, default=None, help="also print this anomaly category's AUROC and its settings' feature shift")
     args = ap.parse_args()
-    problem = None
     unknown = [w for w in args.off.split(",") if w not in OFF]
-    if not (math.isfinite(args.scale) and args.scale > 0):
-        problem = f"--scale must be > 0, got {args.scale}"
-    elif args.seed < 0:
-        problem = f"--seed must be >= 0, got {args.seed}"
-    elif args.seed == 0:
-        problem = "seed 0 is the benchmark's data; pick another seed"
-    elif args.category is not None and args.category not in an.CATEGORY_SETTINGS:
+    problem = option_problem(args.seed, args.scale)
+    if problem is None and args.category is not None and args.category not in an.CATEGORY_SETTINGS:
         problem = f"--category must be an anomaly category (0-11), got {args.category}"
-    elif unknown:
+    if problem is None and unknown:
         problem = f"unknown source '{unknown[0]}'; choose from {', '.join(OFF)}"
     if problem is not None:
         print(f"error: {problem}", file=sys.stderr)

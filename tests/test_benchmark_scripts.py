@@ -248,6 +248,7 @@ def test_drive_fit_reads_the_fixtures_torque_constants_and_held_torques(tmp_path
         ("knn_distance_shares.py", ("--seed", "0"), "seed 0 is the benchmark's data"),
         ("knn_distance_shares.py", ("--category", "12"), "--category must be an anomaly category"),
         ("knn_distance_shares.py", ("--scale", "0"), "--scale must be > 0"),
+        ("knn_distance_shares.py", ("--seed", "-1"), "--seed must be >= 0"),
         ("cae_bottleneck.py", ("--seed", "0"), "seed 0 is the benchmark's data"),
         ("sim_ablation.py", ("--off", "none,foo"), "unknown source 'foo'"),
         ("sim_ablation.py", ("--category", "12"), "--category must be an anomaly category"),
