@@ -12,7 +12,8 @@
    of every setting beside the real file's).
 3. Drift profile (``audit.drift_profile``): per normal setting, the median |z| of the current,
    velocity and torque-sensor features against the real file's, and the features that carry the
-   PCA detector's residual.
+   PCA detector's residual; and per normal setting the max |z| along the sample ids (the
+   recording order) against the real file's (``audit.format_trends``).
 
 Without ``--data`` the simulated file of ``--seed`` / ``--scale`` is generated once into the
 temp folder (seed 0 is the benchmark's data; calibrate on another seed).
@@ -26,7 +27,16 @@ import tempfile
 import time
 from pathlib import Path
 
-from vorausad.benchmark.audit import CycleStatistics, cycle_statistics, drift_profile, format_audit, format_drift, format_setting_medians, run_audit
+from vorausad.benchmark.audit import (
+    CycleStatistics,
+    cycle_statistics,
+    drift_profile,
+    format_audit,
+    format_drift,
+    format_setting_medians,
+    format_trends,
+    run_audit,
+)
 from vorausad.benchmark.realism import format_report, read_windows, realism_report
 from vorausad.errors import VorausadError
 from vorausad.simulate import SIMULATOR_VERSION, simulate_dataset
@@ -50,7 +60,7 @@ def audit_report(stats: CycleStatistics, settings: bool = False) -> str:
     """The trivial-statistics audit and the drift profile of a file's cycle statistics
     (``settings``: also the median max |z| per setting against the real file's)."""
     audit = run_audit(stats)
-    text = f"{format_audit(audit)}\n\n{format_drift(drift_profile(stats))}"
+    text = f"{format_audit(audit)}\n\n{format_drift(drift_profile(stats))}\n\n{format_trends(audit)}"
     return f"{text}\n\n{format_setting_medians(audit)}" if settings else text
 
 

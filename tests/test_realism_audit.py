@@ -13,6 +13,7 @@ from vorausad.benchmark.audit import (
     REAL_PER_CATEGORY,
     REAL_PUBLISHED,
     REAL_SETTING_MEDIAN_MAX_Z,
+    REAL_SETTING_TREND,
     AuditRow,
     CycleStatistics,
     cycle_statistics,
@@ -22,12 +23,14 @@ from vorausad.benchmark.audit import (
     format_deciding,
     format_drift,
     format_setting_medians,
+    format_trends,
     max_abs_z,
     pca_residual,
     published_feature_names,
     published_features,
     real_agreement,
     run_audit,
+    setting_trend,
 )
 from vorausad.benchmark.realism import WINDOW_ROWS, following_lag, format_report, percentile, read_windows, realism_report, trio_values, window_stats
 from vorausad.errors import DataError
@@ -294,3 +297,34 @@ def test_real_agreement_and_the_setting_table() -> None:
     text = format_setting_medians(audit)
     assert "71 HIGH_DAMPING" in text and "73 PRE_B" in text
     assert "Spearman rho" in format_audit(audit)
+
+
+def test_setting_trend_by_hand_and_in_sample_id_order() -> None:
+    scores = np.array([1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0])
+    rising = setting_trend(scores, np.arange(7))
+    assert rising.n == 7 and rising.thirds == (2.0, 4.5, 6.5) and rising.spearman == pytest.approx(1.0)
+    # the same scores, the ids reversed: the trend is read along the ids, not the array order
+    falling = setting_trend(scores, np.arange(7)[::-1] + 100)
+    assert falling.thirds == (6.0, 3.5, 1.5) and falling.spearman == pytest.approx(-1.0)
+    with pytest.raises(DataError, match="at least 3 cycles"):
+        setting_trend(scores[:2], np.arange(2))
+
+
+def test_the_audit_reads_a_drift_along_the_ids_and_the_real_trends_are_the_published_scores() -> None:
+    stats = _synthetic_stats(n_train=80, n_normal=80)
+    pre_b = np.flatnonzero((stats.setting == 73) & ~stats.anomaly)
+    mean = stats.mean.copy()
+    iq = schema.MACHINE_SIGNALS.index("motor_iq_2")
+    mean[pre_b, iq] += np.linspace(0.0, 12.0, len(pre_b))  # PRE_B drifts further along its ids
+    audit = run_audit(CycleStatistics(**{**stats.__dict__, "mean": mean}))
+    trends = audit.row("108-feature max |z|").trend_per_setting
+    assert set(trends) == {73, 74, 75, 76} and trends[73].n == len(pre_b)
+    assert trends[73].spearman > 0.8 and trends[73].thirds[0] < trends[73].thirds[1] < trends[73].thirds[2]
+    assert abs(trends[74].spearman) < 0.8  # noise only
+    text = format_trends(audit)
+    assert "PRE_B" in text and "2.89 / 3.40 / 3.92" in text and "+0.66" in text
+    rows = _real_scores()
+    for s, real in REAL_SETTING_TREND.items():
+        computed = setting_trend(rows[s][:, 0], np.arange(len(rows[s])))  # the transcription is in sample-id order
+        assert computed.n == real.n
+        assert computed.thirds == pytest.approx(real.thirds, abs=0.006) and computed.spearman == pytest.approx(real.spearman, abs=0.006)

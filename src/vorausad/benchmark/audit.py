@@ -22,6 +22,9 @@ This audit scores every test cycle of an official-layout file with detectors tha
 108 features: per normal setting, the median |z| of each channel group's features (the real file:
 motor currents 0.69 on held-out PRE_A, 0.97 PRE_B, 1.02 BETWEEN_A, 1.51 BETWEEN_B; joint
 velocities 0.61-0.69 in every setting) and the features that carry the PCA detector's residual.
+``format_trends`` shows *when*: the max |z| of each normal test setting along its sample ids
+(the recording order within a setting) against the real file's, where PRE_B's drift grows along
+the ids (rho +0.66) and each BETWEEN recording's falls (rho -0.32 to -0.67).
 
 Every detector is reported with its AUROC per anomaly category against all test normals, the
 mean over categories (the paper's protocol) and the pooled AUROC over all test cycles.
@@ -76,6 +79,39 @@ REAL_SETTING_MEDIAN_MAX_Z: dict[int, float] = {
 #: held-out PRE_A cycles); the analysis gives the velocity features as a range over all settings.
 REAL_DRIFT: dict[str, dict[int, float]] = {"motor_iq": {72: 0.69, 73: 0.97, 74: 1.02, 75: 1.51}}
 REAL_VELOCITY_DRIFT_RANGE = (0.61, 0.69)
+
+
+@dataclass(frozen=True)
+class SettingTrend:
+    """How the 108-feature max |z| of one normal test setting moves along the setting's sample ids
+    (which follow the recording order within a setting, in the real file as in the simulated
+    one): the median of the first, middle and last third of its cycles (``np.array_split`` of the
+    cycles in sample-id order) and the Spearman correlation of the score with the sample id."""
+
+    n: int
+    thirds: tuple[float, float, float]
+    spearman: float
+
+
+#: The real file's trends, from the analysis' per-cycle max |z| scores in sample-id order
+#: (docs/experiments/real-file-published-scores.txt): PRE_B's drift grows along the campaign while
+#: each BETWEEN recording starts drifted and settles, as a recording that begins before the joints
+#: have reached their operating temperature would.
+REAL_SETTING_TREND: dict[int, SettingTrend] = {
+    73: SettingTrend(319, (2.89, 3.40, 3.92), +0.66),
+    74: SettingTrend(37, (3.39, 3.25, 3.00), -0.32),
+    75: SettingTrend(44, (5.57, 4.57, 4.14), -0.67),
+    76: SettingTrend(19, (3.33, 2.98, 2.82), -0.46),
+}
+
+
+def setting_trend(scores: np.ndarray, sample_id: np.ndarray) -> SettingTrend:
+    """The ``SettingTrend`` of one setting's cycles. scores, sample_id: (N,), N >= 3."""
+    if len(scores) < 3:
+        raise DataError(f"a trend along the sample ids needs at least 3 cycles, got {len(scores)}")
+    ordered = np.asarray(scores, dtype=np.float64)[np.argsort(sample_id, kind="stable")]
+    a, b, c = (float(np.median(part)) for part in np.array_split(ordered, 3))
+    return SettingTrend(len(ordered), (a, b, c), spearman(np.arange(len(ordered), dtype=np.float64), ordered))
 _STATS = ("mean", "std", "min", "max", "rms", "q95")
 _GROUPS = ("motor_iq", "joint_velocity", "torque_sensor_a")
 _COLUMN_CHUNK = 8
@@ -359,6 +395,9 @@ class AuditRow:
     false_alarms_per_setting: dict[int, float] = field(default_factory=dict)
     #: median score of the test cycles per setting (kept for the published two).
     median_per_setting: dict[int, float] = field(default_factory=dict)
+    #: per normal test setting with at least 3 cycles, the score's trend along the sample ids
+    #: (kept for the published two).
+    trend_per_setting: dict[int, SettingTrend] = field(default_factory=dict)
 
 
 @dataclass
@@ -425,6 +464,11 @@ def run_audit(stats: CycleStatistics, *, seed: int = 0) -> Audit:
         row.false_alarms_per_setting = {int(s): float(alarm[settings == s].mean()) for s in np.unique(settings)}
         test_settings = stats.setting[test_idx]
         row.median_per_setting = {int(s): float(np.median(scores[test_settings == s])) for s in np.unique(test_settings)}
+        normal_scores = scores[~stats.anomaly[test_idx]]
+        row.trend_per_setting = {
+            int(s): setting_trend(normal_scores[settings == s], stats.sample_id[normal_test][settings == s])
+            for s in np.unique(settings) if (settings == s).sum() >= 3
+        }
         rows.append(row)
     return Audit(rows, len(train_idx), int((~stats.anomaly[test]).sum()), int(stats.anomaly[test].sum()))
 
@@ -499,4 +543,19 @@ def format_setting_medians(audit: Audit) -> str:
     for s in sorted(set(r.median_per_setting) | set(REAL_SETTING_MEDIAN_MAX_Z)):
         sim, real = r.median_per_setting.get(s, float("nan")), REAL_SETTING_MEDIAN_MAX_Z.get(s, float("nan"))
         lines.append(f"{f'{s} {schema.setting_name(s)}'[:27]:<28}{sim:8.2f}{real:8.2f}{sim / real:10.2f}")
+    return "\n".join(lines)
+
+
+def format_trends(audit: Audit) -> str:
+    """Per normal test setting, the 108-feature max |z| along the sample ids (``SettingTrend``)
+    beside the real file's (``REAL_SETTING_TREND``)."""
+    r = audit.row("108-feature max |z|")
+    lines = ["108-feature max |z| of the test normals along their sample ids (medians of the thirds; Spearman rho with the id):",
+             f"{'setting':<12}{'n':>5}{'thirds':>22}{'rho':>7}   real"]
+    for s in sorted(set(r.trend_per_setting) | set(REAL_SETTING_TREND)):
+        real = REAL_SETTING_TREND.get(s)
+        ref = f"{real.n:>5} {' / '.join(f'{v:.2f}' for v in real.thirds):>20} {real.spearman:+6.2f}" if real else "-"
+        sim = r.trend_per_setting.get(s)
+        cells = f"{sim.n:>5}{' / '.join(f'{v:.2f}' for v in sim.thirds):>22}{sim.spearman:+7.2f}" if sim else f"{'-':>5}{'-':>22}{'-':>7}"
+        lines.append(f"{schema.SETTINGS[s]:<12}{cells}   {ref}")
     return "\n".join(lines)
