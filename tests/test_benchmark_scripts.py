@@ -260,6 +260,11 @@ def test_drive_fit_reads_the_fixtures_torque_constants_and_held_torques(tmp_path
         ("cae_bottleneck.py", ("--scale", "nan"), "--scale must be > 0"),
         ("cae_bottleneck.py", ("--seed", "-3"), "--seed must be >= 0"),
         ("recording_days.py", ("--data", "nofile.parquet", "--scores", "s.parquet"), "file not found: nofile.parquet"),
+        ("dev_hyperparameter.py", ("--method", "cae", "--param", "nope", "--values", "1"), "cae has no parameter 'nope'"),
+        ("dev_hyperparameter.py", ("--method", "cae", "--param", "batch_size", "--values", "8,0"), "batch_size must be an integer >= 1"),
+        ("dev_hyperparameter.py", ("--method", "nope", "--param", "seed", "--values", "1"), "unknown detector 'nope'"),
+        ("dev_hyperparameter.py", ("--method", "cae", "--param", "seed", "--values", "1", "--seed", "0"), "seed 0 is the benchmark's data"),
+        ("dev_hyperparameter.py", ("--method", "cae", "--param", "seed", "--values", ",", "--seed", "2"), "--values names no value"),
     ],
 )
 def test_signal_scripts_refuse_bad_input_with_one_error_line(script: str, args: tuple[str, ...], message: str) -> None:
@@ -406,3 +411,12 @@ def test_sim_ablation_cable_fit_restores_the_prior_force_of_the_cable_obstacles(
     assert res.returncode == 0, res.stderr
     changed, forces = res.stdout.strip().split("] [")
     assert changed == "[39, 40, 41" and forces == "1.0, 1.0, 1.0, 1.0]"
+
+
+def test_dev_hyperparameter_parses_values_as_the_constructor_expects(monkeypatch: pytest.MonkeyPatch) -> None:
+    import importlib
+
+    monkeypatch.syspath_prepend(str(ROOT / "benchmarks"))
+    module = importlib.import_module("dev_hyperparameter")
+    values = [module.parse_value(v) for v in ("8", "0.5", "1e-3", "none", "True", "vector")]
+    assert values == [8, 0.5, 1e-3, None, True, "vector"] and isinstance(values[0], int)
