@@ -9,7 +9,9 @@ the torch detectors the mean training loss of the first and last epoch and of ev
 the median score of the training normals and of the test normals (whether the model fits the
 normals it trained on better than the unseen ones). Values are parsed as int, then float, then
 ``none`` / ``true`` / ``false``, else kept as text. Choices made from its output are choices on
-the development set, and say so (docs/experiments/).
+the development set, and say so (docs/experiments/). Parameters that take a tuple cannot be set
+here. A value that only the data refuses (found in ``fit``) gets its ``error:`` line and the
+other values still run; the exit code is then 2.
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ from _devset import development_set, option_problem
 from vorausad.benchmark.runner import downsample, method_plan
 from vorausad.errors import VorausadError
 from vorausad.evaluate.auroc import per_category_auroc
+from vorausad.models._torch import resolve_device
 
 
 def parse_value(text: str) -> Any:
@@ -61,6 +64,9 @@ def main(argv: list[str] | None = None) -> int:
                 problem = f"{args.method} has no parameter {args.param!r} (it has {', '.join(sorted(cls.param_names()))})"
             else:
                 detectors = [cls(**{**kwargs, args.param: v}) for v in values]  # every value checked before any training
+                for detector in detectors:  # and every device, before anything is simulated
+                    if "device" in cls.param_names():
+                        resolve_device(str(detector.get_params()["device"]))
     except VorausadError as exc:
         problem = str(exc)
     if problem is not None:
@@ -74,14 +80,16 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     train, test = downsample(data.train, divider), downsample(data.test, divider)
     print(f"{args.method}, preset {args.preset}, frequency divider {divider}, {len(train)} training / {len(test)} test cycles")
+    failed = False
     for value, detector in zip(values, detectors):
         start = time.perf_counter()
         try:
             detector.fit(train)
             scores = detector.score(test)
-        except VorausadError as exc:
-            print(f"error: {args.param}={value!r}: {exc}", file=sys.stderr)
-            return 2
+        except VorausadError as exc:  # a limit that only the data shows: say so, go on with the next value
+            print(f"error: {args.param}={value!r}: {exc}", file=sys.stderr, flush=True)
+            failed = True
+            continue
         seconds = time.perf_counter() - start
         result = per_category_auroc(scores, test.anomaly, test.category)
         per = "  ".join(f"{c}: {100 * v:.1f}" for c, v in sorted(result.auroc.items()))
@@ -93,7 +101,7 @@ def main(argv: list[str] | None = None) -> int:
             normal_median = float(np.median(scores[~test.anomaly]))
             print("  loss by epoch: " + ", ".join(f"{i + 1}: {losses[i]:.4g}" for i in marks)
                   + f"; median score: training normals {train_median:.4g}, test normals {normal_median:.4g}", flush=True)
-    return 0
+    return 2 if failed else 0
 
 
 if __name__ == "__main__":

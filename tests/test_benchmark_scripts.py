@@ -420,3 +420,23 @@ def test_dev_hyperparameter_parses_values_as_the_constructor_expects(monkeypatch
     module = importlib.import_module("dev_hyperparameter")
     values = [module.parse_value(v) for v in ("8", "0.5", "1e-3", "none", "True", "vector")]
     assert values == [8, 0.5, 1e-3, None, True, "vector"] and isinstance(values[0], int)
+
+
+def test_dev_hyperparameter_runs_every_value_and_prints_its_auroc_and_losses(monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:
+    import importlib
+
+    from conftest import dataset_factory
+
+    monkeypatch.syspath_prepend(str(ROOT / "benchmarks"))
+    module = importlib.import_module("dev_hyperparameter")
+    monkeypatch.setattr(module, "development_set", lambda seed, scale: dataset_factory(n_train=10, n_test_normal=6, n_anomalous=6, n_steps=32))
+    assert module.main(["--method", "cae", "--preset", "quick", "--param", "epochs", "--values", "1,2", "--threads", "1"]) == 0
+    out = capsys.readouterr().out
+    assert "10 training / 12 test cycles" in out
+    assert out.count("epochs=1: mean ") == 1 and out.count("epochs=2: mean ") == 1
+    losses = [line for line in out.splitlines() if line.startswith("  loss by epoch: ")]
+    assert len(losses) == 2 and "2: " in losses[1] and "median score: training normals" in losses[1]
+    # a method without a loss history prints its AUROC line only
+    assert module.main(["--method", "1nn", "--preset", "quick", "--param", "chunk_size", "--values", "4,64"]) == 0
+    out = capsys.readouterr().out
+    assert out.count(": mean ") == 2 and "loss by epoch" not in out

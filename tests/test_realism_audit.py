@@ -308,6 +308,12 @@ def test_setting_trend_by_hand_and_in_sample_id_order() -> None:
     assert falling.thirds == (6.0, 3.5, 1.5) and falling.spearman == pytest.approx(-1.0)
     with pytest.raises(DataError, match="at least 3 cycles"):
         setting_trend(scores[:2], np.arange(2))
+    with pytest.raises(DataError, match="one length"):
+        setting_trend(scores, np.arange(6))
+    with pytest.raises(DataError, match="distinct sample ids"):
+        setting_trend(scores, np.array([1, 2, 3, 3, 4, 5, 6]))
+    flat = setting_trend(np.full(5, 2.0), np.arange(5))
+    assert flat.thirds == (2.0, 2.0, 2.0) and np.isnan(flat.spearman)
 
 
 def test_the_audit_reads_a_drift_along_the_ids_and_the_real_trends_are_the_published_scores() -> None:
@@ -323,6 +329,16 @@ def test_the_audit_reads_a_drift_along_the_ids_and_the_real_trends_are_the_publi
     assert abs(trends[74].spearman) < 0.8  # noise only
     text = format_trends(audit)
     assert "PRE_B" in text and "2.89 / 3.40 / 3.92" in text and "+0.66" in text
+    pre_b_row = next(line for line in text.splitlines() if line.startswith("PRE_B"))
+    sim_cells = pre_b_row[:46]  # setting (12), n (5), thirds (22), rho (7); the real cells follow
+    assert f"{len(pre_b):>5}" in sim_cells and f"{trends[73].spearman:+.2f}" in sim_cells
+    # a setting without cycles prints dashes; a normal setting outside the official table its id
+    setting = stats.setting.copy()
+    setting[(stats.setting == 76) & ~stats.anomaly] = 80
+    other = run_audit(CycleStatistics(**{**stats.__dict__, "setting": setting}))
+    lines = format_trends(other).splitlines()
+    assert next(line for line in lines if line.startswith("BETWEEN_C")).split()[1] == "-"
+    assert any(line.startswith("SETTING_80") for line in lines)
     rows = _real_scores()
     for s, real in REAL_SETTING_TREND.items():
         computed = setting_trend(rows[s][:, 0], np.arange(len(rows[s])))  # the transcription is in sample-id order

@@ -79,6 +79,9 @@ REAL_SETTING_MEDIAN_MAX_Z: dict[int, float] = {
 #: held-out PRE_A cycles); the analysis gives the velocity features as a range over all settings.
 REAL_DRIFT: dict[str, dict[int, float]] = {"motor_iq": {72: 0.69, 73: 0.97, 74: 1.02, 75: 1.51}}
 REAL_VELOCITY_DRIFT_RANGE = (0.61, 0.69)
+_STATS = ("mean", "std", "min", "max", "rms", "q95")
+_GROUPS = ("motor_iq", "joint_velocity", "torque_sensor_a")
+_COLUMN_CHUNK = 8
 
 
 @dataclass(frozen=True)
@@ -106,15 +109,19 @@ REAL_SETTING_TREND: dict[int, SettingTrend] = {
 
 
 def setting_trend(scores: np.ndarray, sample_id: np.ndarray) -> SettingTrend:
-    """The ``SettingTrend`` of one setting's cycles. scores, sample_id: (N,), N >= 3."""
+    """The ``SettingTrend`` of one setting's cycles. scores, sample_id: (N,), N >= 3, the ids
+    distinct. Constant scores have no rank order: their Spearman rho is NaN."""
+    scores, sample_id = np.asarray(scores, dtype=np.float64), np.asarray(sample_id)
+    if scores.ndim != 1 or scores.shape != sample_id.shape:
+        raise DataError(f"scores and sample ids must be (N,) arrays of one length, got {scores.shape} and {sample_id.shape}")
     if len(scores) < 3:
         raise DataError(f"a trend along the sample ids needs at least 3 cycles, got {len(scores)}")
-    ordered = np.asarray(scores, dtype=np.float64)[np.argsort(sample_id, kind="stable")]
+    if len(np.unique(sample_id)) != len(sample_id):
+        raise DataError("a trend along the sample ids needs distinct sample ids")
+    ordered = scores[np.argsort(sample_id, kind="stable")]
     a, b, c = (float(np.median(part)) for part in np.array_split(ordered, 3))
-    return SettingTrend(len(ordered), (a, b, c), spearman(np.arange(len(ordered), dtype=np.float64), ordered))
-_STATS = ("mean", "std", "min", "max", "rms", "q95")
-_GROUPS = ("motor_iq", "joint_velocity", "torque_sensor_a")
-_COLUMN_CHUNK = 8
+    rho = float("nan") if np.ptp(ordered) == 0 else spearman(np.arange(len(ordered), dtype=np.float64), ordered)
+    return SettingTrend(len(ordered), (a, b, c), rho)
 
 
 @dataclass(frozen=True)
@@ -556,6 +563,7 @@ def format_trends(audit: Audit) -> str:
         real = REAL_SETTING_TREND.get(s)
         ref = f"{real.n:>5} {' / '.join(f'{v:.2f}' for v in real.thirds):>20} {real.spearman:+6.2f}" if real else "-"
         sim = r.trend_per_setting.get(s)
-        cells = f"{sim.n:>5}{' / '.join(f'{v:.2f}' for v in sim.thirds):>22}{sim.spearman:+7.2f}" if sim else f"{'-':>5}{'-':>22}{'-':>7}"
-        lines.append(f"{schema.SETTINGS[s]:<12}{cells}   {ref}")
+        rho = "-" if sim is None or np.isnan(sim.spearman) else f"{sim.spearman:+.2f}"
+        cells = f"{sim.n:>5}{' / '.join(f'{v:.2f}' for v in sim.thirds):>22}{rho:>7}" if sim else f"{'-':>5}{'-':>22}{'-':>7}"
+        lines.append(f"{schema.setting_name(s)[:11]:<12}{cells}   {ref}")
     return "\n".join(lines)
