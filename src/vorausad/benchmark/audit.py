@@ -460,20 +460,20 @@ def run_audit(stats: CycleStatistics, *, seed: int = 0) -> Audit:
     feats = published_features(stats)
     fit, calib = published_split(stats, seed)
     normal_test = test_idx[~stats.anomaly[test_idx]]
+    settings, normal_ids = stats.setting[normal_test], stats.sample_id[normal_test]
+    test_settings = stats.setting[test_idx]
     for name, detector in (("108-feature max |z|", max_abs_z), ("108-feature PCA", pca_residual)):
         scored = detector(feats[fit], feats[np.r_[calib, test_idx]])
         calib_scores, scores = scored[: len(calib)], scored[len(calib) :]
         threshold = np.quantile(calib_scores, 0.95)
         row = _row(name, scores, stats, test)
-        alarm = scores[~stats.anomaly[test_idx]] > threshold
-        row.false_alarms = float(alarm.mean())
-        settings = stats.setting[normal_test]
-        row.false_alarms_per_setting = {int(s): float(alarm[settings == s].mean()) for s in np.unique(settings)}
-        test_settings = stats.setting[test_idx]
-        row.median_per_setting = {int(s): float(np.median(scores[test_settings == s])) for s in np.unique(test_settings)}
         normal_scores = scores[~stats.anomaly[test_idx]]
+        alarm = normal_scores > threshold
+        row.false_alarms = float(alarm.mean())
+        row.false_alarms_per_setting = {int(s): float(alarm[settings == s].mean()) for s in np.unique(settings)}
+        row.median_per_setting = {int(s): float(np.median(scores[test_settings == s])) for s in np.unique(test_settings)}
         row.trend_per_setting = {
-            int(s): setting_trend(normal_scores[settings == s], stats.sample_id[normal_test][settings == s])
+            int(s): setting_trend(normal_scores[settings == s], normal_ids[settings == s])
             for s in np.unique(settings) if (settings == s).sum() >= 3
         }
         rows.append(row)
