@@ -25,9 +25,8 @@ import numpy as np
 import torch
 from _devset import development_set, option_problem
 
-from vorausad.benchmark.runner import downsample, method_plan
+from vorausad.benchmark.runner import downsample, evaluate_detector, method_plan
 from vorausad.errors import VorausadError
-from vorausad.evaluate.auroc import per_category_auroc
 from vorausad.models._torch import resolve_device
 
 
@@ -64,8 +63,8 @@ def main(argv: list[str] | None = None) -> int:
                 problem = f"{args.method} has no parameter {args.param!r} (it has {', '.join(sorted(cls.param_names()))})"
             else:
                 detectors = [cls(**{**kwargs, args.param: v}) for v in values]  # every value checked before any training
-                for detector in detectors:  # and every device, before anything is simulated
-                    if "device" in cls.param_names():
+                if "device" in cls.param_names():  # and every device, before anything is simulated
+                    for detector in detectors:
                         resolve_device(str(detector.get_params()["device"]))
     except VorausadError as exc:
         problem = str(exc)
@@ -85,13 +84,12 @@ def main(argv: list[str] | None = None) -> int:
         start = time.perf_counter()
         try:
             detector.fit(train)
-            scores = detector.score(test)
+            scores, result, _ = evaluate_detector(detector, test)  # the benchmark's scoring and protocol
         except VorausadError as exc:  # a limit that only the data shows: say so, go on with the next value
             print(f"error: {args.param}={value!r}: {exc}", file=sys.stderr, flush=True)
             failed = True
             continue
         seconds = time.perf_counter() - start
-        result = per_category_auroc(scores, test.anomaly, test.category)
         per = "  ".join(f"{c}: {100 * v:.1f}" for c, v in sorted(result.auroc.items()))
         print(f"{args.param}={value!r}: mean {100 * result.mean:.1f}  ({seconds:.0f} s)  {per}", flush=True)
         losses = getattr(detector, "history_", {}).get("loss", [])
