@@ -95,14 +95,18 @@ def test_first_second_follows_the_fixture_scan_move_and_standstill() -> None:
 def test_static_friction_delays_each_motor_behind_its_target() -> None:
     """Version 4: a standing joint breaks away only when the loop has built up more than its
     static friction, so each motor's encoder count first changes a few rows (10 ms each) after
-    its target starts to move (the fixture: 1-5 rows; version 3: the same row)."""
+    its target starts to move (the fixture: 1-5 rows; version 3: the same row). A standing
+    motor's creep moves its count by one at random instants (``sensors.CREEP_RATE``), so the
+    motion is the first change of more than one count."""
+    from vorausad.simulate.dynamics import MOTOR_COUNT
+
     specs = [CycleSpec(i, schema.NORMAL_CATEGORY, schema.TRAIN_SETTING, np.random.SeedSequence(4, spawn_key=(i,))) for i in range(3)]
     for out in simulate_cycles(specs):
         for axis in range(1, 7):
             target = out.signals[f"target_position_{axis}"]
             motor = out.signals[f"motor_position_{axis}"]
             start = int(np.flatnonzero(np.diff(target) != 0.0)[0]) + 1
-            moved = int(np.flatnonzero(np.abs(motor[start:] - motor[start - 1]) > 1e-9)[0])
+            moved = int(np.flatnonzero(np.abs(motor[start:].astype(float) - motor[start - 1]) > 1.5 * MOTOR_COUNT)[0])
             assert 1 <= moved <= 10, (axis, moved)
 
 
@@ -421,3 +425,38 @@ def test_batched_stuck_joint_dynamics_equal_each_arm_solved_alone_bit_for_bit() 
     assert len({s.tobytes() for s in stuck}) > 10
     assert np.all(acc[held] == 0.0) and np.all(hold[~held] == 0.0)
     assert np.all(np.abs(hold[held]) <= static[held])
+
+
+def test_joint_positions_step_in_float32_ulps_of_the_encoder_reading_as_in_the_fixture() -> None:
+    from vorausad.simulate.sensors import JOINT_STEP, absolute_encoder
+
+    cycle, = simulate_cycles([_spec(schema.NORMAL_CATEGORY, schema.TRAIN_SETTING, sample=3)])
+    for axis, binade in zip(range(1, 7), (2.0, 2.0, 2.0, 4.0, 4.0, 4.0)):
+        ulp = float(np.spacing(np.float32(binade)))
+        # the fixture's first second (the reading stays in its binade near the start pose)
+        steps = np.abs(np.diff(cycle.signals[f"joint_position_{axis}"][:100]))
+        steps = steps[(steps > 0) & (steps < 1.5 * JOINT_STEP)]  # one count
+        assert len(steps) > 5
+        units = steps / ulp
+        np.testing.assert_allclose(units, np.round(units), atol=1e-3)  # whole ulps of the reading's binade
+        # one count is 25.13 ulps of [2, 4) and 12.57 of [4, 8): 25 / 26 and 12 / 13 of them
+        expected = {25, 26} if binade == 2.0 else {12, 13}
+        assert set(np.round(units).astype(int)) <= expected
+    q = np.linspace(-0.5, 0.5, 1000)[:, None] + np.zeros(6)
+    out = absolute_encoder(q, np.full(6, 0.5)).astype(np.float64)
+    assert np.abs(out - q).max() <= 0.6 * JOINT_STEP  # still the nearest count, up to float32
+
+
+def test_the_logged_positions_trail_their_targets_by_the_fixtures_ten_ms() -> None:
+    """The fixture's measured positions trail their targets by 8.5-11.2 ms in the first move
+    (``test_the_fixtures_measured_positions_trail_their_targets_by_about_ten_ms``); without the
+    controller's feedback delay the simulated ones trailed by 1.6-3.4 ms."""
+    from vorausad.benchmark.realism import WINDOW_ROWS, following_lag
+    from vorausad.simulate.sensors import FEEDBACK_DELAY_STEPS
+
+    cycles = simulate_cycles([_spec(schema.NORMAL_CATEGORY, schema.TRAIN_SETTING, sample=s) for s in range(4)])
+    windows = np.stack([np.column_stack([c.signals[name][:WINDOW_ROWS] for name in schema.MACHINE_SIGNALS]) for c in cycles])
+    for measured in ("motor_position", "joint_position"):
+        lag = np.nanmedian(following_lag(windows, measured), axis=0)
+        assert ((lag > 0.007) & (lag < 0.0112)).all(), (measured, lag)
+    assert FEEDBACK_DELAY_STEPS * DT > 0.005  # the delay itself: at least 5 of the 10 ms

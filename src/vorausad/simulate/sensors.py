@@ -20,7 +20,7 @@ from vorausad.schema import AXIS_SIGNAL_STEMS, MACHINE_SIGNALS
 from vorausad.simulate.arm import Arm
 from vorausad.simulate.dynamics import MOTOR_COUNT, Feedforward, Hold, Motion, Scenario
 from vorausad.simulate.sessions import SENSOR_FULL_SCALE, Conditions
-from vorausad.simulate.trajectory import DT, OUTPUT_PERIOD_100HZ, Plan
+from vorausad.simulate.trajectory import DT, OUTPUT_PERIOD_100HZ, Plan, start_pose
 
 BUS_VOLTAGE = 48.58
 
@@ -33,6 +33,14 @@ SENSOR_A_STEP = np.array([0.01122, 0.01101, 0.01095, 0.002856, 0.002934, 0.00276
 SENSOR_B_STEP = np.array([0.01123, 0.01100, 0.01094, 0.002858, 0.002925, 0.002760])
 #: joint_position_i step (rad): a 20-bit output encoder (the fixture: 5.99e-6 rad).
 JOINT_STEP = 2 * np.pi / 2**20
+#: The absolute output encoder's reading at the start pose (rad, in [0, 2 pi)): the controller
+#: forms the angle in float32 as the reading minus the encoder's zero, so the logged steps are
+#: whole float32 ulps of the *reading*, not of the joint angle. The fixture's joint_position steps
+#: are 25 or 26 ulps of [2, 4) on axes 1-3 (5.96 / 6.20e-6 rad) and 12 or 13 ulps of [4, 8) on axes
+#: 4-6 (5.72 / 6.20e-6 rad; one count, 5.99e-6, cannot be one of them), at joint angles of
+#: -0.3...2.2 rad whose own ulps are 3e-8...2.4e-7: the readings lie in [2, 4) and [4, 2 pi).
+#: Where in those ranges is not known (E: their middles).
+ENCODER_READING_AT_START = np.array([3.0, 3.0, 3.0, 5.14, 5.14, 5.14])
 #: (``dynamics.MOTOR_COUNT``, the motor encoder count: the real motor_velocity at rest jumps to
 #: ~1e-3 rad/s when a count changes, i.e. one count per bus period.)
 #: motor_velocity is the count difference per bus period through a first-order filter with
@@ -49,6 +57,17 @@ MOTOR_VEL_POLE = 0.01222
 #: 64 / 98 of the three normal cycles; 10.066 ms / (10.066 - 10) ms = 30 rows), while the
 #: target positions, computed for the recorder's instants, are smooth.
 BUS_PERIOD = 0.002
+#: Age of the measured motion the controller logs beside its targets and torques, in simulation
+#: steps (``DT``, 2.01 ms; 3 steps = 6.0 ms, three bus periods): the encoders' positions and
+#: velocities reach the controller through the drives and the bus, while the currents and torques
+#: it logs are the drives' own. The fixture's measured positions trail their targets by 8.6-10.9 ms
+#: on all six axes while the first move accelerates (rows 80-98, ``benchmarks/following_error.py``),
+#: on axes whose inertia differs 40-fold, so it is a delay and not the loop's dynamics; the motor
+#: torque answers the start of the move's acceleration within the same row as the simulator's.
+#: Without the delay the simulated positions trail by 1.6-3.4 ms (the bus latency, the sampling at
+#: the latest bus tick and the loop's own following error; docs/experiments/simulator-v7-dev.md,
+#: part 6).
+FEEDBACK_DELAY_STEPS = 3
 #: Count changes per second while a joint stands: the motor creeps under its held torque
 #: (pre-sliding). Fixture: 4-5 decays per 0.5 s at rest on axes 1-3, none on axes 4-6.
 CREEP_RATE = np.array([8.0, 8.0, 8.0, 0.0, 0.0, 0.0])
@@ -192,6 +211,17 @@ def measured_currents(iq: np.ndarray, i_d: np.ndarray, theta: np.ndarray) -> tup
 def quantise(x: np.ndarray, step: np.ndarray | float, phase: np.ndarray | float = 0.0) -> np.ndarray:
     """``x`` rounded to the grid ``(k + phase) * step`` (broadcast over the last axis)."""
     return (np.round(x / step - phase) + phase) * step
+
+
+def absolute_encoder(q: np.ndarray, phase: np.ndarray) -> np.ndarray:
+    """q: (n, 6) joint angles -> (n, 6) float32 angles as the controller forms them from a 20-bit
+    absolute encoder: the reading, a whole count in float32, minus the encoder's zero in float32
+    (``ENCODER_READING_AT_START``). ``phase``: (6,) where the count grid lies in joint angles, as
+    a fraction of a count (the zero's position between two counts). The reading counts on over
+    a turn (no wrap at 2 pi)."""
+    zero = (np.round((ENCODER_READING_AT_START - start_pose()) / JOINT_STEP) - phase) * JOINT_STEP
+    reading = np.float32(np.round((q + zero) / JOINT_STEP) * JOINT_STEP)
+    return np.asarray(reading - np.float32(zero), dtype=np.float32)
 
 
 def f32(x: np.ndarray) -> np.ndarray:
@@ -401,6 +431,15 @@ def machine_signals(
         """A continuous plant quantity (n, ...) at the rows as the drives sample it (``lag``)."""
         return x[idx] - lag.reshape((m,) + (1,) * (x.ndim - 1)) * (x[idx] - x[before])
 
+    # the measured motion as logged: ``FEEDBACK_DELAY_STEPS`` older, sampled at the bus tick alike
+    idx_fb = np.maximum(idx - FEEDBACK_DELAY_STEPS, 0)
+    before_fb = np.maximum(idx_fb - 1, 0)
+    nearest_fb = np.where(lag[:, 0] >= 0.5, before_fb, idx_fb)
+
+    def feedback(x: np.ndarray) -> np.ndarray:
+        """An encoder quantity (n, 6) as the controller logs it: ``drive`` on the delayed rows."""
+        return x[idx_fb] - lag * (x[idx_fb] - x[before_fb])
+
     def noise(scale: np.ndarray | float, shape: tuple[int, ...] = (m, 6)) -> np.ndarray:
         return rng.standard_normal(shape) * scale
 
@@ -424,8 +463,10 @@ def machine_signals(
     tau_m = tau_motor[nearest]
     quant = motion.tau_quant[nearest] if motion.tau_quant is not None else np.zeros((m, 6))
     ts = drive(tau_s) + SENSOR_HELD_SHARE * held[nearest] + SENSOR_QUANT_SHARE * quant
-    jv = drive(joint_vel)
+    jv = feedback(joint_vel)
+    # the drive commutates with its own encoder reading (``motor_pos``); the log's is older
     motor_pos = f32(np.floor(drive(motor_angle)) * MOTOR_COUNT)
+    logged_pos = f32(np.floor(feedback(motor_angle)) * MOTOR_COUNT)
     cos_d = np.cos(scenario.commutation_error)
     sin_d = np.sin(scenario.commutation_error)
     k_t = d.k_torque * conditions.magnet_scale
@@ -442,7 +483,7 @@ def machine_signals(
     p_el = f32(u.astype(np.float64) * iq + resistance * i_d.astype(np.float64) ** 2)
     # the controller's torque estimate: the nominal torque constant times its current reading
     motor_torque = f32(iq.astype(np.float64) * d.k_torque)  # the controller's estimate: k_t times its iq
-    mv = motor_vel[nearest]
+    mv = motor_vel[nearest_fb]
     hyst_a = play_offset(motion.v, still, c.hysteresis_a, rng)[idx]
     hyst_b = play_offset(motion.v, still, c.hysteresis_b, rng)[idx]
     sens_a = f32(quantise(ts + hyst_a + c.sensor_a_offset + conditions.zero_a + noise(SENSOR_NOISE), SENSOR_A_STEP, c.phase["torque_sensor_a"]))
@@ -478,9 +519,9 @@ def machine_signals(
         "target_torque": ff.tau[idx] - ff.gravity[idx] + TARGET_QUANT_SHARE * quant + noise(TARGET_TORQUE_NOISE),
         "computed_inertia": ff.inertia[idx],
         "computed_torque": ff.rigid[idx],
-        "motor_position": motor_pos,
+        "motor_position": logged_pos,
         "motor_velocity": f32(mv),
-        "joint_position": quantise(drive(joint_pos) + c.joint_offset + noise(JOINT_POS_NOISE), JOINT_STEP, c.phase["joint_position"]),
+        "joint_position": absolute_encoder(feedback(joint_pos) + c.joint_offset + noise(JOINT_POS_NOISE), c.phase["joint_position"]),
         "joint_velocity": joint_velocity,
         "motor_torque": motor_torque,
         "torque_sensor_a": sens_a,
