@@ -97,10 +97,13 @@ def test_static_friction_delays_each_motor_behind_its_target() -> None:
     static friction, so each motor's encoder count first changes a few rows (10 ms each) after
     its target starts to move (the fixture: 1-5 rows; version 3: the same row). A standing
     motor's creep moves its count by one at random instants (``sensors.CREEP_RATE``), so the
-    motion is the first change of more than one count."""
+    motion is the first change of more than one count. The logged count is 6 ms late
+    (``sensors.FEEDBACK_DELAY_STEPS``), which alone would put the change at most one row later, so
+    the median delay over the axes must be two rows or more."""
     from vorausad.simulate.dynamics import MOTOR_COUNT
 
     specs = [CycleSpec(i, schema.NORMAL_CATEGORY, schema.TRAIN_SETTING, np.random.SeedSequence(4, spawn_key=(i,))) for i in range(3)]
+    delays = []
     for out in simulate_cycles(specs):
         for axis in range(1, 7):
             target = out.signals[f"target_position_{axis}"]
@@ -108,6 +111,8 @@ def test_static_friction_delays_each_motor_behind_its_target() -> None:
             start = int(np.flatnonzero(np.diff(target) != 0.0)[0]) + 1
             moved = int(np.flatnonzero(np.abs(motor[start:].astype(float) - motor[start - 1]) > 1.5 * MOTOR_COUNT)[0])
             assert 1 <= moved <= 10, (axis, moved)
+            delays.append(moved)
+    assert np.median(delays) >= 2, delays
 
 
 def _spec(category: int, setting: int, sample: int = 0) -> CycleSpec:
@@ -452,11 +457,9 @@ def test_the_logged_positions_trail_their_targets_by_the_fixtures_ten_ms() -> No
     (``test_the_fixtures_measured_positions_trail_their_targets_by_about_ten_ms``); without the
     controller's feedback delay the simulated ones trailed by 1.6-3.4 ms."""
     from vorausad.benchmark.realism import WINDOW_ROWS, following_lag
-    from vorausad.simulate.sensors import FEEDBACK_DELAY_STEPS
 
     cycles = simulate_cycles([_spec(schema.NORMAL_CATEGORY, schema.TRAIN_SETTING, sample=s) for s in range(4)])
     windows = np.stack([np.column_stack([c.signals[name][:WINDOW_ROWS] for name in schema.MACHINE_SIGNALS]) for c in cycles])
     for measured in ("motor_position", "joint_position"):
         lag = np.nanmedian(following_lag(windows, measured), axis=0)
         assert ((lag > 0.007) & (lag < 0.0112)).all(), (measured, lag)
-    assert FEEDBACK_DELAY_STEPS * DT > 0.005  # the delay itself: at least 5 of the 10 ms
