@@ -427,9 +427,13 @@ def machine_signals(
     before = np.maximum(idx - 1, 0)
     nearest = np.where(lag[:, 0] >= 0.5, before, idx)
 
+    def sampled(x: np.ndarray, rows: np.ndarray, rows_before: np.ndarray) -> np.ndarray:
+        """A continuous plant quantity (n, ...) at ``rows`` as the drives sample it (``lag``)."""
+        return x[rows] - lag.reshape((m,) + (1,) * (x.ndim - 1)) * (x[rows] - x[rows_before])
+
     def drive(x: np.ndarray) -> np.ndarray:
-        """A continuous plant quantity (n, ...) at the rows as the drives sample it (``lag``)."""
-        return x[idx] - lag.reshape((m,) + (1,) * (x.ndim - 1)) * (x[idx] - x[before])
+        """A continuous plant quantity (n, ...) at the recorder's rows as the drives sample it."""
+        return sampled(x, idx, before)
 
     # the measured motion as logged: ``FEEDBACK_DELAY_STEPS`` older, sampled at the bus tick alike
     idx_fb = np.maximum(idx - FEEDBACK_DELAY_STEPS, 0)
@@ -438,7 +442,7 @@ def machine_signals(
 
     def feedback(x: np.ndarray) -> np.ndarray:
         """An encoder quantity (n, 6) as the controller logs it: ``drive`` on the delayed rows."""
-        return x[idx_fb] - lag * (x[idx_fb] - x[before_fb])
+        return sampled(x, idx_fb, before_fb)
 
     def noise(scale: np.ndarray | float, shape: tuple[int, ...] = (m, 6)) -> np.ndarray:
         return rng.standard_normal(shape) * scale
