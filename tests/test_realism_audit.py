@@ -32,7 +32,7 @@ from vorausad.benchmark.audit import (
     run_audit,
     setting_trend,
 )
-from vorausad.benchmark.realism import WINDOW_ROWS, following_lag, format_report, percentile, read_windows, realism_report, trio_values, window_stats
+from vorausad.benchmark.realism import WINDOW_ROWS, bus_slip_rows, following_lag, joint_reading_coupling, format_report, percentile, read_windows, realism_report, trio_values, window_stats
 from vorausad.errors import DataError
 from vorausad.simulate import dataset as ds_mod
 from vorausad.simulate import simulate_dataset
@@ -248,6 +248,40 @@ def test_the_fixtures_measured_positions_trail_their_targets_by_about_ten_ms() -
         lag = following_lag(real, measured)
         assert lag.shape == (3, 6)
         assert ((lag > 0.0085) & (lag < 0.0112)).all(), lag
+
+
+@pytest.mark.skipif(not FIXTURE.is_file(), reason="the real fixture ../shared/data/voraus-ad-fixture-4samples.parquet is absent")
+def test_the_fixtures_joint_velocity_shares_the_joint_encoders_reading() -> None:
+    real = np.concatenate(list(read_windows(FIXTURE).values()))
+    c = joint_reading_coupling(real)
+    assert c.shape == (3, 6, 3)
+    assert ((c[..., 0] > 1.2) & (c[..., 0] < 2.4)).all(), c[..., 0]
+    assert ((c[..., 1] > 0.35) & (c[..., 1] < 0.7)).all(), c[..., 1]
+    assert ((c[..., 2] > -0.7) & (c[..., 2] < -0.4)).all(), c[..., 2]
+
+
+@pytest.mark.skipif(not FIXTURE.is_file(), reason="the real fixture ../shared/data/voraus-ad-fixture-4samples.parquet is absent")
+def test_the_fixtures_drives_slip_at_their_own_rows() -> None:
+    real = np.concatenate(list(read_windows(FIXTURE).values()))
+    motor, joint = bus_slip_rows(real), bus_slip_rows(real, "joint_position")
+    np.testing.assert_array_equal(motor, joint)  # one clock per drive, for both its encoders
+    for row in motor:
+        found = row[row >= 0]
+        assert len(found) >= 3 and len(set(found.tolist())) == len(found), motor
+
+
+def test_bus_slip_rows_finds_a_longer_step_and_ignores_a_standing_axis() -> None:
+    s = len(schema.MACHINE_SIGNALS)
+    windows = np.zeros((1, WINDOW_ROWS, s))
+    t = np.arange(WINDOW_ROWS) * 0.01
+    for a in range(5):  # axis 6 stands
+        steps = np.full(WINDOW_ROWS - 1, 0.002)
+        steps[75 + 3 * a] *= 1.2
+        windows[0, :, schema.MACHINE_SIGNALS.index(f"target_position_{a + 1}")] = 0.2 * t
+        windows[0, 1:, schema.MACHINE_SIGNALS.index(f"motor_position_{a + 1}")] = np.cumsum(np.roll(steps, 1))
+    np.testing.assert_array_equal(bus_slip_rows(windows), [[77, 80, 83, 86, 89, -1]])
+    with pytest.raises(ValueError, match="windows must be"):
+        bus_slip_rows(windows[:, :50])
 
 
 def _real_scores() -> dict[int, np.ndarray]:

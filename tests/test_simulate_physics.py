@@ -452,14 +452,59 @@ def test_joint_positions_step_in_float32_ulps_of_the_encoder_reading_as_in_the_f
     assert np.abs(out - q).max() <= 0.6 * JOINT_STEP  # still the nearest count, up to float32
 
 
-def test_the_logged_positions_trail_their_targets_by_the_fixtures_ten_ms() -> None:
+@pytest.fixture(scope="module")
+def normal_windows() -> np.ndarray:
+    """(6, WINDOW_ROWS, 130) the first second of six simulated PRE_A normal cycles."""
+    from vorausad.benchmark.realism import WINDOW_ROWS
+
+    cycles = simulate_cycles([_spec(schema.NORMAL_CATEGORY, schema.TRAIN_SETTING, sample=s) for s in range(6)])
+    return np.stack([np.column_stack([c.signals[name][:WINDOW_ROWS] for name in schema.MACHINE_SIGNALS]) for c in cycles])
+
+
+def test_the_logged_positions_trail_their_targets_by_the_fixtures_ten_ms(normal_windows: np.ndarray) -> None:
     """The fixture's measured positions trail their targets by 8.5-11.2 ms in the first move
     (``test_the_fixtures_measured_positions_trail_their_targets_by_about_ten_ms``); without the
     controller's feedback delay the simulated ones trailed by 1.6-3.4 ms."""
-    from vorausad.benchmark.realism import WINDOW_ROWS, following_lag
+    from vorausad.benchmark.realism import following_lag
 
-    cycles = simulate_cycles([_spec(schema.NORMAL_CATEGORY, schema.TRAIN_SETTING, sample=s) for s in range(4)])
-    windows = np.stack([np.column_stack([c.signals[name][:WINDOW_ROWS] for name in schema.MACHINE_SIGNALS]) for c in cycles])
+    windows = normal_windows
     for measured in ("motor_position", "joint_position"):
         lag = np.nanmedian(following_lag(windows, measured), axis=0)
         assert ((lag > 0.007) & (lag < 0.0112)).all(), (measured, lag)
+
+
+def test_joint_velocity_and_position_share_the_encoders_reading_noise_as_in_the_fixture(normal_windows: np.ndarray) -> None:
+    """At rest the fixture's joint position steps by 1.2-2.3 counts (std) and its joint velocity
+    correlates with the step into its row by +0.39...+0.68 and out of it by -0.43...-0.68
+    (``test_the_fixtures_joint_velocity_shares_the_joint_encoders_reading``). Version 11 drew
+    them independently: correlations -0.01 / -0.09, steps of 1.0 count."""
+    from vorausad.benchmark.realism import joint_reading_coupling
+
+    c = joint_reading_coupling(normal_windows)
+    step, into, out = np.median(c, axis=(0, 1))
+    assert 1.3 < step < 2.2, step
+    assert 0.35 < into < 0.7, into
+    assert -0.7 < out < -0.35, out
+
+
+def test_each_drive_slips_a_bus_tick_at_its_own_row_as_in_the_fixture(normal_windows: np.ndarray) -> None:
+    """In the fixture each axis's measured positions slip by a bus tick at its own row (755:
+    rows 97, 92, 94, 81, 89, 79), its joint position with its motor position; version 11 slipped
+    all six axes on the same row. Independent clock phases put two axes' slips on one row about
+    once in 30 pairs."""
+    from itertools import combinations
+
+    from vorausad.benchmark.realism import bus_slip_rows
+
+    motor = bus_slip_rows(normal_windows)
+    joint = bus_slip_rows(normal_windows, "joint_position")
+    same = pairs = 0
+    for row in motor:
+        found = row[row >= 0]
+        for a, b in combinations(found, 2):
+            pairs += 1
+            same += int(a == b)
+    assert pairs >= 15, motor
+    assert same / pairs < 0.25, motor
+    both = (motor >= 0) & (joint >= 0)
+    assert np.abs(motor[both] - joint[both]).max() <= 1, (motor, joint)

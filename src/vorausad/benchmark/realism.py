@@ -314,3 +314,59 @@ def following_lag(windows: np.ndarray, measured: str = "motor_position") -> np.n
         ok = vv > 1e-8
         out[ok, a] = -(e[ok] * v[ok]).sum(1) / vv[ok]
     return out
+
+
+#: Rows of the windows at rest (every target stands: the fixture's first moves start at rows 52-53).
+REST_ROWS = slice(0, 45)
+#: One count of the 20-bit joint encoders (rad).
+JOINT_COUNT = 2 * np.pi / 2**20
+
+
+def joint_reading_coupling(windows: np.ndarray) -> np.ndarray:
+    """How the joint velocity shares the joint encoder's reading noise, at rest.
+
+    windows: (K, WINDOW_ROWS, 130) machine signals. Over ``REST_ROWS``, per window and axis:
+    the std of the row-to-row steps of ``joint_position_i`` in encoder counts, the correlation of
+    ``joint_velocity_i`` with the step into its row, and with the step out of it (a velocity
+    formed from the same reading as the position: about +0.5 and -0.5; an independent one: 0).
+    Returns (K, 6, 3).
+    """
+    if windows.ndim != 3 or windows.shape[1] < REST_ROWS.stop + 1 or windows.shape[2] != len(schema.MACHINE_SIGNALS):
+        raise ValueError(f"windows must be (K, >= {REST_ROWS.stop + 1}, {len(schema.MACHINE_SIGNALS)}), got {windows.shape}")
+    out = np.full((windows.shape[0], 6, 3), np.nan)
+    for a in range(6):
+        pos = windows[:, : REST_ROWS.stop + 1, schema.MACHINE_SIGNALS.index(f"joint_position_{a + 1}")]
+        vel = windows[:, 1 : REST_ROWS.stop, schema.MACHINE_SIGNALS.index(f"joint_velocity_{a + 1}")]
+        step = np.diff(pos, axis=1) / JOINT_COUNT  # step k: from row k to row k + 1
+        out[:, a, 0] = step.std(1)
+        for j, steps in ((1, step[:, :-1]), (2, step[:, 1:])):  # into rows 1..44, out of them
+            for k in range(len(windows)):
+                if vel[k].std() > 0 and steps[k].std() > 0:
+                    out[k, a, j] = np.corrcoef(vel[k], steps[k])[0, 1]
+    return out
+
+
+def bus_slip_rows(windows: np.ndarray, measured: str = "motor_position") -> np.ndarray:
+    """The row at which each axis's measured position slips by a bus tick in the first move.
+
+    windows: (K, WINDOW_ROWS, 130). The recorder's period (10.066 ms) is not a whole number of
+    bus ticks (2 ms), so about every 30 rows one row's step of a drive's measured position spans
+    one tick more: over rows 70-98 (the first move, past its start) the step of ``measured_i``
+    against the target's step one row earlier is 20 % longer on that row. Returns (K, 6) the
+    row of the longest step where it is over 12 % longer than the target's, else -1 (no slip in
+    those rows, or the axis stands).
+    """
+    if windows.ndim != 3 or windows.shape[1] < WINDOW_ROWS or windows.shape[2] != len(schema.MACHINE_SIGNALS):
+        raise ValueError(f"windows must be (K, >= {WINDOW_ROWS}, {len(schema.MACHINE_SIGNALS)}), got {windows.shape}")
+    rows = np.arange(70, WINDOW_ROWS - 1)
+    out = np.full((windows.shape[0], 6), -1)
+    for a in range(6):
+        x = np.diff(windows[:, :, schema.MACHINE_SIGNALS.index(f"{measured}_{a + 1}")], axis=1)
+        t = np.diff(windows[:, :, schema.MACHINE_SIGNALS.index(f"target_position_{a + 1}")], axis=1)
+        moving = np.abs(t[:, rows - 1]).min(1) > 50 * JOINT_COUNT
+        with np.errstate(divide="ignore", invalid="ignore"):
+            excess = x[:, rows] / t[:, rows - 1] - 1.0
+        best = np.nanargmax(np.where(np.isfinite(excess), excess, -np.inf), axis=1)
+        ok = moving & (excess[np.arange(len(x)), best] > 0.12)
+        out[ok, a] = rows[best[ok]] + 1  # the step into row r + 1
+    return out

@@ -126,10 +126,27 @@ def robot_constants() -> SensorConstants:
 #: Noise standard deviations of the measured signals: the fixture's three normal cycles at rest
 #: (first 0.45 s, same pose), median within-window std per signal (quantisation included).
 SENSOR_NOISE = np.array([0.045, 0.05, 0.045, 0.012, 0.012, 0.009])
-JOINT_VEL_NOISE = 0.0019
-#: Joint-position noise (rad): the fixture's joint positions at rest scatter by 5.7-11e-6,
-#: about one encoder step.
-JOINT_POS_NOISE = 4e-6
+#: Reading noise of the joint-side encoder (rad, white from one reading to the next), before its
+#: 20-bit quantisation: the joint position and the joint velocity come from the same reading. In
+#: the fixture's three normal cycles at rest (first 0.45 s, all six axes) the row-to-row steps of
+#: joint_position have a std of 1.2-2.3 counts (median 1.7) and a lag-1 autocorrelation of -0.2
+#: to -0.5 (white readings: -0.5); a std of 1.7 counts is 2 (sigma^2 + 1/12) counts^2, sigma 1.17
+#: counts (7.0e-6 rad). Version 11 had 4e-6 (steps of 0.7-1.2 counts).
+JOINT_POS_NOISE = 7.0e-6
+#: The joint velocity is the difference of the (unquantised) encoder readings over this many
+#: simulation steps (6.0 ms), so it carries the reading noise's difference: in the fixture at rest
+#: joint_velocity_i correlates with the step of joint_position into its row by +0.5...+0.74 and
+#: with the step out of it by -0.4...-0.69 on every axis (a common reading: +-0.5 before
+#: quantisation, about +-0.49 after), and its std is 0.0014-0.0022 rad/s: sqrt(2) 7.0e-6 rad /
+#: 6.0 ms = 0.0016. Its values are not multiples of a count per 6 ms (1e-3 rad/s): the difference
+#: is of the encoder's interpolated reading, the logged position its whole counts. Version 11
+#: drew the velocity's noise (0.0019 rad/s) independently of the position's.
+JOINT_VELOCITY_BASE_STEPS = 3
+#: Each drive samples at its own bus clock phase: the fixture's measured positions slip by a tick
+#: (``BUS_PERIOD``) at a different row on each axis (755: rows 96, 91, 93, 80, 88, 78 on axes 1-6;
+#: the joint position with its own axis's motor position), while version 11 slipped all six
+#: axes on the same row.
+DRIVE_CLOCKS_PER_AXIS = True
 IQ_NOISE = np.array([0.0127, 0.0213, 0.0252, 0.0106, 0.0091, 0.0102])
 ID_NOISE = np.array([0.0085, 0.009, 0.0085, 0.008, 0.007, 0.009])
 VOLT_NOISE = np.array([0.047, 0.062, 0.069, 0.10, 0.14, 0.10])
@@ -421,24 +438,34 @@ def machine_signals(
     idx = np.arange(start, plan.n, substeps)
     m = len(idx)
     # the drives' values reach the recorder from the latest tick of their own bus clock
-    # (``BUS_PERIOD``): a delay ``lag`` (in simulation steps) that grows by 0.066 ms a row and
-    # wraps every ~30 rows
-    lag = np.mod(idx * DT + rng.random() * BUS_PERIOD, BUS_PERIOD)[:, None] / DT if substeps > 1 else np.zeros((m, 1))
-    before = np.maximum(idx - 1, 0)
-    nearest = np.where(lag[:, 0] >= 0.5, before, idx)
+    # (``BUS_PERIOD``): a delay ``lag`` (m, 6) (in simulation steps) that grows by 0.066 ms a row
+    # and wraps every ~30 rows, at each axis's own phase (``DRIVE_CLOCK_PHASES``)
+    clock = np.full(6, rng.random())
+    if DRIVE_CLOCKS_PER_AXIS:
+        # the other axes' phases from a child stream: ``rng``'s own draws stay those of version 11
+        clock[1:] = rng.spawn(1)[0].random(5)
+    lag = np.mod(idx[:, None] * DT + clock * BUS_PERIOD, BUS_PERIOD) / DT if substeps > 1 else np.zeros((m, 6))
+    rows = np.broadcast_to(idx[:, None], (m, 6))
+    before = np.maximum(rows - 1, 0)
+    nearest = np.where(lag >= 0.5, before, rows)
+
+    def at(x: np.ndarray, rows: np.ndarray) -> np.ndarray:
+        """x: (n, 6) at per-axis rows (m, 6)."""
+        return np.take_along_axis(x, rows, axis=0)
 
     def sampled(x: np.ndarray, rows: np.ndarray, rows_before: np.ndarray) -> np.ndarray:
-        """A continuous plant quantity (n, ...) at ``rows`` as the drives sample it (``lag``)."""
-        return x[rows] - lag.reshape((m,) + (1,) * (x.ndim - 1)) * (x[rows] - x[rows_before])
+        """A continuous plant quantity (n, 6) at ``rows`` (m, 6) as the drives sample it (``lag``)."""
+        now = at(x, rows)
+        return now - lag * (now - at(x, rows_before))
 
     def drive(x: np.ndarray) -> np.ndarray:
         """A continuous plant quantity (n, ...) at the recorder's rows as the drives sample it."""
-        return sampled(x, idx, before)
+        return sampled(x, rows, before)
 
     # the measured motion as logged: ``FEEDBACK_DELAY_STEPS`` older, sampled at the bus tick alike
-    idx_fb = np.maximum(idx - FEEDBACK_DELAY_STEPS, 0)
+    idx_fb = np.maximum(rows - FEEDBACK_DELAY_STEPS, 0)
     before_fb = np.maximum(idx_fb - 1, 0)
-    nearest_fb = np.where(lag[:, 0] >= 0.5, before_fb, idx_fb)
+    nearest_fb = np.where(lag >= 0.5, before_fb, idx_fb)
 
     def feedback(x: np.ndarray) -> np.ndarray:
         """An encoder quantity (n, 6) as the controller logs it: ``drive`` on the delayed rows."""
@@ -464,9 +491,9 @@ def machine_signals(
     # drive quantities: continuous states interpolated at the bus tick, discrete ones (the
     # velocity loop's quantisation torque, the encoder's velocity filter) at the nearest tick
     v = drive(motion.v)
-    tau_m = tau_motor[nearest]
-    quant = motion.tau_quant[nearest] if motion.tau_quant is not None else np.zeros((m, 6))
-    ts = drive(tau_s) + SENSOR_HELD_SHARE * held[nearest] + SENSOR_QUANT_SHARE * quant
+    tau_m = at(tau_motor, nearest)
+    quant = at(motion.tau_quant, nearest) if motion.tau_quant is not None else np.zeros((m, 6))
+    ts = drive(tau_s) + SENSOR_HELD_SHARE * at(held, nearest) + SENSOR_QUANT_SHARE * quant
     jv = feedback(joint_vel)
     # the drive commutates with its own encoder reading (``motor_pos``); the log's is older
     motor_pos = f32(np.floor(drive(motor_angle)) * MOTOR_COUNT)
@@ -482,17 +509,19 @@ def machine_signals(
     # angle (counts held at rest, creep counts, lost motion), not the true one
     theta = POLE_PAIRS * GEAR_RATIO * motor_pos.astype(np.float64)
     iq, i_d = measured_currents(iq_true + conditions.current_offset + noise(IQ_NOISE), id_true + conditions.id_offset + noise(ID_NOISE), theta)
-    u = resistance * iq_true + d.inductance * diq[nearest] / (k_t * cos_d) + d.k_emf * conditions.magnet_scale * cos_d * v
+    u = resistance * iq_true + d.inductance * at(diq, nearest) / (k_t * cos_d) + d.k_emf * conditions.magnet_scale * cos_d * v
     u = f32(u + noise(VOLT_NOISE))
     p_el = f32(u.astype(np.float64) * iq + resistance * i_d.astype(np.float64) ** 2)
     # the controller's torque estimate: the nominal torque constant times its current reading
     motor_torque = f32(iq.astype(np.float64) * d.k_torque)  # the controller's estimate: k_t times its iq
-    mv = motor_vel[nearest_fb]
+    mv = at(motor_vel, nearest_fb)
     hyst_a = play_offset(motion.v, still, c.hysteresis_a, rng)[idx]
     hyst_b = play_offset(motion.v, still, c.hysteresis_b, rng)[idx]
     sens_a = f32(quantise(ts + hyst_a + c.sensor_a_offset + conditions.zero_a + noise(SENSOR_NOISE), SENSOR_A_STEP, c.phase["torque_sensor_a"]))
     sens_b = f32(quantise(ts * c.sensor_b_gain + hyst_b + c.sensor_b_offset + conditions.zero_b + noise(SENSOR_NOISE * 1.05), SENSOR_B_STEP, c.phase["torque_sensor_b"]))
-    joint_velocity = f32(jv + noise(JOINT_VEL_NOISE))
+    # the joint encoder's reading noise JOINT_VELOCITY_BASE_STEPS steps before the logged one
+    # (the reading after it is drawn below, where version 11 drew the position's noise)
+    reading_noise_before = noise(JOINT_POS_NOISE)
 
     # robot level
     p_total = p_el.astype(np.float64).sum(1)
@@ -516,16 +545,26 @@ def machine_signals(
     io_current = quantise(0.058 + electronics + VALVE_CURRENT * valve + noise(IO_CURRENT_NOISE, (m,)), IO_STEP)
     system_current = quantise(np.maximum(0.25 + 0.012 * np.abs(iq.astype(np.float64)).sum(1) + noise(SYSTEM_CURRENT_NOISE, (m,)), 0.1), IO_STEP)
 
+    target_torque_noise = noise(TARGET_TORQUE_NOISE)
+    reading_noise = noise(JOINT_POS_NOISE)
+    if substeps <= JOINT_VELOCITY_BASE_STEPS:
+        # the earlier reading is a logged row's (``substeps`` divides the base)
+        back = JOINT_VELOCITY_BASE_STEPS // substeps
+        assert back * substeps == JOINT_VELOCITY_BASE_STEPS, "rows must divide the velocity's base"
+        reading_noise_before = np.concatenate([reading_noise_before[:back], reading_noise[:-back]])
+    velocity_noise = (reading_noise - reading_noise_before) / (JOINT_VELOCITY_BASE_STEPS * DT)
+    joint_velocity = f32(jv + velocity_noise)
+
     per_axis = {
         "target_position": plan.q[idx],
         "target_velocity": plan.qd[idx],
         "target_acceleration": plan.qdd[idx],
-        "target_torque": ff.tau[idx] - ff.gravity[idx] + TARGET_QUANT_SHARE * quant + noise(TARGET_TORQUE_NOISE),
+        "target_torque": ff.tau[idx] - ff.gravity[idx] + TARGET_QUANT_SHARE * quant + target_torque_noise,
         "computed_inertia": ff.inertia[idx],
         "computed_torque": ff.rigid[idx],
         "motor_position": logged_pos,
         "motor_velocity": f32(mv),
-        "joint_position": absolute_encoder(feedback(joint_pos) + c.joint_offset + noise(JOINT_POS_NOISE), c.phase["joint_position"]),
+        "joint_position": absolute_encoder(feedback(joint_pos) + c.joint_offset + reading_noise, c.phase["joint_position"]),
         "joint_velocity": joint_velocity,
         "motor_torque": motor_torque,
         "torque_sensor_a": sens_a,
