@@ -32,7 +32,18 @@ from vorausad.benchmark.audit import (
     run_audit,
     setting_trend,
 )
-from vorausad.benchmark.realism import WINDOW_ROWS, bus_slip_rows, following_lag, joint_reading_coupling, format_report, percentile, read_windows, realism_report, trio_values, window_stats
+from vorausad.benchmark.realism import (
+    WINDOW_ROWS,
+    bus_slip_rows,
+    following_lag,
+    format_report,
+    joint_reading_coupling,
+    percentile,
+    read_windows,
+    realism_report,
+    trio_values,
+    window_stats,
+)
 from vorausad.errors import DataError
 from vorausad.simulate import dataset as ds_mod
 from vorausad.simulate import simulate_dataset
