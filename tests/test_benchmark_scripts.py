@@ -242,6 +242,8 @@ def test_drive_fit_reads_the_fixtures_torque_constants_and_held_torques(tmp_path
         ("single_statistic_signals.py", ("--data", "x.parquet", "--top", "0"), "--top must be at least 1"),
         ("following_error.py", ("--data", "nofile.parquet"), "file not found: nofile.parquet"),
         ("following_error.py", ("--data", "x.parquet", "--cycles", "0"), "--cycles must be at least 1"),
+        ("motion_noise.py", ("--data", "nofile.parquet"), "file not found: nofile.parquet"),
+        ("motion_noise.py", ("--data", "x.parquet", "--cycles", "0"), "--cycles must be at least 1"),
         ("anomaly_magnitudes.py", ("--data", "nofile.parquet"), "file not found: nofile.parquet"),
         ("knn_distance_shares.py", ("--data", "nofile.parquet"), "file not found: nofile.parquet"),
         ("knn_distance_shares.py", ("--top", "0"), "--top must be at least 1"),
@@ -440,3 +442,23 @@ def test_dev_hyperparameter_runs_every_value_and_prints_its_auroc_and_losses(mon
     assert module.main(["--method", "1nn", "--preset", "quick", "--param", "chunk_size", "--values", "4,64"]) == 0
     out = capsys.readouterr().out
     assert out.count(": mean ") == 2 and "loss by epoch" not in out
+
+
+def test_motion_noise_finds_the_torques_slope_at_rest_and_the_noise_the_current_lacks() -> None:
+    """A torque that is 9.2 x the current plus an offset at rest, and carries a noise of 0.3 in
+    the cruise that the current does not: the slope is 9.2 and the difference's noise is there."""
+    from vorausad import schema
+
+    mod = _script_module("motion_noise")
+    rng = np.random.default_rng(0)
+    w = np.zeros((4, 99, len(schema.MACHINE_SIGNALS)))
+    iq = 0.5 + 0.02 * rng.standard_normal((4, 99))
+    tau = 9.2 * iq - 0.3
+    tau[:, 62:97] += 0.3 * rng.standard_normal((4, 35))
+    w[:, :, schema.MACHINE_SIGNALS.index("motor_iq_4")] = iq
+    w[:, :, schema.MACHINE_SIGNALS.index("motor_torque_4")] = tau
+    assert abs(mod.rest_slope(w, 4) - 9.2) < 1e-9
+    table = mod.noise_table(w)
+    assert table.shape == (6, len(mod.SIGNALS) + 1)
+    assert 0.2 < table[3, -1] < 0.35 and table[3, -1] > table[3, 3] * 9.2
+    assert np.isnan(mod.rest_slope(w, 1))  # no current at rest on axis 1

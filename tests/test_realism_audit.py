@@ -33,6 +33,7 @@ from vorausad.benchmark.audit import (
     setting_trend,
 )
 from vorausad.benchmark.realism import (
+    JOINT_COUNT,
     WINDOW_ROWS,
     bus_slip_rows,
     following_lag,
@@ -284,15 +285,36 @@ def test_the_fixtures_drives_slip_at_their_own_rows() -> None:
 def test_bus_slip_rows_finds_a_longer_step_and_ignores_a_standing_axis() -> None:
     s = len(schema.MACHINE_SIGNALS)
     windows = np.zeros((1, WINDOW_ROWS, s))
-    t = np.arange(WINDOW_ROWS) * 0.01
     for a in range(5):  # axis 6 stands
-        steps = np.full(WINDOW_ROWS - 1, 0.002)
-        steps[75 + 3 * a] *= 1.2
-        windows[0, :, schema.MACHINE_SIGNALS.index(f"target_position_{a + 1}")] = 0.2 * t
-        windows[0, 1:, schema.MACHINE_SIGNALS.index(f"motor_position_{a + 1}")] = np.cumsum(np.roll(steps, 1))
-    np.testing.assert_array_equal(bus_slip_rows(windows), [[77, 80, 83, 86, 89, -1]])
+        target_steps = 0.002 + 1e-4 * np.arange(WINDOW_ROWS - 1)  # accelerating
+        steps = np.concatenate([[0.0], target_steps[:-1]])  # a row late
+        steps[75 + 3 * a] *= 1.2  # the step into row 76 + 3 a spans a tick more
+        windows[0, 1:, schema.MACHINE_SIGNALS.index(f"target_position_{a + 1}")] = np.cumsum(target_steps)
+        windows[0, 1:, schema.MACHINE_SIGNALS.index(f"motor_position_{a + 1}")] = np.cumsum(steps)
+    np.testing.assert_array_equal(bus_slip_rows(windows), [[76, 79, 82, 85, 88, -1]])
     with pytest.raises(ValueError, match="windows must be"):
         bus_slip_rows(windows[:, :50])
+
+
+def test_joint_reading_coupling_reads_a_shared_reading_and_a_constant_window() -> None:
+    rng = np.random.default_rng(3)
+    s = len(schema.MACHINE_SIGNALS)
+    k = 60
+    windows = np.zeros((k, WINDOW_ROWS, s))
+    reading = 1.17 * rng.standard_normal((k, WINDOW_ROWS, 6))  # counts
+    earlier = 1.17 * rng.standard_normal((k, WINDOW_ROWS, 6))
+    for a in range(6):
+        windows[:, :, schema.MACHINE_SIGNALS.index(f"joint_position_{a + 1}")] = np.round(reading[..., a]) * JOINT_COUNT
+        windows[:, :, schema.MACHINE_SIGNALS.index(f"joint_velocity_{a + 1}")] = (reading[..., a] - earlier[..., a]) * JOINT_COUNT / 0.006
+    windows[0, :, schema.MACHINE_SIGNALS.index("joint_velocity_1")] = 0.0  # a constant velocity
+    c = joint_reading_coupling(windows)
+    assert c.shape == (k, 6, 3)
+    assert np.isnan(c[0, 0, 1:]).all() and np.isfinite(c[1:]).all()
+    step, into, out = np.median(c[1:], axis=(0, 1))
+    assert abs(step - np.sqrt(2 * (1.17**2 + 1 / 12))) < 0.1
+    assert abs(into - 0.49) < 0.06 and abs(out + 0.49) < 0.06
+    with pytest.raises(ValueError, match="windows must be"):
+        joint_reading_coupling(windows[:, :40])
 
 
 def _real_scores() -> dict[int, np.ndarray]:

@@ -508,3 +508,23 @@ def test_each_drive_slips_a_bus_tick_at_its_own_row_as_in_the_fixture(normal_win
     assert same / pairs < 0.25, motor
     both = (motor >= 0) & (joint >= 0)
     assert np.abs(motor[both] - joint[both]).max() <= 1, (motor, joint)
+
+
+def test_at_500_hz_the_joint_velocity_differences_the_reading_three_rows_back() -> None:
+    """At 500 Hz every simulation step is a row, so the velocity's earlier reading is the logged
+    reading three rows back: at rest the velocity follows that 3-row step of the position
+    (correlation about 0.97 = sigma / sqrt(sigma^2 + 1/12) for sigma = 1.17 counts), and not the
+    1-row step (about 0.5)."""
+    from vorausad.benchmark.realism import JOINT_COUNT
+
+    spec = CycleSpec(0, schema.NORMAL_CATEGORY, schema.TRAIN_SETTING, np.random.SeedSequence(11, spawn_key=(0,)), hz=500)
+    (cycle,) = simulate_cycles([spec])
+    for a in range(1, 7):
+        target = cycle.signals[f"target_velocity_{a}"]
+        rest = int(np.flatnonzero(target != 0)[0]) - 1  # rows before the first move
+        assert rest > 100
+        pos = cycle.signals[f"joint_position_{a}"][:rest] / JOINT_COUNT
+        vel = cycle.signals[f"joint_velocity_{a}"][:rest]
+        three = np.corrcoef(vel[3:], pos[3:] - pos[:-3])[0, 1]
+        one = np.corrcoef(vel[3:], pos[3:] - pos[2:-1])[0, 1]
+        assert three > 0.85 and one < 0.7, (a, three, one)

@@ -325,11 +325,12 @@ JOINT_COUNT = 2 * np.pi / 2**20
 def joint_reading_coupling(windows: np.ndarray) -> np.ndarray:
     """How the joint velocity shares the joint encoder's reading noise, at rest.
 
-    windows: (K, WINDOW_ROWS, 130) machine signals. Over ``REST_ROWS``, per window and axis:
-    the std of the row-to-row steps of ``joint_position_i`` in encoder counts, the correlation of
-    ``joint_velocity_i`` with the step into its row, and with the step out of it (a velocity
-    formed from the same reading as the position: about +0.5 and -0.5; an independent one: 0).
-    Returns (K, 6, 3).
+    windows: (K, WINDOW_ROWS, 130) machine signals. Over ``REST_ROWS`` (the positions' steps
+    from row 0 to row 45), per window and axis: the std of the row-to-row steps of
+    ``joint_position_i`` in encoder counts, and the correlation of ``joint_velocity_i`` on rows
+    1-44 with the step into its row and with the step out of it (a velocity formed from the same
+    reading as the position: about +0.5 and -0.5; an independent one: 0). Returns (K, 6, 3); a
+    correlation is NaN where the velocity or the steps are constant (or NaN).
     """
     if windows.ndim != 3 or windows.shape[1] < REST_ROWS.stop + 1 or windows.shape[2] != len(schema.MACHINE_SIGNALS):
         raise ValueError(f"windows must be (K, >= {REST_ROWS.stop + 1}, {len(schema.MACHINE_SIGNALS)}), got {windows.shape}")
@@ -351,10 +352,11 @@ def bus_slip_rows(windows: np.ndarray, measured: str = "motor_position") -> np.n
 
     windows: (K, WINDOW_ROWS, 130). The recorder's period (10.066 ms) is not a whole number of
     bus ticks (2 ms), so about every 30 rows one row's step of a drive's measured position spans
-    one tick more: over rows 70-98 (the first move, past its start) the step of ``measured_i``
-    against the target's step one row earlier is 20 % longer on that row. Returns (K, 6) the
-    row of the longest step where it is over 12 % longer than the target's, else -1 (no slip in
-    those rows, or the axis stands).
+    one tick more: over the steps into rows 71-98 (the first move, past its start) the step of
+    ``measured_i`` against the target's step one row earlier (the logged motion is a row late)
+    is 20 % longer on that row. Returns (K, 6) the row of the longest step where it is over 12 %
+    longer than the target's, else -1 (no slip in those rows, or the axis moves less than 50
+    counts a row there).
     """
     if windows.ndim != 3 or windows.shape[1] < WINDOW_ROWS or windows.shape[2] != len(schema.MACHINE_SIGNALS):
         raise ValueError(f"windows must be (K, >= {WINDOW_ROWS}, {len(schema.MACHINE_SIGNALS)}), got {windows.shape}")
@@ -366,7 +368,7 @@ def bus_slip_rows(windows: np.ndarray, measured: str = "motor_position") -> np.n
         moving = np.abs(t[:, rows - 1]).min(1) > 50 * JOINT_COUNT
         with np.errstate(divide="ignore", invalid="ignore"):
             excess = x[:, rows] / t[:, rows - 1] - 1.0
-        best = np.nanargmax(np.where(np.isfinite(excess), excess, -np.inf), axis=1)
+        best = np.argmax(np.where(np.isfinite(excess), excess, -np.inf), axis=1)
         ok = moving & (excess[np.arange(len(x)), best] > 0.12)
         out[ok, a] = rows[best[ok]] + 1  # the step into row r + 1
     return out

@@ -130,23 +130,18 @@ SENSOR_NOISE = np.array([0.045, 0.05, 0.045, 0.012, 0.012, 0.009])
 #: 20-bit quantisation: the joint position and the joint velocity come from the same reading. In
 #: the fixture's three normal cycles at rest (first 0.45 s, all six axes) the row-to-row steps of
 #: joint_position have a std of 1.2-2.3 counts (median 1.7) and a lag-1 autocorrelation of -0.2
-#: to -0.5 (white readings: -0.5); a std of 1.7 counts is 2 (sigma^2 + 1/12) counts^2, sigma 1.17
-#: counts (7.0e-6 rad). Version 11 had 4e-6 (steps of 0.7-1.2 counts).
+#: to -0.5 (white readings: -0.5); a step variance of 1.7^2 counts^2 = 2 (sigma^2 + 1/12) gives
+#: sigma 1.17 counts (7.0e-6 rad). Version 11 had 4e-6 (steps of 0.85-1.36 counts).
 JOINT_POS_NOISE = 7.0e-6
 #: The joint velocity is the difference of the (unquantised) encoder readings over this many
 #: simulation steps (6.0 ms), so it carries the reading noise's difference: in the fixture at rest
-#: joint_velocity_i correlates with the step of joint_position into its row by +0.5...+0.74 and
-#: with the step out of it by -0.4...-0.69 on every axis (a common reading: +-0.5 before
-#: quantisation, about +-0.49 after), and its std is 0.0014-0.0022 rad/s: sqrt(2) 7.0e-6 rad /
-#: 6.0 ms = 0.0016. Its values are not multiples of a count per 6 ms (1e-3 rad/s): the difference
+#: joint_velocity_i correlates with the step of joint_position into its row by +0.39...+0.68 and
+#: with the step out of it by -0.43...-0.68 on every axis (rows 0-44; a common reading: +-0.5
+#: before quantisation, about +-0.49 after), and its std is 0.0013-0.0022 rad/s: sqrt(2) 7.0e-6
+#: rad / 6.0 ms = 0.0016. Its values are not multiples of a count per 6 ms (1e-3 rad/s): the difference
 #: is of the encoder's interpolated reading, the logged position its whole counts. Version 11
 #: drew the velocity's noise (0.0019 rad/s) independently of the position's.
 JOINT_VELOCITY_BASE_STEPS = 3
-#: Each drive samples at its own bus clock phase: the fixture's measured positions slip by a tick
-#: (``BUS_PERIOD``) at a different row on each axis (755: rows 96, 91, 93, 80, 88, 78 on axes 1-6;
-#: the joint position with its own axis's motor position), while version 11 slipped all six
-#: axes on the same row.
-DRIVE_CLOCKS_PER_AXIS = True
 IQ_NOISE = np.array([0.0127, 0.0213, 0.0252, 0.0106, 0.0091, 0.0102])
 ID_NOISE = np.array([0.0085, 0.009, 0.0085, 0.008, 0.007, 0.009])
 VOLT_NOISE = np.array([0.047, 0.062, 0.069, 0.10, 0.14, 0.10])
@@ -211,6 +206,15 @@ def brake_glitches(m: int, row_period: float, rng: np.random.Generator) -> np.nd
             rows = rows[(rows >= 0) & (rows < m)]
             out[rows, axis] = size * rng.normal(1.0, 0.08, len(rows))
     return out
+
+
+def _child_stream(rng: np.random.Generator) -> np.random.Generator:
+    """The first child stream of ``rng``'s seed sequence, made without spawning (``spawn`` would
+    count the child on the parent, and a second call would give another one)."""
+    seq = rng.bit_generator.seed_seq
+    if not isinstance(seq, np.random.SeedSequence):
+        raise TypeError("machine_signals needs a generator made from a SeedSequence")
+    return np.random.default_rng(np.random.SeedSequence(seq.entropy, spawn_key=(*seq.spawn_key, 0), pool_size=seq.pool_size))
 
 
 def measured_currents(iq: np.ndarray, i_d: np.ndarray, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -439,27 +443,31 @@ def machine_signals(
     m = len(idx)
     # the drives' values reach the recorder from the latest tick of their own bus clock
     # (``BUS_PERIOD``): a delay ``lag`` (m, 6) (in simulation steps) that grows by 0.066 ms a row
-    # and wraps every ~30 rows, at each axis's own phase (``DRIVE_CLOCK_PHASES``)
-    clock = np.full(6, rng.random())
-    if DRIVE_CLOCKS_PER_AXIS:
-        # the other axes' phases from a child stream: ``rng``'s own draws stay those of version 11
-        clock[1:] = rng.spawn(1)[0].random(5)
-    lag = np.mod(idx[:, None] * DT + clock * BUS_PERIOD, BUS_PERIOD) / DT if substeps > 1 else np.zeros((m, 6))
+    # and wraps every ~30 rows, at each drive's own phase (version 12: the fixture's axes slip by
+    # a tick at different rows, e.g. 97, 92, 94, 81, 89, 79 in cycle 755, each joint position
+    # with its motor position; version 11 drew one phase for all six)
+    if substeps > 1:
+        clock = np.full(6, rng.random())
+        # the other drives' phases from a child stream: ``rng``'s own draws stay version 11's
+        clock[1:] = _child_stream(rng).random(5)
+        lag = np.mod(idx[:, None] * DT + clock * BUS_PERIOD, BUS_PERIOD) / DT
+    else:
+        lag = np.zeros((m, 6))
     rows = np.broadcast_to(idx[:, None], (m, 6))
     before = np.maximum(rows - 1, 0)
     nearest = np.where(lag >= 0.5, before, rows)
 
-    def at(x: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    def at(x: np.ndarray, per_axis_rows: np.ndarray) -> np.ndarray:
         """x: (n, 6) at per-axis rows (m, 6)."""
-        return np.take_along_axis(x, rows, axis=0)
+        return np.take_along_axis(x, per_axis_rows, axis=0)
 
-    def sampled(x: np.ndarray, rows: np.ndarray, rows_before: np.ndarray) -> np.ndarray:
-        """A continuous plant quantity (n, 6) at ``rows`` (m, 6) as the drives sample it (``lag``)."""
-        now = at(x, rows)
+    def sampled(x: np.ndarray, at_rows: np.ndarray, rows_before: np.ndarray) -> np.ndarray:
+        """A continuous plant quantity (n, 6) at ``at_rows`` (m, 6) as the drives sample it (``lag``)."""
+        now = at(x, at_rows)
         return now - lag * (now - at(x, rows_before))
 
     def drive(x: np.ndarray) -> np.ndarray:
-        """A continuous plant quantity (n, ...) at the recorder's rows as the drives sample it."""
+        """A continuous plant quantity (n, 6) at the recorder's rows as the drives sample it."""
         return sampled(x, rows, before)
 
     # the measured motion as logged: ``FEEDBACK_DELAY_STEPS`` older, sampled at the bus tick alike
@@ -547,10 +555,10 @@ def machine_signals(
 
     target_torque_noise = noise(TARGET_TORQUE_NOISE)
     reading_noise = noise(JOINT_POS_NOISE)
-    if substeps <= JOINT_VELOCITY_BASE_STEPS:
-        # the earlier reading is a logged row's (``substeps`` divides the base)
+    if JOINT_VELOCITY_BASE_STEPS % substeps == 0:
+        # the earlier reading is a logged row's (500 Hz: three rows back); otherwise it falls
+        # between rows and its noise is the independent draw above
         back = JOINT_VELOCITY_BASE_STEPS // substeps
-        assert back * substeps == JOINT_VELOCITY_BASE_STEPS, "rows must divide the velocity's base"
         reading_noise_before = np.concatenate([reading_noise_before[:back], reading_noise[:-back]])
     velocity_noise = (reading_noise - reading_noise_before) / (JOINT_VELOCITY_BASE_STEPS * DT)
     joint_velocity = f32(jv + velocity_noise)

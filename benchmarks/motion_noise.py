@@ -1,0 +1,95 @@
+"""The measured signals' noise while the first move cruises: the real trio against a simulated file.
+
+Rows 62-96 of the fixture's first second: every axis's first move has ended its acceleration
+ramp and runs at a nearly constant acceleration, so the high-pass residual (``x`` less its
+5-row moving average, the realism report's) is the signal's noise in motion. Per axis, the
+median over the windows of that residual's std, real / simulated, for the motor and joint
+velocities, the torque sensor a, the motor current and the controller's motor torque, and of
+``motor_torque - k x motor_iq`` with ``k`` the least-squares slope of the two at rest (rows 0-44,
+an intercept per window): the part of the torque's noise that the logged current does not
+carry (the fixture: 0.2-1.7 Nm; a simulator that logs ``k x iq``: 0). Which noise acts on the
+plant and which is only in a measurement decides the motor velocities' noise in motion
+(docs/experiments/simulator-v12-dev.md, "Where the torque noise in motion comes from")::
+
+    python benchmarks/motion_noise.py --data FILE [--fixture FIXTURE] [--cycles 8]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+from scipy.ndimage import uniform_filter1d
+
+from vorausad import schema
+from vorausad.benchmark.realism import REST_ROWS, read_windows
+from vorausad.errors import DataError
+
+FIXTURE = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "voraus-ad-fixture-4samples.parquet"
+#: Rows of the first move's cruise (the moves start at rows 52-53 and end their ramp by row 61).
+CRUISE_ROWS = slice(62, 97)
+SIGNALS = ("motor_velocity", "joint_velocity", "torque_sensor_a", "motor_iq", "motor_torque")
+
+
+def residual(windows: np.ndarray, name: str) -> np.ndarray:
+    """(K, W) high-pass residual of one signal of windows (K, W, 130)."""
+    x = windows[:, :, schema.MACHINE_SIGNALS.index(name)]
+    return x - uniform_filter1d(x, 5, axis=1, mode="nearest")
+
+
+def rest_slope(windows: np.ndarray, axis: int) -> float:
+    """Least-squares slope of motor_torque on motor_iq at rest (``REST_ROWS``), an intercept per window."""
+    tau = windows[:, REST_ROWS, schema.MACHINE_SIGNALS.index(f"motor_torque_{axis}")]
+    iq = windows[:, REST_ROWS, schema.MACHINE_SIGNALS.index(f"motor_iq_{axis}")]
+    tau, iq = tau - tau.mean(1, keepdims=True), iq - iq.mean(1, keepdims=True)
+    den = float((iq * iq).sum())
+    return float((tau * iq).sum()) / den if den > 0 else float("nan")
+
+
+def noise_table(windows: np.ndarray) -> np.ndarray:
+    """(6, len(SIGNALS) + 1) median residual stds over ``CRUISE_ROWS``; the last column is
+    ``motor_torque - k x motor_iq``'s with ``k`` = ``rest_slope``."""
+    out = np.empty((6, len(SIGNALS) + 1))
+    for a in range(6):
+        for j, stem in enumerate(SIGNALS):
+            out[a, j] = np.median(residual(windows, f"{stem}_{a + 1}")[:, CRUISE_ROWS].std(1))
+        k = rest_slope(windows, a + 1)
+        diff = residual(windows, f"motor_torque_{a + 1}") - k * residual(windows, f"motor_iq_{a + 1}")
+        out[a, -1] = np.median(diff[:, CRUISE_ROWS].std(1))
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--data", type=Path, required=True, help="simulated official-layout parquet file")
+    parser.add_argument("--fixture", type=Path, default=FIXTURE, help="real reference (default: the shared fixture)")
+    parser.add_argument("--cycles", type=int, default=8, help="simulated normal cycles per setting (>= 1)")
+    args = parser.parse_args(argv)
+    if args.cycles < 1:
+        print(f"error: --cycles must be at least 1, got {args.cycles}", file=sys.stderr)
+        return 2
+    for path in (args.data, args.fixture):
+        if not path.is_file():
+            print(f"error: file not found: {path}", file=sys.stderr)
+            return 2
+    try:
+        real = np.concatenate(list(read_windows(args.fixture).values()))
+        sim = np.concatenate(list(read_windows(args.data, per_setting=args.cycles, seed=0).values()))
+    except DataError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    r, s = noise_table(real), noise_table(sim)
+    print(f"median high-pass std over rows {CRUISE_ROWS.start}-{CRUISE_ROWS.stop - 1} (first move, cruise), real / simulated: {len(real)} / {len(sim)} cycles")
+    heads = [*SIGNALS, "torque - k x iq"]
+    print("axis " + "".join(f"{h:>20}" for h in heads))
+    for a in range(6):
+        print(f"{a + 1:>4} " + "".join(f"{f'{r[a, j]:.4g} / {s[a, j]:.4g}':>20}" for j in range(len(heads))))
+    slopes = [f"{rest_slope(real, a + 1):.4g} / {rest_slope(sim, a + 1):.4g}" for a in range(6)]
+    print("k at rest (Nm/A), real / simulated: " + ", ".join(slopes))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
