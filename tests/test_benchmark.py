@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from dataclasses import replace
 from typing import Any, ClassVar
 
@@ -18,6 +19,7 @@ from vorausad.benchmark import (
     seeds_for,
 )
 from vorausad.errors import ConfigError
+from vorausad.evaluate.results import Results
 from vorausad.models.mvt_flow.detector import MVTFlowDetector
 from vorausad.models.params import Preset
 from vorausad.models.registry import available_detectors
@@ -105,8 +107,16 @@ def test_run_benchmark_seeds_progress_and_results(make_dataset, tmp_path) -> Non
     assert all(r.infer_ms_per_cycle > 0 and r.train_seconds > 0 for r in res.runs)
     header, rows = res.table()
     assert header[1:] == methods and rows[-3][0] == "Mean"
+    # a deep detector's per-epoch training loss is kept with its run (2 epochs); 1-NN has none
+    flow = res.runs[0]
+    assert len(flow.history["loss"]) == 2 and all(np.isfinite(flow.history["loss"]))
+    assert all(not r.history for r in res.runs if r.method == "1nn")
     paths = res.save(tmp_path / "r")
     assert all(p.is_file() for p in paths.values())
+    back = Results.from_json(json.loads(paths["json"].read_text()))
+    assert back.runs[0].history == flow.history
+    if "1nn" in methods:  # no empty curves in the file
+        assert "history" not in json.loads(paths["json"].read_text())["runs"][-1]
 
 
 def test_frequency_divider_loads_once_per_divider(make_dataset, monkeypatch) -> None:

@@ -316,7 +316,8 @@ def run_benchmark(
                 failures.append(Failure(name, seed, str(exc)))
                 progress.run_failed(name, seed, exc)
                 continue
-            record = RunRecord(name, seed, auroc, train_seconds=train_s, infer_ms_per_cycle=ms, params=det.get_params())
+            history = {k: [float(v) for v in vals] for k, vals in dict(getattr(det, "history_", None) or {}).items() if len(vals)}
+            record = RunRecord(name, seed, auroc, train_seconds=train_s, infer_ms_per_cycle=ms, params=det.get_params(), history=history)
             results.runs.append(record)
             if scores_path is not None:
                 cycle_scores = _add_cycle_scores(scores_path, cycle_scores, name, seed, data.test, scores)

@@ -37,6 +37,9 @@ class RunRecord:
         train_seconds: wall time of ``fit``.
         infer_ms_per_cycle: wall time of ``score`` on the test split per cycle, in ms.
         params: the detector's constructor parameters.
+        history: per-epoch training curves of a deep detector (``history_``: ``"loss"``, and
+            ``"val_loss"`` etc. where it has them), kept so that two trainings that end in
+            different solutions can be told apart afterwards; empty for the others.
     """
 
     method: str
@@ -45,9 +48,10 @@ class RunRecord:
     train_seconds: float
     infer_ms_per_cycle: float
     params: dict[str, Any] = field(default_factory=dict)
+    history: dict[str, list[float]] = field(default_factory=dict)
 
     def to_json(self) -> dict[str, Any]:
-        return {
+        out: dict[str, Any] = {
             "method": self.method,
             "seed": self.seed,
             "auroc": self.auroc.to_json(),
@@ -55,6 +59,9 @@ class RunRecord:
             "infer_ms_per_cycle": self.infer_ms_per_cycle,
             "params": self.params,
         }
+        if self.history:
+            out["history"] = self.history
+        return out
 
     @classmethod
     def from_json(cls, obj: dict[str, Any]) -> RunRecord:
@@ -65,6 +72,7 @@ class RunRecord:
             train_seconds=float(obj["train_seconds"]),
             infer_ms_per_cycle=float(obj["infer_ms_per_cycle"]),
             params=dict(obj.get("params", {})),
+            history={str(k): [float(v) for v in vals] for k, vals in dict(obj.get("history", {})).items()},
         )
 
 
