@@ -74,7 +74,14 @@ def main() -> int:
     parser.add_argument("--settings", action="store_true", help="the median max |z| per setting against the real file's")
     parser.add_argument("--audit-only", action="store_true")
     parser.add_argument("--report-only", action="store_true")
+    parser.add_argument(
+        "--trio-ends", type=int, default=None, metavar="K",
+        help="draw the simulated trios where the fixture's cycles lie: from the first and last K PRE_A and the first K PRE_B cycles (default: random)",
+    )
     args = parser.parse_args()
+    if args.trio_ends is not None and args.trio_ends < 1:
+        print(f"error: --trio-ends must be at least 1, got {args.trio_ends}", file=sys.stderr)
+        return 2
     try:
         path = args.data or simulated(args.seed, args.scale)
         print(f"data: {path}")
@@ -82,7 +89,10 @@ def main() -> int:
             if not args.fixture.is_file():
                 print(f"error: the fixture {args.fixture} is missing (it lies in ../shared/data beside the clone)")
                 return 2
-            report = realism_report(read_windows(args.fixture), read_windows(path, per_setting=200))
+            if args.trio_ends is None:
+                report = realism_report(read_windows(args.fixture), read_windows(path, per_setting=200))
+            else:
+                report = realism_report(read_windows(args.fixture), read_windows(path, ends=args.trio_ends), ends=args.trio_ends)
             print(format_report(report, per_signal=args.per_signal))
             print()
         if not args.report_only:

@@ -243,6 +243,7 @@ def test_drive_fit_reads_the_fixtures_torque_constants_and_held_torques(tmp_path
         ("following_error.py", ("--data", "nofile.parquet"), "file not found: nofile.parquet"),
         ("following_error.py", ("--data", "x.parquet", "--cycles", "0"), "--cycles must be at least 1"),
         ("motion_noise.py", ("--data", "nofile.parquet"), "file not found: nofile.parquet"),
+        ("realism.py", ("--data", "x.parquet", "--trio-ends", "0"), "--trio-ends must be at least 1"),
         ("motion_noise.py", ("--data", "x.parquet", "--cycles", "0"), "--cycles must be at least 1"),
         ("anomaly_magnitudes.py", ("--data", "nofile.parquet"), "file not found: nofile.parquet"),
         ("knn_distance_shares.py", ("--data", "nofile.parquet"), "file not found: nofile.parquet"),

@@ -317,6 +317,42 @@ def test_joint_reading_coupling_reads_a_shared_reading_and_a_constant_window() -
         joint_reading_coupling(windows[:, :40])
 
 
+def test_trios_from_the_recordings_ends_see_the_drift_that_random_trios_miss() -> None:
+    """A signal that drifts along the PRE_A recording: the fixture's trio (first and last PRE_A
+    cycle, first PRE_B) spans the drift; trios drawn at the same places span it too (the real
+    spread sits inside their band), random PRE_A pairs mostly do not (above their band)."""
+    rng = np.random.default_rng(5)
+    s = len(schema.MACHINE_SIGNALS)
+    j = schema.MACHINE_SIGNALS.index("motor_iq_2")
+
+    def windows(n: int, drift: np.ndarray) -> np.ndarray:
+        w = rng.standard_normal((n, WINDOW_ROWS, s))
+        w[:, :, j] += drift[:, None]
+        return w
+
+    sim = {72: windows(100, np.linspace(0.0, 3.0, 100)), 73: windows(30, np.full(30, 1.5))}
+    real = {72: windows(2, np.array([0.1, 2.85])), 73: windows(1, np.array([1.5]))}
+    random_trios = realism_report(real, sim, draws=400)
+    at_ends = realism_report(real, sim, draws=400, ends=10)
+    assert at_ends.ends == 10 and random_trios.ends is None
+    assert random_trios.percentiles["mean spread"][j] > 95
+    assert 5 <= at_ends.percentiles["mean spread"][j] <= 95
+    assert "one of the first and one of the last 10 PRE_A cycles" in format_report(at_ends)
+    with pytest.raises(DataError, match="need at least 80 PRE_A"):
+        realism_report(real, sim, ends=40)
+
+
+def test_read_windows_takes_the_first_and_last_cycles(tmp_path: Path, few: None) -> None:
+    path = simulate_dataset(tmp_path / "sim.parquet", seed=7)
+    every = read_windows(path)
+    ends = read_windows(path, ends=1)
+    for s, w in every.items():
+        if len(w) > 2:
+            np.testing.assert_array_equal(ends[s], w[[0, -1]])
+    with pytest.raises(ValueError, match="not both"):
+        read_windows(path, per_setting=2, ends=1)
+
+
 def _real_scores() -> dict[int, np.ndarray]:
     """setting -> (n, 2) published real-file scores (max |z|, PCA) of the test cycles."""
     rows = {}

@@ -67,12 +67,18 @@ def group_of(signal: str) -> str:
     return next(g for g, stems in GROUPS.items() if stem in stems)
 
 
-def read_windows(path: str | os.PathLike[str], *, settings: tuple[int, ...] = (72, 73), per_setting: int | None = None, seed: int = 0) -> dict[int, np.ndarray]:
+def read_windows(
+    path: str | os.PathLike[str], *, settings: tuple[int, ...] = (72, 73), per_setting: int | None = None, ends: int | None = None, seed: int = 0
+) -> dict[int, np.ndarray]:
     """The first ``WINDOW_ROWS`` rows of the normal cycles of ``settings`` in a file.
 
-    Returns setting -> (K, WINDOW_ROWS, 130) float64 windows of the 130 machine signals; with
-    ``per_setting``, a seeded random choice of at most that many cycles of each setting.
+    Returns setting -> (K, WINDOW_ROWS, 130) float64 windows of the 130 machine signals, in the
+    file's order; with ``per_setting``, a seeded random choice of at most that many cycles of each
+    setting; with ``ends``, the first and the last ``ends`` cycles of each (all of them where a
+    setting has fewer than ``2 ends``).
     """
+    if per_setting is not None and ends is not None:
+        raise ValueError("give per_setting or ends, not both")
     pf = open_parquet(path)
     source = str(path)
     require_columns(list(pf.schema_arrow.names), ["sample", "setting", "category"] + list(schema.MACHINE_SIGNALS), source=source)
@@ -88,6 +94,8 @@ def read_windows(path: str | os.PathLike[str], *, settings: tuple[int, ...] = (7
             raise DataError(f"{source} has no normal cycle of setting {schema.SETTINGS.get(s, s)} with {WINDOW_ROWS} rows")
         if per_setting is not None and len(idx) > per_setting:
             idx = np.sort(rng.choice(idx, per_setting, replace=False))
+        if ends is not None and len(idx) > 2 * ends:
+            idx = np.concatenate([idx[:ends], idx[-ends:]])
         chosen[s] = idx
     rows = {s: (cyc.start[idx][:, None] + np.arange(WINDOW_ROWS)).ravel() for s, idx in chosen.items()}
     out = {s: np.empty((len(idx), WINDOW_ROWS, len(schema.MACHINE_SIGNALS))) for s, idx in chosen.items()}
@@ -215,6 +223,8 @@ class RealismReport:
     names: dict[str, tuple[str, ...]]
     n_draws: int
     n_sim_cycles: dict[int, int]
+    #: the trios' PRE_A and PRE_B windows from the recordings' ends (``realism_report``), or None: random
+    ends: int | None = None
 
     def inside(self, stat: str, lo: float = 5.0, hi: float = 95.0) -> np.ndarray:
         p = self.percentiles[stat]
@@ -224,8 +234,18 @@ class RealismReport:
         return float(self.inside(stat).mean())
 
 
-def realism_report(real: dict[int, np.ndarray], sim: dict[int, np.ndarray], *, draws: int = 2000, seed: int = 0) -> RealismReport:
-    """Compare the real trio (setting -> windows, as ``read_windows``) with simulated trios."""
+def realism_report(
+    real: dict[int, np.ndarray], sim: dict[int, np.ndarray], *, draws: int = 2000, seed: int = 0, ends: int | None = None
+) -> RealismReport:
+    """Compare the real trio (setting -> windows, as ``read_windows``) with simulated trios.
+
+    The simulated trios are two PRE_A windows and one PRE_B window drawn at random, or, with
+    ``ends``, where the fixture's cycles lie in the recording: one of the first ``ends`` PRE_A
+    windows, one of the last ``ends`` and one of the first ``ends`` PRE_B windows, in the order
+    the windows are given (``read_windows`` keeps the file's order). The fixture's cycles 755,
+    1702 and 1703 are the first and the last training normal and the first PRE_B one, so its
+    spreads include the drift over the whole training recording, which random pairs mostly miss.
+    """
     def trio_index(windows: dict[int, np.ndarray]) -> tuple[np.ndarray, dict[int, np.ndarray]]:
         offsets, k = {}, 0
         for s in sorted(windows):
@@ -241,9 +261,15 @@ def realism_report(real: dict[int, np.ndarray], sim: dict[int, np.ndarray], *, d
             raise DataError(f"the realism report needs {need} normal cycles of setting {schema.SETTINGS[s]} in both the real and the simulated data")
     real_trio = np.array([[real_off[72][0], real_off[72][1], real_off[73][0]]])
     rng = np.random.default_rng(seed)
-    pre_a = np.array([rng.choice(sim_off[72], 2, replace=False) for _ in range(draws)])
-    pre_b = rng.choice(sim_off[73], draws)[:, None]
-    sim_trio = np.hstack([pre_a, pre_b])
+    if ends is not None:
+        if ends < 1 or len(sim_off[72]) < 2 * ends or len(sim_off[73]) < ends:
+            raise DataError(f"trios from the first and last {ends} cycles need at least {2 * ends} PRE_A and {ends} PRE_B normal cycles")
+        first, last, pre_b_first = sim_off[72][:ends], sim_off[72][-ends:], sim_off[73][:ends]
+        sim_trio = np.stack([rng.choice(first, draws), rng.choice(last, draws), rng.choice(pre_b_first, draws)], 1)
+    else:
+        pre_a = np.array([rng.choice(sim_off[72], 2, replace=False) for _ in range(draws)])
+        pre_b = rng.choice(sim_off[73], draws)[:, None]
+        sim_trio = np.hstack([pre_a, pre_b])
     real_vals = trio_values(window_stats(real_all), real_trio)
     sim_vals = trio_values(window_stats(sim_all), sim_trio)
     pct: dict[str, np.ndarray] = {}
@@ -256,13 +282,16 @@ def realism_report(real: dict[int, np.ndarray], sim: dict[int, np.ndarray], *, d
         rv[stat] = r
         med[stat] = _nanmedian(np.where(np.isinf(drawn), np.nan, drawn).T)
         names[stat] = PSD_SIGNALS if stat.startswith("psd") else schema.MACHINE_SIGNALS
-    return RealismReport(pct, rv, med, names, draws, {s: len(v) for s, v in sim.items()})
+    return RealismReport(pct, rv, med, names, draws, {s: len(v) for s, v in sim.items()}, ends)
 
 
 def format_report(report: RealismReport, *, per_signal: bool = False) -> str:
     """Text summary: per statistic the share of signals inside the 5-95 % band, per group too."""
-    lines = [f"realism report: real fixture trio (2 PRE_A + 1 PRE_B, first {WINDOW_ROWS} rows) vs {report.n_draws} simulated trios "
-             f"from {report.n_sim_cycles.get(72, 0)} PRE_A and {report.n_sim_cycles.get(73, 0)} PRE_B cycles"]
+    if report.ends is not None:
+        where = f"one of the first and one of the last {report.ends} PRE_A cycles and one of the first {report.ends} PRE_B cycles, as the fixture's lie"
+    else:
+        where = f"at random from {report.n_sim_cycles.get(72, 0)} PRE_A and {report.n_sim_cycles.get(73, 0)} PRE_B cycles"
+    lines = [f"realism report: real fixture trio (2 PRE_A + 1 PRE_B, first {WINDOW_ROWS} rows) vs {report.n_draws} simulated trios ({where})"]
     groups = list(GROUPS)
     lines.append(f"{'statistic':<22}{'inside':>8}  " + "".join(f"{g[:10]:>11}" for g in groups))
     for stat in report.percentiles:
