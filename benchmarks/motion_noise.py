@@ -17,17 +17,14 @@ plant and which is only in a measurement decides the motor velocities' noise in 
 from __future__ import annotations
 
 import argparse
-import sys
-from pathlib import Path
 
+import _fixture
 import numpy as np
 from scipy.ndimage import uniform_filter1d
 
 from vorausad import schema
-from vorausad.benchmark.realism import REST_ROWS, read_windows
-from vorausad.errors import DataError
+from vorausad.benchmark.realism import REST_ROWS
 
-FIXTURE = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "voraus-ad-fixture-4samples.parquet"
 #: Rows of the first move's cruise (the moves start at rows 52-53 and end their ramp by row 61).
 CRUISE_ROWS = slice(62, 97)
 SIGNALS = ("motor_velocity", "joint_velocity", "torque_sensor_a", "motor_iq", "motor_torque")
@@ -63,23 +60,12 @@ def noise_table(windows: np.ndarray) -> np.ndarray:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--data", type=Path, required=True, help="simulated official-layout parquet file")
-    parser.add_argument("--fixture", type=Path, default=FIXTURE, help="real reference (default: the shared fixture)")
-    parser.add_argument("--cycles", type=int, default=8, help="simulated normal cycles per setting (>= 1)")
+    _fixture.add_arguments(parser, cycles=8)
     args = parser.parse_args(argv)
-    if args.cycles < 1:
-        print(f"error: --cycles must be at least 1, got {args.cycles}", file=sys.stderr)
+    both = _fixture.windows(args)
+    if both is None:
         return 2
-    for path in (args.data, args.fixture):
-        if not path.is_file():
-            print(f"error: file not found: {path}", file=sys.stderr)
-            return 2
-    try:
-        real = np.concatenate(list(read_windows(args.fixture).values()))
-        sim = np.concatenate(list(read_windows(args.data, per_setting=args.cycles, seed=0).values()))
-    except DataError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+    real, sim = both
     r, s = noise_table(real), noise_table(sim)
     print(f"median high-pass std over rows {CRUISE_ROWS.start}-{CRUISE_ROWS.stop - 1} (first move, cruise), real / simulated: {len(real)} / {len(sim)} cycles")
     heads = [*SIGNALS, "torque - k x iq"]
