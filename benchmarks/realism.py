@@ -1,6 +1,6 @@
 """Realism report and trivial-statistics audit of a simulated (or any official-layout) file.
 
-    python benchmarks/realism.py [--data FILE | --seed 1 --scale 1.0] [--per-signal] [--settings] [--audit-only | --report-only]
+    python benchmarks/realism.py [--data FILE | --seed 1 --scale 1.0] [--per-signal] [--settings] [--audit-only | --report-only] [--trio-ends K]
 
 1. Realism report (``vorausad.benchmark.realism``): the fixture's three real normal cycles
    against simulated trios (two PRE_A, one PRE_B), statistic by statistic over the fixture's
@@ -87,7 +87,7 @@ def main() -> int:
         print(f"data: {path}")
         if not args.audit_only:
             if not args.fixture.is_file():
-                print(f"error: the fixture {args.fixture} is missing (it lies in ../shared/data beside the clone)")
+                print(f"error: the fixture {args.fixture} is missing (it lies in ../shared/data beside the clone)", file=sys.stderr)
                 return 2
             if args.trio_ends is None:
                 report = realism_report(read_windows(args.fixture), read_windows(path, per_setting=200))

@@ -146,3 +146,29 @@ def test_results_methods_follow_the_planned_column_order():
     assert Results(runs=runs, config={"methods": ["a", "b", "c"]}).methods() == ["a", "b", "c"]
     assert Results(runs=runs).methods() == ["b", "a", "c"]  # old files: the order of the first runs
     assert Results(runs=runs, config={"methods": ["c"]}).methods() == ["c", "b", "a"]  # unplanned after, as they came
+
+
+def test_training_curves_go_through_the_results_file_and_old_files_have_none(tmp_path) -> None:
+    """A non-finite epoch value is written as null (standard JSON) and read back as None; a
+    results.json of before the curves were kept reads with empty ones."""
+    from dataclasses import replace
+
+    from vorausad.cli._common import read_results
+
+    res = _results()
+    res.runs[0] = replace(res.runs[0], history={"loss": [2.0, 1.5, 1.25], "val_loss": [3.0, None, 2.5]})
+    paths = res.save(tmp_path / "out")
+    text = paths["json"].read_text()
+    assert "NaN" not in text and "null" in text
+    back = read_results(paths["json"])
+    assert back.runs[0].history == res.runs[0].history and back.runs[2].history == {}
+    obj = json.loads(text)
+    for run in obj["runs"]:
+        run.pop("history", None)
+    old = tmp_path / "old.json"
+    old.write_text(json.dumps(obj))
+    assert all(r.history == {} for r in read_results(old).runs)
+    obj["runs"][0]["history"] = {"loss": ["x"]}
+    old.write_text(json.dumps(obj))
+    with pytest.raises(DataError, match="not a vorausad results file"):
+        read_results(old)

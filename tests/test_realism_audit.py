@@ -339,7 +339,11 @@ def test_trios_from_the_recordings_ends_see_the_drift_that_random_trios_miss() -
     assert 5 <= at_ends.percentiles["mean spread"][j] <= 95
     assert "one of the first and one of the last 10 PRE_A cycles" in format_report(at_ends)
     with pytest.raises(DataError, match="need at least 80 PRE_A"):
-        realism_report(real, sim, ends=40)
+        realism_report(real, sim, ends=40)  # 30 PRE_B cycles: too few as well
+    with pytest.raises(DataError, match="need at least 120 PRE_A and 60 PRE_B"):
+        realism_report(real, {72: sim[72], 73: windows(100, np.full(100, 1.5))}, ends=60)  # PRE_A alone short
+    with pytest.raises(ValueError, match="ends must be at least 1"):
+        realism_report(real, sim, ends=0)
 
 
 def test_read_windows_takes_the_first_and_last_cycles(tmp_path: Path, few: None) -> None:
@@ -349,8 +353,12 @@ def test_read_windows_takes_the_first_and_last_cycles(tmp_path: Path, few: None)
     for s, w in every.items():
         if len(w) > 2:
             np.testing.assert_array_equal(ends[s], w[[0, -1]])
+        else:  # a setting of at most 2 cycles: all of them
+            np.testing.assert_array_equal(ends[s], w)
     with pytest.raises(ValueError, match="not both"):
         read_windows(path, per_setting=2, ends=1)
+    with pytest.raises(ValueError, match="ends must be at least 1"):
+        read_windows(path, ends=0)
 
 
 def _real_scores() -> dict[int, np.ndarray]:

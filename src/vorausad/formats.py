@@ -146,8 +146,9 @@ class RunFile(_Strict):
     train_seconds: NonNegative
     infer_ms_per_cycle: NonNegative
     params: dict[str, Any] = Field(default_factory=dict)
-    #: per-epoch training curves of a deep detector ("loss", "val_loss", ...); absent for others
-    history: dict[str, list[float]] = Field(default_factory=dict)
+    #: per-epoch training curves of a deep detector ("loss", "val_loss", ...; null where an
+    #: epoch's value was not finite); absent for the others
+    history: dict[str, list[Finite | None]] = Field(default_factory=dict)
 
 
 class ResultsFile(_Strict):

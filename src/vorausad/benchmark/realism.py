@@ -75,10 +75,13 @@ def read_windows(
     Returns setting -> (K, WINDOW_ROWS, 130) float64 windows of the 130 machine signals, in the
     file's order; with ``per_setting``, a seeded random choice of at most that many cycles of each
     setting; with ``ends``, the first and the last ``ends`` cycles of each (all of them where a
-    setting has fewer than ``2 ends``).
+    setting has at most 2 x ``ends``).
     """
     if per_setting is not None and ends is not None:
         raise ValueError("give per_setting or ends, not both")
+    for name, value in (("per_setting", per_setting), ("ends", ends)):
+        if value is not None and value < 1:
+            raise ValueError(f"{name} must be at least 1, got {value}")
     pf = open_parquet(path)
     source = str(path)
     require_columns(list(pf.schema_arrow.names), ["sample", "setting", "category"] + list(schema.MACHINE_SIGNALS), source=source)
@@ -262,7 +265,9 @@ def realism_report(
     real_trio = np.array([[real_off[72][0], real_off[72][1], real_off[73][0]]])
     rng = np.random.default_rng(seed)
     if ends is not None:
-        if ends < 1 or len(sim_off[72]) < 2 * ends or len(sim_off[73]) < ends:
+        if ends < 1:
+            raise ValueError(f"ends must be at least 1, got {ends}")
+        if len(sim_off[72]) < 2 * ends or len(sim_off[73]) < ends:
             raise DataError(f"trios from the first and last {ends} cycles need at least {2 * ends} PRE_A and {ends} PRE_B normal cycles")
         first, last, pre_b_first = sim_off[72][:ends], sim_off[72][-ends:], sim_off[73][:ends]
         sim_trio = np.stack([rng.choice(first, draws), rng.choice(last, draws), rng.choice(pre_b_first, draws)], 1)
@@ -288,7 +293,7 @@ def realism_report(
 def format_report(report: RealismReport, *, per_signal: bool = False) -> str:
     """Text summary: per statistic the share of signals inside the 5-95 % band, per group too."""
     if report.ends is not None:
-        where = f"one of the first and one of the last {report.ends} PRE_A cycles and one of the first {report.ends} PRE_B cycles, as the fixture's lie"
+        where = f"one of the first and one of the last {report.ends} PRE_A cycles and one of the first {report.ends} PRE_B cycles, as the fixture's cycles lie"
     else:
         where = f"at random from {report.n_sim_cycles.get(72, 0)} PRE_A and {report.n_sim_cycles.get(73, 0)} PRE_B cycles"
     lines = [f"realism report: real fixture trio (2 PRE_A + 1 PRE_B, first {WINDOW_ROWS} rows) vs {report.n_draws} simulated trios ({where})"]

@@ -17,6 +17,7 @@ wall time of ``score`` on the whole test split (the detector's own batching) per
 from __future__ import annotations
 
 import inspect
+import math
 import os
 import platform
 import time
@@ -316,7 +317,7 @@ def run_benchmark(
                 failures.append(Failure(name, seed, str(exc)))
                 progress.run_failed(name, seed, exc)
                 continue
-            history = {k: [float(v) for v in vals] for k, vals in dict(getattr(det, "history_", None) or {}).items() if len(vals)}
+            history = {k: [float(v) if math.isfinite(v) else None for v in vals] for k, vals in dict(getattr(det, "history_", None) or {}).items() if len(vals)}
             record = RunRecord(name, seed, auroc, train_seconds=train_s, infer_ms_per_cycle=ms, params=det.get_params(), history=history)
             results.runs.append(record)
             if scores_path is not None:

@@ -38,7 +38,8 @@ class RunRecord:
         infer_ms_per_cycle: wall time of ``score`` on the test split per cycle, in ms.
         params: the detector's constructor parameters.
         history: per-epoch training curves of a deep detector (``history_``: ``"loss"``, and
-            ``"val_loss"`` etc. where it has them), kept so that two trainings that end in
+            ``"val_loss"`` etc. where it has them; None where an epoch's value was not finite,
+            so that the file stays standard JSON), kept so that two trainings that end in
             different solutions can be told apart afterwards; empty for the others.
     """
 
@@ -48,7 +49,7 @@ class RunRecord:
     train_seconds: float
     infer_ms_per_cycle: float
     params: dict[str, Any] = field(default_factory=dict)
-    history: dict[str, list[float]] = field(default_factory=dict)
+    history: dict[str, list[float | None]] = field(default_factory=dict)
 
     def to_json(self) -> dict[str, Any]:
         out: dict[str, Any] = {
@@ -72,7 +73,7 @@ class RunRecord:
             train_seconds=float(obj["train_seconds"]),
             infer_ms_per_cycle=float(obj["infer_ms_per_cycle"]),
             params=dict(obj.get("params", {})),
-            history={str(k): [float(v) for v in vals] for k, vals in dict(obj.get("history", {})).items()},
+            history={str(k): [None if v is None else float(v) for v in vals] for k, vals in dict(obj.get("history", {})).items()},
         )
 
 
