@@ -20,10 +20,9 @@ import argparse
 
 import _fixture
 import numpy as np
-from scipy.ndimage import uniform_filter1d
 
 from vorausad import schema
-from vorausad.benchmark.realism import REST_ROWS
+from vorausad.benchmark.realism import REST_ROWS, highpass_residual
 
 #: Rows of the first move's cruise (the moves start at rows 52-53 and end their ramp by row 61).
 CRUISE_ROWS = slice(62, 97)
@@ -32,8 +31,7 @@ SIGNALS = ("motor_velocity", "joint_velocity", "torque_sensor_a", "motor_iq", "m
 
 def residual(windows: np.ndarray, name: str) -> np.ndarray:
     """(K, W) high-pass residual of one signal of windows (K, W, 130)."""
-    x = windows[:, :, schema.MACHINE_SIGNALS.index(name)]
-    return x - uniform_filter1d(x, 5, axis=1, mode="nearest")
+    return highpass_residual(windows[:, :, schema.MACHINE_SIGNALS.index(name)])
 
 
 def rest_slope(windows: np.ndarray, axis: int) -> float:

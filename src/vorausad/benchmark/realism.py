@@ -131,12 +131,17 @@ def _min_step(x: np.ndarray) -> float:
     return float(np.log10(np.diff(u).min()))
 
 
+def highpass_residual(x: np.ndarray) -> np.ndarray:
+    """x: (K, W, ...) less its 5-row moving average along axis 1 (edges padded with the nearest
+    row): the report's high-pass residual, the signal's noise and fine structure."""
+    return x - uniform_filter1d(x, 5, axis=1, mode="nearest")
+
+
 def window_stats(windows: np.ndarray) -> WindowStats:
     """Statistics of windows (K, W, S) of the 130 machine signals."""
     k, _, s = windows.shape
     quant = np.array([[_min_step(windows[i, :, j]) for j in range(s)] for i in range(k)])
-    resid = windows - uniform_filter1d(windows, 5, axis=1, mode="nearest")
-    resid = resid[:, 2:-2]
+    resid = highpass_residual(windows)[:, 2:-2]
     r0, r1 = resid[:, :-1], resid[:, 1:]
     num = ((r0 - r0.mean(1, keepdims=True)) * (r1 - r1.mean(1, keepdims=True))).sum(1)
     den = np.sqrt(((r0 - r0.mean(1, keepdims=True)) ** 2).sum(1) * ((r1 - r1.mean(1, keepdims=True)) ** 2).sum(1))
