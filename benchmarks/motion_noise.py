@@ -22,10 +22,7 @@ import _fixture
 import numpy as np
 
 from vorausad import schema
-from vorausad.benchmark.realism import REST_ROWS, highpass_residual
-
-#: Rows of the first move's cruise (the moves start at rows 52-53 and end their ramp by row 61).
-CRUISE_ROWS = slice(62, 97)
+from vorausad.benchmark.realism import CRUISE_ROWS, REST_ROWS, highpass_residual
 SIGNALS = ("motor_velocity", "joint_velocity", "torque_sensor_a", "motor_iq", "motor_torque")
 
 

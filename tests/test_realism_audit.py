@@ -38,6 +38,7 @@ from vorausad.benchmark.realism import (
     bus_slip_rows,
     following_lag,
     format_report,
+    current_torque_split,
     joint_reading_coupling,
     percentile,
     read_windows,
@@ -280,6 +281,36 @@ def test_the_fixtures_drives_slip_at_their_own_rows() -> None:
     for row in motor:
         found = row[row >= 0]
         assert len(found) >= 3 and len(set(found.tolist())) == len(found), motor
+
+
+@pytest.mark.skipif(not FIXTURE.is_file(), reason="the real fixture ../shared/data/voraus-ad-fixture-4samples.parquet is absent")
+def test_the_fixtures_torque_and_current_are_one_reading_at_rest_and_two_in_motion() -> None:
+    real = np.concatenate(list(read_windows(FIXTURE).values()))
+    split = current_torque_split(real)
+    assert (split[3:5, 0] < 1e-5).all(), split[:, 0]  # axes 4 and 5: k x iq + b to float32
+    assert (split[:, 0] < 0.1).all(), split[:, 0]
+    assert ((split[:, 3] > 0.35) & (split[:, 3] < 0.9)).all(), split[:, 3]
+    assert (split[:, 1] > split[:, 2]).all(), split  # the logged current carries more noise
+
+
+def test_current_torque_split_of_one_reading_and_of_two() -> None:
+    rng = np.random.default_rng(5)
+    s = len(schema.MACHINE_SIGNALS)
+    windows = np.zeros((20, WINDOW_ROWS, s))
+    current = 0.5 + 0.02 * rng.standard_normal((20, WINDOW_ROWS, 6))
+    ripple = 0.02 * rng.standard_normal((20, WINDOW_ROWS, 6))
+    ripple[:, :50] = 0.0  # at rest one reading
+    for a in range(6):
+        windows[:, :, schema.MACHINE_SIGNALS.index(f"motor_iq_{a + 1}")] = current[..., a] + (ripple[..., a] if a else 0.0)
+        windows[:, :, schema.MACHINE_SIGNALS.index(f"motor_torque_{a + 1}")] = 10.0 * current[..., a] - 0.3
+    split = current_torque_split(windows)
+    assert split.shape == (6, 4)
+    assert (split[:, 0] < 1e-9).all()
+    assert abs(split[0, 3] - 1.0) < 1e-9 and abs(split[0, 1] - split[0, 2]) < 1e-9
+    # an extra noise of the current's own size: correlation 1 / sqrt(2)
+    assert (np.abs(split[1:, 3] - 2**-0.5) < 0.06).all(), split[:, 3]
+    with pytest.raises(ValueError, match="windows must be"):
+        current_torque_split(windows[:, :60])
 
 
 def test_bus_slip_rows_finds_a_longer_step_and_ignores_a_standing_axis() -> None:

@@ -510,6 +510,19 @@ def test_each_drive_slips_a_bus_tick_at_its_own_row_as_in_the_fixture(normal_win
     assert np.abs(motor[both] - joint[both]).max() <= 1, (motor, joint)
 
 
+def test_torque_and_current_are_one_reading_at_rest_and_two_in_motion_as_in_the_fixture(normal_windows: np.ndarray) -> None:
+    """At rest the fixture's motor_torque is k x motor_iq + b to float32 (axes 4 and 5), in the
+    first move's cruise their residuals correlate by 0.43-0.85 and the current's is the larger
+    (``test_the_fixtures_torque_and_current_are_one_reading_at_rest_and_two_in_motion``).
+    Version 12 logged k x iq: correlation 1, equal residuals."""
+    from vorausad.benchmark.realism import current_torque_split
+
+    split = current_torque_split(normal_windows)
+    assert (split[:, 0] < 1e-5).all(), split[:, 0]
+    assert ((split[:, 3] > 0.3) & (split[:, 3] < 0.95)).all(), split[:, 3]
+    assert (split[:, 1] > split[:, 2]).all(), split
+
+
 def test_at_500_hz_the_joint_velocity_differences_the_reading_three_rows_back() -> None:
     """At 500 Hz every simulation step is a row, so the velocity's earlier reading is the logged
     reading three rows back: at rest the velocity follows that 3-row step of the position

@@ -386,6 +386,40 @@ def joint_reading_coupling(windows: np.ndarray) -> np.ndarray:
     return out
 
 
+#: Rows of the first move's cruise in the common window (the moves start at rows 52-53 and end
+#: their acceleration ramp by row 61).
+CRUISE_ROWS = slice(62, 97)
+
+
+def current_torque_split(windows: np.ndarray) -> np.ndarray:
+    """How the logged motor_torque and motor_iq share their noise, per axis.
+
+    windows: (K, WINDOW_ROWS, 130) machine signals. Returns (6, 4): the largest deviation (Nm)
+    of motor_torque_i from a straight line in motor_iq_i at rest (``REST_ROWS``, a slope and an
+    intercept per window; one reading of one current logged twice: float32 rounding, about
+    1e-6); then over ``CRUISE_ROWS``, pooled over the windows, the std of motor_iq_i's high-pass
+    residual (``highpass_residual``, A), the std of motor_torque_i's divided by the slope at rest
+    (A), and their correlation (1 for one reading; the fixture: 0.43-0.85).
+    """
+    if windows.ndim != 3 or windows.shape[1] < CRUISE_ROWS.stop + 2 or windows.shape[2] != len(schema.MACHINE_SIGNALS):
+        raise ValueError(f"windows must be (K, >= {CRUISE_ROWS.stop + 2}, {len(schema.MACHINE_SIGNALS)}), got {windows.shape}")
+    out = np.full((6, 4), np.nan)
+    for a in range(6):
+        tau = windows[:, :, schema.MACHINE_SIGNALS.index(f"motor_torque_{a + 1}")]
+        iq = windows[:, :, schema.MACHINE_SIGNALS.index(f"motor_iq_{a + 1}")]
+        t0 = tau[:, REST_ROWS] - tau[:, REST_ROWS].mean(1, keepdims=True)
+        i0 = iq[:, REST_ROWS] - iq[:, REST_ROWS].mean(1, keepdims=True)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            slopes = (t0 * i0).sum(1) / (i0 * i0).sum(1)
+        slope = float((t0 * i0).sum() / (i0 * i0).sum())
+        out[a, 0] = np.nanmax(np.abs(t0 - np.where(np.isfinite(slopes), slopes, 0.0)[:, None] * i0))
+        ri = highpass_residual(iq)[:, CRUISE_ROWS].ravel()
+        rt = highpass_residual(tau)[:, CRUISE_ROWS].ravel() / slope
+        out[a, 1], out[a, 2] = ri.std(), rt.std()
+        out[a, 3] = np.corrcoef(ri, rt)[0, 1]
+    return out
+
+
 def bus_slip_rows(windows: np.ndarray, measured: str = "motor_position") -> np.ndarray:
     """The row at which each axis's measured position slips by a bus tick in the first move.
 

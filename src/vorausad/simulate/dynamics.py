@@ -38,10 +38,14 @@ MOTOR_COUNT = 2 * np.pi / (2**15 * 101)
 #: High-frequency gain of the drives' velocity loop on the encoder-difference velocity (joint
 #: side, Nm s/rad): while a joint moves, the count difference per bus period carries a
 #: quantisation error (up to one count per period, ~1e-3 rad/s) that the loop turns into torque
-#: noise; at rest the count does not change and the noise vanishes. Set so that the torque noise
-#: in motion matches the fixture (high-pass std of motor_torque during the first move 1.7, 0.8,
-#: 1.1, 0.39, 0.38, 0.38 Nm against 0.1-0.3 Nm at rest).
-VELOCITY_QUANT_GAIN = np.array([4900.0, 2350.0, 3250.0, 1120.0, 1100.0, 1100.0])
+#: noise; at rest the count does not change and the noise vanishes. Set so that the plant's
+#: torque noise in motion matches the part that the fixture's motor_torque and motor_iq share
+#: while the first move cruises (their covariance, ``sensors.CURRENT_RIPPLE``: 1.60, 0.79, 1.10,
+#: 0.36, 0.43, 0.38 Nm against 0.1-0.3 Nm at rest). Version 12 matched the whole motor_torque
+#: noise (4900, 2350, 3250, 1120, 1100, 1100, which gave 1.93, 1.00, 1.24, 0.44, 0.42, 0.41 Nm on
+#: the development set, simulator seed 1); version 13 scaled each axis by the ratio of the shared
+#: part to that (0.79-1.02).
+VELOCITY_QUANT_GAIN = np.array([4070.0, 1860.0, 2890.0, 930.0, 1130.0, 1020.0])
 
 
 #: Breakaway (static) friction of a standing joint as a multiple of its Coulomb friction (E:

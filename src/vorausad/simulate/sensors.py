@@ -187,6 +187,21 @@ BRAKE_GLITCH_RISE_P = np.array([0.05, 0.05, 0.05, 0.05, 0.05, 0.75])
 #: iq / id with the electrical angle (Park transform), so iq, id and motor_torque repeat values
 #: at rest as the real ones do (about a quarter of the fixture's values are repeats).
 PHASE_CURRENT_STEP = np.array([0.0025, 0.0025, 0.0025, 0.0035, 0.0035, 0.0035])
+#: The logged motor_iq and the logged motor_torque are two readings of the drive's current, equal
+#: at rest and not in motion (version 13). In the fixture's three normal cycles at rest (rows
+#: 0-44) motor_torque_i is exactly (to float32) k x motor_iq_i + b on axes 4-6 and within
+#: 0.01-0.04 Nm of it on axes 1-3, while motor_iq itself scatters by 0.01-0.03 A from row to row:
+#: the same sample. While the first move cruises (rows 62-96, pooled over the three cycles) the
+#: high-pass residuals of motor_iq and motor_torque / k correlate by only 0.43-0.85; their
+#: covariance is the part they share (the plant's current: 1.60 / 0.79 / 1.10 / 0.36 / 0.43 /
+#: 0.38 Nm, the torque noise that ``dynamics.VELOCITY_QUANT_GAIN`` was set to), and what each
+#: carries beyond it is its own: ``CURRENT_RIPPLE`` (A, std) only in the logged current (the
+#: instantaneous phase-current reading, with the ripple of a turning motor) and
+#: ``TORQUE_OWN_NOISE`` (A, std, as current) only in the torque estimate (formed from the current
+#: loop's own, smoother value). Both are white from row to row and zero on a standing motor
+#: (``benchmarks/motion_noise.py`` prints the split; docs/experiments/simulator-v13-dev.md).
+CURRENT_RIPPLE = np.array([0.103, 0.105, 0.107, 0.021, 0.053, 0.037])
+TORQUE_OWN_NOISE = np.array([0.043, 0.020, 0.024, 0.010, 0.0, 0.0])
 POLE_PAIRS, GEAR_RATIO = 5, 101
 
 
@@ -208,13 +223,13 @@ def brake_glitches(m: int, row_period: float, rng: np.random.Generator) -> np.nd
     return out
 
 
-def _child_stream(rng: np.random.Generator) -> np.random.Generator:
-    """The first child stream of ``rng``'s seed sequence, made without spawning (``spawn`` would
-    count the child on the parent, and a second call would give another one)."""
+def _child_stream(rng: np.random.Generator, child: int = 0) -> np.random.Generator:
+    """Child stream number ``child`` of ``rng``'s seed sequence, made without spawning (``spawn``
+    would count the child on the parent, and a second call would give another one)."""
     seq = rng.bit_generator.seed_seq
     if not isinstance(seq, np.random.SeedSequence):
         raise TypeError("machine_signals needs a generator made from a SeedSequence")
-    return np.random.default_rng(np.random.SeedSequence(seq.entropy, spawn_key=(*seq.spawn_key, 0), pool_size=seq.pool_size))
+    return np.random.default_rng(np.random.SeedSequence(seq.entropy, spawn_key=(*seq.spawn_key, child), pool_size=seq.pool_size))
 
 
 def measured_currents(iq: np.ndarray, i_d: np.ndarray, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -516,12 +531,19 @@ def machine_signals(
     # the drive commutates with its encoder: the Park transform's angle is the measured motor
     # angle (counts held at rest, creep counts, lost motion), not the true one
     theta = POLE_PAIRS * GEAR_RATIO * motor_pos.astype(np.float64)
-    iq, i_d = measured_currents(iq_true + conditions.current_offset + noise(IQ_NOISE), id_true + conditions.id_offset + noise(ID_NOISE), theta)
+    iq_read = iq_true + conditions.current_offset + noise(IQ_NOISE)
+    id_read = id_true + conditions.id_offset + noise(ID_NOISE)
+    # in motion the logged current and the torque estimate are two readings (``CURRENT_RIPPLE``,
+    # ``TORQUE_OWN_NOISE``; drawn from a child stream, so that ``rng``'s draws stay version 12's)
+    turning = ~at(still, nearest)
+    own = _child_stream(rng, 1).standard_normal((2, m, 6))
+    iq, i_d = measured_currents(iq_read + turning * CURRENT_RIPPLE * own[0], id_read, theta)
+    iq_torque, _ = measured_currents(iq_read + turning * TORQUE_OWN_NOISE * own[1], id_read, theta)
     u = resistance * iq_true + d.inductance * at(diq, nearest) / (k_t * cos_d) + d.k_emf * conditions.magnet_scale * cos_d * v
     u = f32(u + noise(VOLT_NOISE))
     p_el = f32(u.astype(np.float64) * iq + resistance * i_d.astype(np.float64) ** 2)
-    # the controller's torque estimate: the nominal torque constant times its current reading
-    motor_torque = f32(iq.astype(np.float64) * d.k_torque)  # the controller's estimate: k_t times its iq
+    # the controller's torque estimate: the nominal torque constant times its own current reading
+    motor_torque = f32(iq_torque.astype(np.float64) * d.k_torque)
     mv = at(motor_vel, nearest_fb)
     hyst_a = play_offset(motion.v, still, c.hysteresis_a, rng)[idx]
     hyst_b = play_offset(motion.v, still, c.hysteresis_b, rng)[idx]
