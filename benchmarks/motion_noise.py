@@ -23,6 +23,7 @@ import numpy as np
 
 from vorausad import schema
 from vorausad.benchmark.realism import CRUISE_ROWS, REST_ROWS, highpass_residual
+
 SIGNALS = ("motor_velocity", "joint_velocity", "torque_sensor_a", "motor_iq", "motor_torque")
 
 
