@@ -34,6 +34,7 @@ from vorausad.benchmark.audit import (
 )
 from vorausad.benchmark.realism import (
     JOINT_COUNT,
+    REST_ROWS,
     WINDOW_ROWS,
     bus_slip_rows,
     current_torque_split,
@@ -298,6 +299,14 @@ def test_the_fixtures_torque_and_current_are_one_reading_at_rest_and_two_in_moti
     assert (split[:, 0] < 0.1).all(), split[:, 0]
     assert ((split[:, 3] > 0.35) & (split[:, 3] < 0.9)).all(), split[:, 3]
     assert (split[:, 1] > split[:, 2]).all(), split  # the logged current carries more noise
+
+
+@pytest.mark.skipif(not FIXTURE.is_file(), reason="the real fixture ../shared/data/voraus-ad-fixture-4samples.parquet is absent")
+def test_the_fixtures_wrist_currents_repeat_their_values_at_rest() -> None:
+    real = np.concatenate(list(read_windows(FIXTURE).values()))
+    for a, expected in ((4, 14), (5, 14), (6, 19)):
+        iq = real[:, REST_ROWS, schema.MACHINE_SIGNALS.index(f"motor_iq_{a}")]
+        assert np.median([len(np.unique(x)) for x in iq]) == expected
 
 
 def test_current_torque_split_of_one_reading_and_of_two() -> None:

@@ -526,6 +526,18 @@ def test_torque_and_current_are_one_reading_at_rest_and_two_in_motion_as_in_the_
     assert (split[:, 1] > split[:, 2]).all(), split
 
 
+def test_the_wrists_currents_at_rest_repeat_their_values_as_in_the_fixture(normal_windows: np.ndarray) -> None:
+    """At rest (rows 0-44) the fixture's motor_iq_4..6 take only 14 / 14 / 19 distinct values in
+    45 rows (medians of its three normal cycles; ``PHASE_CURRENT_STEP``); with version 12's 3.5 mA
+    phase-current step the simulated ones took 32-36."""
+    from vorausad.benchmark.realism import REST_ROWS
+
+    for a in (4, 5, 6):
+        iq = normal_windows[:, REST_ROWS, schema.MACHINE_SIGNALS.index(f"motor_iq_{a}")]
+        distinct = np.median([len(np.unique(x)) for x in iq])
+        assert 9 <= distinct <= 24, (a, distinct)
+
+
 def test_at_500_hz_the_joint_velocity_differences_the_reading_three_rows_back() -> None:
     """At 500 Hz every simulation step is a row, so the velocity's earlier reading is the logged
     reading three rows back: at rest the velocity follows that 3-row step of the position

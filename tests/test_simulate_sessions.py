@@ -130,7 +130,13 @@ def test_derived_signals_are_products_of_the_measured_factors(normals: list) -> 
             np.testing.assert_allclose(sig[f"power_motor_mech_{i}"], (f("motor_torque") * f("motor_velocity")).astype(np.float64), rtol=2e-6, atol=1e-36)
             load = (0.5 * (f("torque_sensor_a").astype(np.float64) + f("torque_sensor_b")) * f("joint_velocity")).astype(np.float32)
             np.testing.assert_array_equal(sig[f"power_load_mech_{i}"], load.astype(np.float64))
-            np.testing.assert_allclose(sig[f"motor_torque_{i}"], sig[f"motor_iq_{i}"] * k_t[i - 1], rtol=1e-6, atol=1e-5)
+            # one current reading for both while the motor stands (before the first move), two
+            # readings while it turns (version 13, ``sensors.CURRENT_RIPPLE``)
+            rest = int(np.flatnonzero(sig[f"target_velocity_{i}"] != 0)[0])
+            np.testing.assert_allclose(sig[f"motor_torque_{i}"][:rest], sig[f"motor_iq_{i}"][:rest] * k_t[i - 1], rtol=1e-6, atol=1e-5)
+            turning = sig[f"motor_velocity_{i}"] != 0
+            own = sig[f"motor_torque_{i}"][turning] - sig[f"motor_iq_{i}"][turning] * k_t[i - 1]
+            assert np.abs(own).max() > 0.05, i
             # the noise of the factors is in the products: not a smooth function of the states
             assert np.std(np.diff(sig[f"power_load_mech_{i}"][:40])) > 0
 

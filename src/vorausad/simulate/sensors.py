@@ -182,11 +182,17 @@ BRAKE_GLITCH_SIZE_V = (0.5, 1.3)
 BRAKE_GLITCH_RISE_P = np.array([0.05, 0.05, 0.05, 0.05, 0.05, 0.75])
 
 
-#: Phase currents: the drives measure two phase currents with this ADC step (A; E, from the
-#: lattice of the fixture's iq values at rest, whose steps are 1.4-7.7 mA) and turn them into
-#: iq / id with the electrical angle (Park transform), so iq, id and motor_torque repeat values
-#: at rest as the real ones do (about a quarter of the fixture's values are repeats).
-PHASE_CURRENT_STEP = np.array([0.0025, 0.0025, 0.0025, 0.0035, 0.0035, 0.0035])
+#: Phase currents: the drives measure two phase currents with this ADC step (A) and turn them
+#: into iq / id with the electrical angle (Park transform), so iq, id and motor_torque repeat
+#: values at rest as the real ones do. Axes 1-3: E, from the lattice of the fixture's iq values
+#: at rest, whose steps are 1.4-7.7 mA (their creep counts turn the angle, which makes new values
+#: at rest, so their repeats do not tell the step). Axes 4-6 (version 13; versions up to 12:
+#: 3.5 mA): at rest (rows 0-44, no creep) the fixture's iq and id take only 14 / 14 / 19 distinct
+#: values in 45 rows (medians of the three cycles) at stds of 0.009-0.011 A (iq) and
+#: 0.007-0.009 A (id); Gaussian currents of those stds at a fixed random angle give 15 / 16 / 17
+#: distinct values with a 9 mA step and 32-35 with 3.5 mA (version 12's simulated windows: 35 /
+#: 32 / 36). 9 mA is one step of a 12-bit converter over +-18 A.
+PHASE_CURRENT_STEP = np.array([0.0025, 0.0025, 0.0025, 0.009, 0.009, 0.009])
 #: The logged motor_iq and the logged motor_torque are two readings of the drive's current, equal
 #: at rest and not in motion (version 13). In the fixture's three normal cycles at rest (rows
 #: 0-44) motor_torque_i is exactly (to float32) k x motor_iq_i + b on axes 4-6 and within
