@@ -44,6 +44,7 @@ from vorausad.benchmark.realism import (
     percentile,
     read_windows,
     realism_report,
+    ripple_compensation_fit,
     trio_values,
     window_stats,
 )
@@ -307,6 +308,35 @@ def test_the_fixtures_wrist_currents_repeat_their_values_at_rest() -> None:
     for a, expected in ((4, 14), (5, 14), (6, 19)):
         iq = real[:, REST_ROWS, schema.MACHINE_SIGNALS.index(f"motor_iq_{a}")]
         assert np.median([len(np.unique(x)) for x in iq]) == expected
+
+
+@pytest.mark.skipif(not FIXTURE.is_file(), reason="the real fixture ../shared/data/voraus-ad-fixture-4samples.parquet is absent")
+def test_the_fixtures_torque_less_current_is_a_sinusoid_of_the_motor_angle() -> None:
+    real = np.concatenate(list(read_windows(FIXTURE).values()))
+    slopes = (14.55, 14.55, 12.15, 9.2362, 9.2362, 9.2362)  # at rest, rows 0-44
+    for a, (order, least) in enumerate(((12, 0.55), (12, 0.6), (10, 0.75), (18, 0.3), (9, 0.9), (9, 0.8))):
+        share = ripple_compensation_fit(real, a + 1, order, slopes[a])[2]
+        assert share > least, (a + 1, share)
+        # a quarter-period off in order, or half an order: far less
+        assert ripple_compensation_fit(real, a + 1, order + 0.5, slopes[a])[2] < 0.7 * share, a + 1
+
+
+def test_ripple_compensation_fit_reads_a_known_sinusoid() -> None:
+    rng = np.random.default_rng(2)
+    s = len(schema.MACHINE_SIGNALS)
+    windows = np.zeros((3, WINDOW_ROWS, s))
+    angle = np.cumsum(rng.uniform(0.0, 0.002, (3, WINDOW_ROWS)), axis=1)  # rad, joint side
+    phase = 7 * 101 * angle
+    windows[:, :, schema.MACHINE_SIGNALS.index("motor_position_2")] = angle
+    windows[:, :, schema.MACHINE_SIGNALS.index("motor_iq_2")] = 0.3
+    windows[:, :, schema.MACHINE_SIGNALS.index("motor_torque_2")] = (
+        3.0 + 0.8 * np.sin(phase) - 0.2 * np.cos(phase) + 0.05 * rng.standard_normal((3, WINDOW_ROWS))
+    )
+    c_sin, c_cos, share = ripple_compensation_fit(windows, 2, 7, 10.0)
+    assert abs(c_sin - 0.8) < 0.03 and abs(c_cos + 0.2) < 0.03 and share > 0.9
+    assert ripple_compensation_fit(windows, 2, 11, 10.0)[2] < 0.1
+    with pytest.raises(ValueError, match="windows must be"):
+        ripple_compensation_fit(windows[:, :60], 2, 7, 10.0)
 
 
 def test_current_torque_split_of_one_reading_and_of_two() -> None:

@@ -521,9 +521,32 @@ def test_torque_and_current_are_one_reading_at_rest_and_two_in_motion_as_in_the_
     from vorausad.benchmark.realism import current_torque_split
 
     split = current_torque_split(normal_windows)
-    assert (split[:, 0] < 1e-5).all(), split[:, 0]
+    # axes 4-6 hold their angle at rest, so the compensation is a constant; axes 1-3 creep, and
+    # a count changes it by about 0.01 Nm (fixture: 0.02-0.04 Nm of deviation)
+    assert (split[3:, 0] < 1e-5).all() and (split[:3, 0] < 0.1).all(), split[:, 0]
     assert ((split[:, 3] > 0.3) & (split[:, 3] < 0.95)).all(), split[:, 3]
     assert (split[:, 1] > split[:, 2]).all(), split
+
+
+def test_torque_less_current_is_the_fixtures_sinusoid_of_the_motor_angle(normal_windows: np.ndarray) -> None:
+    """``motor_torque - k x motor_iq`` while the first move runs is one sinusoid of the motor
+    angle in the fixture (``test_the_fixtures_torque_less_current_is_a_sinusoid_of_the_motor_angle``):
+    the simulated cycles give back the coefficients they were made with, and not at another
+    order."""
+    from vorausad.benchmark.realism import ripple_compensation_fit
+    from vorausad.simulate.arm import load_arm
+    from vorausad.simulate.sensors import RIPPLE_COMPENSATION, RIPPLE_ORDER
+
+    k = load_arm().drive.k_torque
+    for a in range(6):
+        c_sin, c_cos, share = ripple_compensation_fit(normal_windows, a + 1, RIPPLE_ORDER[a], k[a])
+        assert share > 0.25, (a, share)
+        assert np.hypot(c_sin - RIPPLE_COMPENSATION[a, 0], c_cos - RIPPLE_COMPENSATION[a, 1]) < 0.25 * np.hypot(*RIPPLE_COMPENSATION[a]) + 0.03, (
+            a,
+            c_sin,
+            c_cos,
+        )
+        assert ripple_compensation_fit(normal_windows, a + 1, RIPPLE_ORDER[a] + 3.5, k[a])[2] < share / 2, a
 
 
 def test_the_wrists_currents_at_rest_repeat_their_values_as_in_the_fixture(normal_windows: np.ndarray) -> None:

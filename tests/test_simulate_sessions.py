@@ -13,7 +13,7 @@ from vorausad.simulate import sessions as ses
 from vorausad.simulate.arm import load_arm
 from vorausad.simulate.cycle import CycleSpec, simulate_cycles
 from vorausad.simulate.dataset import REAL_TEST_NORMALS, plan_cycles
-from vorausad.simulate.sensors import IO_STEP, SENSOR_A_STEP, SENSOR_B_STEP, SUPPLY_STEP
+from vorausad.simulate.sensors import CURRENT_RIPPLE, IO_STEP, SENSOR_A_STEP, SENSOR_B_STEP, SUPPLY_STEP, TORQUE_OWN_NOISE, ripple_compensation
 
 FIXTURE = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "voraus-ad-fixture-4samples.parquet"
 
@@ -130,13 +130,17 @@ def test_derived_signals_are_products_of_the_measured_factors(normals: list) -> 
             np.testing.assert_allclose(sig[f"power_motor_mech_{i}"], (f("motor_torque") * f("motor_velocity")).astype(np.float64), rtol=2e-6, atol=1e-36)
             load = (0.5 * (f("torque_sensor_a").astype(np.float64) + f("torque_sensor_b")) * f("joint_velocity")).astype(np.float32)
             np.testing.assert_array_equal(sig[f"power_load_mech_{i}"], load.astype(np.float64))
-            # one current reading for both while the motor stands (before the first move), two
-            # readings while it turns (version 13, ``sensors.CURRENT_RIPPLE``)
+            # the torque estimate is k x (the logged current less the ripple compensation's, a
+            # function of the logged motor angle), from one current reading while the motor
+            # stands (before the first move); while it turns it has a reading of its own
+            # (version 13, ``sensors.RIPPLE_COMPENSATION``, ``sensors.CURRENT_RIPPLE``)
             rest = int(np.flatnonzero(sig[f"target_velocity_{i}"] != 0)[0])
-            np.testing.assert_allclose(sig[f"motor_torque_{i}"][:rest], sig[f"motor_iq_{i}"][:rest] * k_t[i - 1], rtol=1e-6, atol=1e-5)
+            comp = ripple_compensation(np.column_stack([sig[f"motor_position_{j}"] for j in range(1, 7)]))[:, i - 1]
+            estimate = sig[f"motor_iq_{i}"] * k_t[i - 1] + comp
+            np.testing.assert_allclose(sig[f"motor_torque_{i}"][:rest], estimate[:rest], rtol=1e-6, atol=2e-5)
             turning = sig[f"motor_velocity_{i}"] != 0
-            own = sig[f"motor_torque_{i}"][turning] - sig[f"motor_iq_{i}"][turning] * k_t[i - 1]
-            assert np.abs(own).max() > 0.05, i
+            if TORQUE_OWN_NOISE[i - 1] > 0 or CURRENT_RIPPLE[i - 1] > 0:
+                assert np.abs(sig[f"motor_torque_{i}"] - estimate)[turning].max() > 0.02, i
             # the noise of the factors is in the products: not a smooth function of the states
             assert np.std(np.diff(sig[f"power_load_mech_{i}"][:40])) > 0
 

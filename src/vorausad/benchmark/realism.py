@@ -419,6 +419,35 @@ def current_torque_split(windows: np.ndarray) -> np.ndarray:
     return out
 
 
+#: Rows of the first move in the common window (it starts at rows 52-53; to row 97).
+MOVE_ROWS = slice(56, 98)
+#: The motor encoders' gear ratio: the motor angle is this times the logged motor_position.
+GEAR_RATIO = 101
+
+
+def ripple_compensation_fit(windows: np.ndarray, axis: int, order: float, slope: float) -> tuple[float, float, float]:
+    """One sinusoid of the motor angle fitted to ``motor_torque - slope x motor_iq`` of one axis.
+
+    windows: (K, WINDOW_ROWS, 130). Over ``MOVE_ROWS`` of every window, least squares of the
+    difference on ``sin(order x theta)`` and ``cos(order x theta)`` with ``theta`` = ``GEAR_RATIO``
+    x motor_position_axis, one pair of coefficients for all windows and no intercept. Returns
+    (c_sin, c_cos, share of the difference's variance explained). A drive's ripple compensation
+    (a current that is a function of the motor angle, left out of the torque estimate) gives
+    the same coefficients in every window; noise gives a share near 0.
+    """
+    if windows.ndim != 3 or windows.shape[1] < MOVE_ROWS.stop or windows.shape[2] != len(schema.MACHINE_SIGNALS):
+        raise ValueError(f"windows must be (K, >= {MOVE_ROWS.stop}, {len(schema.MACHINE_SIGNALS)}), got {windows.shape}")
+    tau = windows[:, MOVE_ROWS, schema.MACHINE_SIGNALS.index(f"motor_torque_{axis}")]
+    iq = windows[:, MOVE_ROWS, schema.MACHINE_SIGNALS.index(f"motor_iq_{axis}")]
+    phase = order * GEAR_RATIO * windows[:, MOVE_ROWS, schema.MACHINE_SIGNALS.index(f"motor_position_{axis}")]
+    diff = (tau - slope * iq).ravel()
+    design = np.column_stack([np.sin(phase).ravel(), np.cos(phase).ravel()])
+    coef, *_ = np.linalg.lstsq(design, diff, rcond=None)
+    total = float(((diff - diff.mean()) ** 2).sum())
+    share = 1.0 - float(((diff - design @ coef) ** 2).sum()) / total if total > 0 else float("nan")
+    return float(coef[0]), float(coef[1]), share
+
+
 def bus_slip_rows(windows: np.ndarray, measured: str = "motor_position") -> np.ndarray:
     """The row at which each axis's measured position slips by a bus tick in the first move.
 

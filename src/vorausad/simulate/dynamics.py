@@ -39,13 +39,13 @@ MOTOR_COUNT = 2 * np.pi / (2**15 * 101)
 #: side, Nm s/rad): while a joint moves, the count difference per bus period carries a
 #: quantisation error (up to one count per period, ~1e-3 rad/s) that the loop turns into torque
 #: noise; at rest the count does not change and the noise vanishes. Set so that the plant's
-#: torque noise in motion matches the part that the fixture's motor_torque and motor_iq share
-#: while the first move cruises (their covariance, ``sensors.CURRENT_RIPPLE``: 1.60, 0.79, 1.10,
-#: 0.36, 0.43, 0.38 Nm against 0.1-0.3 Nm at rest). Version 12 matched the whole motor_torque
-#: noise (4900, 2350, 3250, 1120, 1100, 1100, which gave 1.93, 1.00, 1.24, 0.44, 0.42, 0.41 Nm on
-#: the development set, simulator seed 1); version 13 scaled each axis by the ratio of the shared
-#: part to that (0.79-1.02).
-VELOCITY_QUANT_GAIN = np.array([4070.0, 1860.0, 2890.0, 930.0, 1130.0, 1020.0])
+#: torque noise in motion matches the part that the fixture's motor_torque and motor_iq (less
+#: its ripple compensation) share while the first move cruises (their covariance,
+#: ``sensors.CURRENT_RIPPLE``: 1.70, 0.81, 1.06, 0.37, 0.37, 0.37 Nm against 0.1-0.3 Nm at rest).
+#: Version 12 matched the whole motor_torque noise (4900, 2350, 3250, 1120, 1100, 1100, which gave
+#: 1.93, 1.00, 1.24, 0.44, 0.42, 0.41 Nm on the development set, simulator seed 1); version 13
+#: scaled each axis by the ratio of the shared part to that (0.81-0.90).
+VELOCITY_QUANT_GAIN = np.array([4330.0, 1900.0, 2780.0, 950.0, 970.0, 990.0])
 
 
 #: Breakaway (static) friction of a standing joint as a multiple of its Coulomb friction (E:

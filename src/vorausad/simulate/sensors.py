@@ -193,21 +193,50 @@ BRAKE_GLITCH_RISE_P = np.array([0.05, 0.05, 0.05, 0.05, 0.05, 0.75])
 #: distinct values with a 9 mA step and 32-35 with 3.5 mA (version 12's simulated windows: 35 /
 #: 32 / 36). 9 mA is one step of a 12-bit converter over +-18 A.
 PHASE_CURRENT_STEP = np.array([0.0025, 0.0025, 0.0025, 0.009, 0.009, 0.009])
-#: The logged motor_iq and the logged motor_torque are two readings of the drive's current, equal
-#: at rest and not in motion (version 13). In the fixture's three normal cycles at rest (rows
-#: 0-44) motor_torque_i is exactly (to float32) k x motor_iq_i + b on axes 4-6 and within
-#: 0.01-0.04 Nm of it on axes 1-3, while motor_iq itself scatters by 0.01-0.03 A from row to row:
-#: the same sample. While the first move cruises (rows 62-96, pooled over the three cycles) the
-#: high-pass residuals of motor_iq and motor_torque / k correlate by only 0.43-0.85; their
-#: covariance is the part they share (the plant's current: 1.60 / 0.79 / 1.10 / 0.36 / 0.43 /
-#: 0.38 Nm, the torque noise that ``dynamics.VELOCITY_QUANT_GAIN`` was set to), and what each
-#: carries beyond it is its own: ``CURRENT_RIPPLE`` (A, std) only in the logged current (the
-#: instantaneous phase-current reading, with the ripple of a turning motor) and
-#: ``TORQUE_OWN_NOISE`` (A, std, as current) only in the torque estimate (formed from the current
-#: loop's own, smoother value). Both are white from row to row and zero on a standing motor
-#: (``benchmarks/motion_noise.py`` prints the split; docs/experiments/simulator-v13-dev.md).
-CURRENT_RIPPLE = np.array([0.103, 0.105, 0.107, 0.021, 0.053, 0.037])
-TORQUE_OWN_NOISE = np.array([0.043, 0.020, 0.024, 0.010, 0.0, 0.0])
+#: Torque-ripple compensation (version 13): the drives add a current that is a sinusoid of the
+#: motor angle, ``-(c_sin sin(n theta) + c_cos cos(n theta)) / k`` with ``theta`` = gear ratio x the
+#: logged motor_position (the motor's own angle) and n periods per motor revolution, and the
+#: controller's torque estimate leaves it out: motor_torque = k x (motor_iq - that current), so
+#: ``motor_torque - k x motor_iq`` is the sinusoid. In the fixture's three normal cycles (rows
+#: 56-97, while the first move runs; slopes k = 14.55, 14.55, 12.15, 9.2362, 9.2362, 9.2362 from
+#: rows 0-44) one sinusoid of the logged motor angle with one amplitude and phase for all three
+#: cycles explains 58, 62, 76, 36, 92 and 85 % of that difference's variance (orders 12, 12,
+#: 10, 18, 9, 9: the best of 0.5-60 in quarter steps on every axis; the angle taken 0-0.5 ms later
+#: fits as well, 2 ms later worse, 6 ms much worse), amplitudes 2.05, 2.10, 1.52, 0.20, 0.60, 0.50
+#: Nm. At rest the difference is constant to float32 on axes 4-6 and jumps by 0.01-0.03 Nm where
+#: a creep count of axes 1-3 changes the angle, as a function of the angle does. Extrapolated to
+#: the standstill before the move, the sinusoid gives the sign and 50-110 % of the offset that the
+#: fixture's torque has over k x iq there (1.75 / 1.84-2.05 / 1.50 / -0.17 / -0.50 / -0.24 Nm
+#: against 2.36 / 3.02 / 1.37 / -0.31 / -0.52 / -0.35), but on axes 2 and 4, whose angle at rest
+#: differs between the cycles by lost motion, the prediction changes and the measured offset does
+#: not: the offset at rest is not only this sinusoid (not modelled; ``k_torque``, the median ratio
+#: of torque to current, folds the rest in). The simulator's joint angles are the UR10 model's,
+#: not the real robot's (``trajectory.start_pose``), so its offset at rest is another point of the
+#: same sinusoid. ``realism.ripple_compensation_fit`` fits it; docs/experiments/simulator-v13-dev.md.
+RIPPLE_ORDER = np.array([12, 12, 10, 18, 9, 9])
+RIPPLE_COMPENSATION = np.array([[1.636, 1.243], [2.075, 0.339], [0.201, -1.512], [-0.196, -0.046], [-0.379, -0.460], [-0.496, 0.002]])
+#: Beyond the compensation, the logged current and the torque estimate are two readings of the
+#: drive's current while the motor turns and one at rest: at rest the fixture's torque is k x
+#: iq + the compensation's constant to float32 (axes 4 and 5), while iq scatters by 0.01-0.03 A
+#: from row to row. In the first move's cruise (rows 62-96, pooled) the high-pass residuals of
+#: motor_iq without the compensation and motor_torque / k correlate by 0.85 / 0.55 / 0.88 / 0.89
+#: / 0.95 / 0.94; their covariance is the part they share (the plant's: 1.70 / 0.81 / 1.06 /
+#: 0.37 / 0.37 / 0.37 Nm, ``dynamics.VELOCITY_QUANT_GAIN``), and what each carries beyond it is
+#: its own: ``CURRENT_RIPPLE`` (A, std) in the logged current (the instantaneous phase-current
+#: reading of a turning motor) and ``TORQUE_OWN_NOISE`` (A, std, as current) in the torque
+#: estimate. Both white from row to row and zero on a standing motor.
+CURRENT_RIPPLE = np.array([0.072, 0.081, 0.031, 0.017, 0.018, 0.016])
+TORQUE_OWN_NOISE = np.array([0.015, 0.015, 0.034, 0.009, 0.0, 0.0])
+
+
+def ripple_compensation(motor_position: np.ndarray) -> np.ndarray:
+    """(n, 6) the torque (Nm, joint side) that the drives' ripple compensation current stands for,
+    at the logged motor positions (n, 6) (rad, joint side): ``RIPPLE_COMPENSATION`` and
+    ``RIPPLE_ORDER`` of the motor angle (gear ratio x position)."""
+    phase = RIPPLE_ORDER * GEAR_RATIO * np.asarray(motor_position, dtype=np.float64)
+    return RIPPLE_COMPENSATION[:, 0] * np.sin(phase) + RIPPLE_COMPENSATION[:, 1] * np.cos(phase)
+
+
 POLE_PAIRS, GEAR_RATIO = 5, 101
 
 
@@ -537,7 +566,9 @@ def machine_signals(
     # the drive commutates with its encoder: the Park transform's angle is the measured motor
     # angle (counts held at rest, creep counts, lost motion), not the true one
     theta = POLE_PAIRS * GEAR_RATIO * motor_pos.astype(np.float64)
-    iq_read = iq_true + conditions.current_offset + noise(IQ_NOISE)
+    # the ripple compensation's current, at the logged motor angle (``RIPPLE_COMPENSATION``)
+    i_comp = -ripple_compensation(logged_pos) / d.k_torque
+    iq_read = iq_true + i_comp + conditions.current_offset + noise(IQ_NOISE)
     id_read = id_true + conditions.id_offset + noise(ID_NOISE)
     # in motion the logged current and the torque estimate are two readings (``CURRENT_RIPPLE``,
     # ``TORQUE_OWN_NOISE``; drawn from a child stream, so that ``rng``'s draws stay version 12's)
@@ -549,7 +580,8 @@ def machine_signals(
     u = f32(u + noise(VOLT_NOISE))
     p_el = f32(u.astype(np.float64) * iq + resistance * i_d.astype(np.float64) ** 2)
     # the controller's torque estimate: the nominal torque constant times its own current reading
-    motor_torque = f32(iq_torque.astype(np.float64) * d.k_torque)
+    # less the compensation's current
+    motor_torque = f32((iq_torque.astype(np.float64) - i_comp) * d.k_torque)
     mv = at(motor_vel, nearest_fb)
     hyst_a = play_offset(motion.v, still, c.hysteresis_a, rng)[idx]
     hyst_b = play_offset(motion.v, still, c.hysteresis_b, rng)[idx]
