@@ -134,7 +134,8 @@ def test_frequency_divider_loads_once_per_divider(make_dataset, monkeypatch) -> 
 
     real = runner.get_detector_class
     monkeypatch.setattr(runner, "get_detector_class", lambda n: Slow if n == "slow" else real(n))
-    out = run_benchmark(loader, ["mvt-flow", "slow"], preset="quick", n_seeds=1, overrides={"mvt-flow": TINY_FLOW})
+    out = run_benchmark(loader, ["mvt-flow", "slow"], preset="quick", n_seeds=1,
+                        overrides={"mvt-flow": TINY_FLOW})
     assert calls == [1, 2]
     assert out.results.config["frequency_divider"] == {"mvt-flow": 1, "slow": 2}
     assert len(out.results.runs) == 2

@@ -81,14 +81,16 @@ def test_rerun_redoes_the_named_methods_only(tmp_path):
     res = runner.invoke(cli, ["benchmark", "--data", str(data), "--methods", "pca,1nn", "--out", str(out)])
     assert res.exit_code == 0, res.output
     before = json.loads((out / "results.json").read_text())["runs"]
-    res = runner.invoke(cli, ["benchmark", "--data", str(data), "--methods", "pca,1nn", "--out", str(out), "--resume", "--rerun", "1nn"])
+    res = runner.invoke(cli, ["benchmark", "--data", str(data), "--methods", "pca,1nn", "--out", str(out), "--resume",
+                              "--rerun", "1nn"])
     assert res.exit_code == 0, res.output
     after = json.loads((out / "results.json").read_text())["runs"]
     assert [r["method"] for r in after] == ["pca", "1nn"]
     assert after[0] == before[0]  # kept as saved
     assert after[1]["train_seconds"] != before[1]["train_seconds"]  # done again
     # the first column redone: its run is now last in the file, its column stays first
-    res = runner.invoke(cli, ["benchmark", "--data", str(data), "--methods", "pca,1nn", "--out", str(out), "--resume", "--rerun", "pca"])
+    res = runner.invoke(cli, ["benchmark", "--data", str(data), "--methods", "pca,1nn", "--out", str(out), "--resume",
+                              "--rerun", "pca"])
     assert res.exit_code == 0, res.output
     assert [r["method"] for r in json.loads((out / "results.json").read_text())["runs"]] == ["1nn", "pca"]
     assert (out / "results.md").read_text().splitlines()[0].startswith("| Category | pca | 1nn |")

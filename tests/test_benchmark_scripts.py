@@ -91,13 +91,8 @@ def test_bench_mvt_flow_times_the_channel_first_baseline() -> None:
     x = torch.randn(2, 30, 130, dtype=torch.float64)
     assert torch.allclose(bench.channel_first_nll(flow, x), flow.nll_steps(x), atol=1e-8)  # type: ignore[attr-defined]
     env = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
-    res = subprocess.run(
-        [sys.executable, str(ROOT / "benchmarks" / "bench_mvt_flow.py"), "--steps", "20", "--repeats", "1", "--threads", "1", "--no-ceilings"],
-        capture_output=True,
-        text=True,
-        env=env,
-        timeout=300,
-    )
+    res = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "bench_mvt_flow.py"), "--steps", "20", "--repeats", "1",
+                          "--threads", "1", "--no-ceilings"], capture_output=True, text=True, env=env, timeout=300)
     assert res.returncode == 0, res.stderr
     assert "vs fp32 chfirst" in res.stdout and "training step (32 cycles) fp32 chfirst" in res.stdout
 
@@ -124,13 +119,8 @@ def test_bench_mvt_flow_ceilings_from_interleaved_times() -> None:
 def test_bench_malloc_compares_both_variants() -> None:
     """A tiny run: every workload with both variants, its page faults, the ratio and the peak memory."""
     env = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
-    res = subprocess.run(
-        [sys.executable, str(ROOT / "benchmarks" / "bench_malloc.py"), "--steps", "20", "--rounds", "1", "--calls", "1", "--threads", "1"],
-        capture_output=True,
-        text=True,
-        env=env,
-        timeout=300,
-    )
+    res = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "bench_malloc.py"), "--steps", "20", "--rounds", "1",
+                          "--calls", "1", "--threads", "1"], capture_output=True, text=True, env=env, timeout=300)
     assert res.returncode == 0, res.stderr
     rows = [line for line in res.stdout.splitlines() if " faults)" in line]
     assert {r.split()[0] + " " + r.split()[1] for r in rows} >= {"training fp32", "scoring fp32"}
@@ -141,35 +131,15 @@ def test_bench_malloc_compares_both_variants() -> None:
 def test_bench_compile_scoring_compares_compiled_scores_with_eager_ones() -> None:
     """A tiny run (traced by the eager backend): both modes timed, the compiled scores equal to the eager ones."""
     env = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
-    res = subprocess.run(
-        [
-            sys.executable,
-            str(ROOT / "benchmarks" / "bench_compile_scoring.py"),
-            "--steps",
-            "30",
-            "--cycles",
-            "5",
-            "--repeats",
-            "1",
-            "--threads",
-            "1",
-            "--precision",
-            "fp32",
-            "--backend",
-            "eager",
-        ],
-        capture_output=True,
-        text=True,
-        env=env,
-        timeout=300,
-    )
+    res = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "bench_compile_scoring.py"), "--steps", "30", "--cycles", "5",
+                          "--repeats", "1", "--threads", "1", "--precision", "fp32", "--backend", "eager"],
+                         capture_output=True, text=True, env=env, timeout=300)
     assert res.returncode == 0, res.stderr
     diffs = [float(line.rsplit(" ", 1)[1]) for line in res.stdout.splitlines() if "max relative difference" in line]
     assert len(diffs) == 2 and diffs[0] == 0.0 and diffs[1] < 1e-5
     assert sum(" ms/cycle (median of 1)" in line for line in res.stdout.splitlines()) == 2
-    res = subprocess.run(
-        [sys.executable, str(ROOT / "benchmarks" / "bench_compile_scoring.py"), "--cycles", "0"], capture_output=True, text=True, env=env, timeout=120
-    )
+    res = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "bench_compile_scoring.py"), "--cycles", "0"],
+                         capture_output=True, text=True, env=env, timeout=120)
     assert res.returncode == 2 and res.stderr.strip().splitlines()[-1].startswith("bench_compile_scoring.py: error:")
 
 
@@ -179,13 +149,8 @@ def test_bench_compile_scoring_compares_compiled_scores_with_eager_ones() -> Non
 )
 def test_pca_feature_drift_refuses_bad_input_with_one_error_line(args: tuple[str, ...], message: str, tmp_path: Path) -> None:
     env = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
-    res = subprocess.run(
-        [sys.executable, str(ROOT / "benchmarks" / "pca_feature_drift.py"), *(str(tmp_path / a) if a.endswith(".parquet") else a for a in args)],
-        capture_output=True,
-        text=True,
-        env=env,
-        timeout=120,
-    )
+    res = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "pca_feature_drift.py"), *(str(tmp_path / a) if a.endswith(".parquet") else a for a in args)],
+                         capture_output=True, text=True, env=env, timeout=120)
     assert res.returncode == 2
     last = res.stderr.strip().splitlines()[-1]
     assert "error:" in last and message in last and "Traceback" not in res.stderr
@@ -193,17 +158,13 @@ def test_pca_feature_drift_refuses_bad_input_with_one_error_line(args: tuple[str
 
 @pytest.mark.parametrize(
     ("args", "message"),
-    [(("--axes", "9"), "axes must be 1-6"), (("--rows", "x"), "--rows START:STOP"), (("--f-min", "0"), "--f-min"), (("nofile.parquet",), "file not found")],
+    [(("--axes", "9"), "axes must be 1-6"), (("--rows", "x"), "--rows START:STOP"), (("--f-min", "0"), "--f-min"),
+     (("nofile.parquet",), "file not found")],
 )
 def test_torque_ringing_refuses_bad_input_with_one_error_line(args: tuple[str, ...], message: str, tmp_path: Path) -> None:
     env = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
-    res = subprocess.run(
-        [sys.executable, str(ROOT / "benchmarks" / "torque_ringing.py"), *(str(tmp_path / a) if a.endswith(".parquet") else a for a in args)],
-        capture_output=True,
-        text=True,
-        env=env,
-        timeout=120,
-    )
+    res = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "torque_ringing.py"), *(str(tmp_path / a) if a.endswith(".parquet") else a for a in args)],
+                         capture_output=True, text=True, env=env, timeout=120)
     assert res.returncode == 2
     last = res.stderr.strip().splitlines()[-1]
     assert "error:" in last and message in last and "Traceback" not in res.stderr
@@ -328,6 +289,7 @@ def test_single_statistic_signals_prints_a_line_per_test_group(tmp_path: Path) -
     assert "their mean over the training normals, std / |mean|:" in res.stdout
 
 
+
 def test_knn_distance_shares_splits_the_whole_distance(tmp_path: Path) -> None:
     from dataclasses import replace
 
@@ -409,16 +371,12 @@ def test_recording_days_separates_the_day_from_the_anomaly(tmp_path: Path) -> No
     specs = [s for s in plan_cycles(0.05, hz=100, seed=3) if s.setting != schema.TRAIN_SETTING]
     anomaly = np.array([s.category != schema.NORMAL_CATEGORY for s in specs])
     days = np.array([s.conditions.day for s in specs])
-    scores = pa.table(
-        {
-            "method": ["m"] * len(specs),
-            "seed": np.zeros(len(specs), dtype=np.int64),
-            "sample": np.array([s.sample for s in specs], dtype=np.int64),
-            "category": np.array([s.category for s in specs], dtype=np.int64),
-            "anomaly": anomaly,
-            "score": 10.0 * days + anomaly + rng.uniform(0, 0.5, len(specs)),
-        }
-    )
+    scores = pa.table({
+        "method": ["m"] * len(specs), "seed": np.zeros(len(specs), dtype=np.int64),
+        "sample": np.array([s.sample for s in specs], dtype=np.int64),
+        "category": np.array([s.category for s in specs], dtype=np.int64),
+        "anomaly": anomaly, "score": 10.0 * days + anomaly + rng.uniform(0, 0.5, len(specs)),
+    })
     pq.write_table(scores, tmp_path / "scores.parquet")
     meta = {SIMULATOR_KEY: f"version={SIMULATOR_VERSION} code=x scale=0.05 hz=100 seed=3".encode()}
     pq.write_table(pa.table({"time": [0.0]}).replace_schema_metadata(meta), tmp_path / "sim.parquet")

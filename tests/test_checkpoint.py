@@ -15,18 +15,8 @@ from vorausad.models.registry import available_detectors, get_detector_class
 
 #: Tiny settings with a learning-rate decay inside the 4 epochs, so the schedule state matters.
 TINY: dict[str, dict[str, Any]] = {
-    "mvt-flow": {
-        "n_blocks": 2,
-        "scale": 1,
-        "kernels": (5, 1, 1),
-        "n_hidden_layers": 0,
-        "epochs": 4,
-        "batch_size": 4,
-        "lr": 3e-3,
-        "decay_epochs": (2,),
-        "validation_fraction": 0.25,
-        "patience": 10,
-    },
+    "mvt-flow": {"n_blocks": 2, "scale": 1, "kernels": (5, 1, 1), "n_hidden_layers": 0, "epochs": 4,
+                 "batch_size": 4, "lr": 3e-3, "decay_epochs": (2,), "validation_fraction": 0.25, "patience": 10},
     "cae": {"hidden_channels": 16, "latent_channels": 8, "epochs": 4, "batch_size": 4, "lr_decay_epoch": 2},
     "lstm-vae": {"hidden_size": 16, "latent_size": 4, "epochs": 4, "batch_size": 4},
     # 2 outer iterations of 1 epoch (more where rho grows), then 2 final epochs: stops fall inside

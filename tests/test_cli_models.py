@@ -11,20 +11,8 @@ from click.testing import CliRunner
 
 from vorausad.cli.main import cli
 
-FLOW = [
-    "--param",
-    "n_blocks=2",
-    "--param",
-    "scale=1",
-    "--param",
-    "kernels=[5,1,1]",
-    "--param",
-    "n_hidden_layers=0",
-    "--param",
-    "epochs=2",
-    "--param",
-    "batch_size=4",
-]
+FLOW = ["--param", "n_blocks=2", "--param", "scale=1", "--param", "kernels=[5,1,1]", "--param", "n_hidden_layers=0",
+        "--param", "epochs=2", "--param", "batch_size=4"]
 
 
 @pytest.fixture(scope="module")
@@ -35,8 +23,10 @@ def files(tmp_path_factory):
     from conftest import write_official_parquet
 
     root = tmp_path_factory.mktemp("cli")
-    data = write_official_parquet(root / "data.parquet", n_train=8, n_test_normal=4, anomalies_per_category=2, categories=(0, 10), n_steps=40, seed=0)
-    other = write_official_parquet(root / "other.parquet", n_train=6, n_test_normal=3, anomalies_per_category=2, categories=(0, 1), n_steps=36, seed=3)
+    data = write_official_parquet(root / "data.parquet", n_train=8, n_test_normal=4, anomalies_per_category=2,
+                                  categories=(0, 10), n_steps=40, seed=0)
+    other = write_official_parquet(root / "other.parquet", n_train=6, n_test_normal=3, anomalies_per_category=2,
+                                   categories=(0, 1), n_steps=36, seed=3)
     return root, data, other
 
 
@@ -132,9 +122,8 @@ def test_bad_inputs_one_line_exit_2(model, files, tmp_path) -> None:
     cases.append((run("evaluate", "--scores", tmp_path / "missing.csv"), "not found"))
     cases.append((run("evaluate"), "either --scores"))
     cases.append((run("train", "--data", data, "--method", "mvt-flow", "--out", tmp_path / "m", "--param", "depth=2"), "unknown parameter"))
-    cases.append(
-        (run("train", "--data", data, "--method", "cae", "--out", tmp_path / "m", "--param", "hidden_channels=abc"), "hidden_channels must be an integer >= 1")
-    )
+    cases.append((run("train", "--data", data, "--method", "cae", "--out", tmp_path / "m", "--param", "hidden_channels=abc"),
+                  "hidden_channels must be an integer >= 1"))
     # training into a folder that is not a model: refused before training, the folder kept
     cases.append((run("train", "--data", data, "--method", "pca", "--out", foreign), "holds no vorausad model"))
     for res, msg in cases:
@@ -148,7 +137,8 @@ def test_bad_inputs_one_line_exit_2(model, files, tmp_path) -> None:
 
 def test_training_that_diverges_names_the_epoch(files, tmp_path) -> None:
     root, data, _ = files
-    res = run("train", "--data", data, "--method", "mvt-flow", "--out", tmp_path / "m", *FLOW, "--param", "lr=1e6", "--param", "clamp=1e6")
+    res = run("train", "--data", data, "--method", "mvt-flow", "--out", tmp_path / "m", *FLOW, "--param", "lr=1e6",
+              "--param", "clamp=1e6")
     errors = [line for line in _err(res).splitlines() if line.startswith("error:")]
     assert res.exit_code == 2 and len(errors) == 1 and "diverged" in errors[0] and "epoch 1/2" in errors[0]
 
@@ -195,8 +185,10 @@ def test_warnings_are_one_line(files, tmp_path) -> None:
 def test_train_with_checkpoint_removes_it_and_rejects_methods_without(files, tmp_path) -> None:
     _, data, _ = files
     ckpt = tmp_path / "train-state.pt"
-    res = run("train", "--data", data, "--method", "mvt-flow", "--out", tmp_path / "m", "--threads", "1", *FLOW, "--checkpoint", ckpt)
+    res = run("train", "--data", data, "--method", "mvt-flow", "--out", tmp_path / "m", "--threads", "1", *FLOW,
+              "--checkpoint", ckpt)
     assert res.exit_code == 0, res.output
     assert (tmp_path / "m" / "model.json").is_file() and not ckpt.exists()
-    res = CliRunner().invoke(cli, ["train", "--data", str(data), "--method", "pca", "--out", str(tmp_path / "p"), "--checkpoint", str(ckpt)])
+    res = CliRunner().invoke(cli, ["train", "--data", str(data), "--method", "pca", "--out", str(tmp_path / "p"),
+                                   "--checkpoint", str(ckpt)])
     assert res.exit_code == 2 and "pca has no resumable training" in res.output

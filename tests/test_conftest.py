@@ -24,3 +24,4 @@ def test_every_category_of_many_deviates_from_normal(make_episodes):
         assert diff[outside].max() == 0.0, f"cycle {i}: deviation outside its window"
         hit = (diff[lo:hi] > 0).any(axis=0)
         assert hit.sum() == max(1, 7 // 3), f"cycle {i}: the anomaly should hit n_signals // 3 signals"
+

@@ -44,12 +44,8 @@ def test_offsets_and_shift_bring_a_drifted_session_back(make_episodes) -> None:
 def test_cli_session_recalibration_rewrites_scaler_and_threshold(tmp_path) -> None:
     f = write_official_parquet(tmp_path / "f.parquet", n_train=40, n_test_normal=12, anomalies_per_category=1, n_steps=40)
     run = CliRunner()
-    assert (
-        run.invoke(
-            cli, ["train", "--data", str(f), "--method", "pca", "--out", str(tmp_path / "m"), "--signals", "axis1", "--param", "n_components=3"]
-        ).exit_code
-        == 0
-    )
+    assert run.invoke(cli, ["train", "--data", str(f), "--method", "pca", "--out", str(tmp_path / "m"),
+                            "--signals", "axis1", "--param", "n_components=3"]).exit_code == 0
     res = run.invoke(cli, ["calibrate", "--model", str(tmp_path / "m"), "--fpr", "0.1", "--normals", str(f)])
     assert res.exit_code == 0, res.output
     cal = json.loads((tmp_path / "m" / "calibration.json").read_text())

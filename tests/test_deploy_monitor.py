@@ -199,9 +199,8 @@ class Cell:
         # until a subscription monitors every node: the subscription exists before its items
         # (the client creates them in a second request), and a row written in between is lost
         end = time.monotonic() + timeout
-        while not any(
-            len(sub.monitored_item_srv._monitored_items) >= len(self.nodes) for sub in self.server.iserver.subscription_service.subscriptions.values()
-        ):
+        while not any(len(sub.monitored_item_srv._monitored_items) >= len(self.nodes)
+                      for sub in self.server.iserver.subscription_service.subscriptions.values()):
             if time.monotonic() > end:
                 raise TimeoutError("the monitor did not subscribe to every node")
             await asyncio.sleep(0.05)
@@ -227,7 +226,8 @@ class Cell:
         self.loop.call_soon_threadsafe(self.loop.stop)
 
     def node_map(self, path: Path) -> Path:
-        path.write_text(json.dumps({"cycle": f"ns={self.idx};s=cycle", "signals": {s: f"ns={self.idx};s={s}" for s in self.signals}}))
+        path.write_text(json.dumps({"cycle": f"ns={self.idx};s=cycle",
+                                    "signals": {s: f"ns={self.idx};s={s}" for s in self.signals}}))
         return path
 
 
@@ -261,27 +261,8 @@ def test_opcua_monitor_alarms_as_the_replay_does_and_reconnects(cell, tmp_path) 
     out = tmp_path / "alarms.jsonl"
     box: dict = {}
     # 8 cycles before the drop, 7 after (the first cycle after a reconnect ends with the next one)
-    th = _run_monitor(
-        [
-            "monitor",
-            "--model",
-            str(m),
-            "--opcua",
-            srv.url,
-            "--nodes",
-            str(nodes),
-            "--max-cycles",
-            "14",
-            "--reconnect",
-            "0.2",
-            "--duration",
-            "90",
-            "--out",
-            str(out),
-            "--no-view",
-        ],
-        box,
-    )
+    th = _run_monitor(["monitor", "--model", str(m), "--opcua", srv.url, "--nodes", str(nodes), "--max-cycles", "14",
+                       "--reconnect", "0.2", "--duration", "90", "--out", str(out), "--no-view"], box)
     try:
         srv.call(srv._subscribed(20))
         srv.call(srv._publish(table, first + second[:1]))  # the first row of the next cycle ends the 8th
@@ -332,27 +313,8 @@ def test_opcua_monitor_keeps_a_connection_through_a_slow_answer(cell, tmp_path) 
     nodes = srv.node_map(tmp_path / "map.json")
     out = tmp_path / "alarms.jsonl"
     box: dict = {}
-    th = _run_monitor(
-        [
-            "monitor",
-            "--model",
-            str(m),
-            "--opcua",
-            srv.url,
-            "--nodes",
-            str(nodes),
-            "--max-cycles",
-            str(len(samples) - 1),
-            "--reconnect",
-            "0.2",
-            "--duration",
-            "120",
-            "--out",
-            str(out),
-            "--no-view",
-        ],
-        box,
-    )
+    th = _run_monitor(["monitor", "--model", str(m), "--opcua", srv.url, "--nodes", str(nodes), "--max-cycles", str(len(samples) - 1),
+                       "--reconnect", "0.2", "--duration", "120", "--out", str(out), "--no-view"], box)
     try:
         srv.call(srv._subscribed(60))
         srv.call(srv._publish(table, samples[:3]))
@@ -391,25 +353,8 @@ def test_opcua_monitor_on_a_simulated_cell_scores_as_its_replay(sim_cell, tmp_pa
     nodes = srv.node_map(tmp_path / "map.json")
     out = tmp_path / "alarms.jsonl"
     box: dict = {}
-    th = _run_monitor(
-        [
-            "monitor",
-            "--model",
-            str(m),
-            "--opcua",
-            srv.url,
-            "--nodes",
-            str(nodes),
-            "--max-cycles",
-            str(len(published)),
-            "--duration",
-            "400",
-            "--out",
-            str(out),
-            "--no-view",
-        ],
-        box,
-    )
+    th = _run_monitor(["monitor", "--model", str(m), "--opcua", srv.url, "--nodes", str(nodes), "--max-cycles", str(len(published)),
+                       "--duration", "400", "--out", str(out), "--no-view"], box)
     try:  # the monitor stops at --max-cycles; the long --duration only bounds a hang (with the CPU shared it took over 120 s)
         srv.call(srv._subscribed(60))
         srv.call(srv._publish(table, [*published, 43]), timeout=240)
@@ -453,7 +398,8 @@ def test_unknown_node_is_one_error_line(cell, tmp_path) -> None:
         nodes["signals"][signals[0]] = f"ns={srv.idx};s=no_such_node"
         (tmp_path / "bad.json").write_text(json.dumps(nodes))
         box: dict = {}
-        th = _run_monitor(["monitor", "--model", str(m), "--opcua", srv.url, "--nodes", str(tmp_path / "bad.json"), "--duration", "20", "--no-view"], box)
+        th = _run_monitor(["monitor", "--model", str(m), "--opcua", srv.url, "--nodes", str(tmp_path / "bad.json"),
+                           "--duration", "20", "--no-view"], box)
         th.join(30)
     finally:
         srv.call(srv._stop())

@@ -24,7 +24,8 @@ from vorausad.models.knn import NearestNeighborDetector
 from vorausad.models.mvt_flow.detector import MVTFlowDetector
 from vorausad.models.pca import PCADetector
 
-FLOW = {"n_blocks": 2, "scale": 1, "n_hidden_layers": 1, "epochs": 2, "batch_size": 8, "precision": "fp32", "conv": "direct", "score_window_s": 0.1, "seed": 3}
+FLOW = {"n_blocks": 2, "scale": 1, "n_hidden_layers": 1, "epochs": 2, "batch_size": 8, "precision": "fp32",
+        "conv": "direct", "score_window_s": 0.1, "seed": 3}
 
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")

@@ -91,7 +91,10 @@ def test_non_numeric_params_are_config_errors(name: str) -> None:
     from vorausad.errors import ConfigError
 
     cls = get_detector_class(name)
-    numeric = [n for n, p in inspect.signature(cls.__init__).parameters.items() if isinstance(p.default, (int, float)) and not isinstance(p.default, bool)]
+    numeric = [
+        n for n, p in inspect.signature(cls.__init__).parameters.items()
+        if isinstance(p.default, (int, float)) and not isinstance(p.default, bool)
+    ]
     assert numeric
     for key in numeric:
         with pytest.raises(ConfigError, match=f"{key} must be (an integer|a finite number|a positive odd integer).*, got 'abc'"):
@@ -184,14 +187,8 @@ def _stationary(n: int, n_steps: int, n_signals: int, seed: int) -> Any:
     mask = np.arange(n_steps)[None, :] < lengths[:, None]
     x = np.where(mask[..., None], x, 0.0).astype(np.float32)
     return Episodes(
-        x=x,
-        mask=mask,
-        anomaly=np.zeros(n, bool),
-        category=np.full(n, schema.NORMAL_CATEGORY),
-        variant=np.full(n, 72),
-        sample_id=np.arange(n),
-        signal_names=tuple(f"s{i}" for i in range(n_signals)),
-        hz=10.0,  # MVT-Flow window: 20 steps
+        x=x, mask=mask, anomaly=np.zeros(n, bool), category=np.full(n, schema.NORMAL_CATEGORY), variant=np.full(n, 72),
+        sample_id=np.arange(n), signal_names=tuple(f"s{i}" for i in range(n_signals)), hz=10.0,  # MVT-Flow window: 20 steps
     )
 
 

@@ -68,7 +68,9 @@ def test_no_normals_no_anomalies_and_nan_scores_raise() -> None:
     with pytest.raises(DataError, match="no anomalous cycles"):
         per_category_auroc(np.array([1.0, 2.0]), np.array([0, 0], bool), np.array([12, 12]))
     with pytest.raises(DataError, match="1 of 3 scores are NaN.*cycle 42"):
-        per_category_auroc(np.array([1.0, np.nan, 2.0]), np.array([0, 1, 1], bool), np.array([12, 0, 0]), sample_id=np.array([7, 42, 9]))
+        per_category_auroc(
+            np.array([1.0, np.nan, 2.0]), np.array([0, 1, 1], bool), np.array([12, 0, 0]), sample_id=np.array([7, 42, 9])
+        )
 
 
 def test_seed_aggregation_mean_and_std() -> None:

@@ -67,7 +67,8 @@ def _spiked(make_episodes, step: int, signal: str, size: float = 8.0):
     j = AXIS_NAMES.index(signal)
     x[:, step : step + 2, j] += size
     onset = np.full(len(test), step / test.hz)
-    test = replace(test, x=x, anomaly=np.ones(len(test), bool), category=np.full(len(test), 2, np.int64), onset=onset, end=onset + 0.02)
+    test = replace(test, x=x, anomaly=np.ones(len(test), bool), category=np.full(len(test), 2, np.int64),
+                   onset=onset, end=onset + 0.02)
     return train, test
 
 
@@ -153,23 +154,8 @@ def test_explain_cli_writes_curves_attribution_and_figures(tmp_path, official_pa
 
     model = _train_model(tmp_path, official_parquet)
     out = tmp_path / "explained"
-    res = CliRunner().invoke(
-        cli,
-        [
-            "explain",
-            "--model",
-            str(model),
-            "--data",
-            str(official_parquet),
-            "--out",
-            str(out),
-            "--category",
-            "AXIS_FRICTION",
-            "--events",
-            "--normals",
-            str(official_parquet),
-        ],
-    )
+    res = CliRunner().invoke(cli, ["explain", "--model", str(model), "--data", str(official_parquet), "--out", str(out),
+                                   "--category", "AXIS_FRICTION", "--events", "--normals", str(official_parquet)])
     assert res.exit_code == 0, res.output
     table = pq.read_table(out / "curves.parquet")
     assert table.column_names == ["sample", "category", "category_name", "step", "time", "kind", "value"]
@@ -184,26 +170,22 @@ def test_explain_cli_writes_curves_attribution_and_figures(tmp_path, official_pa
 def test_explain_mvt_flow_cli(tmp_path, official_parquet):
     model = _train_model(tmp_path, official_parquet, "mvt-flow")
     out = tmp_path / "explained"
-    res = CliRunner().invoke(
-        cli, ["explain", "--model", str(model), "--data", str(official_parquet), "--out", str(out), "--samples", "10,11", "--signals", "motor_torque_1"]
-    )
+    res = CliRunner().invoke(cli, ["explain", "--model", str(model), "--data", str(official_parquet), "--out", str(out),
+                                   "--samples", "10,11", "--signals", "motor_torque_1"])
     assert res.exit_code == 0, res.output
     assert sorted(p.name for p in (out / "figures").glob("*.png")) == ["10.png", "11.png"]
     text = (out / "attribution.csv").read_text()
     assert "gradient" in text and "score" in text
 
 
-@pytest.mark.parametrize(
-    "extra, needle",
-    [
-        (["--samples", "1,x"], "--samples"),
-        (["--samples", "99999"], "not in the data"),
-        (["--category", "NO_SUCH"], "unknown category"),
-        (["--samples", "10", "--category", "AXIS_FRICTION"], "not both"),
-        (["--max-figures", "-1"], "--max-figures"),
-        (["--signals", "no_such_signal"], "not in the data"),
-    ],
-)
+@pytest.mark.parametrize("extra, needle", [
+    (["--samples", "1,x"], "--samples"),
+    (["--samples", "99999"], "not in the data"),
+    (["--category", "NO_SUCH"], "unknown category"),
+    (["--samples", "10", "--category", "AXIS_FRICTION"], "not both"),
+    (["--max-figures", "-1"], "--max-figures"),
+    (["--signals", "no_such_signal"], "not in the data"),
+])
 def test_explain_cli_bad_input_is_one_error_line(tmp_path, official_parquet, extra, needle):
     model = _train_model(tmp_path, official_parquet)
     res = CliRunner().invoke(cli, ["explain", "--model", str(model), "--data", str(official_parquet), "--out", str(tmp_path / "o"), *extra])

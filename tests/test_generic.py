@@ -1,5 +1,6 @@
 """The generic long-table format (your own robot's data) in CSV and parquet."""
 
+
 import numpy as np
 import pyarrow as pa
 import pyarrow.csv as pacsv

@@ -203,15 +203,8 @@ def test_label_varying_within_cycle(tmp_path):
 def test_non_contiguous_cycle(tmp_path):
     table = _raw()
     sample = table.column("sample").to_numpy()
-    order = np.concatenate(
-        [
-            np.flatnonzero(sample == 755)[:50],
-            np.flatnonzero(sample == 12),
-            np.flatnonzero(sample == 755)[50:],
-            np.flatnonzero(sample == 1702),
-            np.flatnonzero(sample == 1703),
-        ]
-    )
+    order = np.concatenate([np.flatnonzero(sample == 755)[:50], np.flatnonzero(sample == 12), np.flatnonzero(sample == 755)[50:],
+                            np.flatnonzero(sample == 1702), np.flatnonzero(sample == 1703)])
     path = _write(table.take(pa.array(order)), tmp_path)
     with pytest.raises(DataError, match="rows of cycle 755 are not contiguous"):
         load_voraus(path)

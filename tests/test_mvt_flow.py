@@ -284,16 +284,7 @@ def test_presets_are_constructor_kwargs() -> None:
     assert MVTFlowDetector.presets["paper"].params == {}
     d = MVTFlowDetector()
     assert (d.n_blocks, d.scale, d.kernels, d.dilations, d.clamp, d.lr, d.decay_epochs, d.epochs, d.batch_size, d.seed) == (
-        4,
-        2,
-        (13, 1, 1),
-        (2, 1, 1),
-        1.2,
-        8e-4,
-        (11, 61),
-        70,
-        32,
-        177,
+        4, 2, (13, 1, 1), (2, 1, 1), 1.2, 8e-4, (11, 61), 70, 32, 177
     )
     MVTFlowDetector(**MVTFlowDetector.presets["quick"].params)
 

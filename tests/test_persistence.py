@@ -51,7 +51,9 @@ def test_save_model_replaces_a_model_with_its_scaler_in_one_step(fitted, tmp_pat
     umask = os.umask(0)
     os.umask(umask)
     assert folder.stat().st_mode & 0o777 == 0o777 & ~umask
-    assert {p.name: p.stat().st_mode & 0o777 for p in folder.iterdir()} == dict.fromkeys(["model.json", SCALER_FILE, "weights.safetensors"], 0o666 & ~umask)
+    assert {p.name: p.stat().st_mode & 0o777 for p in folder.iterdir()} == dict.fromkeys(
+        ["model.json", SCALER_FILE, "weights.safetensors"], 0o666 & ~umask
+    )
     with pytest.raises(ModelFileError, match="extra file"):
         det.save(folder, extra_files={"model.json": "{}"})
     assert json.loads((folder / SCALER_FILE).read_text())["trained_on"] == {"n_train": 2}

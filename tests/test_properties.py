@@ -44,19 +44,13 @@ from vorausad.errors import VorausadError
 #: ``VORAUSAD_PROPERTY_SCALE=k`` (k > 1) runs k times the cases, randomised (a deeper search than
 #: ``make test``'s fixed, derandomised set).
 SCALE = max(1, int(os.environ.get("VORAUSAD_PROPERTY_SCALE", "1")))
-PROFILE = {
-    "deadline": None,
-    "derandomize": SCALE == 1,
-    "database": None,
-    "print_blob": False,
-    "suppress_health_check": [HealthCheck.too_slow, HealthCheck.data_too_large, HealthCheck.filter_too_much],
-}
+PROFILE = {"deadline": None, "derandomize": SCALE == 1, "database": None, "print_blob": False,
+           "suppress_health_check": [HealthCheck.too_slow, HealthCheck.data_too_large, HealthCheck.filter_too_much]}
 
 
 def cases(n: int) -> int:
     """``n`` generated cases per test, times ``SCALE``."""
     return n * SCALE
-
 
 #: test name -> distinct cases tried (``repr`` of the generated input).
 SEEN: dict[str, set[str]] = {}
@@ -83,13 +77,12 @@ def refused(res) -> str:
 # -- JSON values ----------------------------------------------------------------------------------
 
 scalars = st.one_of(
-    st.none(),
-    st.booleans(),
-    st.integers(-(2**70), 2**70),
+    st.none(), st.booleans(), st.integers(-(2**70), 2**70),
     st.floats(allow_nan=True, allow_infinity=True),
     st.text(alphabet="abc09.-e ", max_size=6),
 )
-json_values = st.recursive(scalars, lambda inner: st.lists(inner, max_size=3) | st.dictionaries(st.text("abk", max_size=3), inner, max_size=2), max_leaves=4)
+json_values = st.recursive(scalars, lambda inner: st.lists(inner, max_size=3) | st.dictionaries(st.text("abk", max_size=3), inner, max_size=2),
+                           max_leaves=4)
 
 
 def number_text(x: float) -> str:
@@ -98,10 +91,10 @@ def number_text(x: float) -> str:
 
 # -- 1. CLI arguments -----------------------------------------------------------------------------
 
-seed_arg = st.one_of(
-    st.integers(-(2**64), 2**64).map(lambda v: (v, str(v))), st.sampled_from([(None, "abc"), (None, "1.5"), (None, ""), (None, "0x10"), (None, "1e3")])
-)
-scale_arg = st.one_of(st.floats(allow_nan=True, allow_infinity=True, width=64).map(lambda v: (v, repr(v))), st.sampled_from([(None, "x"), (None, "")]))
+seed_arg = st.one_of(st.integers(-(2**64), 2**64).map(lambda v: (v, str(v))),
+                     st.sampled_from([(None, "abc"), (None, "1.5"), (None, ""), (None, "0x10"), (None, "1e3")]))
+scale_arg = st.one_of(st.floats(allow_nan=True, allow_infinity=True, width=64).map(lambda v: (v, repr(v))),
+                      st.sampled_from([(None, "x"), (None, "")]))
 hz_arg = st.one_of(st.sampled_from([100, 500, 0, -100, 250, 1000]).map(lambda v: (v, str(v))), st.just((None, "fast")))
 workers_arg = st.integers(-3, 3).map(lambda v: (v, str(v)))
 
@@ -121,15 +114,8 @@ def test_simulate_arguments(existing, seed, scale, hz, workers):
     before = existing.read_bytes()
     res = invoke(["simulate", "--out", existing, "--seed", seed[1], "--scale", scale[1], "--hz", hz[1], "--workers", workers[1]])
     line = refused(res)
-    valid = (
-        seed[0] is not None
-        and 0 <= seed[0] < 2**63
-        and scale[0] is not None
-        and math.isfinite(scale[0])
-        and 0 < scale[0] <= 100
-        and hz[0] in (100, 500)
-        and workers[0] >= 1
-    )
+    valid = (seed[0] is not None and 0 <= seed[0] < 2**63 and scale[0] is not None and math.isfinite(scale[0])
+             and 0 < scale[0] <= 100 and hz[0] in (100, 500) and workers[0] >= 1)
     assert ("already exists" in line) == valid, line
     assert existing.read_bytes() == before
 
@@ -162,18 +148,11 @@ def param_sets(draw):
     keys = draw(st.lists(st.sampled_from([*names, "bogus_param"]), min_size=1, max_size=3, unique=True))
     values = {}
     for k in keys:
-        values[k] = draw(
-            st.one_of(
-                st.integers(-5, 5),
-                st.floats(-1e3, 1e3, allow_nan=False),
-                st.sampled_from([1.5, 2.0, 1e308, -0.0]),
-                st.sampled_from([float("nan"), float("inf")]),
-                st.booleans(),
-                st.none(),
-                st.text("ab1", max_size=3),
-                st.lists(st.integers(-2, 9) | st.floats(0, 9), max_size=3),
-            )
-        )
+        values[k] = draw(st.one_of(
+            st.integers(-5, 5), st.floats(-1e3, 1e3, allow_nan=False), st.sampled_from([1.5, 2.0, 1e308, -0.0]),
+            st.sampled_from([float("nan"), float("inf")]), st.booleans(), st.none(), st.text("ab1", max_size=3),
+            st.lists(st.integers(-2, 9) | st.floats(0, 9), max_size=3),
+        ))
     return method, values
 
 
@@ -237,21 +216,8 @@ def test_benchmark_arguments(tmp_path_factory, case):
     methods, seeds, scale, preset, resume, rerun = case
     seen("benchmark", case)
     root = Path(tempfile.mkdtemp(dir=tmp_path_factory.getbasetemp()))
-    args = [
-        "benchmark",
-        "--data",
-        root / "missing.parquet",
-        "--methods",
-        methods,
-        "--seeds",
-        seeds,
-        "--scale",
-        scale,
-        "--preset",
-        preset,
-        "--out",
-        root / "out",
-    ]
+    args = ["benchmark", "--data", root / "missing.parquet", "--methods", methods, "--seeds", seeds, "--scale", scale,
+            "--preset", preset, "--out", root / "out"]
     if resume:
         args.append("--resume")
     if rerun is not None:
@@ -267,15 +233,9 @@ def test_benchmark_arguments(tmp_path_factory, case):
 
 
 #: Small networks / few epochs, so that a generated case trains in a fraction of a second.
-SMALL = {
-    "cae": {"hidden_channels": 4, "latent_channels": 2, "epochs": 1},
-    "lstm-vae": {"hidden_size": 4, "latent_size": 2, "epochs": 1},
-    "ganf": {"hidden_size": 4, "max_outer": 1, "final_epochs": 1},
-    "mvt-flow": {"epochs": 1, "n_blocks": 1, "decay_epochs": []},
-    "hmm": {"n_states": 2, "n_iter": 2, "max_fit_cycles": 6, "calibration_cycles": 2, "window": 5, "stride": 5},
-    "pca": {},
-    "1nn": {},
-}
+SMALL = {"cae": {"hidden_channels": 4, "latent_channels": 2, "epochs": 1}, "lstm-vae": {"hidden_size": 4, "latent_size": 2, "epochs": 1},
+         "ganf": {"hidden_size": 4, "max_outer": 1, "final_epochs": 1}, "mvt-flow": {"epochs": 1, "n_blocks": 1, "decay_epochs": []},
+         "hmm": {"n_states": 2, "n_iter": 2, "max_fit_cycles": 6, "calibration_cycles": 2, "window": 5, "stride": 5}, "pca": {}, "1nn": {}}
 
 
 @st.composite
@@ -284,15 +244,8 @@ def fit_params(draw):
 
     method = draw(st.sampled_from(sorted(SMALL)))
     key = draw(st.sampled_from(get_detector_class(method).param_names()))
-    value = draw(
-        st.one_of(
-            st.integers(-3, 12),
-            st.floats(-2, 3, allow_nan=False),
-            st.none(),
-            st.sampled_from(["mean", "sum", "x", "window_max", "bic"]),
-            st.lists(st.integers(-1, 5), max_size=3),
-        )
-    )
+    value = draw(st.one_of(st.integers(-3, 12), st.floats(-2, 3, allow_nan=False), st.none(),
+                           st.sampled_from(["mean", "sum", "x", "window_max", "bic"]), st.lists(st.integers(-1, 5), max_size=3)))
     return method, key, value
 
 
@@ -321,7 +274,6 @@ def test_training_with_generated_parameters(model_cell, case):
 
 # -- 2. model folders -----------------------------------------------------------------------------
 
-
 @pytest.fixture(scope="module")
 def model_cell(tmp_path_factory):
     root = tmp_path_factory.mktemp("props-model")
@@ -348,56 +300,19 @@ def model_mutations(draw):
         dtype = draw(st.sampled_from(["float16", "float64", "int32", "int64", "float32"]))
         return target, (how, name, dtype), None
     if target == "model.json":
-        path = draw(
-            st.sampled_from(
-                [
-                    ("detector",),
-                    ("hz",),
-                    ("n_steps",),
-                    ("format_version",),
-                    ("format",),
-                    ("vorausad_version",),
-                    ("params",),
-                    ("params", "batch_size"),
-                    ("params", "n_components"),
-                    ("params", "score_reduce"),
-                    ("params", "extra"),
-                    ("signal_names",),
-                    ("signal_names", 0),
-                    ("state",),
-                    ("state", "n_components"),
-                    ("extra_field",),
-                ]
-            )
-        )
+        path = draw(st.sampled_from([("detector",), ("hz",), ("n_steps",), ("format_version",), ("format",), ("vorausad_version",),
+                                     ("params",), ("params", "batch_size"), ("params", "n_components"), ("params", "score_reduce"),
+                                     ("params", "extra"), ("signal_names",), ("signal_names", 0), ("state",),
+                                     ("state", "n_components"), ("extra_field",)]))
     else:
-        path = draw(
-            st.sampled_from(
-                [
-                    ("scaler",),
-                    ("scaler", "mean"),
-                    ("scaler", "std"),
-                    ("scaler", "mean", 0),
-                    ("scaler", "std", 5),
-                    ("scaler", "signal_names", 1),
-                    ("trained_on", "frequency_divider"),
-                    ("trained_on",),
-                ]
-            )
-        )
+        path = draw(st.sampled_from([("scaler",), ("scaler", "mean"), ("scaler", "std"), ("scaler", "mean", 0), ("scaler", "std", 5),
+                                     ("scaler", "signal_names", 1), ("trained_on", "frequency_divider"), ("trained_on",)]))
     value = draw(st.one_of(json_values, st.just("<delete>"), st.just("<same>")))
     return target, path, value
 
 
-NUMERIC_FIELDS = {
-    ("hz",),
-    ("n_steps",),
-    ("params", "batch_size"),
-    ("state", "n_components"),
-    ("scaler", "mean", 0),
-    ("scaler", "std", 5),
-    ("trained_on", "frequency_divider"),
-}
+NUMERIC_FIELDS = {("hz",), ("n_steps",), ("params", "batch_size"), ("state", "n_components"), ("scaler", "mean", 0),
+                  ("scaler", "std", 5), ("trained_on", "frequency_divider")}
 
 
 def _other_valid_statistics(target: str, path: Any, value: Any) -> bool:
@@ -492,7 +407,6 @@ def test_tampered_model_folders(model_cell, mutation):
 
 # -- 3. training checkpoints ----------------------------------------------------------------------
 
-
 @pytest.fixture(scope="module")
 def checkpoint(tmp_path_factory):
     import torch
@@ -575,12 +489,8 @@ def test_tampered_checkpoints(checkpoint, mutation):
         if field == "seconds" and isinstance(what, (int, float)) and not isinstance(what, bool) and math.isfinite(what) and what >= 0:
             changed = False  # another training time so far is a valid checkpoint
         losses = what.get("loss") if isinstance(what, dict) else None
-        if (
-            field == "history"
-            and isinstance(losses, list)
-            and len(losses) == good["epoch"]
-            and all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in losses)
-        ):
+        if field == "history" and isinstance(losses, list) and len(losses) == good["epoch"] and all(
+                isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in losses):
             changed = False  # other loss values: only the report of the epochs so far differs
         state[field] = what
     bad = Path(tempfile.mkdtemp(dir=path.parent)) / "ck.pt"
@@ -597,7 +507,6 @@ def test_tampered_checkpoints(checkpoint, mutation):
 
 # -- 4. generic long tables -----------------------------------------------------------------------
 
-
 @st.composite
 def tables(draw):
     """A small long table with optional faults, and the faults it holds."""
@@ -613,19 +522,8 @@ def tables(draw):
     fmt = draw(st.sampled_from(["csv", "csv-latin1", "parquet"]))
     with_category = draw(st.booleans())
     seed = draw(st.integers(0, 3))
-    return {
-        "n": n,
-        "rows": rows,
-        "anomalous": anomalous,
-        "categories": categories,
-        "dts": dts,
-        "swap": swap,
-        "bad_value": bad_value,
-        "names": names,
-        "fmt": fmt,
-        "with_category": with_category,
-        "seed": seed,
-    }
+    return {"n": n, "rows": rows, "anomalous": anomalous, "categories": categories, "dts": dts, "swap": swap,
+            "bad_value": bad_value, "names": names, "fmt": fmt, "with_category": with_category, "seed": seed}
 
 
 def _write_table(spec: dict[str, Any], folder: Path) -> Path:
@@ -701,16 +599,8 @@ def test_generic_tables(tmp_path_factory, spec):
     folder = Path(tempfile.mkdtemp(dir=tmp_path_factory.getbasetemp()))
     path = _write_table(spec, folder)
     faults = _expected_faults(spec)
-    words = {
-        "encoding": "UTF-8",
-        "duplicate": "duplicate",
-        "labels": "categor",
-        "time": "backwards",
-        "rate": "sample rates",
-        "train": "train split is empty",
-        "value": "cycle",
-        "rows": "fewer than the minimum",
-    }
+    words = {"encoding": "UTF-8", "duplicate": "duplicate", "labels": "categor", "time": "backwards", "rate": "sample rates",
+             "train": "train split is empty", "value": "cycle", "rows": "fewer than the minimum"}
     try:
         ds = load_episodes(path)
     except VorausadError as exc:
@@ -736,37 +626,19 @@ def test_generic_tables(tmp_path_factory, spec):
 
 # -- 5. official-layout files ---------------------------------------------------------------------
 
-
 @pytest.fixture(scope="module")
 def official(tmp_path_factory):
     from vorausad.data import load_voraus
 
-    path = write_official_parquet(
-        tmp_path_factory.mktemp("props-off") / "o.parquet", n_train=5, n_test_normal=3, anomalies_per_category=1, categories=(0, 1), n_steps=20
-    )
+    path = write_official_parquet(tmp_path_factory.mktemp("props-off") / "o.parquet", n_train=5, n_test_normal=3,
+                                  anomalies_per_category=1, categories=(0, 1), n_steps=20)
     return pq.read_table(path), load_voraus(path)
 
 
 @st.composite
 def official_mutations(draw):
-    kind = draw(
-        st.sampled_from(
-            [
-                "swap_time",
-                "reverse_time",
-                "nan_time",
-                "anomaly_flag",
-                "normal_category",
-                "anomaly_category",
-                "duplicate_column",
-                "drop_column",
-                "signal_nan",
-                "signal_big",
-                "same",
-                "equal_time",
-            ]
-        )
-    )
+    kind = draw(st.sampled_from(["swap_time", "reverse_time", "nan_time", "anomaly_flag", "normal_category", "anomaly_category",
+                                 "duplicate_column", "drop_column", "signal_nan", "signal_big", "same", "equal_time"]))
     return kind, draw(st.integers(0, 9)), draw(st.integers(1, 18))
 
 
@@ -873,14 +745,8 @@ def test_corrupt_files(official, tmp_path_factory, case):
         refused(res)
 
 
-option_values = st.one_of(
-    st.integers(-3, 50),
-    st.floats(allow_nan=True, allow_infinity=True),
-    st.none(),
-    st.booleans(),
-    st.text("ab*_1,", max_size=5),
-    st.lists(st.sampled_from(["motor_iq_1", "x", "*"]), max_size=2),
-)
+option_values = st.one_of(st.integers(-3, 50), st.floats(allow_nan=True, allow_infinity=True), st.none(), st.booleans(),
+                         st.text("ab*_1,", max_size=5), st.lists(st.sampled_from(["motor_iq_1", "x", "*"]), max_size=2))
 LOADER_OPTIONS = ["signals", "frequency_divider", "train_fraction", "seed", "nan_policy", "min_rows", "train_share", "hz", "with_events"]
 
 
@@ -914,48 +780,19 @@ def test_loader_options(official, tmp_path_factory, which, options):
 
 # -- 6. results.json ------------------------------------------------------------------------------
 
-
 def _results_obj() -> dict[str, Any]:
-    run = {
-        "method": "pca",
-        "seed": None,
-        "auroc": {"auroc": {"0": 0.75, "1": 0.5}, "n_anomalous": {"0": 2, "1": 3}, "n_normal": 4, "skipped": {}},
-        "train_seconds": 1.5,
-        "infer_ms_per_cycle": 0.25,
-        "params": {"n_components": 3},
-    }
+    run = {"method": "pca", "seed": None, "auroc": {"auroc": {"0": 0.75, "1": 0.5}, "n_anomalous": {"0": 2, "1": 3}, "n_normal": 4,
+                                                    "skipped": {}}, "train_seconds": 1.5, "infer_ms_per_cycle": 0.25, "params": {"n_components": 3}}
     run2 = json.loads(json.dumps(run))
     run2.update(method="cae", seed=0)
-    return {
-        "format": "vorausad-results",
-        "format_version": 1,
-        "config": {"preset": "quick"},
-        "environment": {},
-        "data": {"path": "x"},
-        "category_names": {"0": "A", "1": "B", "12": "NORMAL"},
-        "runs": [run, run2],
-    }
+    return {"format": "vorausad-results", "format_version": 1, "config": {"preset": "quick"}, "environment": {}, "data": {"path": "x"},
+            "category_names": {"0": "A", "1": "B", "12": "NORMAL"}, "runs": [run, run2]}
 
 
-RESULT_PATHS = [
-    ("format",),
-    ("format_version",),
-    ("runs",),
-    ("runs", 0, "method"),
-    ("runs", 0, "seed"),
-    ("runs", 1, "seed"),
-    ("runs", 0, "auroc", "auroc", "0"),
-    ("runs", 0, "auroc", "n_anomalous", "1"),
-    ("runs", 0, "auroc", "n_normal"),
-    ("runs", 1, "train_seconds"),
-    ("runs", 1, "infer_ms_per_cycle"),
-    ("runs", 0, "params"),
-    ("category_names", "0"),
-    ("config",),
-    ("data",),
-    ("runs", 0, "auroc"),
-    ("runs", 1, "method"),
-]
+RESULT_PATHS = [("format",), ("format_version",), ("runs",), ("runs", 0, "method"), ("runs", 0, "seed"), ("runs", 1, "seed"),
+                ("runs", 0, "auroc", "auroc", "0"), ("runs", 0, "auroc", "n_anomalous", "1"), ("runs", 0, "auroc", "n_normal"),
+                ("runs", 1, "train_seconds"), ("runs", 1, "infer_ms_per_cycle"), ("runs", 0, "params"), ("category_names", "0"),
+                ("config",), ("data",), ("runs", 0, "auroc"), ("runs", 1, "method")]
 
 
 @settings(max_examples=cases(110), **PROFILE)
@@ -989,21 +826,11 @@ def test_results_files(tmp_path_factory, path, value):
 
 
 run_records = st.builds(
-    lambda m, seed, aurocs, na, nn, ts, ms: {
-        "method": m,
-        "seed": seed,
-        "auroc": {"auroc": aurocs, "n_anomalous": {c: na for c in aurocs}, "n_normal": nn},
-        "train_seconds": ts,
-        "infer_ms_per_cycle": ms,
-    },
-    st.sampled_from(["pca", "1nn", "mvt-flow", "zzz"]),
-    st.one_of(st.none(), st.integers(0, 2)),
-    st.dictionaries(st.sampled_from(["0", "1", "7", "99"]), st.floats(0, 1), max_size=2),
-    st.integers(1, 5),
-    st.integers(1, 5),
-    st.one_of(st.just(0.0), st.floats(0, 1e6)),
-    st.one_of(st.just(0.0), st.floats(0, 1e6)),
-)
+    lambda m, seed, aurocs, na, nn, ts, ms: {"method": m, "seed": seed, "auroc": {"auroc": aurocs, "n_anomalous": {c: na for c in aurocs},
+                                                                             "n_normal": nn}, "train_seconds": ts, "infer_ms_per_cycle": ms},
+    st.sampled_from(["pca", "1nn", "mvt-flow", "zzz"]), st.one_of(st.none(), st.integers(0, 2)),
+    st.dictionaries(st.sampled_from(["0", "1", "7", "99"]), st.floats(0, 1), max_size=2), st.integers(1, 5), st.integers(1, 5),
+    st.one_of(st.just(0.0), st.floats(0, 1e6)), st.one_of(st.just(0.0), st.floats(0, 1e6)))
 
 
 @settings(max_examples=cases(20), **PROFILE)
@@ -1030,20 +857,11 @@ def test_report_on_generated_results(tmp_path_factory, parts, preset):
 
 # -- 7. scores CSVs for evaluate ------------------------------------------------------------------
 
-
 @settings(max_examples=cases(60), **PROFILE)
-@given(
-    rows=st.lists(
-        st.tuples(
-            st.sampled_from(["1", "0", "true", "x", ""]),
-            st.sampled_from(["0", "12", "1", "a", "1.5"]),
-            st.sampled_from(["0.5", "nan", "inf", "1e308", "x", "-2", ""]),
-        ),
-        max_size=8,
-    ),
-    header=st.sampled_from(["sample,split,anomaly,category,category_name,score", "anomaly,category,score", "anomaly,score", "a,b,c"]),
-    encoding=st.sampled_from(["utf-8", "latin-1"]),
-)
+@given(rows=st.lists(st.tuples(st.sampled_from(["1", "0", "true", "x", ""]), st.sampled_from(["0", "12", "1", "a", "1.5"]),
+                               st.sampled_from(["0.5", "nan", "inf", "1e308", "x", "-2", ""])), max_size=8),
+       header=st.sampled_from(["sample,split,anomaly,category,category_name,score", "anomaly,category,score", "anomaly,score", "a,b,c"]),
+       encoding=st.sampled_from(["utf-8", "latin-1"]))
 def test_scores_files(tmp_path_factory, rows, header, encoding):
     """``evaluate --scores`` on generated CSVs: an AUROC table, or one error line."""
     seen("scores", (rows, header, encoding))
@@ -1066,24 +884,9 @@ def test_scores_files(tmp_path_factory, rows, header, encoding):
 
 # -- the count ------------------------------------------------------------------------------------
 
-
 def test_zz_enough_cases():
     """Together the property tests above tried at least 500 distinct cases (when they all ran)."""
-    expected = {
-        "simulate",
-        "train-params",
-        "fit-params",
-        "benchmark",
-        "corrupt",
-        "loader-options",
-        "report",
-        "model-folder",
-        "checkpoint",
-        "generic",
-        "official",
-        "results",
-        "scores",
-    }
+    expected = {"simulate", "train-params", "fit-params", "benchmark", "corrupt", "loader-options", "report", "model-folder", "checkpoint", "generic", "official", "results", "scores"}
     if set(SEEN) != expected:
         pytest.skip(f"only {sorted(SEEN)} of the property tests ran")
     total = sum(len(v) for v in SEEN.values())

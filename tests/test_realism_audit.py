@@ -124,15 +124,8 @@ def _synthetic_stats(n_train: int = 40, n_normal: int = 20, n_anom: int = 12, sh
     mean[anomaly, 7] += shift  # one signal's mean moves on every anomaly
     stats = {k: rng.standard_normal((c, s)) for k in ("std", "min", "max", "rms", "zeros")}
     return CycleStatistics(
-        sample_id=np.arange(c),
-        setting=setting,
-        category=category,
-        anomaly=anomaly,
-        length=np.full(c, 1000) + rng.integers(0, 5, c),
-        signals=schema.MACHINE_SIGNALS,
-        mean=mean,
-        q95=rng.standard_normal((c, len(PUBLISHED_CHANNELS))),
-        **stats,
+        sample_id=np.arange(c), setting=setting, category=category, anomaly=anomaly, length=np.full(c, 1000) + rng.integers(0, 5, c),
+        signals=schema.MACHINE_SIGNALS, mean=mean, q95=rng.standard_normal((c, len(PUBLISHED_CHANNELS))), **stats,
     )
 
 

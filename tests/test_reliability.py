@@ -46,7 +46,8 @@ def one_error(res, *needles: str) -> str:
 def cell(tmp_path_factory):
     """A tiny official-layout file and a PCA model trained on it (with its scores)."""
     root = tmp_path_factory.mktemp("rel")
-    data = write_official_parquet(root / "d.parquet", n_train=6, n_test_normal=3, anomalies_per_category=1, categories=(0, 1), n_steps=24)
+    data = write_official_parquet(root / "d.parquet", n_train=6, n_test_normal=3, anomalies_per_category=1,
+                                  categories=(0, 1), n_steps=24)
     res = run("train", "--data", data, "--method", "pca", "--out", root / "model", "--preset", "quick")
     assert res.exit_code == 0, res.output
     res = run("score", "--model", root / "model", "--data", data, "--out", root / "scores.csv")
@@ -55,7 +56,6 @@ def cell(tmp_path_factory):
 
 
 # -- 1. OS errors ---------------------------------------------------------------------------------
-
 
 def test_outputs_under_a_file_fail_at_once_naming_the_path(cell, tmp_path):
     root, data = cell
@@ -126,7 +126,8 @@ def small_disk(tmp_path):
     """A real 256 KiB file system (tmpfs); skipped where this process may not mount one."""
     mount = tmp_path / "small"
     mount.mkdir()
-    if os.geteuid() != 0 or subprocess.run(["mount", "-t", "tmpfs", "-o", "size=256k", "tmpfs", str(mount)], capture_output=True).returncode != 0:
+    if os.geteuid() != 0 or subprocess.run(["mount", "-t", "tmpfs", "-o", "size=256k", "tmpfs", str(mount)],
+                                           capture_output=True).returncode != 0:
         pytest.skip("cannot mount a small tmpfs here")
     try:
         yield mount
@@ -140,34 +141,17 @@ def small_disk(tmp_path):
 def test_a_really_full_disk(cell, small_disk, tmp_path):
     """On a real file system: a checkpoint that does not fit, then a full disk found before the work."""
     root, data = cell
-    res = run(
-        "train",
-        "--data",
-        data,
-        "--method",
-        "cae",
-        "--out",
-        tmp_path / "m",
-        "--checkpoint",
-        small_disk / "ck.pt",
-        "--param",
-        "hidden_channels=64",
-        "--param",
-        "epochs=2",
-        "--threads",
-        "1",
-    )
+    res = run("train", "--data", data, "--method", "cae", "--out", tmp_path / "m", "--checkpoint", small_disk / "ck.pt",
+              "--param", "hidden_channels=64", "--param", "epochs=2", "--threads", "1")
     one_error(res, str(small_disk / "ck.pt"), "No space left on device")  # torch.save's RuntimeError, reported as what it is
     assert list(small_disk.iterdir()) == []  # its temp file is gone
     with pytest.raises(OSError), (small_disk / "filler").open("wb", buffering=0) as fh:
         while True:  # fill the file system to the last block
             fh.write(b"x" * 4096)
-    for args in (
-        ["score", "--model", root / "model", "--data", data, "--out", small_disk / "s.csv"],
-        ["simulate", "--out", small_disk / "sim.parquet", "--scale", "0.02"],
-        ["benchmark", "--data", data, "--methods", "pca", "--out", small_disk / "b"],
-        ["train", "--data", data, "--method", "pca", "--out", small_disk / "m"],
-    ):
+    for args in (["score", "--model", root / "model", "--data", data, "--out", small_disk / "s.csv"],
+                 ["simulate", "--out", small_disk / "sim.parquet", "--scale", "0.02"],
+                 ["benchmark", "--data", data, "--methods", "pca", "--out", small_disk / "b"],
+                 ["train", "--data", data, "--method", "pca", "--out", small_disk / "m"]):
         one_error(run(*args), "no space left")
     assert sorted(p.name for p in small_disk.iterdir()) == ["filler"]
 
@@ -208,7 +192,6 @@ def test_failed_benchmark_runs_end_in_one_error_line(tmp_path):
 
 # -- 2. validated file formats --------------------------------------------------------------------
 
-
 def _tampered(src: Path, dst: Path, file: str, edit) -> Path:
     shutil.copytree(src, dst)
     obj = json.loads((dst / file).read_text())
@@ -217,34 +200,28 @@ def _tampered(src: Path, dst: Path, file: str, edit) -> Path:
     return dst
 
 
-@pytest.mark.parametrize(
-    "edit, field",
-    [
-        (lambda m: m.update(detector=5), "detector"),
-        (lambda m: m.update(hz="fast"), "hz"),
-        (lambda m: m.update(hz=float("nan")), "hz"),
-        (lambda m: m.update(n_steps=0), "n_steps"),
-        (lambda m: m["params"].update(batch_size=-5), "batch_size"),
-        (lambda m: m["params"].update(batch_size="256"), "batch_size"),
-        (lambda m: m["params"].update(batch_size=2.5), "batch_size"),
-        (lambda m: m.update(signal_names=m["signal_names"][:-1] + m["signal_names"][:1]), "signal_names"),
-    ],
-)
+@pytest.mark.parametrize("edit, field", [
+    (lambda m: m.update(detector=5), "detector"),
+    (lambda m: m.update(hz="fast"), "hz"),
+    (lambda m: m.update(hz=float("nan")), "hz"),
+    (lambda m: m.update(n_steps=0), "n_steps"),
+    (lambda m: m["params"].update(batch_size=-5), "batch_size"),
+    (lambda m: m["params"].update(batch_size="256"), "batch_size"),
+    (lambda m: m["params"].update(batch_size=2.5), "batch_size"),
+    (lambda m: m.update(signal_names=m["signal_names"][:-1] + m["signal_names"][:1]), "signal_names"),
+])
 def test_tampered_model_json_is_refused_naming_the_field(cell, tmp_path, edit, field):
     root, data = cell
     model = _tampered(root / "model", tmp_path / "m", "model.json", edit)
     one_error(run("score", "--model", model, "--data", data, "--out", tmp_path / "s.csv"), field)
 
 
-@pytest.mark.parametrize(
-    "edit, field",
-    [
-        (lambda s: s["scaler"].update(mean=s["scaler"]["mean"][:-1]), "mean"),
-        (lambda s: s["scaler"]["std"].__setitem__(0, 0.0), "std"),
-        (lambda s: s["scaler"]["mean"].__setitem__(3, "1.0"), "mean"),
-        (lambda s: s["trained_on"].update(frequency_divider=0), "frequency_divider"),
-    ],
-)
+@pytest.mark.parametrize("edit, field", [
+    (lambda s: s["scaler"].update(mean=s["scaler"]["mean"][:-1]), "mean"),
+    (lambda s: s["scaler"]["std"].__setitem__(0, 0.0), "std"),
+    (lambda s: s["scaler"]["mean"].__setitem__(3, "1.0"), "mean"),
+    (lambda s: s["trained_on"].update(frequency_divider=0), "frequency_divider"),
+])
 def test_tampered_scaler_is_refused_naming_the_field(cell, tmp_path, edit, field):
     root, data = cell
     model = _tampered(root / "model", tmp_path / "m", "scaler.json", edit)
@@ -265,31 +242,16 @@ def test_weights_resaved_in_another_dtype_are_refused(cell, tmp_path, dtype):
 
 
 def test_results_json_with_a_bad_field_is_refused(tmp_path):
-    obj = {
-        "format": "vorausad-results",
-        "format_version": 1,
-        "runs": [
-            {
-                "method": "pca",
-                "seed": None,
-                "auroc": {"auroc": {"0": 1.7}, "n_anomalous": {"0": 2}, "n_normal": 3},
-                "train_seconds": 1.0,
-                "infer_ms_per_cycle": 1.0,
-            }
-        ],
-    }
+    obj = {"format": "vorausad-results", "format_version": 1, "runs": [
+        {"method": "pca", "seed": None, "auroc": {"auroc": {"0": 1.7}, "n_anomalous": {"0": 2}, "n_normal": 3},
+         "train_seconds": 1.0, "infer_ms_per_cycle": 1.0}]}
     (tmp_path / "results.json").write_text(json.dumps(obj))
     one_error(run("report", tmp_path), "runs.0.auroc.auroc.0")
 
 
 def test_report_draws_a_zero_time_and_refuses_a_run_without_auroc(tmp_path):
-    run_ = {
-        "method": "pca",
-        "seed": None,
-        "auroc": {"auroc": {"0": 0.8}, "n_anomalous": {"0": 2}, "n_normal": 3},
-        "train_seconds": 0.0,
-        "infer_ms_per_cycle": 0.0,
-    }
+    run_ = {"method": "pca", "seed": None, "auroc": {"auroc": {"0": 0.8}, "n_anomalous": {"0": 2}, "n_normal": 3},
+            "train_seconds": 0.0, "infer_ms_per_cycle": 0.0}
     obj = {"format": "vorausad-results", "format_version": 1, "runs": [run_]}
     (tmp_path / "results.json").write_text(json.dumps(obj))
     res = run("report", tmp_path)
@@ -356,7 +318,6 @@ def test_tampered_checkpoints_are_refused(make_dataset, tmp_path):
 
 # -- 3. data identity, overwrite, lock ------------------------------------------------------------
 
-
 def test_resume_refuses_other_signals_or_another_file_at_the_same_path(tmp_path):
     data = write_official_parquet(tmp_path / "d.parquet", n_train=6, n_test_normal=3, anomalies_per_category=1, categories=(0, 1), n_steps=24)
     out = tmp_path / "run"
@@ -401,7 +362,8 @@ def test_a_second_benchmark_on_the_same_folder_fails_at_once(tmp_path):
 
     data = write_official_parquet(tmp_path / "d.parquet", n_train=6, n_test_normal=3, anomalies_per_category=1, categories=(0, 1), n_steps=24)
     out = tmp_path / "run"
-    code = "import sys, time; from vorausad._io import FolderLock; FolderLock(sys.argv[1]).acquire(); print('locked', flush=True); time.sleep(30)"
+    code = ("import sys, time; from vorausad._io import FolderLock; FolderLock(sys.argv[1]).acquire(); "
+            "print('locked', flush=True); time.sleep(30)")
     env = {**os.environ, "PYTHONPATH": str(Path(__file__).parents[1] / "src")}
     holder = subprocess.Popen([sys.executable, "-c", code, str(out)], stdout=subprocess.PIPE, env=env, text=True)
     try:
@@ -421,7 +383,8 @@ def test_two_real_benchmarks_on_one_folder_lose_nothing(tmp_path):
     out = tmp_path / "run"
     env = {**os.environ, "PYTHONPATH": str(Path(__file__).parents[1] / "src")}
     cmd = [sys.executable, "-m", "vorausad.cli.main", "benchmark", "--data", str(data), "--out", str(out), "--threads", "1"]
-    procs = [subprocess.Popen([*cmd, "--methods", m], stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env, text=True) for m in ("pca", "1nn")]
+    procs = [subprocess.Popen([*cmd, "--methods", m], stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env, text=True)
+             for m in ("pca", "1nn")]
     done = [(p.wait(timeout=120), p.stderr.read()) for p in procs]
     codes = sorted(code for code, _ in done)
     assert codes == [0, 2], done
@@ -433,7 +396,6 @@ def test_two_real_benchmarks_on_one_folder_lose_nothing(tmp_path):
 
 
 # -- 4. loaders -----------------------------------------------------------------------------------
-
 
 def _generic_rows(n_cycles=6, rows=20, dt=0.01):
     cols = {"sample": [], "time": [], "anomaly": [], "category": [], "a": [], "b": []}
@@ -458,9 +420,8 @@ def test_duplicate_column_names_are_refused(tmp_path):
     (tmp_path / "d.csv").write_text(header + body)
     with pytest.raises(DataError, match="duplicate column name.*'a'"):
         load_episodes(tmp_path / "d.csv")
-    table = pa.Table.from_arrays(
-        [pa.array(cols["sample"]), pa.array(cols["time"]), pa.array(cols["a"]), pa.array(cols["b"])], names=["sample", "time", "a", "a"]
-    )
+    table = pa.Table.from_arrays([pa.array(cols["sample"]), pa.array(cols["time"]), pa.array(cols["a"]), pa.array(cols["b"])],
+                                 names=["sample", "time", "a", "a"])
     pq.write_table(table, tmp_path / "d.parquet")
     one_error(run("data", "info", tmp_path / "d.parquet"), "duplicate column")
 
@@ -549,14 +510,9 @@ def test_loader_options_of_the_wrong_type_are_named(tmp_path):
     from vorausad.data import load_episodes, load_voraus
 
     path = write_official_parquet(tmp_path / "o.parquet", n_train=6, n_test_normal=3, anomalies_per_category=1, categories=(0, 1), n_steps=24)
-    for options, name in (
-        ({"signals": 0}, "signals"),
-        ({"min_rows": "5"}, "min_rows"),
-        ({"seed": None}, "seed"),
-        ({"train_fraction": float("nan")}, "train_fraction"),
-        ({"frequency_divider": 2.0}, "frequency_divider"),
-        ({"with_events": 1}, "with_events"),
-    ):
+    for options, name in (({"signals": 0}, "signals"), ({"min_rows": "5"}, "min_rows"), ({"seed": None}, "seed"),
+                          ({"train_fraction": float("nan")}, "train_fraction"), ({"frequency_divider": 2.0}, "frequency_divider"),
+                          ({"with_events": 1}, "with_events")):
         with pytest.raises(ConfigError, match=name):
             load_voraus(path, **options)
     with pytest.raises(ConfigError, match="train_share"):
@@ -575,7 +531,6 @@ def test_a_value_beyond_float32_is_not_called_infinite(tmp_path):
 
 # -- 5. stray temp files --------------------------------------------------------------------------
 
-
 def test_stray_temp_files_are_removed_by_the_next_write(tmp_path):
     import fcntl
 
@@ -586,16 +541,9 @@ def test_stray_temp_files_are_removed_by_the_next_write(tmp_path):
     stray.write_text("half")
     busy = tmp_path / ".results.json.busy01.tmp"  # a write still in progress in another process
     busy.write_text("writing")
-    holder = subprocess.Popen(
-        [
-            sys.executable,
-            "-c",
-            "import fcntl, sys, time; f = open(sys.argv[1]); fcntl.flock(f, fcntl.LOCK_EX); print('held', flush=True); time.sleep(30)",
-            str(busy),
-        ],
-        stdout=subprocess.PIPE,
-        text=True,
-    )
+    holder = subprocess.Popen([sys.executable, "-c", "import fcntl, sys, time; f = open(sys.argv[1]); "
+                               "fcntl.flock(f, fcntl.LOCK_EX); print('held', flush=True); time.sleep(30)", str(busy)],
+                              stdout=subprocess.PIPE, text=True)
     try:
         assert holder.stdout.readline().strip() == "held"
         other = tmp_path / ".other.json.x.tmp"  # another file's temp: not ours to remove
@@ -662,12 +610,12 @@ def test_concurrent_saves_to_one_folder_both_succeed(make_dataset, tmp_path):
 
 # -- 6. CLI argument values -----------------------------------------------------------------------
 
-
 def test_cli_values_out_of_range_are_refused(cell, tmp_path):
     root, data = cell
     one_error(run("simulate", "--out", tmp_path / "s.parquet", "--seed", "-1"), "seed")
     one_error(run("simulate", "--out", tmp_path / "s.parquet", "--scale", "1e308"), "--scale", "0<x<=100")
     one_error(run("benchmark", "--sim-seed", "-1"), "--sim-seed")
-    one_error(run("train", "--data", data, "--method", "cae", "--out", tmp_path / "m", "--param", "epochs=1.5"), "epochs must be an integer", "got 1.5")
+    one_error(run("train", "--data", data, "--method", "cae", "--out", tmp_path / "m", "--param", "epochs=1.5"),
+              "epochs must be an integer", "got 1.5")
     one_error(run("train", "--data", data, "--method", "cae", "--out", tmp_path / "m", "--param", "lr=NaN"), "lr must be", "nan")
     assert not (tmp_path / "m").exists()

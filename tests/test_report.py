@@ -78,8 +78,10 @@ def test_report_on_a_broken_results_json_is_one_line(tmp_path, body):
 
 def test_report_merges_runs_done_apart(tmp_path):
     res = _results()
-    base = Results(runs=[r for r in res.runs if r.method == "1nn"], config={"preset": "paper", "methods": ["1nn"]}, data={"path": "/data/x.parquet"})
-    flow = Results(runs=[r for r in res.runs if r.method == "mvt-flow"], config={"preset": "paper", "methods": ["mvt-flow"]}, data={"path": "/data/x.parquet"})
+    base = Results(runs=[r for r in res.runs if r.method == "1nn"], config={"preset": "paper", "methods": ["1nn"]},
+                   data={"path": "/data/x.parquet"})
+    flow = Results(runs=[r for r in res.runs if r.method == "mvt-flow"], config={"preset": "paper", "methods": ["mvt-flow"]},
+                   data={"path": "/data/x.parquet"})
     base.save(tmp_path / "a")
     flow.save(tmp_path / "b")
     out = CliRunner().invoke(cli, ["report", str(tmp_path / "a"), str(tmp_path / "b"), "--out", str(tmp_path / "all")])

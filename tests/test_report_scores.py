@@ -96,16 +96,8 @@ def test_html_report_renders_in_headless_chromium(benchmark_folder):
     from PIL import Image
 
     shot = benchmark_folder / "report_screenshot.png"
-    cmd = [
-        _chromium(),
-        "--headless",
-        "--no-sandbox",
-        "--disable-gpu",
-        "--hide-scrollbars",
-        f"--screenshot={shot}",
-        "--window-size=1280,2400",
-        (benchmark_folder / "report.html").as_uri(),
-    ]
+    cmd = [_chromium(), "--headless", "--no-sandbox", "--disable-gpu", "--hide-scrollbars", f"--screenshot={shot}",
+           "--window-size=1280,2400", (benchmark_folder / "report.html").as_uri()]
     subprocess.run(cmd, check=True, capture_output=True, timeout=120)
     img = np.asarray(Image.open(shot).convert("L"), dtype=np.float64)
     assert img.shape == (2400, 1280)

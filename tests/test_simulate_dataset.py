@@ -76,9 +76,7 @@ def test_small_scale_keeps_every_category() -> None:
     assert len({s.sample for s in specs}) == len(specs)
 
 
-@pytest.mark.parametrize(
-    "kwargs, error", [({"hz": 250}, ConfigError), ({"scale": 0}, ConfigError), ({"scale": -1.0}, ConfigError), ({"workers": 0}, ConfigError)]
-)
+@pytest.mark.parametrize("kwargs, error", [({"hz": 250}, ConfigError), ({"scale": 0}, ConfigError), ({"scale": -1.0}, ConfigError), ({"workers": 0}, ConfigError)])
 def test_bad_options_raise_config_error(tmp_path: Path, kwargs: dict, error: type) -> None:
     with pytest.raises(error):
         simulate_dataset(tmp_path / "x.parquet", **kwargs)

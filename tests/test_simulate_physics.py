@@ -63,10 +63,7 @@ def test_wrap_near_keeps_angles_within_pi_of_reference() -> None:
 def test_normal_cycles_identical_until_detection_then_vary_and_have_real_lengths() -> None:
     planner = _workspace().planner
     grid = STOP_GRID
-    plans = [
-        planner.plan(d.can_xy, d.yaw, detect_extra=d.detect_extra, end_extra=d.end_extra, stop_grid=grid)
-        for d in (draw_normal(planner, np.random.default_rng(s)) for s in range(8))
-    ]
+    plans = [planner.plan(d.can_xy, d.yaw, detect_extra=d.detect_extra, end_extra=d.end_extra, stop_grid=grid) for d in (draw_normal(planner, np.random.default_rng(s)) for s in range(8))]
     upto = int(4.5 / DT)
     for p in plans[1:]:
         np.testing.assert_array_equal(p.q[:upto], plans[0].q[:upto])
@@ -125,8 +122,8 @@ def _spec(category: int, setting: int, sample: int = 0) -> CycleSpec:
 def test_miscommutation_changes_currents_but_not_positions() -> None:
     setting = 62  # A1_HIGH
     spec = _spec(10, setting)
-    (anomalous,) = simulate_cycles([spec])
-    (twin,) = simulate_cycles([spec], anomaly=False)
+    anomalous, = simulate_cycles([spec])
+    twin, = simulate_cycles([spec], anomaly=False)
     sig_a, sig_n = anomalous.signals, twin.signals
     for axis in range(1, 7):
         for stem in ("joint_position", "motor_position", "motor_velocity", "torque_sensor_a"):
@@ -150,8 +147,8 @@ def test_miscommutation_changes_currents_but_not_positions() -> None:
 def test_collision_torque_deviation_starts_at_recorded_onset(setting: int) -> None:
     category = next(c for c, s in CATEGORY_SETTINGS.items() if setting in s)
     spec = _spec(category, setting, sample=setting)
-    (anomalous,) = simulate_cycles([spec])
-    (twin,) = simulate_cycles([spec], anomaly=False)
+    anomalous, = simulate_cycles([spec])
+    twin, = simulate_cycles([spec], anomaly=False)
     assert anomalous.onset is not None and anomalous.end is not None
     assert anomalous.end >= anomalous.onset
     assert anomalous.n_rows == twin.n_rows
@@ -171,8 +168,8 @@ def test_misgrip_removes_payload_keeps_path_and_skips_the_gripper_waits() -> Non
     """The switched-off gripper: the same path until the grip, no payload, no waits for the
     gripper at the pick and the place (the real misgrips are 0.4-0.8 s shorter)."""
     spec = _spec(5, 45)
-    (anomalous,) = simulate_cycles([spec])
-    (twin,) = simulate_cycles([spec], anomaly=False)
+    anomalous, = simulate_cycles([spec])
+    twin, = simulate_cycles([spec], anomaly=False)
     assert anomalous.onset is not None and anomalous.end is not None
     before = int(np.searchsorted(anomalous.time, anomalous.onset))
     assert before > 400
@@ -225,7 +222,7 @@ def test_recordings_stop_on_the_real_files_grid_of_cycle_durations() -> None:
     off = planner.plan(d.can_xy, d.yaw, detect_extra=d.detect_extra, end_extra=d.end_extra, start_delay=d.start_delay, stop_grid=grid)
     assert abs(off.duration - on.duration - d.end_extra) < 0.0021
     # and the simulated recordings go through the grid: the last row within a row of a level
-    (result,) = simulate_cycles([_spec(12, 72)])
+    result, = simulate_cycles([_spec(12, 72)])
     k = (result.time[-1] - REAL_LAST_ROW_PHASE_S) / STOP_PERIOD_S
     assert abs(k - round(k)) * STOP_PERIOD_S < 0.0105, result.time[-1]
     assert result.action[-1] == ACTION_IDS["VOID_8"]
@@ -246,7 +243,7 @@ def test_setting_41_is_a_cable_and_44_a_cardboard_box() -> None:
 
 
 def test_recorded_action_and_active_columns() -> None:
-    (result,) = simulate_cycles([_spec(12, 72)])
+    result, = simulate_cycles([_spec(12, 72)])
     assert result.action[0] == 0 and result.action[-1] == 14
     assert set(np.unique(result.action)) == set(range(15))
     assert 0.0 <= result.time[0] < 0.0101 and np.all(np.diff(result.time) > 0.0095)
@@ -257,8 +254,8 @@ def test_recorded_action_and_active_columns() -> None:
 
 
 def test_500hz_output_is_the_bus_rate_of_the_same_cycle() -> None:
-    (fast,) = simulate_cycles([CycleSpec(3, 12, 72, np.random.SeedSequence(5, spawn_key=(3,)), hz=500)])
-    (slow,) = simulate_cycles([CycleSpec(3, 12, 72, np.random.SeedSequence(5, spawn_key=(3,)), hz=100)])
+    fast, = simulate_cycles([CycleSpec(3, 12, 72, np.random.SeedSequence(5, spawn_key=(3,)), hz=500)])
+    slow, = simulate_cycles([CycleSpec(3, 12, 72, np.random.SeedSequence(5, spawn_key=(3,)), hz=100)])
     start = int(round(slow.time[0] / DT))  # the 100 Hz recorder's first row falls at a random phase
     assert abs(fast.n_rows - SUBSTEPS * slow.n_rows) < 2 * SUBSTEPS
     np.testing.assert_array_equal(fast.signals["target_position_1"][start::SUBSTEPS][: slow.n_rows], slow.signals["target_position_1"])
@@ -438,7 +435,7 @@ def test_batched_stuck_joint_dynamics_equal_each_arm_solved_alone_bit_for_bit() 
 def test_joint_positions_step_in_float32_ulps_of_the_encoder_reading_as_in_the_fixture() -> None:
     from vorausad.simulate.sensors import JOINT_STEP, absolute_encoder
 
-    (cycle,) = simulate_cycles([_spec(schema.NORMAL_CATEGORY, schema.TRAIN_SETTING, sample=3)])
+    cycle, = simulate_cycles([_spec(schema.NORMAL_CATEGORY, schema.TRAIN_SETTING, sample=3)])
     for axis, binade in zip(range(1, 7), (2.0, 2.0, 2.0, 4.0, 4.0, 4.0)):
         ulp = float(np.spacing(np.float32(binade)))
         # the fixture's first second (the reading stays in its binade near the start pose)

@@ -216,7 +216,7 @@ def test_test_weeks_share_one_lab_temperature_offset(monkeypatch) -> None:
     none, some = ambient(0.0), ambient(4.0)
     train = slice(0, ses.TRAIN_DAYS)
     np.testing.assert_array_equal(none[train], some[train])
-    shift = some[ses.TRAIN_DAYS :] - none[ses.TRAIN_DAYS :]
+    shift = some[ses.TRAIN_DAYS:] - none[ses.TRAIN_DAYS:]
     assert len(shift) == ses.TEST_DAYS and np.ptp(shift) < 1e-9 and abs(shift[0]) > 1e-6
 
 

@@ -119,7 +119,7 @@ def remove_stale_temps(path: str | os.PathLike[str], *, folders: bool = False) -
         name = entry.name
         if not name.startswith(prefix):
             continue
-        rest = name[len(prefix) :]
+        rest = name[len(prefix):]
         try:
             is_dir = entry.is_dir() and not entry.is_symlink()
             if not is_dir and entry.is_file() and not entry.is_symlink() and name.endswith(TEMP_SUFFIXES):
@@ -252,7 +252,9 @@ class FolderLock:
                     holder = os.read(fd, 200).decode("utf-8", "replace").strip() or "unknown"
                 finally:
                     os.close(fd)
-                raise ConfigError(f"{self.target} is in use by another {self.what} ({holder}); wait for it to finish or choose another --out")
+                raise ConfigError(
+                    f"{self.target} is in use by another {self.what} ({holder}); wait for it to finish or choose another --out"
+                )
             try:  # the holder before us may have removed the file between our open and our lock
                 same = os.stat(self.path).st_ino == os.fstat(fd).st_ino
             except FileNotFoundError:

@@ -205,7 +205,7 @@ def describe_validation_error(exc: ValidationError) -> str:
     loc = ".".join(str(p) for p in err.get("loc", ()))
     msg = str(err.get("msg", "invalid"))
     if msg.startswith("Value error, "):
-        msg = msg[len("Value error, ") :]
+        msg = msg[len("Value error, "):]
     if err.get("type") == "missing":
         msg = "missing"
     msg = msg[:1].lower() + msg[1:]

@@ -44,7 +44,9 @@ AXIS_SIGNAL_STEMS: tuple[str, ...] = (
 )
 
 #: The 130 machine signals in file order.
-MACHINE_SIGNALS: tuple[str, ...] = ROBOT_SIGNALS + tuple(f"{stem}_{axis}" for axis in range(1, N_AXES + 1) for stem in AXIS_SIGNAL_STEMS)
+MACHINE_SIGNALS: tuple[str, ...] = ROBOT_SIGNALS + tuple(
+    f"{stem}_{axis}" for axis in range(1, N_AXES + 1) for stem in AXIS_SIGNAL_STEMS
+)
 
 #: All 137 columns of the official file, in order (the parquet file also carries a pandas
 #: index column named ``index`` in front of them).
@@ -106,7 +108,9 @@ CATEGORY_LABELS: Mapping[int, str] = MappingProxyType(
 )
 
 #: Anomalies per category in the real test split (948 train normals, 419 test normals).
-PAPER_TEST_COUNTS: Mapping[int, int] = MappingProxyType({0: 144, 1: 156, 2: 72, 3: 48, 4: 22, 5: 11, 6: 74, 7: 80, 8: 10, 9: 12, 10: 89, 11: 37})
+PAPER_TEST_COUNTS: Mapping[int, int] = MappingProxyType(
+    {0: 144, 1: 156, 2: 72, 3: 48, 4: 22, 5: 11, 6: 74, 7: 80, 8: 10, 9: 12, 10: 89, 11: 37}
+)
 PAPER_TRAIN_NORMALS = 948
 PAPER_TEST_NORMALS = 419
 

@@ -68,82 +68,12 @@ REAL_PER_CATEGORY: dict[str, dict[int, float]] = {
 #: from the same per-cycle scores: how strongly each variant of an anomaly moves the published
 #: features, in units of the training normals' spread.
 REAL_SETTING_MEDIAN_MAX_Z: dict[int, float] = {
-    0: 5.89,
-    1: 5.94,
-    2: 4.47,
-    3: 3.03,
-    4: 3.81,
-    5: 4.04,
-    6: 4.56,
-    7: 40.1,
-    8: 8.58,
-    9: 3.85,
-    10: 4.75,
-    11: 9.84,
-    12: 91.7,
-    13: 20.4,
-    14: 4.48,
-    15: 4.49,
-    16: 4.01,
-    17: 4.82,
-    18: 4.47,
-    19: 3.86,
-    20: 3.83,
-    21: 4.8,
-    22: 3.97,
-    23: 28.8,
-    24: 14.5,
-    25: 8.21,
-    26: 7.04,
-    27: 10.6,
-    28: 22.6,
-    29: 69.0,
-    30: 31.4,
-    31: 18.9,
-    32: 41.6,
-    33: 4.23,
-    34: 4.26,
-    35: 4.77,
-    36: 6.47,
-    37: 4.11,
-    38: 4.62,
-    39: 3.68,
-    40: 3.59,
-    41: 3.75,
-    42: 4.54,
-    43: 3.29,
-    44: 4.0,
-    45: 5.58,
-    46: 4.0,
-    47: 3.62,
-    48: 4.1,
-    49: 6.06,
-    50: 5.03,
-    51: 5.75,
-    52: 6.47,
-    53: 3.78,
-    54: 3.01,
-    55: 3.4,
-    56: 4.63,
-    57: 6.11,
-    58: 5.74,
-    59: 7.52,
-    60: 7.44,
-    61: 3.46,
-    62: 18.7,
-    63: 14.8,
-    64: 17.8,
-    65: 13.7,
-    66: 11.8,
-    67: 7.56,
-    68: 6.54,
-    69: 10.4,
-    70: 9.03,
-    71: 3.38,
-    73: 3.38,
-    74: 3.22,
-    75: 4.85,
-    76: 3.07,
+    0: 5.89, 1: 5.94, 2: 4.47, 3: 3.03, 4: 3.81, 5: 4.04, 6: 4.56, 7: 40.1, 8: 8.58, 9: 3.85, 10: 4.75, 11: 9.84, 12: 91.7, 13: 20.4,
+    14: 4.48, 15: 4.49, 16: 4.01, 17: 4.82, 18: 4.47, 19: 3.86, 20: 3.83, 21: 4.8, 22: 3.97, 23: 28.8, 24: 14.5, 25: 8.21, 26: 7.04,
+    27: 10.6, 28: 22.6, 29: 69.0, 30: 31.4, 31: 18.9, 32: 41.6, 33: 4.23, 34: 4.26, 35: 4.77, 36: 6.47, 37: 4.11, 38: 4.62, 39: 3.68,
+    40: 3.59, 41: 3.75, 42: 4.54, 43: 3.29, 44: 4.0, 45: 5.58, 46: 4.0, 47: 3.62, 48: 4.1, 49: 6.06, 50: 5.03, 51: 5.75, 52: 6.47,
+    53: 3.78, 54: 3.01, 55: 3.4, 56: 4.63, 57: 6.11, 58: 5.74, 59: 7.52, 60: 7.44, 61: 3.46, 62: 18.7, 63: 14.8, 64: 17.8, 65: 13.7,
+    66: 11.8, 67: 7.56, 68: 6.54, 69: 10.4, 70: 9.03, 71: 3.38, 73: 3.38, 74: 3.22, 75: 4.85, 76: 3.07,
 }
 #: Real-file median |z| of the published features per channel group and setting (72 = the 190
 #: held-out PRE_A cycles); the analysis gives the velocity features as a range over all settings.
@@ -346,9 +276,7 @@ def deciding_signals(stats: CycleStatistics, stat: str = "std", top: int = 3, al
 def format_deciding(result: DecidingSignals) -> str:
     """The table of ``deciding_signals``: one line per test group, then the training spread."""
     lines = [f"signal {result.stat}s, max |z| detector: which signal decides (test group: cycles, median max |z|, deciding signals)"]
-    lines += [
-        f"  {label:28s} {n:4d}  {median:7.1f}  " + ", ".join(f"{name} {count}" for name, count in pairs) for label, (n, median, pairs) in result.groups.items()
-    ]
+    lines += [f"  {label:28s} {n:4d}  {median:7.1f}  " + ", ".join(f"{name} {count}" for name, count in pairs) for label, (n, median, pairs) in result.groups.items()]
     lines.append(f"their {result.stat} over the training normals, std / |mean|:")
     lines += [f"  {name:28s} {cv:.3f}" for name, cv in result.train_cv.items()]
     return "\n".join(lines)
@@ -429,7 +357,8 @@ def drift_profile(stats: CycleStatistics, *, seed: int = 0, top: int = 5, varian
         if len(idx):
             selections[s] = idx
     counts = {s: len(idx) for s, idx in selections.items()}
-    median = {g: {s: float(np.median(np.abs(z[np.ix_(idx, cols)]))) for s, idx in selections.items()} for g, cols in groups.items() if cols.any()}
+    median = {g: {s: float(np.median(np.abs(z[np.ix_(idx, cols)]))) for s, idx in selections.items()}
+              for g, cols in groups.items() if cols.any()}
     tops: dict[int, list[tuple[str, float]]] = {}
     for s, idx in selections.items():
         r2 = (residual[idx] ** 2).mean(0)
@@ -442,10 +371,8 @@ def format_drift(profile: DriftProfile) -> str:
     """The drift profile as text, next to the real file's numbers."""
     settings = list(profile.counts)
     label = {s: "PRE_A held-out" if s == schema.TRAIN_SETTING else schema.SETTINGS[s] for s in settings}
-    lines = [
-        "drift of the normals on the published 108 features (median |z| per channel group; real file in brackets):",
-        "group".ljust(18) + "".join(f"{label[s][:16]:>19}" for s in settings),
-    ]
+    lines = ["drift of the normals on the published 108 features (median |z| per channel group; real file in brackets):",
+             "group".ljust(18) + "".join(f"{label[s][:16]:>19}" for s in settings)]
     for g, per in profile.median_abs_z.items():
         cells = []
         for s in settings:
@@ -546,7 +473,8 @@ def run_audit(stats: CycleStatistics, *, seed: int = 0) -> Audit:
         row.false_alarms_per_setting = {int(s): float(alarm[settings == s].mean()) for s in np.unique(settings)}
         row.median_per_setting = {int(s): float(np.median(scores[test_settings == s])) for s in np.unique(test_settings)}
         row.trend_per_setting = {
-            int(s): setting_trend(normal_scores[settings == s], normal_ids[settings == s]) for s in np.unique(settings) if (settings == s).sum() >= 3
+            int(s): setting_trend(normal_scores[settings == s], normal_ids[settings == s])
+            for s in np.unique(settings) if (settings == s).sum() >= 3
         }
         rows.append(row)
     return Audit(rows, len(train_idx), int((~stats.anomaly[test]).sum()), int(stats.anomaly[test].sum()))
@@ -629,10 +557,8 @@ def format_trends(audit: Audit) -> str:
     """Per normal test setting, the 108-feature max |z| along the sample ids (``SettingTrend``)
     beside the real file's (``REAL_SETTING_TREND``)."""
     r = audit.row("108-feature max |z|")
-    lines = [
-        "108-feature max |z| of the test normals along their sample ids (medians of the thirds; Spearman rho with the id):",
-        f"{'setting':<12}{'n':>5}{'thirds':>22}{'rho':>7}   real",
-    ]
+    lines = ["108-feature max |z| of the test normals along their sample ids (medians of the thirds; Spearman rho with the id):",
+             f"{'setting':<12}{'n':>5}{'thirds':>22}{'rho':>7}   real"]
     for s in sorted(set(r.trend_per_setting) | set(REAL_SETTING_TREND)):
         real = REAL_SETTING_TREND.get(s)
         ref = f"{real.n:>5} {' / '.join(f'{v:.2f}' for v in real.thirds):>20} {real.spearman:+6.2f}" if real else "-"

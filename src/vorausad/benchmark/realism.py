@@ -242,7 +242,9 @@ class RealismReport:
         return float(self.inside(stat).mean())
 
 
-def realism_report(real: dict[int, np.ndarray], sim: dict[int, np.ndarray], *, draws: int = 2000, seed: int = 0, ends: int | None = None) -> RealismReport:
+def realism_report(
+    real: dict[int, np.ndarray], sim: dict[int, np.ndarray], *, draws: int = 2000, seed: int = 0, ends: int | None = None
+) -> RealismReport:
     """Compare the real trio (setting -> windows, as ``read_windows``) with simulated trios.
 
     The simulated trios are two PRE_A windows and one PRE_B window drawn at random, or, with
@@ -252,7 +254,6 @@ def realism_report(real: dict[int, np.ndarray], sim: dict[int, np.ndarray], *, d
     1702 and 1703 are the first and the last training normal and the first PRE_B one, so its
     spreads include the drift over the whole training recording, which random pairs mostly miss.
     """
-
     def trio_index(windows: dict[int, np.ndarray]) -> tuple[np.ndarray, dict[int, np.ndarray]]:
         offsets, k = {}, 0
         for s in sorted(windows):

@@ -242,7 +242,8 @@ def run_benchmark(
     total = sum(len(p[4]) for p in plans)
     cache: dict[int, Dataset] = {}
     results = Results(
-        config={"preset": preset, "n_seeds": n_seeds, "methods": list(methods), "frequency_divider": {p[0]: p[3] for p in plans}},
+        config={"preset": preset, "n_seeds": n_seeds, "methods": list(methods),
+                "frequency_divider": {p[0]: p[3] for p in plans}},
         environment=environment(),
         data=dict(data_info or {}),
     )
@@ -340,7 +341,8 @@ def _start_cycle_scores(path: str | os.PathLike[str] | None, keep: set[tuple[str
     return table
 
 
-def _add_cycle_scores(path: str | os.PathLike[str], table: Any, method: str, seed: int | None, test: Episodes, scores: np.ndarray) -> Any:
+def _add_cycle_scores(path: str | os.PathLike[str], table: Any, method: str, seed: int | None, test: Episodes,
+                      scores: np.ndarray) -> Any:
     """``table`` with one run's test scores appended, written to ``path``."""
     import pyarrow as pa
 

@@ -137,7 +137,8 @@ def load_model(folder: str | os.PathLike[str]) -> tuple[Detector, Scaler | None,
     stats = checked.scaler
     if tuple(stats.signal_names) != det.signal_names_:
         raise ModelFileError(f"{path}: field 'scaler.signal_names': does not match the model's {len(det.signal_names_)} signals")
-    scaler = Scaler(mean=np.asarray(stats.mean, dtype=np.float64), std=np.asarray(stats.std, dtype=np.float64), signal_names=tuple(stats.signal_names))
+    scaler = Scaler(mean=np.asarray(stats.mean, dtype=np.float64), std=np.asarray(stats.std, dtype=np.float64),
+                    signal_names=tuple(stats.signal_names))
     return det, scaler, dict(payload.get("trained_on") or {})
 
 
@@ -206,17 +207,14 @@ def score_rows(detector: Detector, dataset: Dataset) -> list[dict[str, Any]]:
         scores = np.asarray(detector.score(ep), dtype=np.float64)
         for i in range(len(ep)):
             alarm = {} if threshold is None else {"alarm": bool(scores[i] > threshold)}
-            rows.append(
-                {
-                    **alarm,
-                    "sample": int(ep.sample_id[i]),
-                    "split": split,
-                    "anomaly": bool(ep.anomaly[i]),
-                    "category": int(ep.category[i]),
-                    "category_name": ep.category_name(int(ep.category[i])),
-                    "score": float(scores[i]),
-                }
-            )
+            rows.append({**alarm,
+                "sample": int(ep.sample_id[i]),
+                "split": split,
+                "anomaly": bool(ep.anomaly[i]),
+                "category": int(ep.category[i]),
+                "category_name": ep.category_name(int(ep.category[i])),
+                "score": float(scores[i]),
+            })
     return rows
 
 
@@ -276,7 +274,8 @@ def _parse_bool(text: str) -> bool:
     raise ValueError(text)
 
 
-def evaluate_scores(scores: np.ndarray, anomaly: np.ndarray, category: np.ndarray, sample: np.ndarray, names: dict[int, str] | None = None) -> CategoryAUROC:
+def evaluate_scores(scores: np.ndarray, anomaly: np.ndarray, category: np.ndarray, sample: np.ndarray,
+                    names: dict[int, str] | None = None) -> CategoryAUROC:
     """Per-category AUROC of scored test cycles (skips categories without anomalies)."""
     expected: list[int] | None = None
     if names and all(schema.CATEGORIES.get(c) == n for c, n in names.items()):
@@ -285,6 +284,7 @@ def evaluate_scores(scores: np.ndarray, anomaly: np.ndarray, category: np.ndarra
         normal_ids = set(int(c) for c in np.unique(category[~anomaly]))
         expected = [c for c in names if c not in normal_ids]
     return per_category_auroc(scores, anomaly, category, expected=expected, sample_id=sample)
+
 
 
 #: ``scores.parquet`` of a benchmark folder: one row per (run, test cycle).
@@ -297,16 +297,14 @@ def cycle_score_table(method: str, seed: int | None, test: Episodes, scores: np.
     import pyarrow as pa
 
     n = len(test)
-    return pa.table(
-        {
-            "method": pa.array([method] * n, pa.string()),
-            "seed": pa.array([seed] * n, pa.int64()),
-            "sample": pa.array(test.sample_id.astype(np.int64)),
-            "category": pa.array(test.category.astype(np.int64)),
-            "anomaly": pa.array(test.anomaly.astype(bool)),
-            "score": pa.array(np.asarray(scores, dtype=np.float64)),
-        }
-    )
+    return pa.table({
+        "method": pa.array([method] * n, pa.string()),
+        "seed": pa.array([seed] * n, pa.int64()),
+        "sample": pa.array(test.sample_id.astype(np.int64)),
+        "category": pa.array(test.category.astype(np.int64)),
+        "anomaly": pa.array(test.anomaly.astype(bool)),
+        "score": pa.array(np.asarray(scores, dtype=np.float64)),
+    })
 
 
 def write_cycle_scores(table: Any, path: str | os.PathLike[str]) -> Path:

@@ -21,7 +21,6 @@ F = TypeVar("F", bound=Callable[..., Any])
 console = Console()
 err_console = Console(stderr=True)
 
-
 class FiniteFloatRange(click.FloatRange):
     """``click.FloatRange`` that also refuses NaN and infinity (a range check alone lets NaN through)."""
 
@@ -81,7 +80,8 @@ class OneLineErrorGroup(click.Group):
     code 2, with the command's ``--help`` named.
     """
 
-    def main(self, args: Any = None, prog_name: str | None = None, complete_var: str | None = None, standalone_mode: bool = True, **extra: Any) -> Any:
+    def main(self, args: Any = None, prog_name: str | None = None, complete_var: str | None = None,
+             standalone_mode: bool = True, **extra: Any) -> Any:
         if not standalone_mode:
             return super().main(args, prog_name, complete_var, standalone_mode=False, **extra)
         try:
@@ -131,7 +131,8 @@ def one_line_warnings() -> None:
     """Show Python warnings as ``warning: <message>`` (one line, no source line) on stderr."""
     import warnings
 
-    def show(message: Warning | str, category: type[Warning], filename: str, lineno: int, file: Any = None, line: str | None = None) -> None:
+    def show(message: Warning | str, category: type[Warning], filename: str, lineno: int, file: Any = None,
+             line: str | None = None) -> None:
         click.echo(f"warning: {' '.join(str(message).split())}", err=True)
 
     warnings.showwarning = show

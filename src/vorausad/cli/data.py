@@ -19,7 +19,8 @@ def data() -> None:
 
 @data.command("info")
 @click.argument("file", type=click.Path(dir_okay=False, path_type=str))
-@click.option("--format", "fmt", type=FORMAT_CHOICE, default="auto", show_default=True, help="File layout; auto detects the official voraus-AD layout.")
+@click.option("--format", "fmt", type=FORMAT_CHOICE, default="auto", show_default=True,
+              help="File layout; auto detects the official voraus-AD layout.")
 @click.option("--signals", default=None, help="Signal group (machine, mechanical, axis2, ...), names or globs, comma-separated.")
 @click.option("--frequency-divider", type=click.IntRange(min=1), default=1, show_default=True, help="Keep every k-th row per cycle.")
 @click.option("--nan-policy", type=NAN_CHOICES, default="error", show_default=True, help="What to do with NaN / inf in signals.")
@@ -55,7 +56,8 @@ def print_summary(summary: dict[str, object]) -> None:
         splits.add_column(col, justify="right" if col != "split" else "left")
     for name, part in (("train", tr), ("test", te)):
         st = part["steps"]
-        splits.add_row(name, str(part["cycles"]), str(part["normal"]), str(part.get("anomalous", 0)), str(st["min"]), f"{st['median']:g}", str(st["max"]))
+        splits.add_row(name, str(part["cycles"]), str(part["normal"]), str(part.get("anomalous", 0)),
+                       str(st["min"]), f"{st['median']:g}", str(st["max"]))
     console.print(splits)
     cats = Table(title="cycles per category")
     for col in ("id", "category", "train", "test"):

@@ -26,54 +26,29 @@ def _same_file(a: str | None, b: str | None) -> bool:
 
 @click.command("calibrate")
 @click.option("--model", required=True, type=click.Path(file_okay=False), help="Model folder from `vorausad train`.")
-@click.option(
-    "--fpr", type=click.FloatRange(0.0, 1.0, min_open=True, max_open=True), default=None, help="Target false-alarm rate per normal cycle (e.g. 0.01)."
-)
-@click.option(
-    "--normals",
-    type=click.Path(dir_okay=False),
-    default=None,
-    help="File of normal cycles the model was not trained on (else: hold out training normals and refit).",
-)
-@click.option("--data", type=click.Path(dir_okay=False), default=None, help="Training file for the hold-out (default: the file the model was trained on).")
-@click.option(
-    "--holdout",
-    type=click.FloatRange(0.0, 1.0, min_open=True, max_open=True),
-    default=0.2,
-    show_default=True,
-    help="Share of the training normals held out for calibration (the model is refitted on the rest).",
-)
+@click.option("--fpr", type=click.FloatRange(0.0, 1.0, min_open=True, max_open=True), default=None,
+              help="Target false-alarm rate per normal cycle (e.g. 0.01).")
+@click.option("--normals", type=click.Path(dir_okay=False), default=None,
+              help="File of normal cycles the model was not trained on (else: hold out training normals and refit).")
+@click.option("--data", type=click.Path(dir_okay=False), default=None,
+              help="Training file for the hold-out (default: the file the model was trained on).")
+@click.option("--holdout", type=click.FloatRange(0.0, 1.0, min_open=True, max_open=True), default=0.2, show_default=True,
+              help="Share of the training normals held out for calibration (the model is refitted on the rest).")
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of the hold-out and of the online split.")
-@click.option("--online/--no-online", default=True, show_default=True, help="Also calibrate the per-elapsed-time threshold (1nn, mvt-flow).")
-@click.option(
-    "--session", type=click.Path(dir_okay=False), default=None, help="Recalibrate for a new recording session from this file's first --first normal cycles."
-)
-@click.option("--first", "first_k", type=click.IntRange(min=1), default=5, show_default=True, help="With --session: normal cycles used, in file order.")
-@click.option(
-    "--offsets/--no-offsets",
-    default=False,
-    show_default=True,
-    help="With --session: also remove the session's signal offsets (helps PCA little, hurts MVT-Flow).",
-)
+@click.option("--online/--no-online", default=True, show_default=True,
+              help="Also calibrate the per-elapsed-time threshold (1nn, mvt-flow).")
+@click.option("--session", type=click.Path(dir_okay=False), default=None,
+              help="Recalibrate for a new recording session from this file's first --first normal cycles.")
+@click.option("--first", "first_k", type=click.IntRange(min=1), default=5, show_default=True,
+              help="With --session: normal cycles used, in file order.")
+@click.option("--offsets/--no-offsets", default=False, show_default=True,
+              help="With --session: also remove the session's signal offsets (helps PCA little, hurts MVT-Flow).")
 @click.option("--shift/--no-shift", default=True, show_default=True, help="With --session: shift the threshold.")
 @click.option("--format", "fmt", type=FORMAT_CHOICE, default="auto", show_default=True, help="Layout of the data file.")
 @click.option("--threads", type=click.IntRange(min=1), default=None, help="torch CPU threads.")
 @user_errors
-def calibrate(
-    model: str,
-    fpr: float | None,
-    normals: str | None,
-    data: str | None,
-    holdout: float,
-    seed: int,
-    online: bool,
-    session: str | None,
-    first_k: int,
-    offsets: bool,
-    shift: bool,
-    fmt: str,
-    threads: int | None,
-) -> None:
+def calibrate(model: str, fpr: float | None, normals: str | None, data: str | None, holdout: float, seed: int, online: bool,
+              session: str | None, first_k: int, offsets: bool, shift: bool, fmt: str, threads: int | None) -> None:
     """Set the model's alarm threshold at a false-alarm rate (split conformal), or recalibrate it for a new session."""
     from vorausad.benchmark.single import load_model, save_model, update_scaler
     from vorausad.cli.models import _load_for_model
@@ -101,10 +76,8 @@ def calibrate(
         if offsets:
             update_scaler(model, shifted_scaler(scaler, rec.offset))
         save_calibration(new, model)
-        console.print(
-            f"recalibrated on {rec.k} cycles of {session}: threshold {cal.threshold:.6g} -> {rec.threshold:.6g}"
-            f"{', offsets removed' if offsets else ''} -> {model}"
-        )
+        console.print(f"recalibrated on {rec.k} cycles of {session}: threshold {cal.threshold:.6g} -> {rec.threshold:.6g}"
+                      f"{', offsets removed' if offsets else ''} -> {model}")
         return
     if fpr is None:
         raise ConfigError("give --fpr RATE (e.g. --fpr 0.01)")
@@ -113,7 +86,8 @@ def calibrate(
         own = _same_file(normals, trained_on.get("path"))
         cycles = ds.test if own else concat(ds.train, ds.test)  # the training file's train split was seen in training
         with console.status(f"scoring {int(cycles.normal.sum())} normal cycles", spinner="dots"):
-            res = run_calibration(det, fpr, normals=cycles, online=online, seed=seed, source={"file": str(normals), "splits": "test" if own else "all"})
+            res = run_calibration(det, fpr, normals=cycles, online=online, seed=seed,
+                                  source={"file": str(normals), "splits": "test" if own else "all"})
     else:
         path = data or trained_on.get("path")
         if not path:
@@ -125,7 +99,8 @@ def calibrate(
     path_out = save_calibration(res.calibration, model)
     cal = res.calibration
     extra = " and the online threshold" if cal.online is not None else ""
-    console.print(f"threshold {cal.threshold:.6g} at false-alarm rate {cal.alpha:g} from {cal.n_calibration} normal cycles{extra} -> {path_out}")
+    console.print(f"threshold {cal.threshold:.6g} at false-alarm rate {cal.alpha:g} from {cal.n_calibration} normal cycles"
+                  f"{extra} -> {path_out}")
 
 
 class _View:
@@ -158,7 +133,8 @@ class _View:
         t.add_row("current cycle", "-" if cur is None else f"{cur.cycle}: {cur.rows} rows, score {cur.last_score:.4g}")
         if self.last_cycle is not None:
             c = self.last_cycle
-            t.add_row("last cycle", f"{c['cycle']}: score {c['score']:.4g} / {c['threshold']:.4g}{'  ALARM' if c['alarm'] else ''}")
+            t.add_row("last cycle", f"{c['cycle']}: score {c['score']:.4g} / {c['threshold']:.4g}"
+                                    f"{'  ALARM' if c['alarm'] else ''}")
         if self.last_alarm is not None:
             a = self.last_alarm
             sigs = ", ".join(s["signal"] for s in a["top_signals"])
@@ -169,37 +145,22 @@ class _View:
 @click.command("monitor")
 @click.option("--model", required=True, type=click.Path(file_okay=False), help="Calibrated model folder.")
 @click.option("--replay", type=click.Path(dir_okay=False), default=None, help="Parquet file (official or generic layout) to play.")
-@click.option(
-    "--speed", type=click.FloatRange(min=0.0), default=1.0, show_default=True, help="Replay at this multiple of the file's rate (0 = as fast as possible)."
-)
+@click.option("--speed", type=click.FloatRange(min=0.0), default=1.0, show_default=True,
+              help="Replay at this multiple of the file's rate (0 = as fast as possible).")
 @click.option("--opcua", "url", default=None, help="OPC UA server, opc.tcp://HOST:PORT.")
 @click.option("--nodes", type=click.Path(dir_okay=False), default=None, help="With --opcua: JSON node map (cycle + signals).")
-@click.option(
-    "--divider", type=click.IntRange(min=1), default=None, help="With --opcua: keep every k-th row of a cycle (default: the model's frequency divider)."
-)
+@click.option("--divider", type=click.IntRange(min=1), default=None,
+              help="With --opcua: keep every k-th row of a cycle (default: the model's frequency divider).")
 @click.option("--max-cycles", type=click.IntRange(min=1), default=None, help="Stop after this many cycles.")
 @click.option("--duration", type=click.FloatRange(min=0.0, min_open=True), default=None, help="With --opcua: stop after SECONDS.")
-@click.option(
-    "--reconnect", "reconnect_s", type=click.FloatRange(min=0.0), default=1.0, show_default=True, help="With --opcua: seconds between reconnection attempts."
-)
+@click.option("--reconnect", "reconnect_s", type=click.FloatRange(min=0.0), default=1.0, show_default=True,
+              help="With --opcua: seconds between reconnection attempts.")
 @click.option("--out", type=click.Path(dir_okay=False), default=None, help="Write the JSON lines here (default: stdout).")
 @click.option("--view/--no-view", default=True, show_default=True, help="Live view on stderr (only on a terminal).")
 @click.option("--threads", type=click.IntRange(min=1), default=1, show_default=True, help="torch CPU threads.")
 @user_errors
-def monitor(
-    model: str,
-    replay: str | None,
-    speed: float,
-    url: str | None,
-    nodes: str | None,
-    divider: int | None,
-    max_cycles: int | None,
-    duration: float | None,
-    reconnect_s: float,
-    out: str | None,
-    view: bool,
-    threads: int,
-) -> None:
+def monitor(model: str, replay: str | None, speed: float, url: str | None, nodes: str | None, divider: int | None,
+            max_cycles: int | None, duration: float | None, reconnect_s: float, out: str | None, view: bool, threads: int) -> None:
     """Score a replayed file or a live OPC UA stream row by row; alarms and cycles as JSON lines."""
     from vorausad.benchmark.single import load_model
     from vorausad.deploy.conformal import load_calibration
@@ -248,17 +209,8 @@ def monitor(
 
                 from vorausad.deploy.opcua import monitor_opcua
 
-                asyncio.run(
-                    monitor_opcua(
-                        url,
-                        node_map,
-                        mon,
-                        emit,
-                        max_cycles=max_cycles,
-                        duration_s=duration,  # type: ignore[arg-type]
-                        reconnect_s=reconnect_s,
-                    )
-                )
+                asyncio.run(monitor_opcua(url, node_map, mon, emit, max_cycles=max_cycles, duration_s=duration,  # type: ignore[arg-type]
+                                          reconnect_s=reconnect_s))
                 gap = mon.abandon("stopped")
                 if gap is not None:
                     emit(gap)

@@ -42,64 +42,24 @@ def _load(path: str | Path, fmt: str, signals: tuple[str, ...], divider: int, ev
 @click.option("--category", default=None, help="All test cycles of one category (name, table label or id).")
 @click.option("--out", required=True, type=click.Path(file_okay=False), help="Folder for curves.parquet, attribution.csv, figures/.")
 @click.option("--events", is_flag=True, help="Also measure localisation against the file's ground-truth events (simulated files).")
-@click.option(
-    "--train-data",
-    type=click.Path(dir_okay=False),
-    default=None,
-    help="File whose training split holds the nearest normal cycles drawn (default: the model's training file).",
-)
-@click.option(
-    "--normals",
-    type=click.Path(dir_okay=False),
-    default=None,
-    help="With --events: normal cycles the model was not fitted on, for the crossing thresholds (else peaks only).",
-)
+@click.option("--train-data", type=click.Path(dir_okay=False), default=None,
+              help="File whose training split holds the nearest normal cycles drawn (default: the model's training file).")
+@click.option("--normals", type=click.Path(dir_okay=False), default=None,
+              help="With --events: normal cycles the model was not fitted on, for the crossing thresholds (else peaks only).")
 @click.option("--signals", "draw", default=None, help="Signals drawn in the figures (default: the 3 top-attributed).")
 @click.option("--max-figures", type=click.IntRange(min=0), default=20, show_default=True, help="Figures for at most this many cycles.")
-@click.option(
-    "--window",
-    "window_s",
-    type=click.FloatRange(min=0.0, min_open=True),
-    default=1.0,
-    show_default=True,
-    help="Attribution window around the curve's peak, seconds.",
-)
-@click.option(
-    "--edge",
-    "edge_s",
-    type=click.FloatRange(min=0.0),
-    default=0.0,
-    show_default=True,
-    help="Search peaks and crossings this many seconds away from each cycle's ends (MVT-Flow's gradient piles up there).",
-)
-@click.option(
-    "--smooth",
-    "smooth_s",
-    type=click.FloatRange(min=0.0),
-    default=0.0,
-    show_default=True,
-    help="With --events: smooth the curves over this many seconds before finding peaks and crossings.",
-)
+@click.option("--window", "window_s", type=click.FloatRange(min=0.0, min_open=True), default=1.0, show_default=True,
+              help="Attribution window around the curve's peak, seconds.")
+@click.option("--edge", "edge_s", type=click.FloatRange(min=0.0), default=0.0, show_default=True,
+              help="Search peaks and crossings this many seconds away from each cycle's ends (MVT-Flow's gradient piles up there).")
+@click.option("--smooth", "smooth_s", type=click.FloatRange(min=0.0), default=0.0, show_default=True,
+              help="With --events: smooth the curves over this many seconds before finding peaks and crossings.")
 @click.option("--format", "fmt", type=FORMAT_CHOICE, default="auto", show_default=True, help="Layout of the data files.")
 @click.option("--threads", type=click.IntRange(min=1), default=None, help="torch CPU threads.")
 @user_errors
-def explain(
-    model: str,
-    data: str,
-    samples: str | None,
-    category: str | None,
-    out: str,
-    events: bool,
-    train_data: str | None,
-    normals: str | None,
-    draw: str | None,
-    max_figures: int,
-    window_s: float,
-    edge_s: float,
-    smooth_s: float,
-    fmt: str,
-    threads: int | None,
-) -> None:
+def explain(model: str, data: str, samples: str | None, category: str | None, out: str, events: bool, train_data: str | None,
+            normals: str | None, draw: str | None, max_figures: int, window_s: float, edge_s: float, smooth_s: float,
+            fmt: str, threads: int | None) -> None:
     """Input gradient / per-step curves, attribution per signal and axis, and the paper's figure per cycle.
 
     Writes OUT/curves.parquet (sample, category, step, time, kind, value), OUT/attribution.csv and
@@ -127,11 +87,8 @@ def explain(
     train = None
     source = train_data or trained_on.get("path")
     if source is not None and Path(source).is_file():
-        train = (
-            ds.train
-            if Path(source).resolve() == Path(data).resolve()
-            else prepare_for_model(det, _load(source, fmt, det.signal_names_, divider, False), scaler).train
-        )
+        train = ds.train if Path(source).resolve() == Path(data).resolve() else \
+            prepare_for_model(det, _load(source, fmt, det.signal_names_, divider, False), scaler).train
     else:
         err_console.print(f"note: the model's training file {source} is not here; nearest neighbours from {data}'s training split")
         train = ds.train
@@ -143,19 +100,10 @@ def explain(
         if same:
             err_console.print(f"note: {normals} is the model's training file: thresholds from its test normals")
     with console.status(f"explaining {len(cycles)} cycles with {det.name}", spinner="dots"):
-        summary = explain_to_folder(
-            det,
-            cycles,
-            out,
-            train=train,
-            threshold_normals=threshold_normals,
-            events=events,
-            signals=None if draw is None else [s.strip() for s in draw.split(",") if s.strip()],
-            window_s=window_s,
-            max_figures=max_figures,
-            edge_s=edge_s,
-            smooth_s=smooth_s,
-        )
+        summary = explain_to_folder(det, cycles, out, train=train, threshold_normals=threshold_normals, events=events,
+                                    signals=None if draw is None else [s.strip() for s in draw.split(",") if s.strip()],
+                                    window_s=window_s, max_figures=max_figures, edge_s=edge_s,
+                                    smooth_s=smooth_s)
     if "localisation" in summary:
         click.echo(summary["localisation"])
     console.print(f"explained {len(cycles)} cycles ({', '.join(summary['kinds'])}); wrote {len(summary['files'])} files into {out}")

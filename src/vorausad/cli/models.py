@@ -18,16 +18,12 @@ PRESET_CHOICE = click.Choice(list(PRESET_NAMES))
 FORMAT_OPTION = click.option("--format", "fmt", type=FORMAT_CHOICE, default="auto", show_default=True, help="Layout of --data.")
 THREADS_OPTION = click.option("--threads", type=click.IntRange(min=1), default=None, help="torch CPU threads.")
 DEVICE_OPTION = click.option(
-    "--device",
-    default=None,
+    "--device", default=None,
     help="auto, cpu, cuda, cuda:N or mps for the torch detectors (default: each model's own, auto = a GPU if there is one).",
 )
 SIGNALS_OPTION = click.option("--signals", default=None, help="Signal group or names (default: all machine signals).")
 COMPILE_OPTION = click.option(
-    "--compile",
-    "compile_mode",
-    type=click.Choice(COMPILE_MODES),
-    default=None,
+    "--compile", "compile_mode", type=click.Choice(COMPILE_MODES), default=None,
     help="Run the torch detectors' loss and scores through torch.compile in this mode (default: each model's own, off).",
 )
 
@@ -153,7 +149,8 @@ class _RichProgress:
     def run_finished(self, record: Any) -> None:
         self.bar.advance(self.runs)
         self.bar.console.print(
-            f"{self.current}: mean AUROC {100 * record.auroc.mean:.1f} %, train {record.train_seconds:.1f} s, {record.infer_ms_per_cycle:.2f} ms/cycle"
+            f"{self.current}: mean AUROC {100 * record.auroc.mean:.1f} %, train {record.train_seconds:.1f} s, "
+            f"{record.infer_ms_per_cycle:.2f} ms/cycle"
         )
 
     def run_failed(self, method: str, seed: int | None, error: Exception) -> None:
@@ -199,7 +196,8 @@ def check_same_data(previous: dict[str, Any], current: dict[str, Any], folder: P
                 f"digest {str(now.get('blake2b'))[:12]} now): the file was changed or replaced; start a new --out"
             )
     else:
-        click.echo(f"warning: {folder}/results.json records no fingerprint of its data (an older vorausad wrote it); only its path is checked", err=True)
+        click.echo(f"warning: {folder}/results.json records no fingerprint of its data (an older vorausad wrote it); "
+                   "only its path is checked", err=True)
         if previous.get("path") not in (None, current.get("path")):
             raise ConfigError(f"cannot resume: {folder} was run on {previous.get('path')}, not {current.get('path')}")
     for key, label in _DATA_READING.items():
@@ -207,22 +205,10 @@ def check_same_data(previous: dict[str, Any], current: dict[str, Any], folder: P
             raise ConfigError(f"cannot resume {folder}: {label} was {previous.get(key)!r}, now {current.get(key)!r}")
 
 
-def _run_benchmark(
-    data: str | None,
-    fmt: str,
-    methods: str,
-    seeds: int | None,
-    preset: str,
-    out: str | None,
-    threads: int | None,
-    scale: float | None,
-    signals: str | None,
-    sim_seed: int,
-    resume: bool = False,
-    rerun: str | None = None,
-    device: str | None = None,
-    compile_mode: str | None = None,
-) -> None:
+def _run_benchmark(data: str | None, fmt: str, methods: str, seeds: int | None, preset: str, out: str | None,
+                   threads: int | None, scale: float | None, signals: str | None, sim_seed: int,
+                   resume: bool = False, rerun: str | None = None, device: str | None = None,
+                   compile_mode: str | None = None) -> None:
     """``vorausad benchmark``: checks, the folder lock, then the runs (saved after each)."""
     from vorausad._io import FolderLock, check_writable
     from vorausad.benchmark.single import compile_params, device_params
@@ -261,21 +247,9 @@ def resolve_methods_checked(methods: str) -> list[str]:
     return names
 
 
-def _benchmark_locked(
-    data: str | None,
-    fmt: str,
-    names: list[str],
-    seeds: int | None,
-    preset: str,
-    folder: Path,
-    threads: int | None,
-    scale: float | None,
-    signals: str | None,
-    sim_seed: int,
-    resume: bool,
-    rerun: str | None,
-    overrides: dict[str, dict[str, Any]],
-) -> None:
+def _benchmark_locked(data: str | None, fmt: str, names: list[str], seeds: int | None, preset: str, folder: Path,
+                      threads: int | None, scale: float | None, signals: str | None, sim_seed: int,
+                      resume: bool, rerun: str | None, overrides: dict[str, dict[str, Any]]) -> None:
     from vorausad.benchmark import SIMULATED_SCALE, resolve_methods, run_benchmark
 
     _set_threads(threads)
@@ -291,28 +265,15 @@ def _benchmark_locked(
     if resume:
         previous = read_results(saved) if saved.is_file() else None
     elif saved.is_file():
-        raise ConfigError(
-            f"{folder} holds the results of an earlier benchmark: continue it with --resume "
-            "(--rerun METHODS redoes some), or choose another --out; nothing was overwritten"
-        )
+        raise ConfigError(f"{folder} holds the results of an earlier benchmark: continue it with --resume "
+                          "(--rerun METHODS redoes some), or choose another --out; nothing was overwritten")
     load, info = _loader(data, fmt, signals, SIMULATED_SCALE[preset] if scale is None else scale, sim_seed)
     if previous is not None:
         check_same_data(previous.data, info, folder)
     with progress() as bar:
-        outcome = run_benchmark(
-            load,
-            names,
-            preset=preset,
-            n_seeds=seeds,
-            progress=_RichProgress(bar),
-            data_info=info,  # type: ignore[arg-type]
-            resume=previous,
-            on_record=lambda res: res.save(folder),
-            checkpoint_dir=checkpoints,
-            rerun=again,
-            overrides=overrides,
-            scores_path=folder / "scores.parquet",
-        )
+        outcome = run_benchmark(load, names, preset=preset, n_seeds=seeds, progress=_RichProgress(bar), data_info=info,  # type: ignore[arg-type]
+                                resume=previous, on_record=lambda res: res.save(folder), checkpoint_dir=checkpoints,
+                                rerun=again, overrides=overrides, scores_path=folder / "scores.parquet")
     if checkpoints.is_dir() and not any(checkpoints.iterdir()):
         checkpoints.rmdir()
     results = outcome.results
@@ -333,12 +294,8 @@ _benchmark_options = [
     click.option("--seeds", type=click.IntRange(min=1), default=None, help="Runs per seeded method (default: quick 1, paper 9, fast 3)."),
     click.option("--out", type=click.Path(file_okay=False), default=None, help="Results folder (default results/<preset>-<time>)."),
     THREADS_OPTION,
-    click.option(
-        "--scale",
-        type=FiniteFloatRange(min=0.0, min_open=True, max=100.0),
-        default=None,
-        help="Scale of the simulated dataset (default: quick 0.1, paper and fast 1.0; at most 100).",
-    ),
+    click.option("--scale", type=FiniteFloatRange(min=0.0, min_open=True, max=100.0), default=None,
+                 help="Scale of the simulated dataset (default: quick 0.1, paper and fast 1.0; at most 100)."),
     SIGNALS_OPTION,
     click.option("--sim-seed", type=click.IntRange(min=0), default=0, show_default=True, help="Seed of the simulated dataset."),
 ]
@@ -355,34 +312,18 @@ def _with_options(options: list[Any]) -> Any:
 
 @click.command("benchmark")
 @_with_options(_benchmark_options)
-@click.option(
-    "--preset",
-    type=PRESET_CHOICE,
-    default="quick",
-    show_default=True,
-    help="paper = the paper's settings; fast = the paper's with a cheaper MVT-Flow; quick = small settings for laptops / CI.",
-)
-@click.option("--resume", is_flag=True, help="Continue the run saved in --out: keep its finished runs, do only the missing ones.")
-@click.option("--rerun", default=None, metavar="METHODS", help="With --resume: drop the saved runs of these methods (comma-separated) and do them again.")
+@click.option("--preset", type=PRESET_CHOICE, default="quick", show_default=True,
+              help="paper = the paper's settings; fast = the paper's with a cheaper MVT-Flow; quick = small settings for laptops / CI.")
+@click.option("--resume", is_flag=True,
+              help="Continue the run saved in --out: keep its finished runs, do only the missing ones.")
+@click.option("--rerun", default=None, metavar="METHODS",
+              help="With --resume: drop the saved runs of these methods (comma-separated) and do them again.")
 @DEVICE_OPTION
 @COMPILE_OPTION
 @user_errors
-def benchmark(
-    data: str | None,
-    fmt: str,
-    methods: str,
-    seeds: int | None,
-    out: str | None,
-    threads: int | None,
-    scale: float | None,
-    signals: str | None,
-    sim_seed: int,
-    preset: str,
-    resume: bool,
-    rerun: str | None,
-    device: str | None,
-    compile_mode: str | None,
-) -> None:
+def benchmark(data: str | None, fmt: str, methods: str, seeds: int | None, out: str | None, threads: int | None,
+              scale: float | None, signals: str | None, sim_seed: int, preset: str, resume: bool,
+              rerun: str | None, device: str | None, compile_mode: str | None) -> None:
     """Train and evaluate methods x seeds; print the paper-style AUROC table and write CSV/JSON/Markdown.
 
     Results are saved after every finished run, and MVT-Flow / CAE / LSTM-VAE / GANF save their training
@@ -412,26 +353,12 @@ def demo(methods: str, out: str | None) -> None:
 @SIGNALS_OPTION
 @THREADS_OPTION
 @DEVICE_OPTION
-@click.option(
-    "--checkpoint",
-    type=click.Path(dir_okay=False),
-    default=None,
-    help="Save the training state here after every epoch; run the same command again to continue an interrupted training (mvt-flow, cae, lstm-vae, ganf).",
-)
+@click.option("--checkpoint", type=click.Path(dir_okay=False), default=None,
+              help="Save the training state here after every epoch; run the same command again to continue "
+                   "an interrupted training (mvt-flow, cae, lstm-vae, ganf).")
 @user_errors
-def train(
-    data: str,
-    method: str,
-    out: str,
-    preset: str,
-    params: tuple[str, ...],
-    seed: int | None,
-    fmt: str,
-    signals: str | None,
-    threads: int | None,
-    device: str | None,
-    checkpoint: str | None,
-) -> None:
+def train(data: str, method: str, out: str, preset: str, params: tuple[str, ...], seed: int | None, fmt: str,
+          signals: str | None, threads: int | None, device: str | None, checkpoint: str | None) -> None:
     """Train METHOD on the normal training cycles of a file and save the model folder."""
     from vorausad.benchmark.single import build_detector, device_params, save_model
     from vorausad.models.base import check_save_target
@@ -470,7 +397,8 @@ def train(
             bar.add_task(f"training {method}", total=None)
             det.fit(ds.train, **fit_kwargs)
     seconds = time.perf_counter() - start + float(getattr(det, "resumed_seconds_", 0.0))
-    path = save_model(det, out, ds.scaler, {**info, "frequency_divider": divider, "train_seconds": seconds, "n_train": len(ds.train), "preset": preset})
+    path = save_model(det, out, ds.scaler, {**info, "frequency_divider": divider, "train_seconds": seconds,
+                                             "n_train": len(ds.train), "preset": preset})
     console.print(f"trained {method} on {len(ds.train)} cycles in {seconds:.1f} s -> {path}")
 
 

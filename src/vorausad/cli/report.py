@@ -14,12 +14,8 @@ from vorausad.errors import ConfigError, DataError
 
 @click.command("report")
 @click.argument("results_dirs", nargs=-1, required=True, type=click.Path(file_okay=False, path_type=Path))
-@click.option(
-    "--out",
-    type=click.Path(file_okay=False, path_type=Path),
-    default=None,
-    help="Folder for the merged results, figure and comparison (needed with several RESULTS_DIRS).",
-)
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,
+              help="Folder for the merged results, figure and comparison (needed with several RESULTS_DIRS).")
 @user_errors
 def report(results_dirs: tuple[Path, ...], out: Path | None) -> None:
     """Write time_vs_auroc.png, paper_comparison.md, the ROC and histogram figures and report.html.

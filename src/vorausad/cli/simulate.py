@@ -12,13 +12,8 @@ from vorausad.cli._common import FiniteFloatRange, err_console, progress, user_e
 
 @click.command("simulate")
 @click.option("--out", "out", required=True, type=click.Path(dir_okay=False, path_type=Path), help="Parquet file to write.")
-@click.option(
-    "--scale",
-    default=1.0,
-    show_default=True,
-    type=FiniteFloatRange(min=0.0, min_open=True, max=100.0),
-    help="Fraction of the paper's cycle counts (every category keeps >= 3), at most 100.",
-)
+@click.option("--scale", default=1.0, show_default=True, type=FiniteFloatRange(min=0.0, min_open=True, max=100.0),
+              help="Fraction of the paper's cycle counts (every category keeps >= 3), at most 100.")
 @click.option("--hz", default=100, show_default=True, type=int, help="Sample rate of the file: 100 or 500.")
 @click.option("--seed", default=0, show_default=True, type=click.IntRange(0, 2**63 - 1), help="Random seed (same seed, same file).")
 @click.option("--workers", default=1, show_default=True, type=int, help="Worker processes.")

@@ -63,11 +63,15 @@ def find_cycles(
     uniq, counts = np.unique(ids, return_counts=True)
     if (counts > 1).any():
         bad = uniq[counts > 1][0]
-        raise DataError(f"{source}: the rows of cycle {bad} are not contiguous (they appear in {counts[counts > 1][0]} separate blocks)")
+        raise DataError(
+            f"{source}: the rows of cycle {bad} are not contiguous (they appear in {counts[counts > 1][0]} separate blocks)"
+        )
     short = np.flatnonzero(length < min_rows)
     if short.size:
         i = short[0]
-        raise DataError(f"{source}: cycle {ids[i]} has {length[i]} rows, fewer than the minimum of {min_rows} (min_rows / --min-rows)")
+        raise DataError(
+            f"{source}: cycle {ids[i]} has {length[i]} rows, fewer than the minimum of {min_rows} (min_rows / --min-rows)"
+        )
     per_cycle: dict[str, np.ndarray] = {}
     for name, values in labels.items():
         first = values[start]
@@ -242,23 +246,15 @@ def _is_real(v: object) -> bool:
     return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool) and bool(np.isfinite(float(v)))
 
 
-def check_load_options(
-    *,
-    signals: object,
-    frequency_divider: object,
-    train_fraction: object,
-    seed: object,
-    nan_policy: object,
-    min_rows: object,
-    train_share: object = 0.5,
-    with_events: object = False,
-) -> None:
+def check_load_options(*, signals: object, frequency_divider: object, train_fraction: object, seed: object,
+                       nan_policy: object, min_rows: object, train_share: object = 0.5, with_events: object = False) -> None:
     """``ConfigError`` naming the first loader option of the wrong type or out of range.
 
     Both loaders call it first, so that a bad option is named before any file is read (and
     never ends as a ``TypeError`` deep inside numpy).
     """
-    if not (signals is None or isinstance(signals, str) or (isinstance(signals, (list, tuple)) and all(isinstance(s, str) for s in signals))):
+    if not (signals is None or isinstance(signals, str)
+            or (isinstance(signals, (list, tuple)) and all(isinstance(s, str) for s in signals))):
         raise ConfigError(f"signals must be a group name, a signal name / glob or a list of them, got {signals!r}")
     if not _is_int(frequency_divider) or int(frequency_divider) < 1:  # type: ignore[call-overload]
         raise ConfigError(f"frequency_divider must be an integer >= 1, got {frequency_divider!r}")
@@ -335,9 +331,8 @@ def check_uniform_rate(time: np.ndarray, cycles: Cycles, source: str) -> float |
     return float(np.median(rates[known]))
 
 
-def check_label_agreement(
-    category: np.ndarray | None, anomaly: np.ndarray, sample_id: np.ndarray, source: str, *, normal_id: int = 12, strict: bool = False
-) -> None:
+def check_label_agreement(category: np.ndarray | None, anomaly: np.ndarray, sample_id: np.ndarray, source: str, *,
+                          normal_id: int = 12, strict: bool = False) -> None:
     """``DataError`` naming a cycle whose ``anomaly`` flag contradicts its ``category`` (per-cycle arrays).
 
     Refused everywhere: an anomalous cycle in the NORMAL category (id ``normal_id`` or the name
@@ -359,26 +354,21 @@ def check_label_agreement(
     hit = np.flatnonzero(anomaly & is_normal_cat)
     if hit.size:
         i = int(hit[0])
-        raise DataError(
-            f"{source}: cycle {sample_id[i]} is labelled anomalous (anomaly=True) but its category is NORMAL ({category[i]!r}); {hit.size} cycle(s) like it"
-        )
+        raise DataError(f"{source}: cycle {sample_id[i]} is labelled anomalous (anomaly=True) but its category is NORMAL "
+                        f"({category[i]!r}); {hit.size} cycle(s) like it")
     if strict:
         hit = np.flatnonzero(~anomaly & ~is_normal_cat)
         if hit.size:
             i = int(hit[0])
-            raise DataError(
-                f"{source}: cycle {sample_id[i]} is labelled normal (anomaly=False) but its category is "
-                f"{category[i]!r}, not NORMAL ({normal_id}); {hit.size} cycle(s) like it"
-            )
+            raise DataError(f"{source}: cycle {sample_id[i]} is labelled normal (anomaly=False) but its category is "
+                            f"{category[i]!r}, not NORMAL ({normal_id}); {hit.size} cycle(s) like it")
     both = np.intersect1d(key[anomaly], key[~anomaly])
     if both.size:
         value = both[0]
         a = int(np.flatnonzero(anomaly & (key == value))[0])
         n = int(np.flatnonzero(~anomaly & (key == value))[0])
-        raise DataError(
-            f"{source}: category {category[a]!r} labels both anomalous cycles (e.g. {sample_id[a]}) and normal "
-            f"cycles (e.g. {sample_id[n]}); a category must be normal or anomalous"
-        )
+        raise DataError(f"{source}: category {category[a]!r} labels both anomalous cycles (e.g. {sample_id[a]}) and normal "
+                        f"cycles (e.g. {sample_id[n]}); a category must be normal or anomalous")
 
 
 def estimate_hz(time: np.ndarray, cycles: Cycles) -> float:
@@ -456,14 +446,8 @@ def build_dataset(
     x_train = np.full((train_idx.size, n_steps, n_sig), np.nan, dtype=np.float32)
     x_test = np.full((test_idx.size, n_steps, n_sig), np.nan, dtype=np.float32)
     bad = stream_into(
-        batches,
-        cycles,
-        Plan(split, row),
-        [x_train, x_test],
-        signal_names=signal_names,
-        divider=divider,
-        nan_policy=nan_policy,
-        source=source,
+        batches, cycles, Plan(split, row), [x_train, x_test],
+        signal_names=signal_names, divider=divider, nan_policy=nan_policy, source=source,
     )
     ar = np.arange(n_steps)
     mask_train = ar[None, :] < steps[train_idx, None]

@@ -74,7 +74,8 @@ def check_utf8(path: str | os.PathLike[str]) -> None:
                     bad = offset + exc.start
                     line = lines + block[: exc.start].count(b"\n") + 1
                     raise DataError(
-                        f"{p} is not UTF-8 text (byte 0x{block[exc.start]:02x} at offset {bad}, line {line}); save it as UTF-8 (e.g. iconv -f latin1 -t utf-8)"
+                        f"{p} is not UTF-8 text (byte 0x{block[exc.start]:02x} at offset {bad}, line {line}); "
+                        "save it as UTF-8 (e.g. iconv -f latin1 -t utf-8)"
                     ) from None
                 offset += len(block)
                 lines += block.count(b"\n")
@@ -235,3 +236,4 @@ def _aligned_batches(xs: Iterator[pa.RecordBatch], ys: Iterator[pa.RecordBatch])
         n = min(len(x), len(y))
         yield x.slice(0, n), y.slice(0, n)
         x, y = x.slice(n), y.slice(n)
+

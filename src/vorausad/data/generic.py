@@ -83,15 +83,8 @@ def load_episodes(
         Other arguments as in ``load_voraus``.
     """
     source = str(path)
-    check_load_options(
-        signals=signals,
-        frequency_divider=frequency_divider,
-        train_fraction=train_fraction,
-        seed=seed,
-        nan_policy=nan_policy,
-        min_rows=min_rows,
-        train_share=train_share,
-    )
+    check_load_options(signals=signals, frequency_divider=frequency_divider, train_fraction=train_fraction, seed=seed,
+                       nan_policy=nan_policy, min_rows=min_rows, train_share=train_share)
     check_rate(hz)
     kind = table_kind(path)
     if kind == "parquet":
@@ -174,13 +167,8 @@ def load_episodes(
         nan_policy=nan_policy,
         source=source,
         category_names=category_names,
-        info={
-            "path": str(Path(path).resolve()),
-            "format": f"generic-{kind}",
-            "bytes": stat.st_size,
-            "mtime": stat.st_mtime,
-            "split_rule": "split column" if "split" in cycles.labels else f"first {train_share:.0%} of normal cycles",
-        },
+        info={"path": str(Path(path).resolve()), "format": f"generic-{kind}", "bytes": stat.st_size, "mtime": stat.st_mtime,
+              "split_rule": "split column" if "split" in cycles.labels else f"first {train_share:.0%} of normal cycles"},
     )
 
 

@@ -32,7 +32,9 @@ def resolve_signals(spec: SignalSpec, available: Sequence[str], *, source: str =
             group = SIGNAL_GROUPS[item]
             missing = [s for s in group if s not in avail]
             if missing:
-                raise DataError(f"signal group '{item}' needs {len(missing)} signal(s) that {source} lacks, e.g. {', '.join(missing[:3])}")
+                raise DataError(
+                    f"signal group '{item}' needs {len(missing)} signal(s) that {source} lacks, e.g. {', '.join(missing[:3])}"
+                )
             chosen.update(group)
         elif any(ch in item for ch in "*?["):
             hits = fnmatch.filter(avail, item)

@@ -79,15 +79,8 @@ def load_voraus(
     Returns:
         ``Dataset`` with ``train`` / ``test`` ``Episodes``: x (N, T, S) float32, mask (N, T).
     """
-    check_load_options(
-        signals=signals,
-        frequency_divider=frequency_divider,
-        train_fraction=train_fraction,
-        seed=seed,
-        nan_policy=nan_policy,
-        min_rows=min_rows,
-        with_events=with_events,
-    )
+    check_load_options(signals=signals, frequency_divider=frequency_divider, train_fraction=train_fraction, seed=seed,
+                       nan_policy=nan_policy, min_rows=min_rows, with_events=with_events)
     pf = open_parquet(path)
     source = str(path)
     arrow_schema = pf.schema_arrow
@@ -114,9 +107,8 @@ def load_voraus(
     check_time_order(time, cycles, source)
     check_uniform_rate(time, cycles, source)
     hz = estimate_hz(time, cycles)
-    check_label_agreement(
-        cycles.labels["category"], cycles.labels["anomaly"].astype(bool), cycles.sample_id, source, normal_id=schema.NORMAL_CATEGORY, strict=True
-    )
+    check_label_agreement(cycles.labels["category"], cycles.labels["anomaly"].astype(bool), cycles.sample_id, source,
+                          normal_id=schema.NORMAL_CATEGORY, strict=True)
     del meta, sample, labels, time
 
     setting = cycles.labels["setting"].astype(np.int64)
@@ -128,14 +120,8 @@ def load_voraus(
         onset, end = _read_events(arrow_schema.metadata or {}, cycles.sample_id, source)
 
     stat = Path(path).stat()
-    info = {
-        "path": str(Path(path).resolve()),
-        "format": "voraus",
-        "bytes": stat.st_size,
-        "mtime": stat.st_mtime,
-        "signals": signals if isinstance(signals, str) or signals is None else list(signals),
-        "file_hz": hz,
-    }
+    info = {"path": str(Path(path).resolve()), "format": "voraus", "bytes": stat.st_size, "mtime": stat.st_mtime,
+            "signals": signals if isinstance(signals, str) or signals is None else list(signals), "file_hz": hz}
     try:
         return build_dataset(
             batches=pf.iter_batches(batch_size=_BATCH_ROWS, columns=list(chosen)),

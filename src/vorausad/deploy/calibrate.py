@@ -48,16 +48,10 @@ def concat(a: Episodes, b: Episodes) -> Episodes:
         return np.concatenate([x, y])
 
     return replace(
-        a,
-        x=np.concatenate([a.x, b.x]),
-        mask=np.concatenate([a.mask, b.mask]),
-        anomaly=np.concatenate([a.anomaly, b.anomaly]),
-        category=np.concatenate([a.category, b.category]),
-        variant=np.concatenate([a.variant, b.variant]),
-        sample_id=np.concatenate([a.sample_id, b.sample_id]),
-        onset=cat(a.onset, b.onset, len(a), len(b)),
-        end=cat(a.end, b.end, len(a), len(b)),
-        category_names={**a.category_names, **b.category_names},
+        a, x=np.concatenate([a.x, b.x]), mask=np.concatenate([a.mask, b.mask]), anomaly=np.concatenate([a.anomaly, b.anomaly]),
+        category=np.concatenate([a.category, b.category]), variant=np.concatenate([a.variant, b.variant]),
+        sample_id=np.concatenate([a.sample_id, b.sample_id]), onset=cat(a.onset, b.onset, len(a), len(b)),
+        end=cat(a.end, b.end, len(a), len(b)), category_names={**a.category_names, **b.category_names},
     )
 
 
@@ -70,17 +64,8 @@ def has_online(detector: Detector) -> bool:
     return True
 
 
-def calibrate(
-    detector: Detector,
-    alpha: float,
-    *,
-    train: Episodes | None = None,
-    normals: Episodes | None = None,
-    fraction: float = 0.2,
-    seed: int = 0,
-    online: bool = True,
-    source: dict[str, Any] | None = None,
-) -> Calibrated:
+def calibrate(detector: Detector, alpha: float, *, train: Episodes | None = None, normals: Episodes | None = None,
+              fraction: float = 0.2, seed: int = 0, online: bool = True, source: dict[str, Any] | None = None) -> Calibrated:
     """Calibrate ``detector`` at false-alarm rate ``alpha`` on ``train`` (held out) or ``normals``.
 
     ``online``: also the per-elapsed-time threshold where the detector streams (skipped silently

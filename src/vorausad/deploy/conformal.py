@@ -185,7 +185,9 @@ def holdout_split(n: int, fraction: float, seed: int) -> tuple[np.ndarray, np.nd
     return np.sort(perm[n_cal:]), np.sort(perm[:n_cal])
 
 
-def holdout_calibrate(detector: Detector, train: Episodes, alpha: float, *, fraction: float = 0.2, seed: int = 0) -> tuple[Detector, Calibration, Episodes]:
+def holdout_calibrate(
+    detector: Detector, train: Episodes, alpha: float, *, fraction: float = 0.2, seed: int = 0
+) -> tuple[Detector, Calibration, Episodes]:
     """Refit a fresh copy of ``detector`` (same hyperparameters) on ``1 - fraction`` of ``train``
     and calibrate it on the held-out normals.
 
@@ -200,8 +202,7 @@ def holdout_calibrate(detector: Detector, train: Episodes, alpha: float, *, frac
     fresh.fit(train[fit_idx])
     held = train[cal_idx]
     cal = Calibration.from_scores(
-        fresh.score(held),
-        alpha,
+        fresh.score(held), alpha,
         {"kind": "holdout", "fraction": float(fraction), "seed": int(seed), "n_fit": len(fit_idx)},
     )
     return apply(fresh, cal), cal, held

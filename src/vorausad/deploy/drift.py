@@ -71,7 +71,8 @@ def remove_offset(episodes: Episodes, offset: np.ndarray) -> Episodes:
     return replace(episodes, x=np.ascontiguousarray(x, dtype=np.float32))
 
 
-def recalibrate(detector: Detector, calibration: Calibration, first: Episodes, *, offsets: bool = True, shift: bool = True) -> Recalibration:
+def recalibrate(detector: Detector, calibration: Calibration, first: Episodes, *, offsets: bool = True,
+                shift: bool = True) -> Recalibration:
     """The session corrections from its first cycles ``first`` (normal, in recording order)."""
     k = len(first)
     if k == 0:
@@ -117,5 +118,6 @@ def apply_recalibration(calibration: Calibration, rec: Recalibration, source: di
         online = dict(calibration.online)
         per_t = rec.online_shift if rec.online_shift is not None else np.full(len(online["mu"]), rec.shift)
         online["mu"] = [None if v is None else float(v) + float(d) for v, d in zip(online["mu"], per_t)]
-    record = {"k": rec.k, "shift": rec.shift, "threshold_before": calibration.threshold, "offset": rec.offset.tolist(), **(source or {})}
+    record = {"k": rec.k, "shift": rec.shift, "threshold_before": calibration.threshold,
+              "offset": rec.offset.tolist(), **(source or {})}
     return Calibration(calibration.alpha, rec.threshold, calibration.scores + rec.shift, dict(calibration.source), online, record)

@@ -71,7 +71,8 @@ class CycleMonitor:
             unreliable.
     """
 
-    def __init__(self, detector: Detector, scaler: Scaler, calibration: Calibration, *, divider: int = 1, top_n: int = 3, max_filled: float = 0.01) -> None:
+    def __init__(self, detector: Detector, scaler: Scaler, calibration: Calibration, *, divider: int = 1,
+                 top_n: int = 3, max_filled: float = 0.01) -> None:
         if scaler.signal_names != detector.signal_names_:
             raise DataError("the model's scaler does not describe its signals")
         self.detector = detector
@@ -141,12 +142,8 @@ class CycleMonitor:
         self.alarms += 1
         top = self.scorer.top_signals(self.top_n) if self.scorer is not None else []
         return {
-            "event": "alarm",
-            "cycle": cur.cycle,
-            "time": round(step / self.hz, 4),
-            "step": int(step),
-            "score": float(score),
-            "threshold": float(level),
+            "event": "alarm", "cycle": cur.cycle, "time": round(step / self.hz, 4), "step": int(step),
+            "score": float(score), "threshold": float(level),
             "top_signals": [{"signal": self.signal_names[i], "contribution": float(v)} for i, v in top],
         }
 
@@ -174,16 +171,9 @@ class CycleMonitor:
         else:
             end_alarm = None
         event: Event = {
-            "event": "cycle",
-            "cycle": cur.cycle,
-            "rows": cur.rows,
-            "duration": round(cur.rows / self.hz, 4),
-            "score": float(final),
-            "threshold": float(level),
-            "alarm": bool(alarm),
-            "first_alarm": cur.first_alarm,
-            "filled": cur.filled,
-            "unreliable": cur.filled > self.max_filled * cur.rows * len(self.signal_names),
+            "event": "cycle", "cycle": cur.cycle, "rows": cur.rows, "duration": round(cur.rows / self.hz, 4),
+            "score": float(final), "threshold": float(level), "alarm": bool(alarm), "first_alarm": cur.first_alarm,
+            "filled": cur.filled, "unreliable": cur.filled > self.max_filled * cur.rows * len(self.signal_names),
         }
         if end_alarm is not None:
             event["end_alarm"] = end_alarm
@@ -201,16 +191,8 @@ class CycleMonitor:
     def _score_buffer(self, cur: _Cycle) -> np.ndarray:
         x = np.stack(cur.buffer)[None].astype(np.float32)
         n = x.shape[1]
-        ep = Episodes(
-            x=x,
-            mask=np.ones((1, n), bool),
-            anomaly=np.zeros(1, bool),
-            category=np.zeros(1, np.int64),
-            variant=np.full(1, -1, np.int64),
-            sample_id=np.zeros(1, np.int64),
-            signal_names=self.signal_names,
-            hz=self.hz,
-        )
+        ep = Episodes(x=x, mask=np.ones((1, n), bool), anomaly=np.zeros(1, bool), category=np.zeros(1, np.int64),
+                      variant=np.full(1, -1, np.int64), sample_id=np.zeros(1, np.int64), signal_names=self.signal_names, hz=self.hz)
         return np.asarray(self.detector.score(ep), dtype=np.float64)
 
 
@@ -256,7 +238,8 @@ def replay_rows(path: str, signals: tuple[str, ...], *, batch_rows: int = 65536)
         for batch in pf.iter_batches(batch_size=batch_rows, columns=columns):
             sample = batch.column(0).to_numpy(zero_copy_only=False)
             t = _time_seconds(batch.column(1))
-            values = np.column_stack([np.asarray(batch.column(i + 2).to_numpy(zero_copy_only=False), dtype=np.float64) for i in range(len(signals))])
+            values = np.column_stack([np.asarray(batch.column(i + 2).to_numpy(zero_copy_only=False), dtype=np.float64)
+                                      for i in range(len(signals))])
             for i in range(len(sample)):
                 yield sample[i].item() if hasattr(sample[i], "item") else sample[i], float(t[i]), values[i]
 
@@ -285,17 +268,9 @@ def divider_for(source_hz: float, model_hz: float) -> int:
     return k
 
 
-def replay(
-    monitor: CycleMonitor,
-    rows: Iterator[tuple[Any, float, np.ndarray]],
-    emit: Callable[[Event], None],
-    *,
-    hz: float,
-    speed: float = 1.0,
-    max_cycles: int | None = None,
-    clock: Callable[[], float] = time.monotonic,
-    sleep: Callable[[float], None] = time.sleep,
-) -> None:
+def replay(monitor: CycleMonitor, rows: Iterator[tuple[Any, float, np.ndarray]], emit: Callable[[Event], None], *,
+           hz: float, speed: float = 1.0, max_cycles: int | None = None, clock: Callable[[], float] = time.monotonic,
+           sleep: Callable[[float], None] = time.sleep) -> None:
     """Feed ``rows`` to ``monitor`` at ``speed`` x the file's rate ``hz`` (0 = as fast as possible),
     until the file ends or ``max_cycles`` cycles have ended.
 

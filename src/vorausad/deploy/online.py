@@ -115,27 +115,16 @@ class OnlineThreshold:
 
     def to_json(self) -> dict[str, Any]:
         return {
-            "alpha": self.alpha,
-            "q": self.q,
-            "delay": self.delay,
-            "hz": self.hz,
-            "n_shape": self.n_shape,
-            "n_conformal": self.n_conformal,
-            "mu": _none_nan(self.mu),
-            "sigma": _none_nan(self.sigma),
+            "alpha": self.alpha, "q": self.q, "delay": self.delay, "hz": self.hz,
+            "n_shape": self.n_shape, "n_conformal": self.n_conformal,
+            "mu": _none_nan(self.mu), "sigma": _none_nan(self.sigma),
         }
 
     @classmethod
     def from_json(cls, obj: dict[str, Any]) -> OnlineThreshold:
         return cls(
-            alpha=float(obj["alpha"]),
-            mu=_nan_none(obj["mu"]),
-            sigma=_nan_none(obj["sigma"]),
-            q=float(obj["q"]),
-            delay=int(obj["delay"]),
-            hz=float(obj["hz"]),
-            n_shape=int(obj["n_shape"]),
-            n_conformal=int(obj["n_conformal"]),
+            alpha=float(obj["alpha"]), mu=_nan_none(obj["mu"]), sigma=_nan_none(obj["sigma"]), q=float(obj["q"]),
+            delay=int(obj["delay"]), hz=float(obj["hz"]), n_shape=int(obj["n_shape"]), n_conformal=int(obj["n_conformal"]),
         )
 
 
@@ -161,7 +150,8 @@ def fit_shape(tr: Trajectories) -> tuple[np.ndarray, np.ndarray]:
     return mu, sigma
 
 
-def fit_online_threshold(traj: Trajectories, alpha: float, *, delay: int, hz: float, shape_fraction: float = 0.3, seed: int = 0) -> OnlineThreshold:
+def fit_online_threshold(traj: Trajectories, alpha: float, *, delay: int, hz: float, shape_fraction: float = 0.3,
+                         seed: int = 0) -> OnlineThreshold:
     """Calibrate ``OnlineThreshold`` on the online scores of normal calibration cycles."""
     alpha = check_alpha(alpha)
     n = len(traj)
@@ -195,7 +185,8 @@ class DetectionTimes:
     whole_alarm: np.ndarray
 
 
-def detection_times(online: OnlineThreshold, traj: Trajectories, onset: np.ndarray | None, whole_scores: np.ndarray, whole_threshold: float) -> DetectionTimes:
+def detection_times(online: OnlineThreshold, traj: Trajectories, onset: np.ndarray | None,
+                    whole_scores: np.ndarray, whole_threshold: float) -> DetectionTimes:
     """Time to detect per cycle: the first online alarm (elapsed time) against ``onset`` (s)."""
     step = online.alarm_step(traj)
     alarm_s = np.where(step >= 0, (step + 1) / online.hz, np.nan)

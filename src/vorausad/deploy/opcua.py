@@ -152,22 +152,10 @@ async def _check_nodes(client: Any, nodes: list[Any], names: list[str], url: str
             raise DataError(f"unknown OPC UA node {node.nodeid.to_string()} ({name}) on {url}: {type(exc).__name__}") from None
 
 
-async def monitor_opcua(
-    url: str,
-    node_map: NodeMap,
-    monitor: CycleMonitor,
-    emit: Callable[[Event], None],
-    *,
-    max_cycles: int | None = None,
-    duration_s: float | None = None,
-    reconnect_s: float = 1.0,
-    publish_ms: float = 20.0,
-    queue: int = 100_000,
-    timeout_s: float = 4.0,
-    check_s: float = 0.25,
-    misses: int = 3,
-    quiet: bool = True,
-) -> dict[str, int]:
+async def monitor_opcua(url: str, node_map: NodeMap, monitor: CycleMonitor, emit: Callable[[Event], None], *,
+                        max_cycles: int | None = None, duration_s: float | None = None, reconnect_s: float = 1.0,
+                        publish_ms: float = 20.0, queue: int = 100_000, timeout_s: float = 4.0,
+                        check_s: float = 0.25, misses: int = 3, quiet: bool = True) -> dict[str, int]:
     """Subscribe to ``node_map`` on ``url`` and feed the rows to ``monitor`` until ``max_cycles``
     cycles ended or ``duration_s`` passed (None: forever). Returns counters (reconnects, late).
 

@@ -271,7 +271,8 @@ class _Conv:
     output step, gathered from the time-major buffer, are one contiguous vector.
     """
 
-    def __init__(self, src: _Lazy, rows: np.ndarray | None, weight: np.ndarray, bias: np.ndarray, dilation: int, relu: bool, capacity: int) -> None:
+    def __init__(self, src: _Lazy, rows: np.ndarray | None, weight: np.ndarray, bias: np.ndarray, dilation: int,
+                 relu: bool, capacity: int) -> None:
         o, c, k = weight.shape
         self.src, self.rows = src, rows
         self.w_t = np.ascontiguousarray(weight.transpose(2, 1, 0).reshape(k * c, o), dtype=np.float32)

@@ -107,7 +107,10 @@ def per_category_auroc(
     bad = np.flatnonzero(~np.isfinite(scores))
     if bad.size:
         ids = sample_id if sample_id is not None else np.arange(scores.size)
-        raise DataError(f"{bad.size} of {scores.size} scores are NaN or infinite (first: cycle {int(ids[bad[0]])}); the model probably diverged")
+        raise DataError(
+            f"{bad.size} of {scores.size} scores are NaN or infinite (first: cycle {int(ids[bad[0]])}); "
+            "the model probably diverged"
+        )
     normal = ~anomaly
     n_normal = int(normal.sum())
     if n_normal == 0:
@@ -156,7 +159,9 @@ def aggregate_seeds(runs: Sequence[CategoryAUROC]) -> SeedSummary:
     std = {c: _std([r.auroc[c] for r in runs if c in r.auroc]) for c in cats}
     per_run = [r.mean for r in runs]
     cat_std = float(np.std(list(mean.values()), ddof=0)) if mean else float("nan")
-    return SeedSummary(mean=mean, std=std, overall_mean=float(np.mean(per_run)), overall_std=_std(per_run), n_runs=len(runs), category_std=cat_std)
+    return SeedSummary(
+        mean=mean, std=std, overall_mean=float(np.mean(per_run)), overall_std=_std(per_run), n_runs=len(runs), category_std=cat_std
+    )
 
 
 #: The paper's row order of the results table (category ids).

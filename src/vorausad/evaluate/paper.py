@@ -31,10 +31,14 @@ _TABLE: dict[str, dict[int, float]] = {
 PAPER_AUROC: Mapping[str, Mapping[int, float]] = MappingProxyType({k: MappingProxyType(v) for k, v in _TABLE.items()})
 
 #: method -> mean AUROC % as printed in the paper's "Mean" row.
-PAPER_MEAN: Mapping[str, float] = MappingProxyType({"1nn": 77.5, "pca": 80.0, "cae": 85.2, "lstm-vae": 86.7, "ganf": 79.9, "hmm": 87.4, "mvt-flow": 93.6})
+PAPER_MEAN: Mapping[str, float] = MappingProxyType(
+    {"1nn": 77.5, "pca": 80.0, "cae": 85.2, "lstm-vae": 86.7, "ganf": 79.9, "hmm": 87.4, "mvt-flow": 93.6}
+)
 
 #: method -> inference ms per cycle reported in the paper (GANF not stated).
-PAPER_INFERENCE_MS: Mapping[str, float] = MappingProxyType({"1nn": 102.1, "pca": 4.7, "cae": 0.43, "lstm-vae": 12.2, "hmm": 75.9, "mvt-flow": 13.1})
+PAPER_INFERENCE_MS: Mapping[str, float] = MappingProxyType(
+    {"1nn": 102.1, "pca": 4.7, "cae": 0.43, "lstm-vae": 12.2, "hmm": 75.9, "mvt-flow": 13.1}
+)
 
 
 @dataclass(frozen=True)

@@ -344,11 +344,6 @@ def merge_results(parts: list[Results], *, same_data: Callable[[dict[str, Any], 
     config["merged_environments"] = [p.environment for p in parts]
     if len({p.data.get("path") for p in parts}) > 1:
         config["merged_data"] = [{"path": p.data.get("path"), "fingerprint": p.data.get("fingerprint")} for p in parts]
-    merged = Results(
-        runs=runs,
-        config=config,
-        environment=dict(first.environment),
-        data=dict(first.data),
-        category_names=dict(first.category_names or next((p.category_names for p in parts if p.category_names), {})),
-    )
+    merged = Results(runs=runs, config=config, environment=dict(first.environment), data=dict(first.data),
+                     category_names=dict(first.category_names or next((p.category_names for p in parts if p.category_names), {})))
     return merged, notes

@@ -63,7 +63,8 @@ def peak_window(curve: np.ndarray, mask: np.ndarray, half_width: int, edge: int 
     return start.astype(np.int64), stop.astype(np.int64)
 
 
-def signal_attribution(smap: np.ndarray, curve: np.ndarray, mask: np.ndarray, hz: float, window_s: float = WINDOW_S, edge_s: float = 0.0) -> np.ndarray:
+def signal_attribution(smap: np.ndarray, curve: np.ndarray, mask: np.ndarray, hz: float, window_s: float = WINDOW_S,
+                       edge_s: float = 0.0) -> np.ndarray:
     """(N, S) float64: l1 over the window around the curve's peak of the map ``smap`` (N, T, S)."""
     half = max(0, int(round(window_s * float(hz) / 2.0)))
     start, stop = peak_window(curve, mask, half, edge_steps(edge_s, hz))

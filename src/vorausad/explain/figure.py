@@ -52,7 +52,8 @@ def plot_cycle(
 
     n_sig = max(1, len(signals))
     heights = [1.0] * n_sig + [1.4]
-    fig, axes = plt.subplots(n_sig + 1, 1, figsize=(9.0, 1.5 * n_sig + 2.4), dpi=100, sharex=True, gridspec_kw={"height_ratios": heights})
+    fig, axes = plt.subplots(n_sig + 1, 1, figsize=(9.0, 1.5 * n_sig + 2.4), dpi=100, sharex=True,
+                             gridspec_kw={"height_ratios": heights})
     t = np.arange(length) / float(hz)
     has_onset = onset is not None and np.isfinite(onset)
     has_end = end is not None and np.isfinite(end)

@@ -71,7 +71,8 @@ def _stats(err: np.ndarray, n: int, tolerance: float) -> dict[str, float | int |
     }
 
 
-def localisation_rows(sets: list[CurveSet], episodes: Episodes, *, tolerance_s: float = TOLERANCE_S, edge_s: float = 0.0) -> list[dict[str, object]]:
+def localisation_rows(sets: list[CurveSet], episodes: Episodes, *, tolerance_s: float = TOLERANCE_S,
+                      edge_s: float = 0.0) -> list[dict[str, object]]:
     """One row per (category, curve) of the anomalous cycles of ``episodes`` (see the module docstring).
 
     ``episodes`` must carry ``onset`` / ``end`` (``load_voraus(..., with_events=True)``); each
@@ -91,14 +92,8 @@ def localisation_rows(sets: list[CurveSet], episodes: Episodes, *, tolerance_s: 
         if not has_onset.any() and not has_axis.any():
             continue
         for cs in sets:
-            row: dict[str, object] = {
-                "category": cat,
-                "category_name": episodes.category_name(cat),
-                "curve": cs.label,
-                "n": int(sel.sum()),
-                "n_onset": int(has_onset.sum()),
-                "n_axis": int(has_axis.sum()),
-            }
+            row: dict[str, object] = {"category": cat, "category_name": episodes.category_name(cat), "curve": cs.label,
+                                      "n": int(sel.sum()), "n_onset": int(has_onset.sum()), "n_axis": int(has_axis.sum())}
             if has_onset.any():
                 idx = np.flatnonzero(has_onset)
                 mask = search_mask(episodes.mask[idx], edge_steps(edge_s, hz))
@@ -149,14 +144,9 @@ def localisation_markdown(rows: list[dict[str, object]], *, tolerance_s: float =
         )
     axis_rows = [r for r in rows if "axis_right" in r]
     if axis_rows:
-        lines += [
-            "",
-            "Top-attributed axis (l1 of the per-signal map within the attribution window, 1 s by default, "
-            "around the curve's peak, summed per axis) = the axis the setting names; chance 17 %.",
-            "",
-            "| category | curve | n | top axis right % |",
-            "|---|---|---:|---:|",
-        ]
+        lines += ["", "Top-attributed axis (l1 of the per-signal map within the attribution window, 1 s by default, "
+                  "around the curve's peak, summed per axis) = the axis the setting names; chance 17 %.", "",
+                  "| category | curve | n | top axis right % |", "|---|---|---:|---:|"]
         for r in axis_rows:
             lines.append(f"| {r['category_name']} | {r['curve']} | {r['n_axis']} | {_pct(r['axis_right'])} |")
     return "\n".join(lines) + "\n"
@@ -176,7 +166,8 @@ def summary_markdown(rows: list[dict[str, object]]) -> str:
         for c in curves:
             r = by.get((cat, c), {})
             peak, cross = r.get("peak"), r.get("crossing")
-            onset_cells.append("–" if not isinstance(peak, dict) else f"{_pct(peak['hit'])} / {_pct(cross['hit']) if isinstance(cross, dict) else '–'}")
+            onset_cells.append("–" if not isinstance(peak, dict) else
+                               f"{_pct(peak['hit'])} / {_pct(cross['hit']) if isinstance(cross, dict) else '–'}")
             axis_cells.append(_pct(r.get("axis_right")) if "axis_right" in r else "–")
         if any(isinstance(by.get((cat, c), {}).get("peak"), dict) for c in curves):
             lines.append(f"| {cat} | {first['n_onset']} | " + " | ".join(onset_cells) + " |")

@@ -58,9 +58,8 @@ class Analysis:
     groups: dict[str, np.ndarray | None] = field(default_factory=dict)
 
 
-def analyse(
-    detector: Detector, episodes: Episodes, *, kinds: list[str] | None = None, window_s: float = WINDOW_S, chunk: int = CHUNK, edge_s: float = 0.0
-) -> Analysis:
+def analyse(detector: Detector, episodes: Episodes, *, kinds: list[str] | None = None, window_s: float = WINDOW_S,
+            chunk: int = CHUNK, edge_s: float = 0.0) -> Analysis:
     """Curves, signal and group attribution of every cycle of ``episodes`` (see ``Analysis``)."""
     kinds = curve_kinds(detector) if kinds is None else list(kinds)
     if not kinds:
@@ -132,16 +131,9 @@ def nearest_training(detector: Detector, train: Episodes, episodes: Episodes) ->
     if detector.name == "1nn" and isinstance(detector, NearestNeighborDetector):
         idx, _ = detector.neighbors(episodes)
         n = len(detector.x_train_)
-        stored = Episodes(
-            x=detector.x_train_,
-            mask=detector.mask_train_,
-            anomaly=np.zeros(n, bool),
-            category=np.full(n, 12, np.int64),
-            variant=np.full(n, -1, np.int64),
-            sample_id=np.arange(n, dtype=np.int64),
-            signal_names=detector.signal_names_,
-            hz=detector.hz_,
-        )
+        stored = Episodes(x=detector.x_train_, mask=detector.mask_train_, anomaly=np.zeros(n, bool),
+                          category=np.full(n, 12, np.int64), variant=np.full(n, -1, np.int64),
+                          sample_id=np.arange(n, dtype=np.int64), signal_names=detector.signal_names_, hz=detector.hz_)
         return idx, stored
     knn = NearestNeighborDetector().fit(train)
     return knn.neighbors(episodes)[0], train
@@ -174,7 +166,8 @@ def write_parquet(table: Any, path: str | os.PathLike[str]) -> Path:
     return Path(path)
 
 
-def thresholds_from_normals(detector: Detector, normals: Episodes, kinds: list[str], q: float, edge_s: float = 0.0, smooth_s: float = 0.0) -> dict[str, float]:
+def thresholds_from_normals(detector: Detector, normals: Episodes, kinds: list[str], q: float, edge_s: float = 0.0,
+                            smooth_s: float = 0.0) -> dict[str, float]:
     """kind -> the ``q``-th percentile of the per-step curve (smoothed over ``smooth_s`` seconds) over
     the real steps of ``normals`` (those ``edge_s`` seconds away from the cycles' ends)."""
     if len(normals) == 0:
@@ -234,22 +227,22 @@ def explain_to_folder(
         if episodes.onset is None:
             raise DataError("the data has no ground-truth events (onset / end): --events needs a simulated file")
         width = edge_steps(smooth_s, episodes.hz)
-        sets = [CurveSet(f"{detector.name} {k}", smooth(analysis.curves[k], episodes.mask, width), thresholds.get(k), analysis.groups.get(k)) for k in kinds]
+        sets = [CurveSet(f"{detector.name} {k}", smooth(analysis.curves[k], episodes.mask, width), thresholds.get(k),
+                         analysis.groups.get(k)) for k in kinds]
         rows = localisation_rows(sets, episodes, edge_s=edge_s)
         if not rows:
-            raise DataError(
-                "--events: no selected cycle has a ground-truth onset or an axis in its setting id (simulated files store onsets; the real file has none)"
-            )
+            raise DataError("--events: no selected cycle has a ground-truth onset or an axis in its setting id "
+                            "(simulated files store onsets; the real file has none)")
         md = localisation_markdown(rows)
         atomic_write_text(folder / "localisation.md", md)
-        atomic_write_text(folder / "localisation.json", json.dumps({"rows": rows, "thresholds": thresholds, "threshold_quantile": quantile}, indent=2))
+        atomic_write_text(folder / "localisation.json", json.dumps({"rows": rows, "thresholds": thresholds,
+                                                                     "threshold_quantile": quantile}, indent=2))
         summary["files"] += [str(folder / "localisation.md"), str(folder / "localisation.json")]
         summary["localisation"] = md
     n_fig = min(len(episodes), max(0, int(max_figures)))
     if n_fig:
-        summary["files"] += [
-            str(p) for p in _figures(detector, episodes[:n_fig], analysis, folder / "figures", train, n_signals, signals, thresholds if not smooth_s else {})
-        ]
+        summary["files"] += [str(p) for p in _figures(detector, episodes[:n_fig], analysis, folder / "figures", train,
+                                                      n_signals, signals, thresholds if not smooth_s else {})]
     return summary
 
 
@@ -266,16 +259,8 @@ def _chosen_signals(episodes: Episodes, analysis: Analysis, i: int, n_signals: i
     return list(range(min(n_signals, episodes.n_signals)))
 
 
-def _figures(
-    detector: Detector,
-    episodes: Episodes,
-    analysis: Analysis,
-    folder: Path,
-    train: Episodes | None,
-    n_signals: int,
-    signals: list[str] | None,
-    thresholds: dict[str, float],
-) -> list[Path]:
+def _figures(detector: Detector, episodes: Episodes, analysis: Analysis, folder: Path, train: Episodes | None,
+             n_signals: int, signals: list[str] | None, thresholds: dict[str, float]) -> list[Path]:
     from vorausad.explain.figure import plot_cycle
 
     idx: np.ndarray | None = None
@@ -296,24 +281,12 @@ def _figures(
         title = f"cycle {sample} ({cat}, setting {int(episodes.variant[i])})"
         if onset is not None and np.isfinite(onset):
             title += f": event at {onset:.2f} s"
-        paths.append(
-            plot_cycle(
-                folder / f"{sample}.png",
-                x=episodes.x[i],
-                length=int(lengths[i]),
-                hz=episodes.hz,
-                signal_names=episodes.signal_names,
-                signals=_chosen_signals(episodes, analysis, i, n_signals, signals),
-                curves={k: c[i] for k, c in analysis.curves.items()},
-                neighbour=nb,
-                neighbour_length=nbl,
-                onset=onset,
-                end=end,
-                title=title,
-                method=detector.name,
-                thresholds=thresholds,
-            )
-        )
+        paths.append(plot_cycle(
+            folder / f"{sample}.png", x=episodes.x[i], length=int(lengths[i]), hz=episodes.hz, signal_names=episodes.signal_names,
+            signals=_chosen_signals(episodes, analysis, i, n_signals, signals),
+            curves={k: c[i] for k, c in analysis.curves.items()}, neighbour=nb, neighbour_length=nbl,
+            onset=onset, end=end, title=title, method=detector.name, thresholds=thresholds,
+        ))
     return paths
 
 
@@ -334,16 +307,7 @@ def _write_attribution(episodes: Episodes, analysis: Analysis, path: Path, edge_
         axes = top_axis(groups) if groups is not None else None
         for i in range(len(episodes)):
             top = "" if attr is None else ";".join(episodes.signal_names[j] for j in top_signals(attr[i], 5))
-            w.writerow(
-                [
-                    int(episodes.sample_id[i]),
-                    episodes.category_name(int(episodes.category[i])),
-                    int(episodes.variant[i]),
-                    kind,
-                    f"{peaks[i]:.3f}",
-                    "" if axes is None else int(axes[i]),
-                    *(["" for _ in GROUPS] if groups is None else [f"{v:.6g}" for v in groups[i]]),
-                    top,
-                ]
-            )
+            w.writerow([int(episodes.sample_id[i]), episodes.category_name(int(episodes.category[i])), int(episodes.variant[i]), kind,
+                        f"{peaks[i]:.3f}", "" if axes is None else int(axes[i]),
+                        *(["" for _ in GROUPS] if groups is None else [f"{v:.6g}" for v in groups[i]]), top])
     return atomic_write_text(path, buf.getvalue())

@@ -277,21 +277,12 @@ class TorchDetector(Detector, Generic[N]):
                     since_best += 1
             stopped = patience is not None and bool(n_val) and since_best >= int(patience)
             if ckpt is not None:
-                ckpt.save(
-                    {
-                        "network": _cpu_state(net),
-                        "optimizer": None if opt is None else _cpu(opt.state_dict()),
-                        "scheduler": None if sched is None else sched.state_dict(),
-                        "rng": rng_state(gen),
-                        "history": history,
-                        "best_val": best_val,
-                        "best_state": best_state,
-                        "since_best": since_best,
-                        "epoch": epoch,
-                        "stopped": stopped,
-                        "regime": self._regime_state(),
-                    }
-                )
+                ckpt.save({
+                    "network": _cpu_state(net), "optimizer": None if opt is None else _cpu(opt.state_dict()),
+                    "scheduler": None if sched is None else sched.state_dict(), "rng": rng_state(gen),
+                    "history": history, "best_val": best_val, "best_state": best_state, "since_best": since_best,
+                    "epoch": epoch, "stopped": stopped, "regime": self._regime_state(),
+                })
             if progress is not None:
                 progress(epoch, max(self._planned_epochs(epoch), epoch), info)
         if patience is not None and best_state is not None:
@@ -312,7 +303,9 @@ class TorchDetector(Detector, Generic[N]):
     def _deterministic(self) -> None:
         """GANF asks torch for deterministic kernels; the others run as torch chooses."""
 
-    def _batch(self, x_all: torch.Tensor, m_all: torch.Tensor, idx: torch.Tensor, device: torch.device) -> tuple[torch.Tensor, torch.Tensor]:
+    def _batch(
+        self, x_all: torch.Tensor, m_all: torch.Tensor, idx: torch.Tensor, device: torch.device
+    ) -> tuple[torch.Tensor, torch.Tensor]:
         """x: (B, T', S) with padding zeroed, m: (B, T') of the cycles ``idx`` on ``device``."""
         x, m = x_all[idx], m_all[idx]
         if self.any_length:
@@ -323,14 +316,8 @@ class TorchDetector(Detector, Generic[N]):
         return x, m
 
     def _mean_loss(
-        self,
-        net: N,
-        x_all: torch.Tensor,
-        m_all: torch.Tensor,
-        idx: torch.Tensor,
-        device: torch.device,
-        amp: torch.dtype | None,
-        loss_fn: Callable[..., Any],
+        self, net: N, x_all: torch.Tensor, m_all: torch.Tensor, idx: torch.Tensor,
+        device: torch.device, amp: torch.dtype | None, loss_fn: Callable[..., Any],
     ) -> float:
         """Mean loss of the cycles ``idx`` (eval mode, no gradients) by ``loss_fn`` (``_loss``,
         compiled or not), weighted like training."""
@@ -397,10 +384,8 @@ class TorchDetector(Detector, Generic[N]):
 
     def _train_info(self) -> dict[str, Any]:
         return {
-            "history": self.history_,
-            "train_seconds": self.train_seconds_,
-            "precision_used": self.precision_used_,
-            "device_used": getattr(self, "device_used_", "cpu"),
+            "history": self.history_, "train_seconds": self.train_seconds_,
+            "precision_used": self.precision_used_, "device_used": getattr(self, "device_used_", "cpu"),
         }
 
     def _load_train_info(self, extra: dict[str, Any]) -> None:
@@ -452,7 +437,8 @@ def _check_prefix_mask(episodes: Episodes, name: str) -> None:
     bad = np.flatnonzero((prefix != episodes.mask).any(axis=1))
     if bad.size:
         raise DataError(
-            f"cycle {int(episodes.sample_id[bad[0]])} has padding between real time steps; {name} needs each cycle's real steps first, then padding"
+            f"cycle {int(episodes.sample_id[bad[0]])} has padding between real time steps; "
+            f"{name} needs each cycle's real steps first, then padding"
         )
 
 

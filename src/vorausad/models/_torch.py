@@ -43,7 +43,9 @@ def batches(n: int, batch_size: int, *, shuffle: bool, generator: torch.Generato
         yield order[start : start + batch_size]
 
 
-def masked_step_scores(episodes: Episodes, batch_size: int, step_score: Callable[[torch.Tensor, torch.Tensor], torch.Tensor]) -> np.ndarray:
+def masked_step_scores(
+    episodes: Episodes, batch_size: int, step_score: Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
+) -> np.ndarray:
     """(N, T) float64 per-step scores, batch by batch, without gradients.
 
     ``step_score(x, m)`` gets x: (B, T, S) with padded steps zeroed and m: (B, T) bool, and
@@ -179,7 +181,7 @@ def load_numpy_state(module: torch.nn.Module, arrays: dict[str, np.ndarray], pre
     A mismatch raises ``ValueError`` with a one-line message (torch's own lists every tensor on
     its own line).
     """
-    state = {k[len(prefix) :]: torch.from_numpy(np.array(v)) for k, v in arrays.items() if k.startswith(prefix)}
+    state = {k[len(prefix):]: torch.from_numpy(np.array(v)) for k, v in arrays.items() if k.startswith(prefix)}
     expected = module.state_dict()
     missing = [k for k in expected if k not in state]
     unexpected = [k for k in state if k not in expected]
@@ -191,7 +193,9 @@ def load_numpy_state(module: torch.nn.Module, arrays: dict[str, np.ndarray], pre
         problems.append(f"{len(unexpected)} unexpected (first: {unexpected[0]})")
     if wrong:
         k = wrong[0]
-        problems.append(f"{len(wrong)} of another shape (first: {k} is {tuple(state[k].shape)} in the file, {tuple(expected[k].shape)} in the model)")
+        problems.append(
+            f"{len(wrong)} of another shape (first: {k} is {tuple(state[k].shape)} in the file, {tuple(expected[k].shape)} in the model)"
+        )
     if problems:
         raise ValueError("arrays " + "; ".join(problems))
     module.load_state_dict(state, strict=True)

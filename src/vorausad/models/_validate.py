@@ -95,9 +95,8 @@ def _reference_network(
         except Exception:
             continue
         ref = net.state_dict()
-        score = sum(
-            1 for k, v in ref.items() if isinstance(tensors.get(k), torch.Tensor) and tuple(tensors[k].shape) == tuple(v.shape) and tensors[k].dtype == v.dtype
-        )
+        score = sum(1 for k, v in ref.items() if isinstance(tensors.get(k), torch.Tensor)
+                    and tuple(tensors[k].shape) == tuple(v.shape) and tensors[k].dtype == v.dtype)
         if score > best_score:
             best, best_score = net, score
         if score == len(ref) == len(tensors):
@@ -158,7 +157,9 @@ def _check_optimizer(opt: Any, params: list[torch.Tensor], source: str) -> None:
             raise ModelFileError(f"{source}: field 'optimizer.state.{i}': not an Adam state (field '{odd[0]}')")
         for name, value in entry.items():
             if isinstance(value, torch.Tensor) and value.dim() > 0 and tuple(value.shape) != tuple(params[i].shape):
-                raise ModelFileError(f"{source}: field 'optimizer.state.{i}.{name}': shape {tuple(value.shape)}, the parameter's is {tuple(params[i].shape)}")
+                raise ModelFileError(
+                    f"{source}: field 'optimizer.state.{i}.{name}': shape {tuple(value.shape)}, the parameter's is {tuple(params[i].shape)}"
+                )
             if isinstance(value, torch.Tensor) and value.dim() > 0 and value.dtype != params[i].dtype:
                 raise ModelFileError(f"{source}: field 'optimizer.state.{i}.{name}': dtype {value.dtype}, the parameter's is {params[i].dtype}")
             if isinstance(value, torch.Tensor) and value.is_floating_point() and torch.isnan(value).any():
@@ -168,14 +169,8 @@ def _check_optimizer(opt: Any, params: list[torch.Tensor], source: str) -> None:
 #: Fields the training engine (``models._engine``) writes into every checkpoint and reads back,
 #: beyond the common ones (network, rng, epoch): field -> what it must be.
 _FIELDS: dict[str, str] = {
-    "optimizer": "dict or None",
-    "scheduler": "dict or None",
-    "history": "dict",
-    "best_state": "dict or None",
-    "best_val": "number",
-    "since_best": "int",
-    "stopped": "bool",
-    "regime": "dict",
+    "optimizer": "dict or None", "scheduler": "dict or None", "history": "dict", "best_state": "dict or None",
+    "best_val": "number", "since_best": "int", "stopped": "bool", "regime": "dict",
 }
 
 

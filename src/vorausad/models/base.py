@@ -201,7 +201,9 @@ class Detector(ABC):
                 parts.append(f"unexpected {_few(sorted(theirs - mine))}")
             if not parts:
                 parts.append("same signals in a different order")
-            raise ModelFileError(f"the data's signals differ from the model's ({len(theirs)} vs {len(mine)}): " + "; ".join(parts))
+            raise ModelFileError(
+                f"the data's signals differ from the model's ({len(theirs)} vs {len(mine)}): " + "; ".join(parts)
+            )
         if abs(float(episodes.hz) - self.hz_) > 1e-6 * max(1.0, self.hz_):
             raise ModelFileError(f"the data's sample rate is {episodes.hz:g} Hz but the model was trained at {self.hz_:g} Hz")
 
@@ -422,7 +424,9 @@ def read_model_folder(path: str | os.PathLike[str]) -> tuple[dict[str, Any], dic
     if not isinstance(meta, dict) or meta.get("format") != MODEL_FORMAT:
         raise ModelFileError(f"{cfg} is not a vorausad model file")
     if meta.get("format_version") != MODEL_FORMAT_VERSION or type(meta.get("format_version")) is not int:
-        raise ModelFileError(f"{cfg} has model format version {meta.get('format_version')}; this vorausad reads version {MODEL_FORMAT_VERSION}")
+        raise ModelFileError(
+            f"{cfg} has model format version {meta.get('format_version')}; this vorausad reads version {MODEL_FORMAT_VERSION}"
+        )
     for key in ("detector", "params", "signal_names", "hz", "n_steps"):
         if key not in meta:
             raise ModelFileError(f"{cfg} lacks the field '{key}'")

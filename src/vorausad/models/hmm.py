@@ -97,7 +97,9 @@ def _log_bhattacharyya(mean1: np.ndarray, var1: np.ndarray, mean2: np.ndarray, v
     return 0.5 * (np.log(2.0) + 0.5 * (np.log(var1) + np.log(var2)) - np.log(v_sum)) - (mean1 - mean2) ** 2 / (4.0 * v_sum)
 
 
-def hellinger_diag(mean1: np.ndarray, var1: np.ndarray, mean2: np.ndarray, var2: np.ndarray, *, per_signal: bool = True) -> np.ndarray:
+def hellinger_diag(
+    mean1: np.ndarray, var1: np.ndarray, mean2: np.ndarray, var2: np.ndarray, *, per_signal: bool = True
+) -> np.ndarray:
     """Hellinger distance between diagonal Gaussians (arrays broadcast; last axis = signals).
 
     ``per_signal=True``: the mean over the last axis of the 1-D distances
@@ -156,20 +158,11 @@ class HMMDetector(Detector):
         "paper": Preset(note="the paper's setting (the constructor defaults)"),
     }
     hyperparameters: ClassVar[dict[str, Spec]] = {
-        "n_states": AnyOf((Int(low=1), Choice(("bic",)))),
-        "bic_range": IntTuple(low=1, length=2),
-        "covariance_type": Choice(_COVARIANCE_TYPES),
-        "n_iter": Int(low=1),
-        "tol": Float(gt=0),
-        "min_covar": Float(gt=0),
-        "window": Int(low=1),
-        "stride": Int(low=1),
-        "shrinkage": Float(ge=0),
-        "hellinger": Choice(_HELLINGER),
-        "max_fit_cycles": Int(low=1, optional=True),
-        "calibration_cycles": Int(low=0),
-        "signal_reduce": Choice(_REDUCE),
-        "window_reduce": Choice(_REDUCE),
+        "n_states": AnyOf((Int(low=1), Choice(("bic",)))), "bic_range": IntTuple(low=1, length=2),
+        "covariance_type": Choice(_COVARIANCE_TYPES), "n_iter": Int(low=1), "tol": Float(gt=0),
+        "min_covar": Float(gt=0), "window": Int(low=1), "stride": Int(low=1), "shrinkage": Float(ge=0),
+        "hellinger": Choice(_HELLINGER), "max_fit_cycles": Int(low=1, optional=True),
+        "calibration_cycles": Int(low=0), "signal_reduce": Choice(_REDUCE), "window_reduce": Choice(_REDUCE),
         "seed": SEED,
     }
 
@@ -279,7 +272,8 @@ class HMMDetector(Detector):
                     model.fit(obs, lengths)
                     log_l = float(model.score(obs, lengths))
                 except ValueError as exc:  # EM degenerates (NaN start / transition probabilities) on too little data
-                    raise TrainingError(f"hmm: the fit with {k} states failed on {len(obs)} training observations ({' '.join(str(exc).split())})") from None
+                    raise TrainingError(f"hmm: the fit with {k} states failed on {len(obs)} training observations "
+                                        f"({' '.join(str(exc).split())})") from None
                 bic = -2.0 * log_l + n_hmm_parameters(k, obs.shape[1], self.covariance_type) * np.log(len(obs))
                 if not np.isfinite(bic):
                     raise TrainingError(f"hmm: the fit with {k} states gave a non-finite log-likelihood")
@@ -459,14 +453,8 @@ class HMMDetector(Detector):
 
     # -- state ----------------------------------------------------------------------------------
     def _get_state(self) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
-        arrays = {
-            "startprob": self.startprob_,
-            "transmat": self.transmat_,
-            "means": self.means_,
-            "variances": self.variances_,
-            "dist_mean": self.dist_mean_,
-            "dist_std": self.dist_std_,
-        }
+        arrays = {"startprob": self.startprob_, "transmat": self.transmat_, "means": self.means_, "variances": self.variances_,
+                  "dist_mean": self.dist_mean_, "dist_std": self.dist_std_}
         return arrays, {"n_states": self.n_states_, "bic": {str(k): v for k, v in self.bic_.items()}}
 
     def _set_state(self, arrays: dict[str, np.ndarray], extra: dict[str, Any]) -> None:

@@ -77,11 +77,8 @@ class NearestNeighborDetector(Detector):
         "paper": Preset(note="the paper's setting (the constructor defaults)"),
     }
     hyperparameters: ClassVar[dict[str, Spec]] = {
-        "steps": Choice(_STEPS),
-        "chunk_size": Int(low=1),
-        "train_chunk_size": Int(low=1),
-        "score_reduce": Choice(SCORE_REDUCTIONS),
-        "score_window_s": Float(gt=0),
+        "steps": Choice(_STEPS), "chunk_size": Int(low=1), "train_chunk_size": Int(low=1),
+        "score_reduce": Choice(SCORE_REDUCTIONS), "score_window_s": Float(gt=0),
     }
 
     # hyperparameters (set and checked by ``_init_params`` from the table above)

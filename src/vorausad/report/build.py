@@ -62,10 +62,8 @@ def write_report(results: Results, target: Path, sources: list[Path]) -> Report:
     rep.comparison = atomic_write_text(target / "paper_comparison.md", rep.comparison_md)
     table, rep.notes = _scores(sources)
     if table is not None:
-        for fig in (
-            plot_roc_per_category(results, table, target / "roc_per_category.png"),
-            plot_score_histograms(results, table, target / "score_histograms.png"),
-        ):
+        for fig in (plot_roc_per_category(results, table, target / "roc_per_category.png"),
+                    plot_score_histograms(results, table, target / "score_histograms.png")):
             if fig is not None:
                 rep.figures.append(fig)
     localisation = []
@@ -75,5 +73,6 @@ def write_report(results: Results, target: Path, sources: list[Path]) -> Report:
             if md.resolve() not in seen:
                 seen.add(md.resolve())
                 localisation.append((str(md.parent.relative_to(folder)) if md.parent != folder else folder.name, md.read_text()))
-    rep.html = write_html_report(results, target / HTML_FILE, figures=rep.figures, comparison_md=rep.comparison_md, localisation_md=localisation)
+    rep.html = write_html_report(results, target / HTML_FILE, figures=rep.figures, comparison_md=rep.comparison_md,
+                                 localisation_md=localisation)
     return rep

@@ -41,7 +41,7 @@ def markdown_tables_to_html(text: str) -> str:
             for c in r:
                 c = c.strip()
                 num = c[:1] in "+-−0123456789" and c not in ("-",)
-                cells.append(f'<td class="num">{html.escape(c)}</td>' if num else f"<td>{html.escape(c)}</td>")
+                cells.append(f"<td class=\"num\">{html.escape(c)}</td>" if num else f"<td>{html.escape(c)}</td>")
             out.append("<tr>" + "".join(cells) + "</tr>")
         out.append("</table>")
         block.clear()
@@ -53,7 +53,7 @@ def markdown_tables_to_html(text: str) -> str:
             continue
         flush()
         if s:
-            out.append(f'<p class="note">{html.escape(s.replace("**", "").replace("`", ""))}</p>')
+            out.append(f"<p class=\"note\">{html.escape(s.replace('**', '').replace('`', ''))}</p>")
     flush()
     return "\n".join(out)
 
@@ -82,18 +82,13 @@ def write_html_report(
 ) -> Path:
     """Write the report to ``path`` (atomically). ``figures``: PNGs to embed, in order;
     ``localisation_md``: (heading, Markdown) pairs of localisation tables."""
-    parts = [
-        f'<!DOCTYPE html><html><head><meta charset="utf-8"><title>{html.escape(title)}</title>',
-        f"<style>{_STYLE}</style></head><body>",
-        f"<h1>{html.escape(title)}</h1>",
-    ]
+    parts = [f"<!DOCTYPE html><html><head><meta charset=\"utf-8\"><title>{html.escape(title)}</title>",
+             f"<style>{_STYLE}</style></head><body>", f"<h1>{html.escape(title)}</h1>"]
     data = results.data
     cfg = results.config
-    parts.append(
-        f"<p>Data: {html.escape(str(data.get('path', data.get('source', '?'))))}; preset {html.escape(str(cfg.get('preset')))}; "
-        f"{html.escape(str(data.get('n_train', '?')))} training, {html.escape(str(data.get('n_test', '?')))} test cycles; "
-        f"methods: {html.escape(', '.join(results.methods()))}.</p>"
-    )
+    parts.append(f"<p>Data: {html.escape(str(data.get('path', data.get('source', '?'))))}; preset {html.escape(str(cfg.get('preset')))}; "
+                 f"{html.escape(str(data.get('n_train', '?')))} training, {html.escape(str(data.get('n_test', '?')))} test cycles; "
+                 f"methods: {html.escape(', '.join(results.methods()))}.</p>")
     parts.append("<h2>AUROC % per category</h2>")
     parts.append(markdown_tables_to_html(results.to_markdown()))
     for fig in figures:

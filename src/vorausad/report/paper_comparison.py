@@ -30,7 +30,9 @@ def comparison_markdown(results: Results) -> str:
         cmp = compare_with_paper(m, {c: 100 * v for c, v in summaries[m].mean.items()})
         assert cmp is not None
         means[m] = cmp.mean_ours
-        lines.append(f"| {m} | {cmp.spearman:+.2f} | {cmp.mean_ours:.1f} | {cmp.mean_paper:.1f} | {cmp.mean_difference:+.1f} |")
+        lines.append(
+            f"| {m} | {cmp.spearman:+.2f} | {cmp.mean_ours:.1f} | {cmp.mean_paper:.1f} | {cmp.mean_difference:+.1f} |"
+        )
     rho, n = ranking_spearman(means)
     if n >= 3:
         lines += ["", f"Ranking of the methods: Spearman ρ of their mean AUROCs with the paper's means {rho:+.2f} ({n} methods)."]

@@ -58,22 +58,7 @@ CAN_WEIGHT_KG = {54: 0.241 - 0.095, 55: 0.241 - 0.165, 56: 0.041, 57: 0.041 + 0.
 # platform's stiffness, set by hand on the same seeds; docs/experiments/simulator-v9-dev.md). The real shifts do not follow the setting names' order:
 # A4_A moves the features ten times more than A4_C.
 #: Extra output-side friction per friction setting, as a fraction of the axis' nominal friction.
-FRICTION_LEVEL: dict[int, float] = {
-    0: 0.102,
-    1: 0.116,
-    2: 0.266,
-    3: 0.036,
-    4: 0.297,
-    5: 0.282,
-    6: 0.273,
-    7: 0.648,
-    8: 0.128,
-    9: 0.026,
-    10: 0.21,
-    11: 0.474,
-    12: 0.186,
-    13: 0.052,
-}
+FRICTION_LEVEL: dict[int, float] = {0: 0.102, 1: 0.116, 2: 0.266, 3: 0.036, 4: 0.297, 5: 0.282, 6: 0.273, 7: 0.648, 8: 0.128, 9: 0.026, 10: 0.21, 11: 0.474, 12: 0.186, 13: 0.052}
 #: Commutation offset (rad) per miscommutation setting.
 COMMUTATION: dict[int, float] = {62: float(np.deg2rad(39.5))} | {s: float(np.deg2rad(32.4)) for s in range(63, 69)}
 #: Where the extra weight sits, per axis: a factor on its lever (1.3 x the link's centre of mass
@@ -81,21 +66,7 @@ COMMUTATION: dict[int, float] = {62: float(np.deg2rad(39.5))} | {s: float(np.deg
 AXIS_WEIGHT_LEVER: dict[int, float] = {0: 1.0, 1: 1.0, 2: 0.846, 3: 2.21, 4: 0.376, 5: 2.177}
 #: Force scale of the obstacle per collision setting (multiplies its contact stiffness, its
 #: damping and the force at which it gives way).
-OBSTACLE_FORCE: dict[int, float] = {
-    32: 3.32,
-    33: 1.0,
-    34: 1.0,
-    35: 1.0,
-    36: 1.6,
-    37: 1.0,
-    38: 1.0,
-    39: 0.184,
-    40: 0.228,
-    41: 0.452,
-    42: 0.49,
-    43: 0.07,
-    44: 0.298,
-}
+OBSTACLE_FORCE: dict[int, float] = {32: 3.32, 33: 1.0, 34: 1.0, 35: 1.0, 36: 1.6, 37: 1.0, 38: 1.0, 39: 0.184, 40: 0.228, 41: 0.452, 42: 0.49, 43: 0.07, 44: 0.298}
 #: Platform damping ratios of the unstable-platform levels.
 PLATFORM_ZETA: dict[int, float] = {69: 0.08, 70: 0.097, 71: 1.0}
 #: Platform stiffness factor per level: the elastomer pads that damp the high-damping platform
@@ -390,7 +361,9 @@ def _platform(setting: int, rng: np.random.Generator) -> Callable[[Arm, Plan, Sc
 
 
 # ---------------------------------------------------------------------------------------------
-def apply_anomaly(category: int, setting: int, arm: Arm, planner: Planner, draw: Draw, scenario: Scenario, rng: np.random.Generator) -> Modification:
+def apply_anomaly(
+    category: int, setting: int, arm: Arm, planner: Planner, draw: Draw, scenario: Scenario, rng: np.random.Generator
+) -> Modification:
     """Change ``scenario`` for anomaly ``category`` / ``setting``; returns the plan-level changes."""
     if setting not in CATEGORY_SETTINGS.get(category, ()):
         raise ValueError(f"setting {setting} is not a variant of category {category}")

@@ -166,7 +166,9 @@ def _prepare(spec: CycleSpec, anomaly: bool) -> _Prepared:
         can_xy, detect = mod.can_xy, detect + mod.detect_delay
     yaw = draw.yaw if mod is None else planner.grasp_yaw(can_xy)
     waits = mod is None or mod.gripper_waits
-    plan = planner.plan(can_xy, yaw, detect_extra=detect, end_extra=draw.end_extra, start_delay=draw.start_delay, stop_grid=STOP_GRID, gripper_waits=waits)
+    plan = planner.plan(
+        can_xy, yaw, detect_extra=detect, end_extra=draw.end_extra, start_delay=draw.start_delay, stop_grid=STOP_GRID, gripper_waits=waits
+    )
     if mod is not None:
         mod.finish(arm, plan, scenario)
     coulomb = arm.drive.coulomb * scenario.coulomb_scale + scenario.extra_coulomb

@@ -100,7 +100,6 @@ def plan_cycles(scale: float = 1.0, *, hz: int = 100, seed: int = 0) -> list[Cyc
     blocks = recording_blocks(counts["train"], test_normal_counts(scale), variants, rng)
     conditions = session_conditions(blocks, np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(2**31 - 2,))))
     recording = [(b.category, b.setting, cond) for b, conds in zip(blocks, conditions) for cond in conds]
-
     def rank(i: int) -> tuple[int, int, int, int]:
         category, setting, _ = recording[i]
         block = 0 if category != NORMAL_CATEGORY else (1 if setting == TRAIN_SETTING else 2)
@@ -108,7 +107,10 @@ def plan_cycles(scale: float = 1.0, *, hz: int = 100, seed: int = 0) -> list[Cyc
 
     ids = np.empty(len(recording), dtype=np.int64)
     ids[sorted(range(len(recording)), key=rank)] = np.arange(len(recording))
-    specs = [CycleSpec(int(ids[i]), c, s, np.random.SeedSequence(seed, spawn_key=(int(ids[i]),)), hz, cond, i) for i, (c, s, cond) in enumerate(recording)]
+    specs = [
+        CycleSpec(int(ids[i]), c, s, np.random.SeedSequence(seed, spawn_key=(int(ids[i]),)), hz, cond, i)
+        for i, (c, s, cond) in enumerate(recording)
+    ]
     return sorted(specs, key=lambda spec: spec.sample)
 
 

@@ -242,10 +242,7 @@ def feedforward(arm: Arm, plan: Plan, grip_step: int, release_step: int, every: 
     if len(knots) > 3:  # smooth (C2) interpolation between the knots, as the controller's model is
         m_all, b_all, g_all = (CubicSpline(knots, x, axis=0)(steps) for x in (mass, bias, grav))
     else:
-        m_all, b_all, g_all = (
-            np.stack([np.interp(steps, knots, x.reshape(len(knots), -1)[:, c]) for c in range(x[0].size)], 1).reshape((n,) + x.shape[1:])
-            for x in (mass, bias, grav)
-        )
+        m_all, b_all, g_all = (np.stack([np.interp(steps, knots, x.reshape(len(knots), -1)[:, c]) for c in range(x[0].size)], 1).reshape((n,) + x.shape[1:]) for x in (mass, bias, grav))
     tau_rigid = np.einsum("nij,nj->ni", m_all, plan.qdd) + b_all
     tau = tau_rigid + friction_torque(arm, plan.qd)
     rigid = tau_rigid - model.armature * plan.qdd
@@ -399,9 +396,7 @@ def _pattern(held: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.n
     return found
 
 
-def stuck_accelerations(
-    arms: list[tuple[pin.Model, pin.Data]], q: np.ndarray, v: np.ndarray, net: np.ndarray, stuck: np.ndarray, static: np.ndarray, coulomb: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def stuck_accelerations(arms: list[tuple[pin.Model, pin.Data]], q: np.ndarray, v: np.ndarray, net: np.ndarray, stuck: np.ndarray, static: np.ndarray, coulomb: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Accelerations of arms some of whose joints are held by static friction.
 
     arms: (model, data) of each of g arms. q, v, net: (g, 6) joint angles, velocities and
@@ -588,9 +583,7 @@ def simulate_batch(arms: list[Arm], plans: list[Plan], scenarios: list[Scenario]
                 acc[i] = aba(model, data, q, v, tn)
         if True in any_stuck:
             held = np.flatnonzero(any_stuck)
-            acc[held], stuck[held], out_hold[k, held] = stuck_accelerations(
-                [pairs[i] for i in held], qs[held], vs[held], net[held], stuck[held], static[held], coulomb[held]
-            )
+            acc[held], stuck[held], out_hold[k, held] = stuck_accelerations([pairs[i] for i in held], qs[held], vs[held], net[held], stuck[held], static[held], coulomb[held])
         vs += dt * acc
         # a joint whose target stands sticks once it has (nearly) stopped
         stick = ~moving[k] & ~stuck & (np.abs(vs) < V_STICK)
@@ -608,9 +601,7 @@ def simulate_batch(arms: list[Arm], plans: list[Plan], scenarios: list[Scenario]
         arms[i].reset_payloads()
         v_i = out_v[:n, i].copy()
         fric = friction_torque(arms[i], v_i, scenarios[i].coulomb_scale, scenarios[i].viscous_scale) + out_hold[:n, i]
-        motions.append(
-            Motion(out_q[:n, i].copy(), v_i, out_a[:n, i].copy(), out_tau[:n, i].copy(), fric, sl.cup, sl.ext, sl.vacuum, sl.holding, out_quant[:n, i].copy())
-        )
+        motions.append(Motion(out_q[:n, i].copy(), v_i, out_a[:n, i].copy(), out_tau[:n, i].copy(), fric, sl.cup, sl.ext, sl.vacuum, sl.holding, out_quant[:n, i].copy()))
     return motions
 
 

@@ -586,9 +586,7 @@ def machine_signals(
     hyst_a = play_offset(motion.v, still, c.hysteresis_a, rng)[idx]
     hyst_b = play_offset(motion.v, still, c.hysteresis_b, rng)[idx]
     sens_a = f32(quantise(ts + hyst_a + c.sensor_a_offset + conditions.zero_a + noise(SENSOR_NOISE), SENSOR_A_STEP, c.phase["torque_sensor_a"]))
-    sens_b = f32(
-        quantise(ts * c.sensor_b_gain + hyst_b + c.sensor_b_offset + conditions.zero_b + noise(SENSOR_NOISE * 1.05), SENSOR_B_STEP, c.phase["torque_sensor_b"])
-    )
+    sens_b = f32(quantise(ts * c.sensor_b_gain + hyst_b + c.sensor_b_offset + conditions.zero_b + noise(SENSOR_NOISE * 1.05), SENSOR_B_STEP, c.phase["torque_sensor_b"]))
     # the joint encoder's reading noise JOINT_VELOCITY_BASE_STEPS steps before the logged one
     # (the reading after it is drawn below, where version 11 drew the position's noise)
     reading_noise_before = noise(JOINT_POS_NOISE)

@@ -144,14 +144,7 @@ class Conditions:
     friction_day: np.ndarray = None  # type: ignore[assignment]
 
     def __post_init__(self) -> None:
-        defaults = {
-            "joint_c": AMBIENT_C + JOINT_RISE_K,
-            "zero_a": np.zeros(6),
-            "zero_b": np.zeros(6),
-            "current_offset": np.zeros(6),
-            "id_offset": np.zeros(6),
-            "friction_day": np.ones(6),
-        }
+        defaults = {"joint_c": AMBIENT_C + JOINT_RISE_K, "zero_a": np.zeros(6), "zero_b": np.zeros(6), "current_offset": np.zeros(6), "id_offset": np.zeros(6), "friction_day": np.ones(6)}
         for name, value in defaults.items():
             if getattr(self, name) is None:
                 object.__setattr__(self, name, np.array(value, dtype=np.float64))

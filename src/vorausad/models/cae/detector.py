@@ -79,27 +79,18 @@ class CAEDetector(TorchDetector[ConvAutoencoder]):
     #: "quick": a narrow network, 3 epochs at a higher learning rate, no decay (seconds on the
     #: small simulated set).
     presets: ClassVar[dict[str, Preset]] = {
-        "quick": Preset({"hidden_channels": 64, "latent_channels": 64, "epochs": 3, "lr": 2e-3, "lr_decay_epoch": None}, note="laptop / CI setting"),
+        "quick": Preset({"hidden_channels": 64, "latent_channels": 64, "epochs": 3, "lr": 2e-3, "lr_decay_epoch": None},
+                        note="laptop / CI setting"),
         "paper": Preset(note="the paper's setting (the constructor defaults)"),
     }
     #: model files written before ``bottleneck`` existed hold the convolutional code
     file_defaults: ClassVar[dict[str, Any]] = {"bottleneck": "conv"}
     hyperparameters: ClassVar[dict[str, Spec]] = {
-        "hidden_channels": Int(low=1),
-        "latent_channels": Int(low=1),
-        "n_layers": Int(low=1),
-        "kernel_size": check_odd(Int(low=1)),
-        "bottleneck": Choice(BOTTLENECKS),
-        "epochs": Int(low=1),
-        "lr": Float(gt=0),
-        "lr_decay_epoch": Int(low=0, optional=True),
-        "lr_decay": Float(gt=0),
-        "batch_size": Int(low=1),
-        "seed": SEED,
-        "score_reduce": Choice(SCORE_REDUCTIONS),
-        "precision": Choice(("fp32", "bf16", "auto")),
-        "device": Device(),
-        "compile_mode": Choice(COMPILE_MODES),
+        "hidden_channels": Int(low=1), "latent_channels": Int(low=1), "n_layers": Int(low=1),
+        "kernel_size": check_odd(Int(low=1)), "bottleneck": Choice(BOTTLENECKS), "epochs": Int(low=1), "lr": Float(gt=0),
+        "lr_decay_epoch": Int(low=0, optional=True), "lr_decay": Float(gt=0), "batch_size": Int(low=1),
+        "seed": SEED, "score_reduce": Choice(SCORE_REDUCTIONS), "precision": Choice(("fp32", "bf16", "auto")),
+        "device": Device(), "compile_mode": Choice(COMPILE_MODES),
     }
 
     # hyperparameters (set and checked by ``_init_params`` from the table above)

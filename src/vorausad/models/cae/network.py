@@ -57,14 +57,8 @@ class ConvAutoencoder(nn.Module):
     """
 
     def __init__(
-        self,
-        n_signals: int,
-        hidden_channels: int = 220,
-        latent_channels: int = 200,
-        n_layers: int = 3,
-        kernel_size: int = 7,
-        bottleneck: str = "vector",
-        n_steps: int | None = None,
+        self, n_signals: int, hidden_channels: int = 220, latent_channels: int = 200, n_layers: int = 3,
+        kernel_size: int = 7, bottleneck: str = "vector", n_steps: int | None = None,
     ) -> None:
         super().__init__()
         if kernel_size % 2 != 1:

@@ -121,32 +121,17 @@ class GANFDetector(TorchDetector[GANFNet]):
     deterministic: ClassVar[bool] = False
     presets: ClassVar[dict[str, Preset]] = {
         # ~100 cycles × 1100 steps × 130 signals in well under a minute on 2 cores.
-        "quick": Preset({"hidden_size": 16, "patch_len": 20, "max_outer": 2, "final_epochs": 1, "batch_size": 16}, note="laptop / CI setting"),
+        "quick": Preset({"hidden_size": 16, "patch_len": 20, "max_outer": 2, "final_epochs": 1, "batch_size": 16},
+                        note="laptop / CI setting"),
         "paper": Preset(note="GANF's published SWaT settings (the constructor defaults)"),
     }
     hyperparameters: ClassVar[dict[str, Spec]] = {
-        "hidden_size": Int(low=1),
-        "n_blocks": Int(low=1),
-        "n_hidden": Int(low=1),
-        "patch_len": Int(low=1),
-        "clamp": Float(gt=0),
-        "lr": Float(gt=0),
-        "weight_decay": Float(ge=0),
-        "batch_size": Int(low=1),
-        "max_outer": Int(low=0),
-        "epochs_per_solve": Int(low=1),
-        "final_epochs": Int(low=0),
-        "rho_init": Float(gt=0),
-        "alpha_init": Float(),
-        "rho_max": Float(gt=0),
-        "h_tol": Float(ge=0),
-        "progress_rate": Float(gt=0, le=1),
-        "grad_clip": Float(ge=0),
-        "seed": SEED,
-        "score_reduce": Choice(SCORE_REDUCTIONS),
-        "precision": Choice(("fp32", "bf16", "auto")),
-        "device": Device(),
-        "compile_mode": Choice(COMPILE_MODES),
+        "hidden_size": Int(low=1), "n_blocks": Int(low=1), "n_hidden": Int(low=1), "patch_len": Int(low=1),
+        "clamp": Float(gt=0), "lr": Float(gt=0), "weight_decay": Float(ge=0), "batch_size": Int(low=1),
+        "max_outer": Int(low=0), "epochs_per_solve": Int(low=1), "final_epochs": Int(low=0),
+        "rho_init": Float(gt=0), "alpha_init": Float(), "rho_max": Float(gt=0), "h_tol": Float(ge=0),
+        "progress_rate": Float(gt=0, le=1), "grad_clip": Float(ge=0), "seed": SEED,
+        "score_reduce": Choice(SCORE_REDUCTIONS), "precision": Choice(("fp32", "bf16", "auto")), "device": Device(), "compile_mode": Choice(COMPILE_MODES),
     }
 
     # hyperparameters (set and checked by ``_init_params`` from the table above)
@@ -221,13 +206,8 @@ class GANFDetector(TorchDetector[GANFNet]):
 
     def _begin_training(self, net: GANFNet) -> None:
         self._al: dict[str, Any] = {
-            "phase": "solve" if self.max_outer > 0 else "final",
-            "outer": 0,
-            "rho": self.rho_init,
-            "alpha": self.alpha_init,
-            "h_prev": math.inf,
-            "solve_epoch": 0,
-            "final_epoch": 0,
+            "phase": "solve" if self.max_outer > 0 else "final", "outer": 0, "rho": self.rho_init,
+            "alpha": self.alpha_init, "h_prev": math.inf, "solve_epoch": 0, "final_epoch": 0,
             "planned": self.max_outer * self.epochs_per_solve + self.final_epochs,
         }
         self.outer_history_: list[dict[str, float]] = []
@@ -292,7 +272,9 @@ class GANFDetector(TorchDetector[GANFNet]):
         self._al = dict(state["al"])
         self.outer_history_ = list(state["outer_history"])
 
-    def fit(self, train: Episodes, *, progress: ProgressFn | None = None, checkpoint: str | os.PathLike[str] | None = None) -> GANFDetector:
+    def fit(
+        self, train: Episodes, *, progress: ProgressFn | None = None, checkpoint: str | os.PathLike[str] | None = None
+    ) -> GANFDetector:
         """Train the flow and the graph on the normal cycles ``train`` (the engine's ``fit``)."""
         super().fit(train, progress=progress, checkpoint=checkpoint)
         self.h_ = float(self.network_.acyclicity().detach())

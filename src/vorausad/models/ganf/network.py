@@ -92,7 +92,9 @@ class ConditionalMAF(nn.Module):
 
     def __init__(self, n_dims: int, cond_dims: int, hidden_size: int, n_blocks: int, n_hidden: int, clamp: float) -> None:
         super().__init__()
-        self.blocks = nn.ModuleList(ConditionalMADE(n_dims, cond_dims, hidden_size, n_hidden, reverse=bool(b % 2), clamp=clamp) for b in range(n_blocks))
+        self.blocks = nn.ModuleList(
+            ConditionalMADE(n_dims, cond_dims, hidden_size, n_hidden, reverse=bool(b % 2), clamp=clamp) for b in range(n_blocks)
+        )
 
     def forward(self, x: torch.Tensor, c: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """x: (M, P), c: (M, C) -> z: (M, P), per-dimension log|det|: (M, P)."""

@@ -65,18 +65,9 @@ class LSTMVAEDetector(TorchDetector[LSTMVAE]):
         "paper": Preset(frequency_divider=10, note="the paper's setting: the constructor defaults at 10 Hz"),
     }
     hyperparameters: ClassVar[dict[str, Spec]] = {
-        "hidden_size": Int(low=1),
-        "latent_size": Int(low=1),
-        "n_layers": Int(low=1),
-        "std_floor": Float(gt=0),
-        "epochs": Int(low=1),
-        "lr": Float(gt=0),
-        "batch_size": Int(low=1),
-        "seed": SEED,
-        "score_reduce": Choice(SCORE_REDUCTIONS),
-        "precision": Choice(("fp32", "bf16", "auto")),
-        "device": Device(),
-        "compile_mode": Choice(COMPILE_MODES),
+        "hidden_size": Int(low=1), "latent_size": Int(low=1), "n_layers": Int(low=1), "std_floor": Float(gt=0),
+        "epochs": Int(low=1), "lr": Float(gt=0), "batch_size": Int(low=1), "seed": SEED,
+        "score_reduce": Choice(SCORE_REDUCTIONS), "precision": Choice(("fp32", "bf16", "auto")), "device": Device(), "compile_mode": Choice(COMPILE_MODES),
     }
 
     # hyperparameters (set and checked by ``_init_params`` from the table above)

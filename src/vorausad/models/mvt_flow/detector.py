@@ -107,19 +107,16 @@ class MVTFlowDetector(TorchDetector[MVTFlow]):
         # 3 blocks, hidden width 1 x S, two convolutions, batch 4 for more optimiser steps, 8
         # epochs, the FFT path. About 100 s on one core. Chosen among a handful of variants by
         # the NLL of a validation split of the *training* normals (never by test AUROC).
-        "quick": Preset(
-            {
-                "n_blocks": 3,
-                "scale": 1,
-                "n_hidden_layers": 0,
-                "epochs": 8,
-                "batch_size": 4,
-                "lr": 2e-3,
-                "decay_epochs": (6,),
-                "conv": "fft",
-            },
-            note="laptop / CI setting",
-        ),
+        "quick": Preset({
+            "n_blocks": 3,
+            "scale": 1,
+            "n_hidden_layers": 0,
+            "epochs": 8,
+            "batch_size": 4,
+            "lr": 2e-3,
+            "decay_epochs": (6,),
+            "conv": "fft",
+        }, note="laptop / CI setting"),
         # The paper's network and protocol at a fifth of its training time: every second row
         # (50 Hz; the paper's frequency ablation saturates from 50 Hz) and 28 of its 70 epochs,
         # of which the first 11 at the full learning rate as in the paper (then x0.1 until
@@ -129,31 +126,16 @@ class MVTFlowDetector(TorchDetector[MVTFlow]):
         # 90.3 %), 2.4 points short of the 1-point goal on simulator version 4; on version 5's
         # development set 72.8 % against the paper preset's 71.9 %, 7.2x faster:
         # docs/experiments/mvt-flow-fast-preset.md.
-        "fast": Preset(
-            {"epochs": 28, "decay_epochs": (11, 25)}, frequency_divider=2, note="the paper's network at 50 Hz for 28 epochs: about 5x less training time"
-        ),
+        "fast": Preset({"epochs": 28, "decay_epochs": (11, 25)}, frequency_divider=2,
+                       note="the paper's network at 50 Hz for 28 epochs: about 5x less training time"),
     }
     hyperparameters: ClassVar[dict[str, Spec]] = {
-        "n_blocks": Int(low=1),
-        "scale": Int(low=1),
-        "kernels": IntTuple(low=1, length=3),
-        "dilations": IntTuple(low=1, length=3),
-        "n_hidden_layers": Int(low=0),
-        "clamp": Float(gt=0),
-        "epochs": Int(low=1),
-        "batch_size": Int(low=1),
-        "lr": Float(gt=0),
-        "lr_decay": Float(gt=0),
-        "decay_epochs": IntTuple(low=0),
-        "seed": SEED,
-        "validation_fraction": Float(ge=0, lt=1),
-        "patience": Int(low=1, optional=True),
-        "precision": Choice(_PRECISIONS),
-        "conv": Choice(_CONVS),
-        "score_reduce": Choice(SCORE_REDUCTIONS),
-        "score_window_s": Float(gt=0),
-        "device": Device(),
-        "compile_mode": Choice(COMPILE_MODES),
+        "n_blocks": Int(low=1), "scale": Int(low=1), "kernels": IntTuple(low=1, length=3),
+        "dilations": IntTuple(low=1, length=3), "n_hidden_layers": Int(low=0), "clamp": Float(gt=0),
+        "epochs": Int(low=1), "batch_size": Int(low=1), "lr": Float(gt=0), "lr_decay": Float(gt=0),
+        "decay_epochs": IntTuple(low=0), "seed": SEED, "validation_fraction": Float(ge=0, lt=1),
+        "patience": Int(low=1, optional=True), "precision": Choice(_PRECISIONS), "conv": Choice(_CONVS),
+        "score_reduce": Choice(SCORE_REDUCTIONS), "score_window_s": Float(gt=0), "device": Device(), "compile_mode": Choice(COMPILE_MODES),
     }
 
     # hyperparameters (set and checked by ``_init_params`` from the table above)

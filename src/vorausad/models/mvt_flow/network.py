@@ -49,7 +49,8 @@ class _AffineHalfStep(torch.autograd.Function):
     copy of the subnet's output to the input's dtype or split of its gradient."""
 
     @staticmethod
-    def forward(ctx: torch.autograd.function.FunctionCtx, x: torch.Tensor, h: torch.Tensor, clamp: float) -> tuple[torch.Tensor, torch.Tensor]:
+    def forward(ctx: torch.autograd.function.FunctionCtx, x: torch.Tensor, h: torch.Tensor,
+                clamp: float) -> tuple[torch.Tensor, torch.Tensor]:
         c = x.shape[-1]
         s_raw, t = h[..., :c], h[..., c:]
         u = s_raw.to(x.dtype)
@@ -62,7 +63,8 @@ class _AffineHalfStep(torch.autograd.Function):
         return y, s
 
     @staticmethod
-    def backward(ctx: torch.autograd.function.FunctionCtx, gy: torch.Tensor, gs: torch.Tensor) -> tuple[torch.Tensor | None, torch.Tensor, None]:
+    def backward(ctx: torch.autograd.function.FunctionCtx, gy: torch.Tensor,
+                 gs: torch.Tensor) -> tuple[torch.Tensor | None, torch.Tensor, None]:
         x, e, u = ctx.saved_tensors  # type: ignore[attr-defined]
         gx = gy * e  # dy/dx = exp(s)
         g = gx * x  # dy/ds = x exp(s) ...
@@ -149,9 +151,8 @@ def direct_conv1d(x: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor | No
     return y.squeeze(2).transpose(1, 2)
 
 
-def fft_conv1d(
-    x: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor | None, dilation: int, block: int, weight_f: torch.Tensor | None = None
-) -> torch.Tensor:
+def fft_conv1d(x: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor | None, dilation: int, block: int,
+               weight_f: torch.Tensor | None = None) -> torch.Tensor:
     """``direct_conv1d`` computed by overlap-save FFTs of length ``block``: x (N, T, C) -> (N, T, O).
 
     weight: (O, C, k); the same numbers as the direct convolution up to float rounding. The
@@ -231,11 +232,11 @@ class _Conv(nn.Conv1d):
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         d = int(self.dilation[0])
         device = x.device.type
-        if (
-            torch.is_autocast_enabled(device) and self.weight.dtype == torch.float32 and not torch.is_grad_enabled() and not torch.compiler.is_compiling()
-        ):  # autocast casts fp32 weights only
+        if (torch.is_autocast_enabled(device) and self.weight.dtype == torch.float32 and not torch.is_grad_enabled()
+                and not torch.compiler.is_compiling()):  # autocast casts fp32 weights only
             return direct_conv1d(x, *self._low_precision(torch.get_autocast_dtype(device)), d)
-        if self.fft_block is None or self.kernel_size[0] == 1 or x.dtype in (torch.bfloat16, torch.float16) or torch.is_autocast_enabled(device):
+        if (self.fft_block is None or self.kernel_size[0] == 1 or x.dtype in (torch.bfloat16, torch.float16)
+                or torch.is_autocast_enabled(device)):
             return direct_conv1d(x, self.weight, self.bias, d)
         if torch.is_grad_enabled():
             self._cache = None
@@ -278,7 +279,9 @@ class Subnet(nn.Module):
         nn.init.zeros_(layers[-1].weight)
         nn.init.zeros_(layers[-1].bias)  # type: ignore[arg-type]
 
-    def forward(self, h: torch.Tensor, keep: torch.Tensor | None = None, last: torch.Tensor | None = None) -> torch.Tensor:
+    def forward(
+        self, h: torch.Tensor, keep: torch.Tensor | None = None, last: torch.Tensor | None = None
+    ) -> torch.Tensor:
         n_layers = len(self.convs)
         for i, conv in enumerate(self.convs):
             if conv.kernel_size[0] > 1:  # type: ignore[index]
@@ -316,7 +319,9 @@ class CouplingBlock(nn.Module):
         self.g1 = Subnet(self.n1, self.n2, hidden, kernels, dilations, n_hidden_layers)
         self.g2 = Subnet(self.n2, self.n1, hidden, kernels, dilations, n_hidden_layers)
 
-    def forward(self, x: torch.Tensor, keep: torch.Tensor | None = None, last: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    def forward(
+        self, x: torch.Tensor, keep: torch.Tensor | None = None, last: torch.Tensor | None = None
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """x: (N, T, S) -> y (N, T, S), s2 (N, T, n1), s1 (N, T, n2) (log-scales of y1 and y2)."""
         x = _permute_last(x, self.perm, self.inv_perm)
         x1, x2 = x.split([self.n1, self.n2], dim=-1)
@@ -428,9 +433,8 @@ class MVTFlow(nn.Module):
         """
         return self.in_sub_batches(self._nll_steps, x, mask)
 
-    def in_sub_batches(
-        self, fn: Callable[[torch.Tensor, torch.Tensor | None], torch.Tensor], x: torch.Tensor, mask: torch.Tensor | None = None
-    ) -> torch.Tensor:
+    def in_sub_batches(self, fn: Callable[[torch.Tensor, torch.Tensor | None], torch.Tensor], x: torch.Tensor,
+                       mask: torch.Tensor | None = None) -> torch.Tensor:
         """``fn(x, mask)`` -> (N, ...), evaluated in ``nll_steps``'s sub-batches where it uses them
         (no gradients, a CPU, not under ``torch.compile``, more than ``infer_chunk_steps`` steps)."""
         n, t = x.shape[0], x.shape[1]
