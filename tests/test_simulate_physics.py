@@ -11,6 +11,7 @@ from vorausad.simulate.anomalies import CATEGORY_SETTINGS, COMMUTATION
 from vorausad.simulate.arm import CAN_HEIGHT, GRAVITY, LINK_INERTIA, TCP_OFFSET, load_arm
 from vorausad.simulate.cycle import STOP_GRID, STOP_MIN_IDLE_S, STOP_PERIOD_S, STOP_PHASE_S, CycleSpec, _workspace, draw_normal, simulate_cycles
 from vorausad.simulate.dynamics import _mass_matrix
+from vorausad.simulate.sensors import PHASE_CURRENT_ZERO
 from vorausad.simulate.trajectory import ACTION_IDS, DT, JOINT_SIGNS, PLACE_HEIGHT, SUBSTEPS, wrap_near
 
 
@@ -556,6 +557,19 @@ def test_the_wrists_currents_at_rest_repeat_their_values_as_in_the_fixture(norma
         iq = normal_windows[:, REST_ROWS, schema.MACHINE_SIGNALS.index(f"motor_iq_{a}")]
         distinct = np.median([len(np.unique(x)) for x in iq])
         assert 9 <= distinct <= 24, (a, distinct)
+
+
+def test_the_converters_zero_code_reads_a_residue_and_not_zero_as_in_the_fixture(normal_windows: np.ndarray) -> None:
+    """Axis 5's current at rest lies near 0 A (fixture and simulator), so both phases often read
+    the converters' zero code: the fixture's motor_iq_5 / motor_id_5 then read 8.8-8.9e-18 /
+    1.16e-17 A in 19 of 21 rows (``PHASE_CURRENT_ZERO``); with exact zeros there the simulated
+    currents had 7 % exact zeros in the first second against the fixture's 0.7 %."""
+    iq = normal_windows[:, :, schema.MACHINE_SIGNALS.index("motor_iq_5")]
+    i_d = normal_windows[:, :, schema.MACHINE_SIGNALS.index("motor_id_5")]
+    residue = (np.abs(iq) < 1e-15) & (iq != 0)
+    assert residue.sum() >= 3, residue.sum()
+    np.testing.assert_allclose(np.hypot(iq, i_d)[residue], 2 * PHASE_CURRENT_ZERO, rtol=1e-3)
+    assert (iq == 0).sum() == 0 and (i_d == 0).sum() == 0
 
 
 def test_at_500_hz_the_joint_velocity_differences_the_reading_three_rows_back() -> None:

@@ -193,6 +193,15 @@ BRAKE_GLITCH_RISE_P = np.array([0.05, 0.05, 0.05, 0.05, 0.05, 0.75])
 #: distinct values with a 9 mA step and 32-35 with 3.5 mA (version 12's simulated windows: 35 /
 #: 32 / 36). 9 mA is one step of a 12-bit converter over +-18 A.
 PHASE_CURRENT_STEP = np.array([0.0025, 0.0025, 0.0025, 0.009, 0.009, 0.009])
+#: What a phase current reads at the converter's zero code (A): not exactly 0. In the fixture,
+#: where axis 5's current at rest hits that code in both phases (21 rows of its three normal
+#: windows), motor_iq_5 / motor_id_5 read 8.83-8.90e-18 / 1.162-1.167e-17 A in 19 of them and
+#: exactly 0 in 2: the drive's offset correction leaves a residue of float arithmetic. Both
+#: phases at this value give (iq, id) of length 2 x it at any angle (the fixture: 1.46e-17).
+#: Version 13 (with the ripple compensation, axis 5's simulated current at rest lies near 0 as
+#: the real one does); before, the zero code read exactly 0 (the two exact zeros of the fixture
+#: are not modelled).
+PHASE_CURRENT_ZERO = 7.3e-18
 #: Torque-ripple compensation (version 13): the drives add a current that is a sinusoid of the
 #: motor angle, ``-(c_sin sin(n theta) + c_cos cos(n theta)) / k`` with ``theta`` = gear ratio x the
 #: logged motor_position (the motor's own angle) and n periods per motor revolution, and the
@@ -273,8 +282,9 @@ def measured_currents(iq: np.ndarray, i_d: np.ndarray, theta: np.ndarray) -> tup
     Park transform again, in float32."""
     c, s = np.cos(theta), np.sin(theta)
     alpha, beta = i_d * c - iq * s, i_d * s + iq * c
-    a = quantise(alpha, PHASE_CURRENT_STEP)
-    b = quantise(-0.5 * alpha + np.sqrt(3) / 2 * beta, PHASE_CURRENT_STEP)
+    zero = PHASE_CURRENT_ZERO / PHASE_CURRENT_STEP
+    a = quantise(alpha, PHASE_CURRENT_STEP, zero)
+    b = quantise(-0.5 * alpha + np.sqrt(3) / 2 * beta, PHASE_CURRENT_STEP, zero)
     alpha, beta = a, (a + 2 * b) / np.sqrt(3)
     return f32(-alpha * s + beta * c), f32(alpha * c + beta * s)
 
