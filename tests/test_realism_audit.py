@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -322,14 +323,34 @@ def test_ripple_compensation_fit_reads_a_known_sinusoid() -> None:
     phase = 7 * 101 * angle
     windows[:, :, schema.MACHINE_SIGNALS.index("motor_position_2")] = angle
     windows[:, :, schema.MACHINE_SIGNALS.index("motor_iq_2")] = 0.3
-    windows[:, :, schema.MACHINE_SIGNALS.index("motor_torque_2")] = (
-        3.0 + 0.8 * np.sin(phase) - 0.2 * np.cos(phase) + 0.05 * rng.standard_normal((3, WINDOW_ROWS))
-    )
+    # an offset of 0.4 Nm over 10 x iq (a standstill term) besides the sinusoid
+    noise = 0.05 * rng.standard_normal((3, WINDOW_ROWS))
+    windows[:, :, schema.MACHINE_SIGNALS.index("motor_torque_2")] = 3.4 + 0.8 * np.sin(phase) - 0.2 * np.cos(phase) + noise
     c_sin, c_cos, share = ripple_compensation_fit(windows, 2, 7, 10.0)
     assert abs(c_sin - 0.8) < 0.03 and abs(c_cos + 0.2) < 0.03 and share > 0.9
-    assert ripple_compensation_fit(windows, 2, 11, 10.0)[2] < 0.1
+    assert 0.0 <= ripple_compensation_fit(windows, 2, 11, 10.0)[2] < 0.1
+    windows[1, 70, schema.MACHINE_SIGNALS.index("motor_iq_2")] = np.nan  # a row with a NaN is left out
+    assert abs(ripple_compensation_fit(windows, 2, 7, 10.0)[0] - c_sin) < 0.01
+    assert np.isnan(ripple_compensation_fit(windows, 3, 7, 10.0)).all()  # axis 3 constant: nothing to fit
     with pytest.raises(ValueError, match="windows must be"):
         ripple_compensation_fit(windows[:, :60], 2, 7, 10.0)
+    with pytest.raises(ValueError, match="axis must be"):
+        ripple_compensation_fit(windows, 0, 7, 10.0)
+
+
+def test_current_torque_split_of_constant_windows_is_nan_not_a_warning() -> None:
+    windows = np.zeros((2, WINDOW_ROWS, len(schema.MACHINE_SIGNALS)))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        split = current_torque_split(windows)
+    assert (split[:, 0] == 0.0).all() and np.isnan(split[:, 1:]).all()
+
+
+def test_the_realism_modules_gear_ratio_is_the_simulators() -> None:
+    from vorausad.benchmark import realism
+    from vorausad.simulate import sensors
+
+    assert realism.GEAR_RATIO == sensors.GEAR_RATIO
 
 
 def test_current_torque_split_of_one_reading_and_of_two() -> None:

@@ -519,8 +519,9 @@ def test_torque_and_current_are_one_reading_at_rest_and_two_in_motion_as_in_the_
     from vorausad.benchmark.realism import current_torque_split
 
     split = current_torque_split(normal_windows)
-    # axes 4-6 hold their angle at rest, so the compensation is a constant; axes 1-3 creep, and
-    # a count changes it by about 0.01 Nm (fixture: 0.02-0.04 Nm of deviation)
+    # axes 4-6 hold their angle at rest, so the compensation is a constant (the fixture: on axes 4
+    # and 5; on axis 6 in two of its three cycles); axes 1-3 creep, and a count changes it by up
+    # to 0.005 Nm (the fixture's deviation there: 0.02-0.04 Nm, its jumps per count 0.008-0.014)
     assert (split[3:, 0] < 1e-5).all() and (split[:3, 0] < 0.1).all(), split[:, 0]
     assert ((split[:, 3] > 0.3) & (split[:, 3] < 0.95)).all(), split[:, 3]
     assert (split[:, 1] > split[:, 2]).all(), split
@@ -528,8 +529,9 @@ def test_torque_and_current_are_one_reading_at_rest_and_two_in_motion_as_in_the_
 
 def test_torque_less_current_is_the_fixtures_sinusoid_of_the_motor_angle(normal_windows: np.ndarray) -> None:
     """``motor_torque - k x motor_iq`` while the first move runs is one sinusoid of the motor
-    angle in the fixture (``test_the_fixtures_torque_less_current_is_a_sinusoid_of_the_motor_angle``):
-    the simulated cycles give back the coefficients they were made with, and not at another
+    angle in the fixture (``test_the_fixtures_torque_less_current_is_a_sinusoid_of_the_motor_angle``).
+    A check of the plumbing, not of realism: the simulated cycles, at the simulator's own k,
+    give back the coefficients they were made with (taken from the fixture), and not at another
     order."""
     from vorausad.benchmark.realism import ripple_compensation_fit
     from vorausad.simulate.arm import load_arm

@@ -399,7 +399,9 @@ def current_torque_split(windows: np.ndarray) -> np.ndarray:
     intercept per window; one reading of one current logged twice: float32 rounding, about
     1e-6); then over ``CRUISE_ROWS``, pooled over the windows, the std of motor_iq_i's high-pass
     residual (``highpass_residual``, A), the std of motor_torque_i's divided by the slope at rest
-    (A), and their correlation (1 for one reading; the fixture: 0.43-0.85).
+    (A), and their correlation (1 for one reading; the fixture: 0.43-0.85). Columns 1-3 are NaN
+    for an axis whose current is constant at rest (no slope) or whose cruise holds a NaN; the
+    correlation is NaN for a constant residual.
     """
     if windows.ndim != 3 or windows.shape[1] < CRUISE_ROWS.stop + 2 or windows.shape[2] != len(schema.MACHINE_SIGNALS):
         raise ValueError(f"windows must be (K, >= {CRUISE_ROWS.stop + 2}, {len(schema.MACHINE_SIGNALS)}), got {windows.shape}")
@@ -409,14 +411,21 @@ def current_torque_split(windows: np.ndarray) -> np.ndarray:
         iq = windows[:, :, schema.MACHINE_SIGNALS.index(f"motor_iq_{a + 1}")]
         t0 = tau[:, REST_ROWS] - tau[:, REST_ROWS].mean(1, keepdims=True)
         i0 = iq[:, REST_ROWS] - iq[:, REST_ROWS].mean(1, keepdims=True)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            slopes = (t0 * i0).sum(1) / (i0 * i0).sum(1)
-        slope = float((t0 * i0).sum() / (i0 * i0).sum())
-        out[a, 0] = np.nanmax(np.abs(t0 - np.where(np.isfinite(slopes), slopes, 0.0)[:, None] * i0))
+        var = (i0 * i0).sum(1)
+        slopes = np.where(var > 0, (t0 * i0).sum(1) / np.where(var > 0, var, 1.0), 0.0)
+        deviation = np.abs(t0 - slopes[:, None] * i0)
+        if np.isfinite(deviation).any():
+            out[a, 0] = np.nanmax(deviation)
+        cov, den = float((t0 * i0).sum()), float(var.sum())
+        slope = cov / den if den > 0 else float("nan")
         ri = highpass_residual(iq)[:, CRUISE_ROWS].ravel()
-        rt = highpass_residual(tau)[:, CRUISE_ROWS].ravel() / slope
+        rt = highpass_residual(tau)[:, CRUISE_ROWS].ravel()
+        if not (np.isfinite(slope) and slope != 0.0 and np.isfinite(ri).all() and np.isfinite(rt).all()):
+            continue  # no slope at rest or a NaN in the cruise: only the deviation at rest
+        rt = rt / slope
         out[a, 1], out[a, 2] = ri.std(), rt.std()
-        out[a, 3] = np.corrcoef(ri, rt)[0, 1]
+        if ri.std() > 0 and rt.std() > 0:
+            out[a, 3] = np.corrcoef(ri, rt)[0, 1]
     return out
 
 
@@ -429,23 +438,30 @@ GEAR_RATIO = 101
 def ripple_compensation_fit(windows: np.ndarray, axis: int, order: float, slope: float) -> tuple[float, float, float]:
     """One sinusoid of the motor angle fitted to ``motor_torque - slope x motor_iq`` of one axis.
 
-    windows: (K, WINDOW_ROWS, 130). Over ``MOVE_ROWS`` of every window, least squares of the
-    difference on ``sin(order x theta)`` and ``cos(order x theta)`` with ``theta`` = ``GEAR_RATIO``
-    x motor_position_axis, one pair of coefficients for all windows and no intercept. Returns
-    (c_sin, c_cos, share of the difference's variance explained). A drive's ripple compensation
-    (a current that is a function of the motor angle, left out of the torque estimate) gives
-    the same coefficients in every window; noise gives a share near 0.
+    windows: (K, WINDOW_ROWS, 130); ``axis`` 1-6. Over ``MOVE_ROWS`` of every window (rows with a
+    NaN left out), least squares of the difference on ``sin(order x theta)``, ``cos(order x
+    theta)`` and a constant, with ``theta`` = ``GEAR_RATIO`` x motor_position_axis, one set of
+    coefficients for all windows. Returns (c_sin, c_cos, share of the difference's variance that
+    the sinusoid and the constant explain; NaN where the difference is constant). A drive's
+    ripple compensation (a current that is a function of the motor angle, left out of the torque
+    estimate) gives the same coefficients in every window; noise gives a share near 0.
     """
     if windows.ndim != 3 or windows.shape[1] < MOVE_ROWS.stop or windows.shape[2] != len(schema.MACHINE_SIGNALS):
         raise ValueError(f"windows must be (K, >= {MOVE_ROWS.stop}, {len(schema.MACHINE_SIGNALS)}), got {windows.shape}")
-    tau = windows[:, MOVE_ROWS, schema.MACHINE_SIGNALS.index(f"motor_torque_{axis}")]
-    iq = windows[:, MOVE_ROWS, schema.MACHINE_SIGNALS.index(f"motor_iq_{axis}")]
-    phase = order * GEAR_RATIO * windows[:, MOVE_ROWS, schema.MACHINE_SIGNALS.index(f"motor_position_{axis}")]
-    diff = (tau - slope * iq).ravel()
-    design = np.column_stack([np.sin(phase).ravel(), np.cos(phase).ravel()])
+    if not 1 <= axis <= 6:
+        raise ValueError(f"axis must be 1-6, got {axis}")
+    tau = windows[:, MOVE_ROWS, schema.MACHINE_SIGNALS.index(f"motor_torque_{axis}")].ravel()
+    iq = windows[:, MOVE_ROWS, schema.MACHINE_SIGNALS.index(f"motor_iq_{axis}")].ravel()
+    phase = order * GEAR_RATIO * windows[:, MOVE_ROWS, schema.MACHINE_SIGNALS.index(f"motor_position_{axis}")].ravel()
+    diff = tau - slope * iq
+    keep = np.isfinite(diff) & np.isfinite(phase)
+    diff, phase = diff[keep], phase[keep]
+    total = float(((diff - diff.mean()) ** 2).sum()) if len(diff) else 0.0
+    if total == 0.0:
+        return float("nan"), float("nan"), float("nan")
+    design = np.column_stack([np.sin(phase), np.cos(phase), np.ones_like(phase)])
     coef, *_ = np.linalg.lstsq(design, diff, rcond=None)
-    total = float(((diff - diff.mean()) ** 2).sum())
-    share = 1.0 - float(((diff - design @ coef) ** 2).sum()) / total if total > 0 else float("nan")
+    share = 1.0 - float(((diff - design @ coef) ** 2).sum()) / total
     return float(coef[0]), float(coef[1]), share
 
 

@@ -202,26 +202,33 @@ PHASE_CURRENT_STEP = np.array([0.0025, 0.0025, 0.0025, 0.009, 0.009, 0.009])
 #: the real one does); before, the zero code read exactly 0 (the two exact zeros of the fixture
 #: are not modelled).
 PHASE_CURRENT_ZERO = 7.3e-18
-#: Torque-ripple compensation (version 13): the drives add a current that is a sinusoid of the
-#: motor angle, ``-(c_sin sin(n theta) + c_cos cos(n theta)) / k`` with ``theta`` = gear ratio x the
-#: logged motor_position (the motor's own angle) and n periods per motor revolution, and the
-#: controller's torque estimate leaves it out: motor_torque = k x (motor_iq - that current), so
-#: ``motor_torque - k x motor_iq`` is the sinusoid. In the fixture's three normal cycles (rows
-#: 56-97, while the first move runs; slopes k = 14.55, 14.55, 12.15, 9.2362, 9.2362, 9.2362 from
-#: rows 0-44) one sinusoid of the logged motor angle with one amplitude and phase for all three
-#: cycles explains 58, 62, 76, 36, 92 and 85 % of that difference's variance (orders 12, 12,
-#: 10, 18, 9, 9: the best of 0.5-60 in quarter steps on every axis; the angle taken 0-0.5 ms later
-#: fits as well, 2 ms later worse, 6 ms much worse), amplitudes 2.05, 2.10, 1.52, 0.20, 0.60, 0.50
-#: Nm. At rest the difference is constant to float32 on axes 4-6 and jumps by 0.01-0.03 Nm where
-#: a creep count of axes 1-3 changes the angle, as a function of the angle does. Extrapolated to
-#: the standstill before the move, the sinusoid gives the sign and 50-110 % of the offset that the
-#: fixture's torque has over k x iq there (1.75 / 1.84-2.05 / 1.50 / -0.17 / -0.50 / -0.24 Nm
-#: against 2.36 / 3.02 / 1.37 / -0.31 / -0.52 / -0.35), but on axes 2 and 4, whose angle at rest
-#: differs between the cycles by lost motion, the prediction changes and the measured offset does
-#: not: the offset at rest is not only this sinusoid (not modelled; ``k_torque``, the median ratio
-#: of torque to current, folds the rest in). The simulator's joint angles are the UR10 model's,
-#: not the real robot's (``trajectory.start_pose``), so its offset at rest is another point of the
-#: same sinusoid. ``realism.ripple_compensation_fit`` fits it; docs/experiments/simulator-v13-dev.md.
+#: Torque-ripple compensation (version 13): the logged current carries a sinusoid of the motor
+#: angle, ``-(c_sin sin(n theta) + c_cos cos(n theta)) / k`` with ``theta`` = gear ratio x the
+#: logged motor_position and n periods per motor revolution, that the controller's torque
+#: estimate leaves out: motor_torque = k x (motor_iq - that current), so ``motor_torque - k x
+#: motor_iq`` is the sinusoid. In the fixture's three normal cycles (rows 56-97, while the first
+#: move runs; slopes k = 14.55, 14.55, 12.15, 9.2362, 9.2362, 9.2362 from rows 0-44) one sinusoid
+#: of the logged motor angle for all three cycles explains 59, 63, 84, 36, 92 and 85 % of that
+#: difference's variance (``realism.ripple_compensation_fit``; orders 12, 12, 10, 18, 9, 9: the
+#: best of 0.5-60 in quarter steps on every axis, half an order off explains 6-43 %; the angle
+#: taken 0.5 ms later fits as well, 2 ms later worse, 6 ms much worse). Fitted to each cycle
+#: alone, the amplitude and phase agree within 0.35 Nm and 0.25 rad on five axes; axis 4's
+#: phases differ by 1.1 rad. The coefficients below are the fit without the constant term
+#: (amplitudes 2.05, 2.10, 1.53, 0.20, 0.60, 0.50 Nm; with it they move by 0.07 Nm or less).
+#: What it is, is not known: a cogging compensation current of the drive, or an error of the
+#: phase-current measurement (a phase offset gives a ripple at the electrical frequency, a gain
+#: mismatch one at twice it: the orders fit motors of 6 / 6 / 5 / 9 / 9 / 9 pole pairs, not the
+#: simulator's 5 on every axis, ``POLE_PAIRS``, E). Either way it is in the logged current and not
+#: in the torque; the simulator does not make it a torque on the plant. Extrapolated to the
+#: standstill before the move it gives the sign and 58-116 % of the offset that the fixture's
+#: torque has over k x iq there on axes 1-3, 5 and 6 (2.04 / 1.75-2.02 / 1.59 / -0.48 / -0.36 Nm
+#: against 2.36 / 3.02 / 1.37 / -0.52 / -0.35), on axis 4 -0.19 Nm in two cycles and -0.01 in the
+#: third against -0.30 in all three: the offset at rest is not only this sinusoid (not modelled;
+#: ``k_torque``, the median ratio of torque to current, folds the rest in). At rest the fixture's
+#: difference also jumps by 0.008-0.014 Nm where a creep count of axes 1-3 changes the angle, more
+#: than this sinusoid changes per count (at most 0.005 Nm): not modelled either. The simulator's
+#: joint angles are the UR10 model's, not the real robot's (``trajectory.start_pose``), so its
+#: offset at rest is another point of the same sinusoid. docs/experiments/simulator-v13-dev.md.
 RIPPLE_ORDER = np.array([12, 12, 10, 18, 9, 9])
 RIPPLE_COMPENSATION = np.array([[1.636, 1.243], [2.075, 0.339], [0.201, -1.512], [-0.196, -0.046], [-0.379, -0.460], [-0.496, 0.002]])
 #: Beyond the compensation, the logged current and the torque estimate are two readings of the
