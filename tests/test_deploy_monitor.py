@@ -133,7 +133,7 @@ def test_replay_of_a_simulated_cell_alarms_on_its_anomalies(sim_cell) -> None:
     test_normal = [cycles[i]["alarm"] for i, (c, s) in enumerate(plan) if s == 73]
     # calibrated at 20 % on 14 cycles (the threshold is their 12th score): a new normal alarms
     # with a Beta(3, 12) probability, so of 8 test normals 4 or more alarm with probability 9.6 %
-    # (beta-binomial); at most 3 (version 10 gives 2, version 11 3, version 12 1; the README's Open points)
+    # (beta-binomial); at most 3 (version 10 gives 2, version 11 3, version 12 1, version 13 0; benchmarks/replay_alarm_counts.py)
     assert np.mean(anomalous) >= 0.7 and sum(test_normal) <= 3
     # every anomalous cycle that alarms does so while it runs, not only at its end
     first = {e["cycle"]: e["time"] for e in reversed(events) if e["event"] == "alarm"}
