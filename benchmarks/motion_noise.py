@@ -22,7 +22,7 @@ import _fixture
 import numpy as np
 
 from vorausad import schema
-from vorausad.benchmark.realism import CRUISE_ROWS, REST_ROWS, highpass_residual
+from vorausad.benchmark.realism import CRUISE_ROWS, highpass_residual, rest_slope
 
 SIGNALS = ("motor_velocity", "joint_velocity", "torque_sensor_a", "motor_iq", "motor_torque")
 
@@ -30,15 +30,6 @@ SIGNALS = ("motor_velocity", "joint_velocity", "torque_sensor_a", "motor_iq", "m
 def residual(windows: np.ndarray, name: str) -> np.ndarray:
     """(K, W) high-pass residual of one signal of windows (K, W, 130)."""
     return highpass_residual(windows[:, :, schema.MACHINE_SIGNALS.index(name)])
-
-
-def rest_slope(windows: np.ndarray, axis: int) -> float:
-    """Least-squares slope of motor_torque on motor_iq at rest (``REST_ROWS``), an intercept per window."""
-    tau = windows[:, REST_ROWS, schema.MACHINE_SIGNALS.index(f"motor_torque_{axis}")]
-    iq = windows[:, REST_ROWS, schema.MACHINE_SIGNALS.index(f"motor_iq_{axis}")]
-    tau, iq = tau - tau.mean(1, keepdims=True), iq - iq.mean(1, keepdims=True)
-    den = float((iq * iq).sum())
-    return float((tau * iq).sum()) / den if den > 0 else float("nan")
 
 
 def noise_table(windows: np.ndarray) -> np.ndarray:

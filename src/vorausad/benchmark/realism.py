@@ -131,6 +131,12 @@ def _min_step(x: np.ndarray) -> float:
     return float(np.log10(np.diff(u).min()))
 
 
+def _require_windows(windows: np.ndarray, min_rows: int) -> None:
+    """Raise ValueError unless ``windows`` is (K, >= min_rows, 130) machine signals."""
+    if windows.ndim != 3 or windows.shape[1] < min_rows or windows.shape[2] != len(schema.MACHINE_SIGNALS):
+        raise ValueError(f"windows must be (K, >= {min_rows}, {len(schema.MACHINE_SIGNALS)}), got {windows.shape}")
+
+
 def highpass_residual(x: np.ndarray) -> np.ndarray:
     """x: (K, W, ...) less its 5-row moving average along axis 1 (edges padded with the nearest
     row): the report's high-pass residual, the signal's noise and fine structure."""
@@ -340,8 +346,7 @@ def following_lag(windows: np.ndarray, measured: str = "motor_position") -> np.n
     is fitted over ``FOLLOWING_ROWS`` by least squares as ``-lag * target_velocity_i``; an axis
     whose target does not move there gives NaN. Returns (K, 6) lags in s.
     """
-    if windows.ndim != 3 or windows.shape[1] < FOLLOWING_ROWS.stop or windows.shape[2] != len(schema.MACHINE_SIGNALS):
-        raise ValueError(f"windows must be (K, >= {FOLLOWING_ROWS.stop}, {len(schema.MACHINE_SIGNALS)}), got {windows.shape}")
+    _require_windows(windows, FOLLOWING_ROWS.stop)
     out = np.full((windows.shape[0], 6), np.nan)
     for a in range(6):
         x = windows[:, :, schema.MACHINE_SIGNALS.index(f"{measured}_{a + 1}")]
@@ -371,8 +376,7 @@ def joint_reading_coupling(windows: np.ndarray) -> np.ndarray:
     reading as the position: about +0.5 and -0.5; an independent one: 0). Returns (K, 6, 3); a
     correlation is NaN where the velocity or the steps are constant (or NaN).
     """
-    if windows.ndim != 3 or windows.shape[1] < REST_ROWS.stop + 1 or windows.shape[2] != len(schema.MACHINE_SIGNALS):
-        raise ValueError(f"windows must be (K, >= {REST_ROWS.stop + 1}, {len(schema.MACHINE_SIGNALS)}), got {windows.shape}")
+    _require_windows(windows, REST_ROWS.stop + 1)
     out = np.full((windows.shape[0], 6, 3), np.nan)
     for a in range(6):
         pos = windows[:, : REST_ROWS.stop + 1, schema.MACHINE_SIGNALS.index(f"joint_position_{a + 1}")]
@@ -391,6 +395,17 @@ def joint_reading_coupling(windows: np.ndarray) -> np.ndarray:
 CRUISE_ROWS = slice(62, 97)
 
 
+def rest_slope(windows: np.ndarray, axis: int) -> float:
+    """Least-squares slope of motor_torque_axis on motor_iq_axis at rest (``REST_ROWS``), an
+    intercept per window, pooled over the windows (K, >= 45, 130); NaN where the current is
+    constant at rest."""
+    tau = windows[:, REST_ROWS, schema.MACHINE_SIGNALS.index(f"motor_torque_{axis}")]
+    iq = windows[:, REST_ROWS, schema.MACHINE_SIGNALS.index(f"motor_iq_{axis}")]
+    tau, iq = tau - tau.mean(1, keepdims=True), iq - iq.mean(1, keepdims=True)
+    den = float((iq * iq).sum())
+    return float((tau * iq).sum()) / den if den > 0 else float("nan")
+
+
 def current_torque_split(windows: np.ndarray) -> np.ndarray:
     """How the logged motor_torque and motor_iq share their noise, per axis.
 
@@ -403,8 +418,7 @@ def current_torque_split(windows: np.ndarray) -> np.ndarray:
     for an axis whose current is constant at rest (no slope) or whose cruise holds a NaN; the
     correlation is NaN for a constant residual.
     """
-    if windows.ndim != 3 or windows.shape[1] < CRUISE_ROWS.stop + 2 or windows.shape[2] != len(schema.MACHINE_SIGNALS):
-        raise ValueError(f"windows must be (K, >= {CRUISE_ROWS.stop + 2}, {len(schema.MACHINE_SIGNALS)}), got {windows.shape}")
+    _require_windows(windows, CRUISE_ROWS.stop + 2)
     out = np.full((6, 4), np.nan)
     for a in range(6):
         tau = windows[:, :, schema.MACHINE_SIGNALS.index(f"motor_torque_{a + 1}")]
@@ -416,8 +430,7 @@ def current_torque_split(windows: np.ndarray) -> np.ndarray:
         deviation = np.abs(t0 - slopes[:, None] * i0)
         if np.isfinite(deviation).any():
             out[a, 0] = np.nanmax(deviation)
-        cov, den = float((t0 * i0).sum()), float(var.sum())
-        slope = cov / den if den > 0 else float("nan")
+        slope = rest_slope(windows, a + 1)
         ri = highpass_residual(iq)[:, CRUISE_ROWS].ravel()
         rt = highpass_residual(tau)[:, CRUISE_ROWS].ravel()
         if not (np.isfinite(slope) and slope != 0.0 and np.isfinite(ri).all() and np.isfinite(rt).all()):
@@ -446,8 +459,7 @@ def ripple_compensation_fit(windows: np.ndarray, axis: int, order: float, slope:
     ripple compensation (a current that is a function of the motor angle, left out of the torque
     estimate) gives the same coefficients in every window; noise gives a share near 0.
     """
-    if windows.ndim != 3 or windows.shape[1] < MOVE_ROWS.stop or windows.shape[2] != len(schema.MACHINE_SIGNALS):
-        raise ValueError(f"windows must be (K, >= {MOVE_ROWS.stop}, {len(schema.MACHINE_SIGNALS)}), got {windows.shape}")
+    _require_windows(windows, MOVE_ROWS.stop)
     if not 1 <= axis <= 6:
         raise ValueError(f"axis must be 1-6, got {axis}")
     tau = windows[:, MOVE_ROWS, schema.MACHINE_SIGNALS.index(f"motor_torque_{axis}")].ravel()
@@ -476,8 +488,7 @@ def bus_slip_rows(windows: np.ndarray, measured: str = "motor_position") -> np.n
     longer than the target's, else -1 (no slip in those rows, or the axis moves less than 50
     counts a row there).
     """
-    if windows.ndim != 3 or windows.shape[1] < WINDOW_ROWS or windows.shape[2] != len(schema.MACHINE_SIGNALS):
-        raise ValueError(f"windows must be (K, >= {WINDOW_ROWS}, {len(schema.MACHINE_SIGNALS)}), got {windows.shape}")
+    _require_windows(windows, WINDOW_ROWS)
     rows = np.arange(70, WINDOW_ROWS - 1)
     out = np.full((windows.shape[0], 6), -1)
     for a in range(6):
