@@ -150,14 +150,16 @@ def default_drive() -> Drive:
     #   cycles) average 6.74 / 3.95 / 1.83 / 1.66 / 0.65 / 0.96 Nm, i.e. Coulomb = held / 0.7.
     # - Axes 1 and 6, the two that move fast in the fixture's first second: the extra torque of the
     #   scan move (constant acceleration 3.67 / 3.34 rad/s^2) is 20.15 + 8.74 v Nm on axis 1 and
-    #   3.38 + 2.73 v on axis 6 (least squares over rows 60-98): viscous 8.7 / 2.7 Nm s/rad, and on
-    #   axis 1 the rotor inertia = (intercept - Coulomb) / acceleration = 2.9 kg m^2. On axis 6 the
-    #   same reading gives 0.59 kg m^2; with the position loop's gains scaled to it the simulated
-    #   wrist sensor oscillated (std 0.29 Nm over a cycle against 0.07) in the warm training
-    #   session only (development seed 1), an artefact of the loop model, so axis 6 keeps versions
-    #   1-6's 0.05 kg m^2 (E) and its extra torque at zero speed stays short of the fixture's
-    #   (1.6 against 3.4 Nm).
-    armature = _a(2.9, 0.45, 0.22, 0.06, 0.06, 0.05)
+    #   3.38 + 2.73 v on axis 6 (least squares over rows 60-98): viscous 8.7 / 2.7 Nm s/rad, and
+    #   the rotor inertia = (intercept - Coulomb) / acceleration: 2.9 kg m^2 on axis 1 and 0.59 on
+    #   axis 6. Axes 4 and 5 have axis 6's motor (the fixture's torque over current at rest is
+    #   9.2362 Nm/A on all three wrist axes, 14.55 on axes 1 and 2) and gear, so the same 0.59 (version 14; versions 1-13 had 0.06 / 0.06 / 0.05 (E) on the wrist, because with
+    #   0.59 and the loop's gains scaled to it the simulated wrist sensor of development seed 1's
+    #   warm sessions read -1.4 Nm for 0.2 s at rest: a stick-slip flaw of ``dynamics``, fixed in
+    #   version 14, not the inertia). With 0.05 the simulated wrists overshot their targets' speed
+    #   2-fold at the first move's start and their motor velocities had 2-5x the fixture's noise in
+    #   motion; with 0.59 they start as smoothly as the fixture's (docs/experiments/simulator-v14-dev.md).
+    armature = _a(2.9, 0.45, 0.22, 0.59, 0.59, 0.59)
     # effective inertia per axis (link inertia + armature) sets a ~9 Hz position loop (versions
     # 1-6, UR5: 3.2, 3.8, 1.0, 0.25, 0.2, 0.07)
     link = _a(*LINK_INERTIA)

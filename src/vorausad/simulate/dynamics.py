@@ -512,6 +512,7 @@ def simulate_batch(arms: list[Arm], plans: list[Plan], scenarios: list[Scenario]
     tau = np.empty((b, 6))
     net = np.empty((b, 6))
     acc = np.zeros((b, 6))
+    speed_before = np.empty((b, 6))
     out_q = np.empty((n_max, b, 6))
     out_v = np.empty((n_max, b, 6))
     out_a = np.empty((n_max, b, 6))
@@ -584,9 +585,14 @@ def simulate_batch(arms: list[Arm], plans: list[Plan], scenarios: list[Scenario]
         if True in any_stuck:
             held = np.flatnonzero(any_stuck)
             acc[held], stuck[held], out_hold[k, held] = stuck_accelerations([pairs[i] for i in held], qs[held], vs[held], net[held], stuck[held], static[held], coulomb[held])
+        np.abs(vs, out=speed_before)
         vs += dt * acc
-        # a joint whose target stands sticks once it has (nearly) stopped
-        stick = ~moving[k] & ~stuck & (np.abs(vs) < V_STICK)
+        # a joint whose target stands sticks once it has (nearly) stopped: slowing down, not
+        # speeding up (version 14: a joint that static friction had just let go of was caught again
+        # in the same step while its first step's speed, (torque - Coulomb) / inertia x DT, stayed
+        # below V_STICK, so with the wrists' rotor inertia a held torque above the breakaway level
+        # kept it standing, its friction logged as 0 and the link torque as the whole motor torque)
+        stick = ~moving[k] & ~stuck & (np.abs(vs) < V_STICK) & (np.abs(vs) <= speed_before)
         if stick.any():
             stuck |= stick
             vs[stick] = 0.0

@@ -243,6 +243,18 @@ RIPPLE_COMPENSATION = np.array([[1.636, 1.243], [2.075, 0.339], [0.201, -1.512],
 #: estimate. Both white from row to row and zero on a standing motor.
 CURRENT_RIPPLE = np.array([0.072, 0.081, 0.031, 0.017, 0.018, 0.016])
 TORQUE_OWN_NOISE = np.array([0.015, 0.015, 0.034, 0.009, 0.0, 0.0])
+#: Noise of the logged motor velocity while the motor turns (rad/s, std, white from row to row;
+#: zero on a standing motor, whose logged velocity stays the count filter's, ``MOTOR_VEL_POLE``).
+#: In the fixture's first move (rows 62-96, ``benchmarks/motion_noise.py``) the high-pass residual
+#: of motor_velocity has a std of 0.0017-0.0033 rad/s on every axis, at 0.1-1.5 rad/s, and its lag-1
+#: autocorrelation over those rows is -0.27...+0.06 (white: -0.3); the simulated plant's own velocity
+#: fluctuation and the count quantisation give 0.0004-0.0013 (development seed 1, version 14's
+#: wrist). This is the rest: sqrt(real^2 - simulated^2) / sqrt(0.8) (the residual of white noise has
+#: 0.8 of its variance). It is in the log only: the velocity the loop feeds back cannot carry it,
+#: since through the loop's high-frequency gain (``dynamics.VELOCITY_QUANT_GAIN``) 0.0034 rad/s
+#: would be 15 Nm of torque noise on axis 1, where the fixture's motor torque has 1.7 Nm. Its origin
+#: (the encoder's interpolation, the logged estimate's own filter) the fixture does not show.
+MOTOR_VELOCITY_NOISE = np.array([0.0034, 0.0019, 0.0027, 0.0020, 0.0021, 0.0025])
 
 
 def ripple_compensation(motor_position: np.ndarray) -> np.ndarray:
@@ -599,7 +611,10 @@ def machine_signals(
     # the controller's torque estimate: the nominal torque constant times its own current reading
     # less the compensation's current
     motor_torque = f32((iq_torque.astype(np.float64) - i_comp) * d.k_torque)
-    mv = at(motor_vel, nearest_fb)
+    # the logged motor velocity's own noise while the motor turns (``MOTOR_VELOCITY_NOISE``; a
+    # child stream, so that ``rng``'s draws stay version 13's)
+    turning_fb = ~at(still, nearest_fb)
+    mv = at(motor_vel, nearest_fb) + turning_fb * MOTOR_VELOCITY_NOISE * _child_stream(rng, 2).standard_normal((m, 6))
     hyst_a = play_offset(motion.v, still, c.hysteresis_a, rng)[idx]
     hyst_b = play_offset(motion.v, still, c.hysteresis_b, rng)[idx]
     sens_a = f32(quantise(ts + hyst_a + c.sensor_a_offset + conditions.zero_a + noise(SENSOR_NOISE), SENSOR_A_STEP, c.phase["torque_sensor_a"]))
