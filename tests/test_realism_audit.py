@@ -315,6 +315,33 @@ def test_the_fixtures_torque_less_current_is_a_sinusoid_of_the_motor_angle() -> 
         assert ripple_compensation_fit(real, a + 1, order + 0.5, slopes[a])[2] < 0.7 * share, a + 1
 
 
+@pytest.mark.skipif(not FIXTURE.is_file(), reason="the real fixture ../shared/data/voraus-ad-fixture-4samples.parquet is absent")
+def test_the_fixtures_motors_trail_their_targets_at_the_start_and_their_velocity_is_noisy_in_motion() -> None:
+    from vorausad.benchmark.realism import motor_velocity_noise, start_overshoot
+
+    real = np.concatenate(list(read_windows(FIXTURE).values()))
+    assert (start_overshoot(real) < 0.01).all()
+    noise = motor_velocity_noise(real)
+    assert ((noise > 0.0015) & (noise < 0.0035)).all(), noise
+
+
+def test_start_overshoot_measures_a_motor_that_passes_its_target() -> None:
+    from vorausad.benchmark.realism import START_ROWS, start_overshoot
+
+    s = len(schema.MACHINE_SIGNALS)
+    windows = np.zeros((2, WINDOW_ROWS, s))
+    t = np.clip(np.arange(WINDOW_ROWS) - 50.0, 0.0, None) ** 2 * 1e-4  # starts after row 50
+    for a in range(1, 7):
+        windows[:, :, schema.MACHINE_SIGNALS.index(f"target_position_{a}")] = -t
+        windows[:, :, schema.MACHINE_SIGNALS.index(f"motor_position_{a}")] = -np.roll(t, 2)  # trails by 2 rows
+    j = schema.MACHINE_SIGNALS.index("motor_position_5")
+    windows[1, :, j] = -np.roll(t, 2) - np.where(np.arange(WINDOW_ROWS) > 55, 0.01, 0.0)  # a jump ahead
+    out = start_overshoot(windows)
+    assert (out[0] == 0.0).all() and (np.delete(out[1], 4) == 0.0).all()
+    total = t[50 + START_ROWS] - t[50]
+    assert out[1, 4] > 0.0 and abs(out[1, 4] - max(0.0, float(np.max(np.roll(t, 2)[50 : 51 + START_ROWS] + 0.01 * (np.arange(50, 51 + START_ROWS) > 55) - t[50 : 51 + START_ROWS]))) / total) < 1e-9
+
+
 def test_ripple_compensation_fit_reads_a_known_sinusoid() -> None:
     rng = np.random.default_rng(2)
     s = len(schema.MACHINE_SIGNALS)

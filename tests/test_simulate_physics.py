@@ -511,6 +511,45 @@ def test_each_drive_slips_a_bus_tick_at_its_own_row_as_in_the_fixture(normal_win
     assert np.abs(motor[both] - joint[both]).max() <= 1, (motor, joint)
 
 
+def test_the_wrists_start_without_passing_their_targets_as_in_the_fixture(normal_windows: np.ndarray) -> None:
+    """The fixture's motors all trail their targets through the first move's start
+    (``test_the_fixtures_motors_trail_their_targets_at_the_start_and_their_velocity_is_noisy_in_motion``).
+    Version 13's wrists, with a tenth of their rotor inertia, broke away with the loop's wound-up
+    torque and ran 12-19 % of the start's travel ahead of their targets (median over cycles)."""
+    from vorausad.benchmark.realism import start_overshoot
+
+    lead = np.median(start_overshoot(normal_windows), axis=0)
+    assert (lead < 0.08).all(), lead
+
+
+def test_the_logged_motor_velocity_has_the_fixtures_noise_in_motion_and_none_at_rest(normal_windows: np.ndarray) -> None:
+    """Fixture: 0.0017-0.0033 rad/s on every axis while the first move cruises; version 13 had
+    0.0004-0.0014 on axes 1-3 and 0.003-0.010 on the wrist. A standing wrist motor (no creep,
+    ``sensors.CREEP_RATE``) logs exactly 0."""
+    from vorausad.benchmark.realism import REST_ROWS, motor_velocity_noise
+
+    noise = motor_velocity_noise(normal_windows)
+    assert ((noise > 0.0012) & (noise < 0.0045)).all(), noise
+    for a in (4, 5, 6):
+        assert (normal_windows[:, REST_ROWS, schema.MACHINE_SIGNALS.index(f"motor_velocity_{a}")] == 0.0).all()
+
+
+def test_a_joint_let_go_by_static_friction_slides_and_is_not_caught_again() -> None:
+    """Development seed 1, cycle 153 (warm training session): at rest the wrist's held torque grows
+    past its breakaway level. Before version 14 the joint was caught again in the step it broke
+    away (its first step's speed stayed below ``dynamics.V_STICK``), so it stood with its friction
+    logged as 0, and torque sensor 6 read the whole motor torque, -1.4 Nm, for 0.2 s; the fixture's
+    wrist sensors at rest stay within 0.05 Nm of their level."""
+    from vorausad.simulate.dataset import plan_cycles
+
+    spec = next(s for s in plan_cycles(0.2, seed=1) if s.sample == 153)
+    out = simulate_cycles([spec])[0]
+    sensor = out.signals["torque_sensor_a_6"]
+    standing = out.signals["target_velocity_6"] == 0.0
+    assert standing.sum() > 300
+    assert np.abs(sensor[standing] - np.median(sensor[standing])).max() < 0.6
+
+
 def test_torque_and_current_are_one_reading_at_rest_and_two_in_motion_as_in_the_fixture(normal_windows: np.ndarray) -> None:
     """At rest the fixture's motor_torque is k x motor_iq + b to float32 (axes 4 and 5), in the
     first move's cruise their residuals correlate by 0.43-0.85 and the current's is the larger

@@ -442,6 +442,53 @@ def current_torque_split(windows: np.ndarray) -> np.ndarray:
     return out
 
 
+def motor_velocity_noise(windows: np.ndarray) -> np.ndarray:
+    """(6,) per axis, the median over the windows (K, WINDOW_ROWS, 130) of the std of
+    motor_velocity_i's high-pass residual (``highpass_residual``) over ``CRUISE_ROWS``: the logged
+    motor velocity's noise while the first move cruises (rad/s; the fixture: 0.0017-0.0033 on
+    every axis)."""
+    _require_windows(windows, CRUISE_ROWS.stop + 2)
+    out = np.empty(6)
+    for a in range(6):
+        x = windows[:, :, schema.MACHINE_SIGNALS.index(f"motor_velocity_{a + 1}")]
+        out[a] = np.median(highpass_residual(x)[:, CRUISE_ROWS].std(1))
+    return out
+
+
+#: Rows after a target's first step over which ``start_overshoot`` compares the motor with it.
+START_ROWS = 15
+
+
+def start_overshoot(windows: np.ndarray) -> np.ndarray:
+    """How far each motor runs ahead of its target as the first move starts.
+
+    windows: (K, WINDOW_ROWS, 130). From the row before each axis's target first moves, over
+    ``START_ROWS`` rows: the largest lead of motor_position_i's travel over target_position_i's, in
+    the direction of the move, as a share of the target's travel over those rows. Returns (K, 6),
+    0 where the motor only trails (the fixture: every axis, every cycle), NaN where the target does
+    not move in the window early enough. A motor that static friction lets go of with the loop's
+    wound-up torque catches up and passes its target (version 13's wrists: 0.3-0.9).
+    """
+    _require_windows(windows, WINDOW_ROWS)
+    out = np.full((windows.shape[0], 6), np.nan)
+    for a in range(6):
+        target = windows[:, :, schema.MACHINE_SIGNALS.index(f"target_position_{a + 1}")]
+        motor = windows[:, :, schema.MACHINE_SIGNALS.index(f"motor_position_{a + 1}")]
+        for k in range(len(windows)):
+            steps = np.flatnonzero(np.diff(target[k]) != 0.0)
+            if len(steps) == 0 or steps[0] + START_ROWS >= WINDOW_ROWS:
+                continue
+            lo = steps[0]
+            rows = slice(lo, lo + START_ROWS + 1)
+            t = target[k, rows] - target[k, lo]
+            m = motor[k, rows] - motor[k, lo]
+            total = t[-1]
+            if total == 0.0:
+                continue
+            out[k, a] = max(0.0, float(np.max((m - t) * np.sign(total))) / abs(total))
+    return out
+
+
 #: Rows of the first move in the common window (it starts at rows 52-53; to row 97).
 MOVE_ROWS = slice(56, 98)
 #: The motor encoders' gear ratio: the motor angle is this times the logged motor_position.
