@@ -342,6 +342,33 @@ def test_start_overshoot_measures_a_motor_that_passes_its_target() -> None:
     assert out[1, 4] > 0.0 and abs(out[1, 4] - max(0.0, float(np.max(np.roll(t, 2)[50 : 51 + START_ROWS] + 0.01 * (np.arange(50, 51 + START_ROWS) > 55) - t[50 : 51 + START_ROWS]))) / total) < 1e-9
 
 
+@pytest.mark.skipif(not FIXTURE.is_file(), reason="the real fixture ../shared/data/voraus-ad-fixture-4samples.parquet is absent")
+def test_the_fixtures_d_current_is_a_sinusoid_of_the_motor_angle_at_six_times_the_electrical_frequency() -> None:
+    from vorausad.benchmark.realism import angle_sinusoid_fit
+
+    real = np.concatenate(list(read_windows(FIXTURE).values()))
+    for axis, order, least in ((1, 36, 0.35), (2, 36, 0.3), (3, 30, 0.3), (6, 18, 0.25)):
+        share = angle_sinusoid_fit(real, "motor_id", axis, order)[2]
+        assert share > least, (axis, share)
+        assert angle_sinusoid_fit(real, "motor_id", axis, order + 0.5)[2] < 0.5 * share, axis
+    assert angle_sinusoid_fit(real, "motor_id", 5, 18)[2] < 0.05  # axis 5: none
+
+
+def test_angle_sinusoid_fit_reads_a_known_sinusoid_about_each_windows_constant() -> None:
+    from vorausad.benchmark.realism import angle_sinusoid_fit
+
+    rng = np.random.default_rng(5)
+    windows = np.zeros((3, WINDOW_ROWS, len(schema.MACHINE_SIGNALS)))
+    angle = np.cumsum(rng.uniform(0.0, 0.002, (3, WINDOW_ROWS)), axis=1)
+    windows[:, :, schema.MACHINE_SIGNALS.index("motor_position_3")] = angle
+    phase = 30 * 101 * angle
+    offsets = np.array([0.5, -0.2, 0.1])[:, None]  # a level per window, which the fit must not count
+    windows[:, :, schema.MACHINE_SIGNALS.index("motor_id_3")] = offsets + 0.05 * np.sin(phase) + 0.02 * np.cos(phase) + 0.005 * rng.standard_normal((3, WINDOW_ROWS))
+    c_sin, c_cos, share = angle_sinusoid_fit(windows, "motor_id", 3, 30)
+    assert abs(c_sin - 0.05) < 0.003 and abs(c_cos - 0.02) < 0.003 and share > 0.9
+    assert np.isnan(angle_sinusoid_fit(np.zeros_like(windows), "motor_id", 3, 30)[2])
+
+
 def test_ripple_compensation_fit_reads_a_known_sinusoid() -> None:
     rng = np.random.default_rng(2)
     s = len(schema.MACHINE_SIGNALS)

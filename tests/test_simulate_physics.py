@@ -534,6 +534,18 @@ def test_the_logged_motor_velocity_has_the_fixtures_noise_in_motion_and_none_at_
         assert (normal_windows[:, REST_ROWS, schema.MACHINE_SIGNALS.index(f"motor_velocity_{a}")] == 0.0).all()
 
 
+def test_the_d_current_carries_the_fixtures_sinusoid_of_the_motor_angle(normal_windows: np.ndarray) -> None:
+    """``test_the_fixtures_d_current_is_a_sinusoid_of_the_motor_angle_at_six_times_the_electrical_frequency``:
+    the same coefficients within 20 mA (axis 1: 98 mA); version 13 logged none (share near 0)."""
+    from vorausad.benchmark.realism import angle_sinusoid_fit
+    from vorausad.simulate.sensors import D_RIPPLE, D_RIPPLE_ORDER
+
+    for axis in (1, 3):
+        c_sin, c_cos, share = angle_sinusoid_fit(normal_windows, "motor_id", axis, float(D_RIPPLE_ORDER[axis - 1]))
+        assert abs(c_sin - D_RIPPLE[axis - 1, 0]) < 0.02 and abs(c_cos - D_RIPPLE[axis - 1, 1]) < 0.02, (axis, c_sin, c_cos)
+        assert share > 0.3, (axis, share)
+
+
 def test_a_joint_let_go_by_static_friction_slides_and_is_not_caught_again() -> None:
     """Development seed 1, cycle 153 (warm training session): at rest the wrist's held torque grows
     past its breakaway level. Before version 14 the joint was caught again in the step it broke

@@ -524,6 +524,35 @@ def ripple_compensation_fit(windows: np.ndarray, axis: int, order: float, slope:
     return float(coef[0]), float(coef[1]), share
 
 
+def angle_sinusoid_fit(windows: np.ndarray, signal: str, axis: int, order: float) -> tuple[float, float, float]:
+    """One sinusoid of the motor angle fitted to a logged signal of one axis.
+
+    windows: (K, WINDOW_ROWS, 130); ``signal`` a per-axis stem (``motor_id``); ``axis`` 1-6. Over
+    ``MOVE_ROWS`` of every window (rows with a NaN left out), least squares of ``signal_axis`` on
+    ``sin(order x theta)``, ``cos(order x theta)`` (``theta`` = ``GEAR_RATIO`` x
+    motor_position_axis; one pair of coefficients for all windows) and a constant per window.
+    Returns (c_sin, c_cos, share of the variance about the windows' constants that the sinusoid
+    explains; NaN where that variance is 0).
+    """
+    _require_windows(windows, MOVE_ROWS.stop)
+    if not 1 <= axis <= 6:
+        raise ValueError(f"axis must be 1-6, got {axis}")
+    y = windows[:, MOVE_ROWS, schema.MACHINE_SIGNALS.index(f"{signal}_{axis}")]
+    phase = order * GEAR_RATIO * windows[:, MOVE_ROWS, schema.MACHINE_SIGNALS.index(f"motor_position_{axis}")]
+    window = np.broadcast_to(np.arange(len(y))[:, None], y.shape)
+    keep = np.isfinite(y) & np.isfinite(phase)
+    y, phase, window = y[keep], phase[keep], window[keep]
+    constants = np.eye(len(windows))[window]
+    about = y - constants @ np.linalg.lstsq(constants, y, rcond=None)[0] if len(y) else y
+    total = float((about**2).sum())
+    if total == 0.0:
+        return float("nan"), float("nan"), float("nan")
+    design = np.column_stack([np.sin(phase), np.cos(phase), constants])
+    coef, *_ = np.linalg.lstsq(design, y, rcond=None)
+    share = 1.0 - float(((y - design @ coef) ** 2).sum()) / total
+    return float(coef[0]), float(coef[1]), share
+
+
 def bus_slip_rows(windows: np.ndarray, measured: str = "motor_position") -> np.ndarray:
     """The row at which each axis's measured position slips by a bus tick in the first move.
 

@@ -268,6 +268,36 @@ def ripple_compensation(motor_position: np.ndarray) -> np.ndarray:
 POLE_PAIRS, GEAR_RATIO = 5, 101
 
 
+#: The logged d-axis current carries a sinusoid of the motor angle too, at three times the
+#: q-axis one's order on axes 1-3 (36 / 36 / 30 per motor revolution: six times the electrical
+#: frequency of motors with 6 / 6 / 5 pole pairs, the dq frame's usual harmonic of a three-phase
+#: drive) and at 18 on the wrist (twice 9 pole pairs). The fixture (``realism.angle_sinusoid_fit``,
+#: rows 56-97, three normal cycles, a constant per cycle): amplitudes 0.098 / 0.026 / 0.053 /
+#: 0.007 / - / 0.011 A, explaining 42 / 36 / 36 / 21 / - / 32 % of motor_id's variance while the
+#: arm moves (half an order off: 0-15 %); fitted to each cycle alone, axes 1, 3 and 6 give one
+#: phase within 0.4 rad, axes 2 and 4 within 1-1.4 rad. Axis 5 shows none (0.6 mA, share 0.3 %).
+#: motor_id_1's noise while the first move cruises is 0.11 A against 0.009 A without it. Its
+#: cause (dead time, the back-EMF's harmonics, the phase currents' sampling) the fixture does not
+#: show; like ``RIPPLE_COMPENSATION`` it is a function of the logged angle and does not act on
+#: the plant (the d-axis current makes no torque). Coefficients (sin, cos) in A.
+D_RIPPLE_ORDER = np.array([36, 36, 30, 18, 18, 18])
+D_RIPPLE = np.array([[-0.0592, -0.0785], [0.0232, 0.0105], [-0.0462, -0.0262], [-0.0045, 0.0059], [0.0, 0.0], [0.0109, -0.0015]])
+
+#: Beyond its sinusoid, the logged d-axis current's noise while the motor turns (A, std, white
+#: from row to row, zero on a standing motor, like ``CURRENT_RIPPLE``): the fixture's motor_id
+#: high-pass residual over rows 62-96 has a std of 0.117 / 0.028 / 0.052 / 0.010 / 0.006 / 0.012 A
+#: against the simulator's 0.064 / 0.018 / 0.035 / 0.010 / 0.007 / 0.011 with the sinusoid and
+#: ``ID_NOISE`` (development seed 1); this is sqrt(real^2 - simulated^2) / sqrt(0.8).
+D_MOTION_NOISE = np.array([0.110, 0.024, 0.043, 0.001, 0.0, 0.007])
+
+def d_ripple(motor_position: np.ndarray) -> np.ndarray:
+    """(n, 6) the d-axis current's sinusoid (A, ``D_RIPPLE``) at the logged motor positions (n, 6)."""
+    phase = D_RIPPLE_ORDER * GEAR_RATIO * np.asarray(motor_position, dtype=np.float64)
+    return D_RIPPLE[:, 0] * np.sin(phase) + D_RIPPLE[:, 1] * np.cos(phase)
+
+
+
+
 def brake_glitches(m: int, row_period: float, rng: np.random.Generator) -> np.ndarray:
     """(m, 6) glitches (V) of the six brake voltages over ``m`` rows ``row_period`` s apart
     (``BRAKE_GLITCH_*``): per axis a comb with the beat's period at a random phase, each tooth
@@ -603,7 +633,11 @@ def machine_signals(
     # ``TORQUE_OWN_NOISE``; drawn from a child stream, so that ``rng``'s draws stay version 12's)
     turning = ~at(still, nearest)
     own = _child_stream(rng, 1).standard_normal((2, m, 6))
+    d_noise = turning * D_MOTION_NOISE * _child_stream(rng, 3).standard_normal((m, 6))
     iq, i_d = measured_currents(iq_read + turning * CURRENT_RIPPLE * own[0], id_read, theta)
+    # the d-axis current's sinusoid and noise in motion are in its logged value, not in the phase
+    # currents (``D_RIPPLE``; there the sinusoid would change how motor_iq's values repeat at rest)
+    i_d = f32(i_d + d_ripple(logged_pos) + d_noise)
     iq_torque, _ = measured_currents(iq_read + turning * TORQUE_OWN_NOISE * own[1], id_read, theta)
     u = resistance * iq_true + d.inductance * at(diq, nearest) / (k_t * cos_d) + d.k_emf * conditions.magnet_scale * cos_d * v
     u = f32(u + noise(VOLT_NOISE))
