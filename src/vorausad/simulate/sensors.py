@@ -289,6 +289,28 @@ D_RIPPLE = np.array([[-0.0592, -0.0785], [0.0232, 0.0105], [-0.0462, -0.0262], [
 #: against the simulator's 0.064 / 0.018 / 0.035 / 0.010 / 0.007 / 0.011 with the sinusoid and
 #: ``ID_NOISE`` (development seed 1); this is sqrt(real^2 - simulated^2) / sqrt(0.8).
 D_MOTION_NOISE = np.array([0.110, 0.024, 0.043, 0.001, 0.0, 0.007])
+#: Transmission error of the strain-wave gears: the output angle less the motor angle (both joint
+#: side) carries a sinusoid of the motor angle, the wave generator's, at twice its revolution on
+#: axes 3, 4 and 6 and three times on axis 2 (the fixture, rows 60-98 of the three normal cycles,
+#: joint_position - motor_position less a quadratic trend per cycle: 2.1e-4 / 1.1e-4 / 3.1e-5 /
+#: 3.4e-5 rad explaining 96 / 72 / 28 / 57 % of what is left; fitted to each cycle alone the
+#: amplitudes agree within 20 % and the phases within 0.2 rad; half an order off explains little).
+#: Strain-wave gear makers give a transmission error of 0.5-1.5 arcmin (1.5-4.4e-4 rad) at twice the
+#: wave generator's revolution. Axes 1 and 5 show none at orders 2 or 3 (share 1-8 %). The joint
+#: encoder reads it, and the joint velocity its rate; the link's own motion by it (0.3 rad/s^2 on
+#: axis 4 at 0.2 rad/s) is left out of the plant. Coefficients (sin, cos) in rad.
+TRANSMISSION_ERROR_ORDER = np.array([2, 3, 2, 2, 2, 2])
+TRANSMISSION_ERROR = np.array([[0.0, 0.0], [2.88e-5, -1.75e-5], [2.26e-5, 1.10e-4], [2.06e-4, 3.67e-5], [0.0, 0.0], [1.32e-5, -2.79e-5]])
+
+
+def transmission_error(q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The gears' transmission error (rad) and its rate (rad/s), both (n, 6), at the motor angles
+    ``q`` (n, 6) (joint side) turning at ``v`` (n, 6) (``TRANSMISSION_ERROR``)."""
+    rate = TRANSMISSION_ERROR_ORDER * GEAR_RATIO
+    phase = rate * np.asarray(q, dtype=np.float64)
+    sin, cos = np.sin(phase), np.cos(phase)
+    c_sin, c_cos = TRANSMISSION_ERROR[:, 0], TRANSMISSION_ERROR[:, 1]
+    return c_sin * sin + c_cos * cos, rate * v * (c_sin * cos - c_cos * sin)
 
 def d_ripple(motor_position: np.ndarray) -> np.ndarray:
     """(n, 6) the d-axis current's sinusoid (A, ``D_RIPPLE``) at the logged motor positions (n, 6)."""
@@ -595,8 +617,9 @@ def machine_signals(
     tau_link = motion.tau_motor - d.armature * motion.a - motion.friction
     tau_s = tau_link + d.mode_share * (_elastic_mode(tau_link, d.mode_hz, d.mode_zeta) - tau_link)
     deflection = tau_s / d.stiffness
-    joint_pos = motion.q - deflection
-    joint_vel = motion.v - np.gradient(deflection, DT, axis=0)
+    error, error_rate = transmission_error(motion.q, motion.v)
+    joint_pos = motion.q - deflection + error
+    joint_vel = motion.v - np.gradient(deflection, DT, axis=0) + error_rate
     # the motors' torque: what the closed loop produced plus what static friction holds at rest
     held, held_sign = measured_hold(scenario.hold, plan.n)
     tau_motor = motion.tau_motor + held
