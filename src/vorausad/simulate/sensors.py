@@ -253,7 +253,9 @@ TORQUE_OWN_NOISE = np.array([0.015, 0.015, 0.034, 0.009, 0.0, 0.0])
 #: 0.8 of its variance). It is in the log only: the velocity the loop feeds back cannot carry it,
 #: since through the loop's high-frequency gain (``dynamics.VELOCITY_QUANT_GAIN``) 0.0034 rad/s
 #: would be 15 Nm of torque noise on axis 1, where the fixture's motor torque has 1.7 Nm. Its origin
-#: (the encoder's interpolation, the logged estimate's own filter) the fixture does not show.
+#: (the encoder's interpolation, the logged estimate's own filter) the fixture does not show. Below
+#: a count per bus period (9.5e-4 rad/s) there is none: in their first moving rows the fixture's
+#: wrist motors log 1e-6...6e-5 rad/s, single counts decaying through the count filter.
 MOTOR_VELOCITY_NOISE = np.array([0.0034, 0.0019, 0.0027, 0.0020, 0.0021, 0.0025])
 
 
@@ -668,9 +670,9 @@ def machine_signals(
     # the controller's torque estimate: the nominal torque constant times its own current reading
     # less the compensation's current
     motor_torque = f32((iq_torque.astype(np.float64) - i_comp) * d.k_torque)
-    # the logged motor velocity's own noise while the motor turns (``MOTOR_VELOCITY_NOISE``; a
-    # child stream, so that ``rng``'s draws stay version 13's)
-    turning_fb = ~at(still, nearest_fb)
+    # the logged motor velocity's own noise while the motor turns by a count per bus period or
+    # more (``MOTOR_VELOCITY_NOISE``; a child stream, so that ``rng``'s draws stay version 13's)
+    turning_fb = np.abs(at(motion.v, nearest_fb)) >= MOTOR_COUNT / BUS_PERIOD
     mv = at(motor_vel, nearest_fb) + turning_fb * MOTOR_VELOCITY_NOISE * _child_stream(rng, 2).standard_normal((m, 6))
     hyst_a = play_offset(motion.v, still, c.hysteresis_a, rng)[idx]
     hyst_b = play_offset(motion.v, still, c.hysteresis_b, rng)[idx]
