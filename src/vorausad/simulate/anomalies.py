@@ -55,20 +55,22 @@ CAN_WEIGHT_KG = {54: 0.241 - 0.095, 55: 0.241 - 0.165, 56: 0.041, 57: 0.041 + 0.
 # fitted to the real file's published feature shift of that setting (the median 108-feature max
 # |z| of its test cycles, ``benchmark.audit.REAL_SETTING_MEDIAN_MAX_Z``) on the development seeds 1
 # and 2, never on the benchmark's seed 0, by ``benchmarks/anomaly_magnitudes.py`` (all but the
-# platform's stiffness, set by hand on the same seeds; docs/experiments/simulator-v9-dev.md). The real shifts do not follow the setting names' order:
+# platform's stiffness, set by hand on the same seeds; docs/experiments/simulator-v9-dev.md; version
+# 14 applied one more iteration on its own development seeds 1 and 2, whose wrists' heavier rotors
+# changed the responses: docs/experiments/simulator-v14-dev.md, part 9). The real shifts do not follow the setting names' order:
 # A4_A moves the features ten times more than A4_C.
 #: Extra output-side friction per friction setting, as a fraction of the axis' nominal friction.
-FRICTION_LEVEL: dict[int, float] = {0: 0.102, 1: 0.116, 2: 0.266, 3: 0.036, 4: 0.297, 5: 0.282, 6: 0.273, 7: 0.648, 8: 0.128, 9: 0.026, 10: 0.21, 11: 0.474, 12: 0.186, 13: 0.052}
+FRICTION_LEVEL: dict[int, float] = {0: 0.124, 1: 0.134, 2: 0.266, 3: 0.021, 4: 0.297, 5: 0.25, 6: 0.273, 7: 0.621, 8: 0.108, 9: 0.026, 10: 0.21, 11: 0.431, 12: 0.174, 13: 0.049}
 #: Commutation offset (rad) per miscommutation setting.
-COMMUTATION: dict[int, float] = {62: float(np.deg2rad(39.5))} | {s: float(np.deg2rad(32.4)) for s in range(63, 69)}
+COMMUTATION: dict[int, float] = {62: float(np.deg2rad(40.2))} | {s: float(np.deg2rad(34.2)) for s in range(63, 69)}
 #: Where the extra weight sits, per axis: a factor on its lever (1.3 x the link's centre of mass
 #: plus a radial offset), i.e. how far out on the link it was clamped.
-AXIS_WEIGHT_LEVER: dict[int, float] = {0: 1.0, 1: 1.0, 2: 0.846, 3: 2.21, 4: 0.376, 5: 2.177}
+AXIS_WEIGHT_LEVER: dict[int, float] = {0: 1.0, 1: 0.905, 2: 0.606, 3: 1.474, 4: 0.23, 5: 2.2}
 #: Force scale of the obstacle per collision setting (multiplies its contact stiffness, its
 #: damping and the force at which it gives way).
-OBSTACLE_FORCE: dict[int, float] = {32: 3.32, 33: 1.0, 34: 1.0, 35: 1.0, 36: 1.6, 37: 1.0, 38: 1.0, 39: 0.184, 40: 0.228, 41: 0.452, 42: 0.49, 43: 0.07, 44: 0.298}
+OBSTACLE_FORCE: dict[int, float] = {32: 2.825, 33: 1.0, 34: 1.0, 35: 0.777, 36: 1.039, 37: 1.0, 38: 1.0, 39: 0.136, 40: 0.179, 41: 0.326, 42: 0.223, 43: 0.07, 44: 0.239}
 #: Platform damping ratios of the unstable-platform levels.
-PLATFORM_ZETA: dict[int, float] = {69: 0.08, 70: 0.097, 71: 1.0}
+PLATFORM_ZETA: dict[int, float] = {69: 0.102, 70: 0.137, 71: 1.0}
 #: Platform stiffness factor per level: the elastomer pads that damp the high-damping platform
 #: also stiffen it (E; set by hand on the development seeds, not by the script: even critical
 #: damping leaves the quasi-static tilt, a median max |z| of 6.5 on seeds 1 / 2, 4.4 with 2.5x
