@@ -24,7 +24,7 @@ import numpy as np
 from vorausad import schema
 from vorausad.benchmark.realism import CRUISE_ROWS, highpass_residual, rest_slope
 
-SIGNALS = ("motor_velocity", "joint_velocity", "torque_sensor_a", "motor_iq", "motor_torque")
+SIGNALS = ("motor_velocity", "joint_velocity", "torque_sensor_a", "motor_iq", "motor_id", "motor_torque")
 
 
 def residual(windows: np.ndarray, name: str) -> np.ndarray:

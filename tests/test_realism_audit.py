@@ -320,7 +320,8 @@ def test_the_fixtures_motors_trail_their_targets_at_the_start_and_their_velocity
     from vorausad.benchmark.realism import motor_velocity_noise, start_overshoot
 
     real = np.concatenate(list(read_windows(FIXTURE).values()))
-    assert (start_overshoot(real) < 0.01).all()
+    lead = start_overshoot(real)
+    assert np.isfinite(lead).all() and (lead < 0.01).all()
     noise = motor_velocity_noise(real)
     assert ((noise > 0.0015) & (noise < 0.0035)).all(), noise
 
@@ -367,6 +368,35 @@ def test_angle_sinusoid_fit_reads_a_known_sinusoid_about_each_windows_constant()
     c_sin, c_cos, share = angle_sinusoid_fit(windows, "motor_id", 3, 30)
     assert abs(c_sin - 0.05) < 0.003 and abs(c_cos - 0.02) < 0.003 and share > 0.9
     assert np.isnan(angle_sinusoid_fit(np.zeros_like(windows), "motor_id", 3, 30)[2])
+
+
+@pytest.mark.skipif(not FIXTURE.is_file(), reason="the real fixture ../shared/data/voraus-ad-fixture-4samples.parquet is absent")
+def test_the_fixtures_gears_have_a_transmission_error_at_twice_the_motor_revolution() -> None:
+    from vorausad.benchmark.realism import transmission_error_fit
+
+    real = np.concatenate(list(read_windows(FIXTURE).values()))
+    for axis, order, least in ((2, 3, 0.5), (3, 2, 0.65), (4, 2, 0.9), (6, 2, 0.2)):
+        share = transmission_error_fit(real, axis, order)[2]
+        assert share > least, (axis, share)
+        assert transmission_error_fit(real, axis, order + 0.5)[2] < 0.6 * share, axis
+    for axis in (1, 5):  # none at twice the revolution
+        assert transmission_error_fit(real, axis, 2)[2] < 0.1, axis
+    c_sin, c_cos, _ = transmission_error_fit(real, 4, 2)
+    assert 1.8e-4 < np.hypot(c_sin, c_cos) < 2.4e-4  # 0.7 arcmin
+
+
+def test_transmission_error_fit_reads_a_known_sinusoid_beside_a_deflection() -> None:
+    from vorausad.benchmark.realism import transmission_error_fit
+
+    rng = np.random.default_rng(8)
+    windows = np.zeros((3, WINDOW_ROWS, len(schema.MACHINE_SIGNALS)))
+    motor = np.cumsum(rng.uniform(0.0, 0.003, (3, WINDOW_ROWS)), axis=1)
+    phase = 2 * 101 * motor
+    deflection = 1e-4 * np.linspace(0.0, 1.0, WINDOW_ROWS) ** 2 * rng.uniform(0.5, 2.0, (3, 1))
+    windows[:, :, schema.MACHINE_SIGNALS.index("motor_position_4")] = motor
+    windows[:, :, schema.MACHINE_SIGNALS.index("joint_position_4")] = motor - deflection + 2e-4 * np.sin(phase) + 4e-5 * np.cos(phase)
+    c_sin, c_cos, share = transmission_error_fit(windows, 4, 2)
+    assert abs(c_sin - 2e-4) < 5e-6 and abs(c_cos - 4e-5) < 5e-6 and share > 0.99
 
 
 def test_ripple_compensation_fit_reads_a_known_sinusoid() -> None:

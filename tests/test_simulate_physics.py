@@ -518,7 +518,7 @@ def test_the_wrists_start_without_passing_their_targets_as_in_the_fixture(normal
     torque and ran 12-19 % of the start's travel ahead of their targets (median over cycles)."""
     from vorausad.benchmark.realism import start_overshoot
 
-    lead = np.median(start_overshoot(normal_windows), axis=0)
+    lead = np.nanmedian(start_overshoot(normal_windows), axis=0)
     assert (lead < 0.08).all(), lead
 
 
@@ -546,12 +546,39 @@ def test_the_d_current_carries_the_fixtures_sinusoid_of_the_motor_angle(normal_w
         assert share > 0.15, (axis, share)  # the fixture: 0.36-0.42; its other noise in motion is partly slower
 
 
+def test_the_joint_encoder_reads_the_gears_transmission_error(normal_windows: np.ndarray) -> None:
+    """``test_the_fixtures_gears_have_a_transmission_error_at_twice_the_motor_revolution``: the
+    same sinusoid in the simulated joint-minus-motor position (version 13: none, share near 0)."""
+    from vorausad.benchmark.realism import transmission_error_fit
+    from vorausad.simulate.sensors import TRANSMISSION_ERROR
+
+    c_sin, c_cos, share = transmission_error_fit(normal_windows, 4, 2)
+    assert share > 0.8, share
+    assert abs(c_sin - TRANSMISSION_ERROR[3, 0]) < 3e-5 and abs(c_cos - TRANSMISSION_ERROR[3, 1]) < 3e-5, (c_sin, c_cos)
+    assert transmission_error_fit(normal_windows, 3, 2)[2] > 0.5
+
+
+def test_the_transmission_errors_rate_is_its_time_derivative() -> None:
+    from vorausad.simulate.sensors import transmission_error
+    from vorausad.simulate.trajectory import DT
+
+    t = np.arange(4000) * DT
+    q = np.column_stack([0.3 * np.sin(0.7 * t + a) + 0.1 * a for a in range(6)])
+    v = np.gradient(q, DT, axis=0)
+    error, rate = transmission_error(q, v)
+    assert np.abs(error[:, 3]).max() > 1.5e-4 and (error[:, [0, 4]] == 0.0).all()
+    numeric = np.gradient(error, DT, axis=0)
+    np.testing.assert_allclose(rate[5:-5], numeric[5:-5], atol=2e-3 * np.abs(rate).max())
+
+
 def test_a_joint_let_go_by_static_friction_slides_and_is_not_caught_again() -> None:
     """Development seed 1, cycle 153 (warm training session): at rest the wrist's held torque grows
     past its breakaway level. Before version 14 the joint was caught again in the step it broke
     away (its first step's speed stayed below ``dynamics.V_STICK``), so it stood with its friction
     logged as 0, and torque sensor 6 read the whole motor torque, -1.4 Nm, for 0.2 s; the fixture's
-    wrist sensors at rest stay within 0.05 Nm of their level."""
+    wrist sensors at rest stay within 0.05 Nm of their level. (Version 13's light wrist escaped in
+    its first step; with version 14's rotor inertia and version 13's rule this test fails.) The
+    joint must slide at rest here, or the case is gone and the test says nothing."""
     from vorausad.simulate.dataset import plan_cycles
 
     spec = next(s for s in plan_cycles(0.2, seed=1) if s.sample == 153)
@@ -559,6 +586,7 @@ def test_a_joint_let_go_by_static_friction_slides_and_is_not_caught_again() -> N
     sensor = out.signals["torque_sensor_a_6"]
     standing = out.signals["target_velocity_6"] == 0.0
     assert standing.sum() > 300
+    assert np.any(out.signals["motor_velocity_6"][standing] != 0.0)  # it breaks away at rest
     assert np.abs(sensor[standing] - np.median(sensor[standing])).max() < 0.6
 
 

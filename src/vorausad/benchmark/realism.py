@@ -467,7 +467,8 @@ def start_overshoot(windows: np.ndarray) -> np.ndarray:
     the direction of the move, as a share of the target's travel over those rows. Returns (K, 6),
     0 where the motor only trails (the fixture: every axis, every cycle), NaN where the target does
     not move in the window early enough. A motor that static friction lets go of with the loop's
-    wound-up torque catches up and passes its target (version 13's wrists: 0.3-0.9).
+    wound-up torque catches up and passes its target (version 13's wrists: medians 0.12-0.19 over
+    cycles, development seed 1).
     """
     _require_windows(windows, WINDOW_ROWS)
     out = np.full((windows.shape[0], 6), np.nan)
@@ -550,6 +551,43 @@ def angle_sinusoid_fit(windows: np.ndarray, signal: str, axis: int, order: float
     design = np.column_stack([np.sin(phase), np.cos(phase), constants])
     coef, *_ = np.linalg.lstsq(design, y, rcond=None)
     share = 1.0 - float(((y - design @ coef) ** 2).sum()) / total
+    return float(coef[0]), float(coef[1]), share
+
+
+#: Rows of the first move over which ``transmission_error_fit`` reads the gears (past its start).
+GEAR_ROWS = slice(60, 98)
+
+
+def transmission_error_fit(windows: np.ndarray, axis: int, order: float) -> tuple[float, float, float]:
+    """A strain-wave gear's transmission error: one sinusoid of the motor angle in the output
+    angle less the motor angle.
+
+    windows: (K, WINDOW_ROWS, 130); ``axis`` 1-6. Over ``GEAR_ROWS``, least squares of
+    joint_position_axis - motor_position_axis (both joint side, rad) on sin / cos of ``order`` x
+    ``GEAR_RATIO`` x motor_position_axis (one pair of coefficients for all windows) and a quadratic
+    in time per window (the gear's deflection under the move's torque). Returns (c_sin, c_cos,
+    share of the variance about the quadratics that the sinusoid explains; NaN where it is 0 or a
+    row holds a NaN).
+    """
+    _require_windows(windows, GEAR_ROWS.stop)
+    if not 1 <= axis <= 6:
+        raise ValueError(f"axis must be 1-6, got {axis}")
+    motor = windows[:, GEAR_ROWS, schema.MACHINE_SIGNALS.index(f"motor_position_{axis}")]
+    y = windows[:, GEAR_ROWS, schema.MACHINE_SIGNALS.index(f"joint_position_{axis}")] - motor
+    if not (np.isfinite(y).all() and np.isfinite(motor).all()):
+        return float("nan"), float("nan"), float("nan")
+    k, t = y.shape
+    time = np.linspace(-1.0, 1.0, t)
+    trend = np.concatenate([np.kron(np.eye(k), power[:, None]) for power in (np.ones(t), time, time * time)], axis=1)
+    yy = y.ravel()
+    about = yy - trend @ np.linalg.lstsq(trend, yy, rcond=None)[0]
+    total = float((about**2).sum())
+    if total == 0.0:
+        return float("nan"), float("nan"), float("nan")
+    phase = order * GEAR_RATIO * motor.ravel()
+    design = np.column_stack([np.sin(phase), np.cos(phase), trend])
+    coef, *_ = np.linalg.lstsq(design, yy, rcond=None)
+    share = 1.0 - float(((yy - design @ coef) ** 2).sum()) / total
     return float(coef[0]), float(coef[1]), share
 
 

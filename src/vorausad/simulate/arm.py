@@ -153,7 +153,8 @@ def default_drive() -> Drive:
     #   3.38 + 2.73 v on axis 6 (least squares over rows 60-98): viscous 8.7 / 2.7 Nm s/rad, and
     #   the rotor inertia = (intercept - Coulomb) / acceleration: 2.9 kg m^2 on axis 1 and 0.59 on
     #   axis 6. Axes 4 and 5 have axis 6's motor (the fixture's torque over current at rest is
-    #   9.2362 Nm/A on all three wrist axes, 14.55 on axes 1 and 2) and gear, so the same 0.59 (version 14; versions 1-13 had 0.06 / 0.06 / 0.05 (E) on the wrist, because with
+    #   9.2362 Nm/A on all three wrist axes, 14.55 on axes 1 and 2; ``k_torque`` below still has
+    #   the older estimates 9.6 / 9.6 / 8.5) and gear, so the same 0.59 (version 14; versions 1-13 had 0.06 / 0.06 / 0.05 (E) on the wrist, because with
     #   0.59 and the loop's gains scaled to it the simulated wrist sensor of development seed 1's
     #   warm sessions read -1.4 Nm for 0.2 s at rest: a stick-slip flaw of ``dynamics``, fixed in
     #   version 14, not the inertia). With 0.05 the simulated wrists overshot their targets' speed

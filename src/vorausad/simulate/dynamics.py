@@ -56,7 +56,9 @@ VELOCITY_QUANT_GAIN = np.array([4330.0, 1900.0, 2780.0, 950.0, 970.0, 990.0])
 #: gave the same delays within a row on 8 cycles).
 STATIC_FRICTION_RATIO = 1.2
 #: A joint whose target stands sticks once its speed falls below this (rad/s; the encoder lock
-#: of ``sensors.V_LOCK``).
+#: of ``sensors.V_LOCK``) while slowing down (version 14, ``simulate_batch``). Not checked: the
+#: torque on it (a joint that crosses zero speed within one step while speeding up is not caught
+#: there, only in a later step that slows it).
 V_STICK = 2e-3
 
 #: Torque the position loop keeps on a standing joint, as a fraction of its Coulomb friction

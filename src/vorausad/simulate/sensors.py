@@ -289,14 +289,17 @@ D_RIPPLE = np.array([[-0.0592, -0.0785], [0.0232, 0.0105], [-0.0462, -0.0262], [
 #: from row to row, zero on a standing motor, like ``CURRENT_RIPPLE``): the fixture's motor_id
 #: high-pass residual over rows 62-96 has a std of 0.117 / 0.028 / 0.052 / 0.010 / 0.006 / 0.012 A
 #: against the simulator's 0.064 / 0.018 / 0.035 / 0.010 / 0.007 / 0.011 with the sinusoid and
-#: ``ID_NOISE`` (development seed 1); this is sqrt(real^2 - simulated^2) / sqrt(0.8).
+#: ``ID_NOISE`` (development seed 1; ``benchmarks/motion_noise.py``'s motor_id column); this is
+#: sqrt(real^2 - simulated^2) / sqrt(0.8). Its mask is the plant's motion (``turning``): a joint
+#: that slides at rest (static friction let go of it) gets it too, a simplification.
 D_MOTION_NOISE = np.array([0.110, 0.024, 0.043, 0.001, 0.0, 0.007])
 #: Transmission error of the strain-wave gears: the output angle less the motor angle (both joint
 #: side) carries a sinusoid of the motor angle, the wave generator's, at twice its revolution on
 #: axes 3, 4 and 6 and three times on axis 2 (the fixture, rows 60-98 of the three normal cycles,
-#: joint_position - motor_position less a quadratic trend per cycle: 2.1e-4 / 1.1e-4 / 3.1e-5 /
-#: 3.4e-5 rad explaining 96 / 72 / 28 / 57 % of what is left; fitted to each cycle alone the
-#: amplitudes agree within 20 % and the phases within 0.2 rad; half an order off explains little).
+#: joint_position - motor_position less a quadratic trend per cycle, ``realism.
+#: transmission_error_fit``: axis 2 3.4e-5 rad explaining 57 % of what is left, axis 3 1.1e-4 rad
+#: 72 %, axis 4 2.1e-4 rad 96 %, axis 6 3.1e-5 rad 28 %; fitted to each cycle alone the amplitudes
+#: agree within 20 % and the phases within 0.2 rad; half an order off explains 3-37 %).
 #: Strain-wave gear makers give a transmission error of 0.5-1.5 arcmin (1.5-4.4e-4 rad) at twice the
 #: wave generator's revolution. Axes 1 and 5 show none at orders 2 or 3 (share 1-8 %). The joint
 #: encoder reads it, and the joint velocity its rate; the link's own motion by it (0.3 rad/s^2 on
