@@ -496,6 +496,20 @@ MOVE_ROWS = slice(56, 98)
 GEAR_RATIO = 101
 
 
+def _sinusoid_fit(y: np.ndarray, phase: np.ndarray, nuisance: np.ndarray) -> tuple[float, float, float]:
+    """Least squares of y (n,) on sin(phase), cos(phase) (n,) and the ``nuisance`` columns (n, m).
+    Returns (c_sin, c_cos, share of y's variance about its nuisance fit that the sinusoid explains;
+    NaN where that variance is 0)."""
+    about = y - nuisance @ np.linalg.lstsq(nuisance, y, rcond=None)[0] if len(y) else y
+    total = float((about**2).sum())
+    if total == 0.0:
+        return float("nan"), float("nan"), float("nan")
+    design = np.column_stack([np.sin(phase), np.cos(phase), nuisance])
+    coef, *_ = np.linalg.lstsq(design, y, rcond=None)
+    share = 1.0 - float(((y - design @ coef) ** 2).sum()) / total
+    return float(coef[0]), float(coef[1]), share
+
+
 def ripple_compensation_fit(windows: np.ndarray, axis: int, order: float, slope: float) -> tuple[float, float, float]:
     """One sinusoid of the motor angle fitted to ``motor_torque - slope x motor_iq`` of one axis.
 
@@ -516,13 +530,7 @@ def ripple_compensation_fit(windows: np.ndarray, axis: int, order: float, slope:
     diff = tau - slope * iq
     keep = np.isfinite(diff) & np.isfinite(phase)
     diff, phase = diff[keep], phase[keep]
-    total = float(((diff - diff.mean()) ** 2).sum()) if len(diff) else 0.0
-    if total == 0.0:
-        return float("nan"), float("nan"), float("nan")
-    design = np.column_stack([np.sin(phase), np.cos(phase), np.ones_like(phase)])
-    coef, *_ = np.linalg.lstsq(design, diff, rcond=None)
-    share = 1.0 - float(((diff - design @ coef) ** 2).sum()) / total
-    return float(coef[0]), float(coef[1]), share
+    return _sinusoid_fit(diff, phase, np.ones((len(diff), 1)))
 
 
 def angle_sinusoid_fit(windows: np.ndarray, signal: str, axis: int, order: float) -> tuple[float, float, float]:
@@ -543,15 +551,7 @@ def angle_sinusoid_fit(windows: np.ndarray, signal: str, axis: int, order: float
     window = np.broadcast_to(np.arange(len(y))[:, None], y.shape)
     keep = np.isfinite(y) & np.isfinite(phase)
     y, phase, window = y[keep], phase[keep], window[keep]
-    constants = np.eye(len(windows))[window]
-    about = y - constants @ np.linalg.lstsq(constants, y, rcond=None)[0] if len(y) else y
-    total = float((about**2).sum())
-    if total == 0.0:
-        return float("nan"), float("nan"), float("nan")
-    design = np.column_stack([np.sin(phase), np.cos(phase), constants])
-    coef, *_ = np.linalg.lstsq(design, y, rcond=None)
-    share = 1.0 - float(((y - design @ coef) ** 2).sum()) / total
-    return float(coef[0]), float(coef[1]), share
+    return _sinusoid_fit(y, phase, np.eye(len(windows))[window])
 
 
 #: Rows of the first move over which ``transmission_error_fit`` reads the gears (past its start).
@@ -579,16 +579,7 @@ def transmission_error_fit(windows: np.ndarray, axis: int, order: float) -> tupl
     k, t = y.shape
     time = np.linspace(-1.0, 1.0, t)
     trend = np.concatenate([np.kron(np.eye(k), power[:, None]) for power in (np.ones(t), time, time * time)], axis=1)
-    yy = y.ravel()
-    about = yy - trend @ np.linalg.lstsq(trend, yy, rcond=None)[0]
-    total = float((about**2).sum())
-    if total == 0.0:
-        return float("nan"), float("nan"), float("nan")
-    phase = order * GEAR_RATIO * motor.ravel()
-    design = np.column_stack([np.sin(phase), np.cos(phase), trend])
-    coef, *_ = np.linalg.lstsq(design, yy, rcond=None)
-    share = 1.0 - float(((yy - design @ coef) ** 2).sum()) / total
-    return float(coef[0]), float(coef[1]), share
+    return _sinusoid_fit(y.ravel(), order * GEAR_RATIO * motor.ravel(), trend)
 
 
 def bus_slip_rows(windows: np.ndarray, measured: str = "motor_position") -> np.ndarray:
