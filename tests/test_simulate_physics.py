@@ -671,3 +671,66 @@ def test_at_500_hz_the_joint_velocity_differences_the_reading_three_rows_back() 
         three = np.corrcoef(vel[3:], pos[3:] - pos[:-3])[0, 1]
         one = np.corrcoef(vel[3:], pos[3:] - pos[2:-1])[0, 1]
         assert three > 0.85 and one < 0.7, (a, three, one)
+
+
+def test_coloured_noise_keeps_its_variance_and_has_the_poles_row_to_row_correlation() -> None:
+    from vorausad.simulate.sensors import coloured
+
+    white = np.random.default_rng(5).standard_normal((100_000, 3))
+    pole = np.array([0.0, 0.3, 0.6])
+    out = coloured(white, pole, SUBSTEPS)
+    assert np.array_equal(out[:, 0], white[:, 0]) and np.array_equal(out[0], white[0])
+    assert np.allclose(out.std(0), 1.0, atol=0.02)
+    lag1 = [np.corrcoef(out[:-1, j], out[1:, j])[0, 1] for j in range(3)]
+    assert np.allclose(lag1, pole, atol=0.015), lag1
+    # at 500 Hz (a row per simulation step) the same filter correlates neighbouring rows more
+    fast = coloured(white, pole, 1)
+    assert np.corrcoef(fast[:-1, 2], fast[1:, 2])[0, 1] == pytest.approx(0.6 ** (1 / SUBSTEPS), abs=0.01)
+    assert coloured(white, np.zeros(3), SUBSTEPS) is white
+
+
+def test_the_channels_with_the_fixtures_coloured_noise_have_its_residual_autocorrelation(normal_windows: np.ndarray) -> None:
+    """The fixture's residual lag-1 autocorrelation (realism report, first second) is -0.16...-0.23
+    on the robot and system currents, the wrist drives' supply voltages and motor_iq_2 / _4, and
+    -0.30 / -0.30 / -0.33 on the base drives' supply voltages (white: -0.30); version 14 had
+    -0.27...-0.31 on all of them (``sensors.NOISE_POLE``)."""
+    from vorausad.benchmark.realism import window_stats
+
+    ac1 = window_stats(normal_windows).ac1
+    col = schema.MACHINE_SIGNALS.index
+    coloured_names = ["robot_current", "system_current", "supply_voltage_4", "supply_voltage_5", "supply_voltage_6", "motor_iq_2", "motor_iq_4"]
+    white_names = ["supply_voltage_1", "supply_voltage_2", "supply_voltage_3"]
+    coloured_ac = ac1[:, [col(n) for n in coloured_names]].mean()
+    white_ac = ac1[:, [col(n) for n in white_names]].mean()
+    assert -0.26 < coloured_ac < -0.15, coloured_ac
+    assert -0.36 < white_ac < -0.25, white_ac
+
+
+def test_the_joint_encoders_graduation_error_is_the_robots_and_rough_at_the_documented_scale() -> None:
+    from vorausad.simulate.sensors import JOINT_SCALE_DIFFUSION, JOINT_SCALE_GRID_STEP, joint_scale_error, joint_scale_profile
+
+    grid, error = joint_scale_profile()
+    step_var = np.diff(error, axis=0).var(0)
+    assert np.allclose(step_var, JOINT_SCALE_DIFFUSION * JOINT_SCALE_GRID_STEP, rtol=0.02)
+    theta = np.linspace(-1.0, 1.0, 50)[:, None] * np.ones(6)
+    assert np.array_equal(joint_scale_error(theta), joint_scale_error(theta.copy()))  # a function of the angle
+    assert (joint_scale_error(theta)[:, 2] == 0.0).all()
+
+
+def test_the_joint_velocitys_noise_grows_with_speed_and_repeats_at_equal_angles_as_in_the_fixture(normal_windows: np.ndarray) -> None:
+    """Fixture: joint_velocity_5's high-pass residual is 1.9e-3 rad/s at rest and 9.2e-3 at
+    0.15-0.3 rad/s, and two cycles' residuals correlate by +0.2...+0.8 at equal joint angles of the
+    scan move; version 14's stayed at 1.6-2.0e-3 at every speed, uncorrelated
+    (``sensors.JOINT_SCALE_DIFFUSION``)."""
+    from vorausad.benchmark.realism import highpass_residual
+
+    col = schema.MACHINE_SIGNALS.index
+    v = np.abs(normal_windows[:, 2:-2, col("target_velocity_5")])
+    r = highpass_residual(normal_windows[:, :, col("joint_velocity_5")])[:, 2:-2]
+    rest, fast = r[:, 3:][v[:, 3:] == 0.0], r[:, 3:][v[:, 3:] > 0.15]
+    assert fast.std() > 2.5 * rest.std(), (fast.std(), rest.std())
+    jp = normal_windows[:, :, col("joint_position_5")]
+    grid = np.linspace(jp[:, 70].max(), jp[:, 96].min(), 200)
+    curves = [np.interp(grid, *(lambda o: (jp[k, 60:97][o], highpass_residual(normal_windows[k : k + 1, :, col("joint_velocity_5")])[0, 60:97][o]))(np.argsort(jp[k, 60:97]))) for k in range(len(jp))]
+    corr = np.corrcoef(curves)[np.triu_indices(len(curves), 1)]
+    assert np.median(corr) > 0.3, corr

@@ -20,7 +20,7 @@ from vorausad.schema import AXIS_SIGNAL_STEMS, MACHINE_SIGNALS
 from vorausad.simulate.arm import Arm
 from vorausad.simulate.dynamics import MOTOR_COUNT, Feedforward, Hold, Motion, Scenario
 from vorausad.simulate.sessions import SENSOR_FULL_SCALE, Conditions
-from vorausad.simulate.trajectory import DT, OUTPUT_PERIOD_100HZ, Plan, start_pose
+from vorausad.simulate.trajectory import DT, OUTPUT_PERIOD_100HZ, SUBSTEPS, Plan, start_pose
 
 BUS_VOLTAGE = 48.58
 
@@ -147,6 +147,30 @@ ID_NOISE = np.array([0.0085, 0.009, 0.0085, 0.008, 0.007, 0.009])
 VOLT_NOISE = np.array([0.047, 0.062, 0.069, 0.10, 0.14, 0.10])
 ROBOT_CURRENT_NOISE, SYSTEM_CURRENT_NOISE, IO_CURRENT_NOISE = 0.17, 0.08, 0.0045
 ROBOT_VOLTAGE_NOISE, SUPPLY_NOISE = 0.006, 0.011
+#: Colour of the measurement noise of some channels: their noise is a first-order (AR(1))
+#: sequence whose correlation from one 100 Hz row to the next is this pole (0: white), i.e. the
+#: noise reaching the converter passes a first-order low-pass of time constant
+#: -10 ms / ln(pole) (6-8 ms for 0.17-0.32). The poles are the fixture's: the realism report's
+#: statistic (lag-1 autocorrelation of the high-pass residual over the first second, median of
+#: the three normal cycles) is -0.30 for white noise and rises by about 0.044 per 0.01 of pole
+#: (-0.26 at 0.1, -0.17 at 0.3), so the pole is (fixture's value + 0.30) / 0.44, and 0 where the
+#: fixture's value is -0.28 or lower. The wrist drives' supply voltages read -0.21 / -0.18 /
+#: -0.22 against the base drives' -0.30 / -0.30 / -0.33, the robot current -0.20, the system
+#: current -0.23, motor_iq_2 and _4 -0.18 / -0.16 (at rest too: -0.17 / -0.12); simulated white
+#: noise gives -0.27...-0.31 on each (version 14, dev seed 1). On the currents the pole colours
+#: the whole current chain's noise (at rest and in motion, ``CURRENT_RIPPLE``,
+#: ``TORQUE_OWN_NOISE``). The brake voltages (-0.16...-0.26) are left white: their residual is
+#: dominated by the chopper's glitches and alternation (``BRAKE_NOISE``), which a pole on the
+#: noise does not reach (0.33 on axis 2 moved it from -0.29 to -0.25 only).
+#: docs/experiments/simulator-v15-dev.md.
+NOISE_POLE = {
+    "supply_voltage": np.array([0.0, 0.0, 0.0, 0.21, 0.28, 0.19]),
+    "motor_iq": np.array([0.0, 0.28, 0.0, 0.32, 0.0, 0.0]),
+    "robot_current": np.array([0.24]),
+    "system_current": np.array([0.17]),
+}
+
+
 #: Gain drift of each drive's supply-voltage measurement (divider and ADC reference) with the
 #: drive's temperature, which is the joint's (the drives sit in the joints), per kelvin from the
 #: fully warm state at nominal lab temperature (where ``supply_drop`` holds). The fixture's axis
@@ -308,6 +332,54 @@ TRANSMISSION_ERROR_ORDER = np.array([2, 3, 2, 2, 2, 2])
 TRANSMISSION_ERROR = np.array([[0.0, 0.0], [2.88e-5, -1.75e-5], [2.26e-5, 1.10e-4], [2.06e-4, 3.67e-5], [0.0, 0.0], [1.32e-5, -2.79e-5]])
 
 
+#: Graduation error of the joint (output-side) encoders: their reading errs by a fixed function of
+#: the joint angle, rough on a short scale, so that two readings a travel Δ apart differ by an
+#: error of variance ``JOINT_SCALE_DIFFUSION`` x Δ (rad^2 per rad) for Δ well below
+#: ``JOINT_SCALE_LENGTH``, and by at most sqrt(2) x the error's std
+#: (sqrt(diffusion x length / 2): 3.1e-5 / 3.5e-5 / 0 / 1.5e-5 / 1.0e-4 / 3.1e-5 rad, 3-21 arcsec,
+#: within absolute encoders' accuracy classes of +-20-60 arcsec) beyond it. The joint velocity is
+#: the difference of two readings 6 ms apart (``JOINT_VELOCITY_BASE_STEPS``), so it carries a
+#: noise of variance diffusion x |v| / 6 ms that grows with the square root of the speed, while the
+#: joint position carries the error itself. The fixture: the high-pass residual of joint_velocity
+#: grows with the speed on every axis (axis 5: 1.9e-3 rad/s at rest, 3.3 / 5.7 / 9.2e-3 at
+#: <0.05 / 0.05-0.15 / 0.15-0.3 rad/s; axis 6: 1.75 at rest, 4.8 / 7.8 / 8.5e-3 at 0.3-0.6 /
+#: 0.6-1 / >1 rad/s), while the simulator's stayed at 1.6-2.4e-3 (version 14: only the reading
+#: noise ``JOINT_POS_NOISE``); the excess over the simulator's, squared, is proportional to the
+#: speed (least squares over the speed bins above 0.05 rad/s, development seed 1): 5.7 / 6.4 / 0 /
+#: 2.8 / 19.0 / 5.7e-3 rad/s per sqrt(rad/s), i.e. diffusion = that^2 x 6 ms. Axis 3's is 0: there
+#: the simulator's joint velocity is already noisier than the fixture's (the gear's
+#: ``TRANSMISSION_ERROR``). It is the encoder's and not noise: the residuals of two fixture cycles
+#: through the same scan move correlate by +0.2...+0.8 at equal joint angles (axes 1, 2, 5, 6; 0 for
+#: noise, +-0.17 by chance), i.e. the error repeats where the joint passes again. The correlation
+#: length is an estimate (E: the scale of an encoder's graduation period, 2pi / 512-2048 = 3-12
+#: mrad); at the fastest 6-ms travel of the first second (8 mrad on axis 6) it lowers the
+#: velocity's excess by 15 %, as the fixture's axis 6 shows at >1 rad/s (5.0 against 6.2-7.3e-3
+#: per sqrt(rad/s) at lower speeds). docs/experiments/simulator-v15-dev.md.
+JOINT_SCALE_DIFFUSION = np.array([1.95e-7, 2.49e-7, 0.0, 4.5e-8, 2.17e-6, 1.95e-7])
+JOINT_SCALE_LENGTH = 0.01
+#: The error is tabulated over the joints' range at this step (rad), and read by interpolation.
+JOINT_SCALE_GRID_STEP = 5e-5
+JOINT_SCALE_RANGE = 2 * np.pi + 0.5
+
+
+@lru_cache(maxsize=1)
+def joint_scale_profile() -> tuple[np.ndarray, np.ndarray]:
+    """The joint encoders' graduation error (``JOINT_SCALE_DIFFUSION``): the robot's own, the same
+    in every cycle and dataset. Returns (grid (G,) joint angles in rad, error (G, 6) in rad): an
+    Ornstein-Uhlenbeck function of the angle with correlation length ``JOINT_SCALE_LENGTH``."""
+    grid = np.arange(-JOINT_SCALE_RANGE, JOINT_SCALE_RANGE + JOINT_SCALE_GRID_STEP / 2, JOINT_SCALE_GRID_STEP)
+    rho = np.full(6, np.exp(-JOINT_SCALE_GRID_STEP / JOINT_SCALE_LENGTH))
+    white = np.random.default_rng(20261224).standard_normal((len(grid), 6))
+    std = np.sqrt(JOINT_SCALE_DIFFUSION * JOINT_SCALE_LENGTH / 2.0)
+    return grid, std * coloured(white, rho, SUBSTEPS)
+
+
+def joint_scale_error(theta: np.ndarray) -> np.ndarray:
+    """(n, 6) the joint encoders' graduation error (rad) at the joint angles ``theta`` (n, 6)."""
+    grid, error = joint_scale_profile()
+    return np.column_stack([np.interp(theta[:, a], grid, error[:, a]) if JOINT_SCALE_DIFFUSION[a] > 0 else np.zeros(len(theta)) for a in range(6)])
+
+
 def transmission_error(q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The gears' transmission error (rad) and its rate (rad/s), both (n, 6), at the motor angles
     ``q`` (n, 6) (joint side) turning at ``v`` (n, 6) (``TRANSMISSION_ERROR``)."""
@@ -340,6 +412,22 @@ def brake_glitches(m: int, row_period: float, rng: np.random.Generator) -> np.nd
             rows = np.floor(phase + offset + beat * teeth[rng.random(len(teeth)) < p]).astype(np.int64)
             rows = rows[(rows >= 0) & (rows < m)]
             out[rows, axis] = size * rng.normal(1.0, 0.08, len(rows))
+    return out
+
+
+def coloured(white: np.ndarray, pole: np.ndarray, substeps: int) -> np.ndarray:
+    """white: (m, ...) noise, white along axis 0 -> AR(1) noise of the same variance whose
+    correlation between neighbouring rows is ``pole`` (broadcast over the last axis) per 100 Hz
+    row, ``pole ** (substeps / SUBSTEPS)`` at the log's rate; it starts in its stationary state."""
+    rho = np.broadcast_to(np.asarray(pole, dtype=float) ** (substeps / SUBSTEPS), white.shape[1:])
+    if not np.any(rho):
+        return white
+    out = white.copy()
+    for j in np.ndindex(rho.shape):
+        if rho[j] > 0.0:
+            col = white[(slice(None), *j)]
+            gain = np.sqrt(1.0 - rho[j] ** 2)
+            out[(slice(None), *j)] = lfilter([gain], [1.0, -rho[j]], col, zi=[(1.0 - gain) * col[0]])[0]
     return out
 
 
@@ -625,6 +713,12 @@ def machine_signals(
     error, error_rate = transmission_error(motion.q, motion.v)
     joint_pos = motion.q - deflection + error
     joint_vel = motion.v - np.gradient(deflection, DT, axis=0) + error_rate
+    # the joint encoder reads its graduation error (``JOINT_SCALE_DIFFUSION``) in the position and
+    # in the difference of its readings ``JOINT_VELOCITY_BASE_STEPS`` apart, the velocity
+    scale = joint_scale_error(joint_pos)
+    base = JOINT_VELOCITY_BASE_STEPS
+    joint_vel = joint_vel + np.concatenate([np.zeros((base, 6)), scale[base:] - scale[:-base]]) / (base * DT)
+    joint_pos = joint_pos + scale
     # the motors' torque: what the closed loop produced plus what static friction holds at rest
     held, held_sign = measured_hold(scenario.hold, plan.n)
     tau_motor = motion.tau_motor + held
@@ -655,12 +749,13 @@ def machine_signals(
     theta = POLE_PAIRS * GEAR_RATIO * motor_pos.astype(np.float64)
     # the ripple compensation's current, at the logged motor angle (``RIPPLE_COMPENSATION``)
     i_comp = -ripple_compensation(logged_pos) / d.k_torque
-    iq_read = iq_true + i_comp + conditions.current_offset + noise(IQ_NOISE)
+    iq_read = iq_true + i_comp + conditions.current_offset + IQ_NOISE * coloured(noise(1.0), NOISE_POLE["motor_iq"], substeps)
     id_read = id_true + conditions.id_offset + noise(ID_NOISE)
     # in motion the logged current and the torque estimate are two readings (``CURRENT_RIPPLE``,
     # ``TORQUE_OWN_NOISE``; drawn from a child stream, so that ``rng``'s draws stay version 12's)
     turning = ~at(still, nearest)
     own = _child_stream(rng, 1).standard_normal((2, m, 6))
+    own = np.stack([coloured(o, NOISE_POLE["motor_iq"], substeps) for o in own])
     d_noise = turning * D_MOTION_NOISE * _child_stream(rng, 3).standard_normal((m, 6))
     iq, i_d = measured_currents(iq_read + turning * CURRENT_RIPPLE * own[0], id_read, theta)
     # the d-axis current's sinusoid and noise in motion are in its logged value, not in the phase
@@ -688,10 +783,10 @@ def machine_signals(
     # robot level
     p_total = p_el.astype(np.float64).sum(1)
     robot_current = 0.24 + np.maximum(p_total, -0.25 * np.abs(p_total)) / 46.0 + 0.006 * (iq.astype(np.float64) ** 2).sum(1)
-    robot_current = np.maximum(robot_current + noise(ROBOT_CURRENT_NOISE, (m,)), 0.12)
+    robot_current = np.maximum(robot_current + ROBOT_CURRENT_NOISE * coloured(noise(1.0, (m, 1)), NOISE_POLE["robot_current"], substeps)[:, 0], 0.12)
     bus = BUS_VOLTAGE * conditions.supply_scale
     robot_voltage = bus - 0.02 * robot_current + noise(ROBOT_VOLTAGE_NOISE, (m,))
-    supply = robot_voltage[:, None] - c.supply_drop - c.supply_res * robot_current[:, None] + noise(SUPPLY_NOISE)
+    supply = robot_voltage[:, None] - c.supply_drop - c.supply_res * robot_current[:, None] + SUPPLY_NOISE * coloured(noise(1.0), NOISE_POLE["supply_voltage"], substeps)
     # the drives measure their supply and brake voltages with a gain that drifts with their temperature
     reading_gain = 1.0 + SUPPLY_READING_PER_K * conditions.warm_delta_k
     # brake holding voltage: a PWM stage on the axis supply that sags with the bus load
@@ -705,7 +800,7 @@ def machine_signals(
     valve = vacuum_valve(motion.vacuum, motion.holding)[idx].astype(float)
     electronics = GRIPPER_ELECTRONICS if scenario.vacuum_on else 0.0  # a switched-off gripper draws nothing
     io_current = quantise(0.058 + electronics + VALVE_CURRENT * valve + noise(IO_CURRENT_NOISE, (m,)), IO_STEP)
-    system_current = quantise(np.maximum(0.25 + 0.012 * np.abs(iq.astype(np.float64)).sum(1) + noise(SYSTEM_CURRENT_NOISE, (m,)), 0.1), IO_STEP)
+    system_current = quantise(np.maximum(0.25 + 0.012 * np.abs(iq.astype(np.float64)).sum(1) + SYSTEM_CURRENT_NOISE * coloured(noise(1.0, (m, 1)), NOISE_POLE["system_current"], substeps)[:, 0], 0.1), IO_STEP)
 
     target_torque_noise = noise(TARGET_TORQUE_NOISE)
     reading_noise = noise(JOINT_POS_NOISE)
