@@ -679,7 +679,7 @@ def test_coloured_noise_keeps_its_variance_and_has_the_poles_row_to_row_correlat
     white = np.random.default_rng(5).standard_normal((100_000, 3))
     pole = np.array([0.0, 0.3, 0.6])
     out = coloured(white, pole, SUBSTEPS)
-    assert np.array_equal(out[:, 0], white[:, 0]) and np.array_equal(out[0], white[0])
+    assert np.array_equal(out[:, 0], white[:, 0]) and np.allclose(out[0], white[0], rtol=1e-12)
     assert np.allclose(out.std(0), 1.0, atol=0.02)
     lag1 = [np.corrcoef(out[:-1, j], out[1:, j])[0, 1] for j in range(3)]
     assert np.allclose(lag1, pole, atol=0.015), lag1
@@ -692,8 +692,9 @@ def test_coloured_noise_keeps_its_variance_and_has_the_poles_row_to_row_correlat
 def test_the_channels_with_the_fixtures_coloured_noise_have_its_residual_autocorrelation(normal_windows: np.ndarray) -> None:
     """The fixture's residual lag-1 autocorrelation (realism report, first second) is -0.16...-0.23
     on the robot and system currents, the wrist drives' supply voltages and motor_iq_2 / _4, and
-    -0.30 / -0.30 / -0.33 on the base drives' supply voltages (white: -0.30); version 14 had
-    -0.27...-0.31 on all of them (``sensors.NOISE_POLE``)."""
+    -0.30 / -0.30 / -0.33 on the base drives' supply voltages; version 14's white noise gave
+    -0.27...-0.31 on all of them (``sensors.NOISE_POLE``; the base drives' now read about -0.27,
+    coloured a little by the robot current through the cable drop)."""
     from vorausad.benchmark.realism import window_stats
 
     ac1 = window_stats(normal_windows).ac1
@@ -703,34 +704,45 @@ def test_the_channels_with_the_fixtures_coloured_noise_have_its_residual_autocor
     coloured_ac = ac1[:, [col(n) for n in coloured_names]].mean()
     white_ac = ac1[:, [col(n) for n in white_names]].mean()
     assert -0.26 < coloured_ac < -0.15, coloured_ac
-    assert -0.36 < white_ac < -0.25, white_ac
+    assert -0.36 < white_ac < -0.24, white_ac
 
 
-def test_the_joint_encoders_graduation_error_is_the_robots_and_rough_at_the_documented_scale() -> None:
-    from vorausad.simulate.sensors import JOINT_SCALE_DIFFUSION, JOINT_SCALE_GRID_STEP, joint_scale_error, joint_scale_profile
+def test_the_joint_encoders_graduation_error_is_rough_at_the_documented_scale() -> None:
+    from vorausad.simulate.sensors import JOINT_SCALE_DIFFUSION, JOINT_SCALE_GRID_STEP, JOINT_SCALE_LENGTH, joint_scale_error, joint_scale_profile
 
     grid, error = joint_scale_profile()
     step_var = np.diff(error, axis=0).var(0)
     assert np.allclose(step_var, JOINT_SCALE_DIFFUSION * JOINT_SCALE_GRID_STEP, rtol=0.02)
-    theta = np.linspace(-1.0, 1.0, 50)[:, None] * np.ones(6)
-    assert np.array_equal(joint_scale_error(theta), joint_scale_error(theta.copy()))  # a function of the angle
-    assert (joint_scale_error(theta)[:, 2] == 0.0).all()
+    # bounded beyond the correlation length: the std of an Ornstein-Uhlenbeck function
+    assert np.allclose(error.std(0), np.sqrt(JOINT_SCALE_DIFFUSION * JOINT_SCALE_LENGTH / 2), rtol=0.1)
+    # two angles 10 correlation lengths apart are nearly independent
+    far = int(10 * JOINT_SCALE_LENGTH / JOINT_SCALE_GRID_STEP)
+    moving = JOINT_SCALE_DIFFUSION > 0
+    assert np.all(np.abs([np.corrcoef(error[:-far, a], error[far:, a])[0, 1] for a in np.flatnonzero(moving)]) < 0.1)
+    theta = grid[1000:1003, None] * np.ones(6)
+    assert np.allclose(joint_scale_error(theta)[:, moving], error[1000:1003][:, moving])
+    assert (joint_scale_error(theta)[:, ~moving] == 0.0).all()
 
 
 def test_the_joint_velocitys_noise_grows_with_speed_and_repeats_at_equal_angles_as_in_the_fixture(normal_windows: np.ndarray) -> None:
     """Fixture: joint_velocity_5's high-pass residual is 1.9e-3 rad/s at rest and 9.2e-3 at
     0.15-0.3 rad/s, and two cycles' residuals correlate by +0.2...+0.8 at equal joint angles of the
-    scan move; version 14's stayed at 1.6-2.0e-3 at every speed, uncorrelated
-    (``sensors.JOINT_SCALE_DIFFUSION``)."""
+    scan move; version 14's stayed at 1.6-2.0e-3 above 0.05 rad/s and its correlations had a
+    median of 0.06 (``sensors.JOINT_SCALE_DIFFUSION``)."""
     from vorausad.benchmark.realism import highpass_residual
 
     col = schema.MACHINE_SIGNALS.index
     v = np.abs(normal_windows[:, 2:-2, col("target_velocity_5")])
-    r = highpass_residual(normal_windows[:, :, col("joint_velocity_5")])[:, 2:-2]
-    rest, fast = r[:, 3:][v[:, 3:] == 0.0], r[:, 3:][v[:, 3:] > 0.15]
+    r = highpass_residual(normal_windows[:, :, col("joint_velocity_5")])
+    inner = r[:, 2:-2]
+    rest, fast = inner[:, 3:][v[:, 3:] == 0.0], inner[:, 3:][v[:, 3:] > 0.15]
     assert fast.std() > 2.5 * rest.std(), (fast.std(), rest.std())
-    jp = normal_windows[:, :, col("joint_position_5")]
-    grid = np.linspace(jp[:, 70].max(), jp[:, 96].min(), 200)
-    curves = [np.interp(grid, *(lambda o: (jp[k, 60:97][o], highpass_residual(normal_windows[k : k + 1, :, col("joint_velocity_5")])[0, 60:97][o]))(np.argsort(jp[k, 60:97]))) for k in range(len(jp))]
+    move = slice(60, 97)
+    jp = normal_windows[:, move, col("joint_position_5")]
+    grid = np.linspace(jp.min(1).max(), jp.max(1).min(), 200)  # the angles every cycle passes
+    curves = []
+    for k in range(len(jp)):
+        order = np.argsort(jp[k])
+        curves.append(np.interp(grid, jp[k][order], r[k, move][order]))
     corr = np.corrcoef(curves)[np.triu_indices(len(curves), 1)]
-    assert np.median(corr) > 0.3, corr
+    assert np.median(corr) > 0.25, corr

@@ -148,16 +148,21 @@ VOLT_NOISE = np.array([0.047, 0.062, 0.069, 0.10, 0.14, 0.10])
 ROBOT_CURRENT_NOISE, SYSTEM_CURRENT_NOISE, IO_CURRENT_NOISE = 0.17, 0.08, 0.0045
 ROBOT_VOLTAGE_NOISE, SUPPLY_NOISE = 0.006, 0.011
 #: Colour of the measurement noise of some channels: their noise is a first-order (AR(1))
-#: sequence whose correlation from one 100 Hz row to the next is this pole (0: white), i.e. the
-#: noise reaching the converter passes a first-order low-pass of time constant
-#: -10 ms / ln(pole) (6-8 ms for 0.17-0.32). The poles are the fixture's: the realism report's
-#: statistic (lag-1 autocorrelation of the high-pass residual over the first second, median of
-#: the three normal cycles) is -0.30 for white noise and rises by about 0.044 per 0.01 of pole
-#: (-0.26 at 0.1, -0.17 at 0.3), so the pole is (fixture's value + 0.30) / 0.44, and 0 where the
-#: fixture's value is -0.28 or lower. The wrist drives' supply voltages read -0.21 / -0.18 /
-#: -0.22 against the base drives' -0.30 / -0.30 / -0.33, the robot current -0.20, the system
-#: current -0.23, motor_iq_2 and _4 -0.18 / -0.16 (at rest too: -0.17 / -0.12); simulated white
-#: noise gives -0.27...-0.31 on each (version 14, dev seed 1). On the currents the pole colours
+#: sequence whose correlation from one 100 Hz row to the next is this pole (0: white; at 500 Hz
+#: pole ** (1 / 5) per row), i.e. the noise reaching the converter passes a first-order low-pass
+#: of time constant -10 ms / ln(pole) (5.6-8.8 ms for 0.17-0.32). The poles come from the
+#: fixture: the realism report's statistic (lag-1 autocorrelation of the high-pass residual over
+#: the first second, median of the three normal cycles) is -0.30 for white noise and rises by
+#: about 0.044 per 0.1 of pole (-0.26 at 0.1, -0.17 at 0.3), so the pole is (fixture's value +
+#: 0.30) / 0.44, and 0 where the fixture's value is -0.28 or lower. The wrist drives' supply
+#: voltages read -0.21 / -0.18 / -0.22 against the base drives' -0.30 / -0.30 / -0.33, the robot
+#: current -0.20, the system current -0.23, motor_iq_2 and _4 -0.18 / -0.16 (at rest too: -0.17 /
+#: -0.12); simulated white noise gives -0.27...-0.31 on each (version 14, dev seed 1). Two poles
+#: are off the formula by a slip of the first fit, kept for the records: supply_voltage_6 0.19
+#: and system_current 0.17 where it gives 0.17 and 0.15. The simulated statistic stays short of
+#: the fixture's on the currents (seed 0: motor_iq_2 / _4 -0.24 / -0.26), which also carry
+#: white parts (quantisation); and the robot current's colour reaches the base drives' supply
+#: voltages through the cable drop (-0.27...-0.28 on seed 0). On the currents the pole colours
 #: the whole current chain's noise (at rest and in motion, ``CURRENT_RIPPLE``,
 #: ``TORQUE_OWN_NOISE``). The brake voltages (-0.16...-0.26) are left white: their residual is
 #: dominated by the chopper's glitches and alternation (``BRAKE_NOISE``), which a pole on the
@@ -333,28 +338,31 @@ TRANSMISSION_ERROR = np.array([[0.0, 0.0], [2.88e-5, -1.75e-5], [2.26e-5, 1.10e-
 
 
 #: Graduation error of the joint (output-side) encoders: their reading errs by a fixed function of
-#: the joint angle, rough on a short scale, so that two readings a travel Δ apart differ by an
-#: error of variance ``JOINT_SCALE_DIFFUSION`` x Δ (rad^2 per rad) for Δ well below
-#: ``JOINT_SCALE_LENGTH``, and by at most sqrt(2) x the error's std
-#: (sqrt(diffusion x length / 2): 3.1e-5 / 3.5e-5 / 0 / 1.5e-5 / 1.0e-4 / 3.1e-5 rad, 3-21 arcsec,
-#: within absolute encoders' accuracy classes of +-20-60 arcsec) beyond it. The joint velocity is
-#: the difference of two readings 6 ms apart (``JOINT_VELOCITY_BASE_STEPS``), so it carries a
-#: noise of variance diffusion x |v| / 6 ms that grows with the square root of the speed, while the
-#: joint position carries the error itself. The fixture: the high-pass residual of joint_velocity
-#: grows with the speed on every axis (axis 5: 1.9e-3 rad/s at rest, 3.3 / 5.7 / 9.2e-3 at
-#: <0.05 / 0.05-0.15 / 0.15-0.3 rad/s; axis 6: 1.75 at rest, 4.8 / 7.8 / 8.5e-3 at 0.3-0.6 /
-#: 0.6-1 / >1 rad/s), while the simulator's stayed at 1.6-2.4e-3 (version 14: only the reading
-#: noise ``JOINT_POS_NOISE``); the excess over the simulator's, squared, is proportional to the
-#: speed (least squares over the speed bins above 0.05 rad/s, development seed 1): 5.7 / 6.4 / 0 /
-#: 2.8 / 19.0 / 5.7e-3 rad/s per sqrt(rad/s), i.e. diffusion = that^2 x 6 ms. Axis 3's is 0: there
-#: the simulator's joint velocity is already noisier than the fixture's (the gear's
-#: ``TRANSMISSION_ERROR``). It is the encoder's and not noise: the residuals of two fixture cycles
-#: through the same scan move correlate by +0.2...+0.8 at equal joint angles (axes 1, 2, 5, 6; 0 for
-#: noise, +-0.17 by chance), i.e. the error repeats where the joint passes again. The correlation
-#: length is an estimate (E: the scale of an encoder's graduation period, 2pi / 512-2048 = 3-12
-#: mrad); at the fastest 6-ms travel of the first second (8 mrad on axis 6) it lowers the
-#: velocity's excess by 15 %, as the fixture's axis 6 shows at >1 rad/s (5.0 against 6.2-7.3e-3
-#: per sqrt(rad/s) at lower speeds). docs/experiments/simulator-v15-dev.md.
+#: the joint angle, rough on a short scale, so that two readings a travel d apart differ by an
+#: error of variance ``JOINT_SCALE_DIFFUSION`` x d (rad^2 per rad) for d well below
+#: ``JOINT_SCALE_LENGTH`` (and above the table's step, below which the linear interpolation makes
+#: it a local gain error: under about 8 mrad/s of speed), and by at most sqrt(2) x the error's std
+#: beyond it. That std, sqrt(diffusion x length / 2), is 3.1e-5 / 3.5e-5 / 0 / 1.5e-5 / 1.0e-4 /
+#: 3.1e-5 rad (6 / 7 / 0 / 3 / 21 / 6 arcsec; E: this robot's encoders are not published, and
+#: absolute encoders are commonly specified to some tens of arcsec). The joint velocity is the
+#: difference of two readings 6 ms apart (``JOINT_VELOCITY_BASE_STEPS``), so it carries a noise of
+#: variance diffusion x |v| / 6 ms that grows with the square root of the speed, while the joint
+#: position carries the error itself. The fixture: the high-pass residual of joint_velocity grows
+#: with the speed on every axis (axis 5: 1.9e-3 rad/s at rest, 3.3 / 5.7 / 9.2e-3 at <0.05 /
+#: 0.05-0.15 / 0.15-0.3 rad/s; axis 6: 1.75 at rest, 4.8 / 7.8 / 8.5e-3 at 0.3-0.6 / 0.6-1 / >1
+#: rad/s), while version 14's stayed at 1.6-2.4e-3 above 0.05 rad/s on axes 1, 2 and 5 (only the
+#: reading noise ``JOINT_POS_NOISE``; axes 3, 4 and 6 carry other terms); the excess over the
+#: simulator's, squared, is proportional to the speed (least squares over the speed bins above
+#: 0.05 rad/s, development seed 1): 5.7 / 6.4 / 0 / 2.7 / 19.0 / 5.7e-3 rad/s per sqrt(rad/s),
+#: i.e. diffusion = that^2 x 6 ms. Axis 3's is 0: there the simulator's joint velocity is already
+#: 2-2.5x noisier than the fixture's (not by the gear's ``TRANSMISSION_ERROR``: without it the
+#: same). It is the encoder's and not noise: the residuals of two fixture cycles through the same
+#: scan move correlate by +0.2...+0.8 at equal joint angles (axes 1, 2, 5, 6; 0 for noise, +-0.17
+#: by chance), i.e. the error repeats where the joint passes again. The correlation length is an
+#: estimate (E: the scale of an encoder's graduation period, 2pi / 512-2048 = 3-12 mrad); at the
+#: fastest 6-ms travel of the first second (8 mrad on axis 6) it lowers the velocity's excess by
+#: 17 % against the short-scale law; the fixture's axis 6 drops more at >1 rad/s (5.0 against
+#: 6.2-7.3e-3 per sqrt(rad/s) at lower speeds). docs/experiments/simulator-v15-dev.md.
 JOINT_SCALE_DIFFUSION = np.array([1.95e-7, 2.49e-7, 0.0, 4.5e-8, 2.17e-6, 1.95e-7])
 JOINT_SCALE_LENGTH = 0.01
 #: The error is tabulated over the joints' range at this step (rad), and read by interpolation.
