@@ -710,7 +710,8 @@ def test_the_channels_with_the_fixtures_coloured_noise_have_its_residual_autocor
 def test_the_joint_encoders_graduation_error_is_rough_at_the_documented_scale() -> None:
     from vorausad.simulate.sensors import JOINT_SCALE_DIFFUSION, JOINT_SCALE_GRID_STEP, JOINT_SCALE_LENGTH, joint_scale_error, joint_scale_profile
 
-    grid, error = joint_scale_profile()
+    grid, rows = joint_scale_profile()
+    error = rows.T  # (G, 6)
     step_var = np.diff(error, axis=0).var(0)
     assert np.allclose(step_var, JOINT_SCALE_DIFFUSION * JOINT_SCALE_GRID_STEP, rtol=0.02)
     # bounded beyond the correlation length: the std of an Ornstein-Uhlenbeck function

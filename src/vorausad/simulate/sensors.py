@@ -373,19 +373,23 @@ JOINT_SCALE_RANGE = 2 * np.pi + 0.5
 @lru_cache(maxsize=1)
 def joint_scale_profile() -> tuple[np.ndarray, np.ndarray]:
     """The joint encoders' graduation error (``JOINT_SCALE_DIFFUSION``): the robot's own, the same
-    in every cycle and dataset. Returns (grid (G,) joint angles in rad, error (G, 6) in rad): an
-    Ornstein-Uhlenbeck function of the angle with correlation length ``JOINT_SCALE_LENGTH``."""
+    in every cycle and dataset. Returns (grid (G,) joint angles in rad, error (6, G) in rad, one
+    contiguous row per axis, read-only): an Ornstein-Uhlenbeck function of the angle with
+    correlation length ``JOINT_SCALE_LENGTH``."""
     grid = np.arange(-JOINT_SCALE_RANGE, JOINT_SCALE_RANGE + JOINT_SCALE_GRID_STEP / 2, JOINT_SCALE_GRID_STEP)
     rho = np.full(6, np.exp(-JOINT_SCALE_GRID_STEP / JOINT_SCALE_LENGTH))
     white = np.random.default_rng(20261224).standard_normal((len(grid), 6))
     std = np.sqrt(JOINT_SCALE_DIFFUSION * JOINT_SCALE_LENGTH / 2.0)
-    return grid, std * coloured(white, rho, SUBSTEPS)
+    # rows, not columns: np.interp copies a strided table on every call
+    error = np.ascontiguousarray((std * coloured(white, rho, SUBSTEPS)).T)
+    grid.flags.writeable = error.flags.writeable = False
+    return grid, error
 
 
 def joint_scale_error(theta: np.ndarray) -> np.ndarray:
     """(n, 6) the joint encoders' graduation error (rad) at the joint angles ``theta`` (n, 6)."""
     grid, error = joint_scale_profile()
-    return np.column_stack([np.interp(theta[:, a], grid, error[:, a]) if JOINT_SCALE_DIFFUSION[a] > 0 else np.zeros(len(theta)) for a in range(6)])
+    return np.column_stack([np.interp(theta[:, a], grid, error[a]) if JOINT_SCALE_DIFFUSION[a] > 0 else np.zeros(len(theta)) for a in range(6)])
 
 
 def transmission_error(q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
