@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -372,14 +374,17 @@ def test_link_inertias_of_the_loop_gains_are_the_arms_own_without_rotor_inertia(
 def test_a_simulated_cycles_drives_show_the_fixtures_constants_and_held_torques() -> None:
     """What ``benchmarks/drive_fit.py`` reads from the fixture, on a simulated normal cycle:
     motor_torque / iq is the controller's torque constant (16.0 / 11.7 / 9.6 Nm/A on axes 2-4),
-    and axis 1 holds 0.6-0.8 x its Coulomb friction at rest (fixture: 6.0-7.5 Nm)."""
+    and axis 1 holds 0.6-0.8 x its Coulomb friction at rest (fixture: 6.0-7.5 Nm). Within 3 %: the
+    ratio at rest includes the ripple compensation's offset (``sensors.RIPPLE_COMPENSATION``), on
+    axis 4 -0.26 Nm at the logged start pose (the fixture: -0.30) over the model's smaller gravity
+    torque there (4.1 against 6.1 Nm), 2.0 % of the ratio."""
     out = simulate_cycles([CycleSpec(0, schema.NORMAL_CATEGORY, schema.TRAIN_SETTING, np.random.SeedSequence(6, spawn_key=(0,)))])[0]
     sig = out.signals
     for axis, k_t in ((2, 16.0), (3, 11.7), (4, 9.6)):
         iq, torque = sig[f"motor_iq_{axis}"].astype(float), sig[f"motor_torque_{axis}"].astype(float)
         big = np.abs(iq) > 0.1
         assert big.sum() > 100
-        np.testing.assert_allclose(np.median(torque[big] / iq[big]), k_t, rtol=0.02)
+        np.testing.assert_allclose(np.median(torque[big] / iq[big]), k_t, rtol=0.03)
     held = float(np.mean(sig["motor_torque_1"][:40].astype(float) - sig["computed_torque_1"][:40]))
     assert 0.55 * 9.6 < abs(held) < 0.85 * 9.6
 
@@ -747,3 +752,34 @@ def test_the_joint_velocitys_noise_grows_with_speed_and_repeats_at_equal_angles_
         curves.append(np.interp(grid, jp[k][order], r[k, move][order]))
     corr = np.corrcoef(curves)[np.triu_indices(len(curves), 1)]
     assert np.median(corr) > 0.25, corr
+
+
+FIXTURE_FILE = Path(__file__).resolve().parents[2] / "shared" / "data" / "voraus-ad-fixture-4samples.parquet"
+
+
+@pytest.mark.skipif(not FIXTURE_FILE.exists(), reason=f"real-data fixture not present at {FIXTURE_FILE}")
+def test_the_angles_and_signs_are_logged_in_the_real_robots_convention(normal_windows: np.ndarray) -> None:
+    """Version 16: the fixture's cycles start at its own logged pose (target_position 1.581 on
+    axis 2, where the UR10 model stands at -0.643), and on axes 2-4 its first move and its gravity
+    torques have the other sign than the model's. The simulated cycles start at the same float32
+    values, move every axis the fixture's way, carry the fixture's gravity-torque signs at rest, and
+    log joint and motor positions in the same float32 binades as the fixture's."""
+    import pyarrow.parquet as pq
+
+    from vorausad.benchmark.realism import WINDOW_ROWS
+
+    table = pq.read_table(FIXTURE_FILE).to_pandas()
+    real = np.stack([table[table["sample"] == s][list(schema.MACHINE_SIGNALS)].to_numpy()[:WINDOW_ROWS] for s in (755, 1702, 1703)])
+    col = {name: i for i, name in enumerate(schema.MACHINE_SIGNALS)}
+    for axis in range(1, 7):
+        tp, jp, mp = col[f"target_position_{axis}"], col[f"joint_position_{axis}"], col[f"motor_position_{axis}"]
+        np.testing.assert_array_equal(normal_windows[:, 0, tp], real[0, 0, tp])  # the same float32 start
+        # the same direction of the first move (the window's last row against its first)
+        assert set(np.sign(normal_windows[:, -1, tp] - normal_windows[:, 0, tp])) == set(np.sign(real[:, -1, tp] - real[:, 0, tp])), axis
+        if axis == 1:
+            continue  # axis 1 runs through 0 in the first second
+        for measured in (tp, jp, mp):  # the fixture's float32 binades over the whole window
+            assert set(np.unique(np.floor(np.log2(np.abs(normal_windows[:, :, measured]))))) <= set(np.unique(np.floor(np.log2(np.abs(real[:, :, measured])))))
+    for axis in (2, 3, 4):  # gravity at rest, the controller's model torque
+        ct = col[f"computed_torque_{axis}"]
+        assert set(np.sign(normal_windows[:, 0, ct])) == set(np.sign(real[:, 0, ct])), axis

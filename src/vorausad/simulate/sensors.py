@@ -20,9 +20,46 @@ from vorausad.schema import AXIS_SIGNAL_STEMS, MACHINE_SIGNALS
 from vorausad.simulate.arm import Arm
 from vorausad.simulate.dynamics import MOTOR_COUNT, Feedforward, Hold, Motion, Scenario
 from vorausad.simulate.sessions import SENSOR_FULL_SCALE, Conditions
-from vorausad.simulate.trajectory import DT, OUTPUT_PERIOD_100HZ, SUBSTEPS, Plan, start_pose
+from vorausad.simulate.trajectory import DT, JOINT_SIGNS, OUTPUT_PERIOD_100HZ, SUBSTEPS, Plan, start_pose
 
 BUS_VOLTAGE = 48.58
+
+#: The real robot's joint convention (version 16). The simulator's arm is the UR10 model
+#: (``trajectory.START_SHOULDER_ELBOW``: model q = ``JOINT_SIGNS`` x real q + offset), but the
+#: controller logs its angles in its own frame: every fixture cycle starts at target_position =
+#: these values (the same float32 values in all four cycles), where the model stands at
+#: ``trajectory.start_pose()`` = -0.341 / -0.643 / -2.238 / -1.831 / 1.571 / 0 rad. The logged
+#: angles are ``JOINT_SIGNS`` x (q - start_pose()) + this (``logged_angle``), and every signal that
+#: turns its sign with the joint's direction (``SIGNED_STEMS``) is logged times ``JOINT_SIGNS``:
+#: the fixture's first move runs axes 2-4 the other way than the model's (its target_position_2
+#: falls from 1.581 while the model's rises from -0.643) and its gravity torques at rest carry
+#: the other sign there (computed_torque_2..4 +36.95 / -37.71 / -6.11 Nm, the model's -36.3 /
+#: +37.9 / +4.1). What it changes: the float32 steps of the logged angles (their binades: axis 2
+#: logs 1.5-1.6 rad, not 0.6; axis 6 0.5-0.84, not 0-0.3), and the angle at which the fixture's
+#: fits of functions of the logged motor angle (``RIPPLE_COMPENSATION``, ``D_RIPPLE``,
+#: ``TRANSMISSION_ERROR``) are read. The d-axis current and the powers keep their sign (products
+#: of two signed values).
+LOGGED_START_POSE = np.array([-0.34143314, 1.5812194, 2.2061057, -2.1965337, -1.5551897, -0.8355639])
+SIGNED_STEMS = (
+    "target_velocity",
+    "target_acceleration",
+    "target_torque",
+    "computed_torque",
+    "motor_velocity",
+    "joint_velocity",
+    "motor_torque",
+    "torque_sensor_a",
+    "torque_sensor_b",
+    "motor_iq",
+    "motor_voltage",
+)
+
+
+def logged_angle(q: np.ndarray) -> np.ndarray:
+    """q: (..., 6) model joint angles (rad) -> the same angles in the real robot's convention
+    (``LOGGED_START_POSE``)."""
+    return JOINT_SIGNS * (np.asarray(q, dtype=np.float64) - start_pose()) + LOGGED_START_POSE
+
 
 #: Quantisation steps of the real file's signals (the fixture; continuous signals are float32).
 IO_STEP = 0.0146484375  # A: io_current, robot_current, system_current
@@ -471,12 +508,18 @@ def quantise(x: np.ndarray, step: np.ndarray | float, phase: np.ndarray | float 
 
 
 def absolute_encoder(q: np.ndarray, phase: np.ndarray) -> np.ndarray:
-    """q: (n, 6) joint angles -> (n, 6) float32 angles as the controller forms them from a 20-bit
+    """q: (n, 6) joint angles in the logged convention (``logged_angle``) -> (n, 6) float32 angles
+    as the controller forms them from a 20-bit
     absolute encoder: the reading, a whole count in float32, minus the encoder's zero in float32
     (``ENCODER_READING_AT_START``). ``phase``: (6,) where the count grid lies in joint angles, as
     a fraction of a count (the zero's position between two counts). The reading counts on over
-    a turn (no wrap at 2 pi)."""
-    zero = (np.round((ENCODER_READING_AT_START - start_pose()) / JOINT_STEP) - phase) * JOINT_STEP
+    a turn (no wrap at 2 pi). The zero lies on the reading's float32 grid (version 16): in the
+    robot's convention axis 3 stands at 2.2 rad, in the reading's binade [2, 4), and the fixture's
+    steps there are still 25 or 26 of its ulps, which a zero between two of its float32 values
+    (0.79 rad, of finer ulps) would break by rounding (24 and 27 as well)."""
+    grid = np.spacing(ENCODER_READING_AT_START.astype(np.float32)).astype(np.float64)
+    zero = (np.round((ENCODER_READING_AT_START - LOGGED_START_POSE) / JOINT_STEP) - phase) * JOINT_STEP
+    zero = np.round(zero / grid) * grid
     reading = np.float32(np.round((q + zero) / JOINT_STEP) * JOINT_STEP)
     return np.asarray(reading - np.float32(zero), dtype=np.float32)
 
@@ -722,7 +765,9 @@ def machine_signals(
     tau_link = motion.tau_motor - d.armature * motion.a - motion.friction
     tau_s = tau_link + d.mode_share * (_elastic_mode(tau_link, d.mode_hz, d.mode_zeta) - tau_link)
     deflection = tau_s / d.stiffness
-    error, error_rate = transmission_error(motion.q, motion.v)
+    # the gears' error as the fixture's fit gives it, a function of the logged motor angle
+    error, error_rate = transmission_error(logged_angle(motion.q), JOINT_SIGNS * motion.v)
+    error, error_rate = JOINT_SIGNS * error, JOINT_SIGNS * error_rate
     joint_pos = motion.q - deflection + error
     joint_vel = motion.v - np.gradient(deflection, DT, axis=0) + error_rate
     # the joint encoder reads its graduation error (``JOINT_SCALE_DIFFUSION``) in the position and
@@ -748,7 +793,8 @@ def machine_signals(
     jv = feedback(joint_vel)
     # the drive commutates with its own encoder reading (``motor_pos``); the log's is older
     motor_pos = f32(np.floor(drive(motor_angle)) * MOTOR_COUNT)
-    logged_pos = f32(np.floor(feedback(motor_angle)) * MOTOR_COUNT)
+    # the logged motor position: the count in the robot's own convention (``logged_angle``)
+    logged_pos = f32(logged_angle(np.floor(feedback(motor_angle)) * MOTOR_COUNT))
     cos_d = np.cos(scenario.commutation_error)
     sin_d = np.sin(scenario.commutation_error)
     k_t = d.k_torque * conditions.magnet_scale
@@ -760,7 +806,8 @@ def machine_signals(
     # angle (counts held at rest, creep counts, lost motion), not the true one
     theta = POLE_PAIRS * GEAR_RATIO * motor_pos.astype(np.float64)
     # the ripple compensation's current, at the logged motor angle (``RIPPLE_COMPENSATION``)
-    i_comp = -ripple_compensation(logged_pos) / d.k_torque
+    # (fitted in the logged convention; here turned into the model's)
+    i_comp = -JOINT_SIGNS * ripple_compensation(logged_pos) / d.k_torque
     iq_read = iq_true + i_comp + conditions.current_offset + IQ_NOISE * coloured(noise(1.0), NOISE_POLE["motor_iq"], substeps)
     id_read = id_true + conditions.id_offset + noise(ID_NOISE)
     # in motion the logged current and the torque estimate are two readings (``CURRENT_RIPPLE``,
@@ -825,7 +872,7 @@ def machine_signals(
     joint_velocity = f32(jv + velocity_noise)
 
     per_axis = {
-        "target_position": plan.q[idx],
+        "target_position": logged_angle(plan.q[idx]),
         "target_velocity": plan.qd[idx],
         "target_acceleration": plan.qdd[idx],
         "target_torque": ff.tau[idx] - ff.gravity[idx] + TARGET_QUANT_SHARE * quant + target_torque_noise,
@@ -833,7 +880,7 @@ def machine_signals(
         "computed_torque": ff.rigid[idx],
         "motor_position": logged_pos,
         "motor_velocity": f32(mv),
-        "joint_position": absolute_encoder(feedback(joint_pos) + c.joint_offset + reading_noise, c.phase["joint_position"]),
+        "joint_position": absolute_encoder(logged_angle(feedback(joint_pos) + c.joint_offset + reading_noise), c.phase["joint_position"]),
         "joint_velocity": joint_velocity,
         "motor_torque": motor_torque,
         "torque_sensor_a": sens_a,
@@ -854,6 +901,10 @@ def machine_signals(
         "io_current": io_current,
         "system_current": system_current,
     }
+    # the robot's own convention (``LOGGED_START_POSE``); the powers are products of the model's
+    # values above and keep their sign
+    for stem in SIGNED_STEMS:
+        per_axis[stem] = JOINT_SIGNS * per_axis[stem]
     for axis in range(6):
         for stem in AXIS_SIGNAL_STEMS:
             out[f"{stem}_{axis + 1}"] = per_axis[stem][:, axis]
