@@ -292,9 +292,10 @@ PHASE_CURRENT_ZERO = 7.3e-18
 #: third against -0.30 in all three: the offset at rest is not only this sinusoid (not modelled;
 #: ``k_torque``, the median ratio of torque to current, folds the rest in). At rest the fixture's
 #: difference also jumps by 0.008-0.014 Nm where a creep count of axes 1-3 changes the angle, more
-#: than this sinusoid changes per count (at most 0.005 Nm): not modelled either. The simulator's
-#: joint angles are the UR10 model's, not the real robot's (``trajectory.start_pose``), so its
-#: offset at rest is another point of the same sinusoid. docs/experiments/simulator-v13-dev.md.
+#: than this sinusoid changes per count (at most 0.005 Nm): not modelled either. Since version 16
+#: it is read at the logged motor angle in the real robot's convention (``LOGGED_START_POSE``),
+#: where it was fitted (versions 13-15 read it at the UR10 model's angles, another point of the
+#: same sinusoid). docs/experiments/simulator-v13-dev.md.
 RIPPLE_ORDER = np.array([12, 12, 10, 18, 9, 9])
 RIPPLE_COMPENSATION = np.array([[1.636, 1.243], [2.075, 0.339], [0.201, -1.512], [-0.196, -0.046], [-0.379, -0.460], [-0.496, 0.002]])
 #: Beyond the compensation, the logged current and the torque estimate are two readings of the
