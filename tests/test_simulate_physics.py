@@ -375,9 +375,10 @@ def test_a_simulated_cycles_drives_show_the_fixtures_constants_and_held_torques(
     """What ``benchmarks/drive_fit.py`` reads from the fixture, on a simulated normal cycle:
     motor_torque / iq is the controller's torque constant (16.0 / 11.7 / 9.6 Nm/A on axes 2-4),
     and axis 1 holds 0.6-0.8 x its Coulomb friction at rest (fixture: 6.0-7.5 Nm). Within 3 %: the
-    ratio at rest includes the ripple compensation's offset (``sensors.RIPPLE_COMPENSATION``), on
-    axis 4 -0.26 Nm at the logged start pose (the fixture: -0.30) over the model's smaller gravity
-    torque there (4.1 against 6.1 Nm), 2.0 % of the ratio."""
+    ratio is k x (1 - the ripple compensation's current / iq) (``sensors.RIPPLE_COMPENSATION``, up
+    to 0.20 Nm on axis 4, whose current is 0.1-1 A), so its median depends on where along that
+    sinusoid the cycle's currents fall; read at the logged angle (version 16) this cycle's axis 4
+    gives 9.79 against 9.60 (2.0 %)."""
     out = simulate_cycles([CycleSpec(0, schema.NORMAL_CATEGORY, schema.TRAIN_SETTING, np.random.SeedSequence(6, spawn_key=(0,)))])[0]
     sig = out.signals
     for axis, k_t in ((2, 16.0), (3, 11.7), (4, 9.6)):
@@ -453,7 +454,9 @@ def test_joint_positions_step_in_float32_ulps_of_the_encoder_reading_as_in_the_f
         # one count is 25.13 ulps of [2, 4) and 12.57 of [4, 8): 25 / 26 and 12 / 13 of them
         expected = {25, 26} if binade == 2.0 else {12, 13}
         assert set(np.round(units).astype(int)) <= expected
-    q = np.linspace(-0.5, 0.5, 1000)[:, None] + np.zeros(6)
+    from vorausad.simulate.sensors import LOGGED_START_POSE
+
+    q = np.linspace(-0.5, 0.5, 1000)[:, None] + LOGGED_START_POSE  # around the logged start pose
     out = absolute_encoder(q, np.full(6, 0.5)).astype(np.float64)
     assert np.abs(out - q).max() <= 0.6 * JOINT_STEP  # still the nearest count, up to float32
 
@@ -780,6 +783,20 @@ def test_the_angles_and_signs_are_logged_in_the_real_robots_convention(normal_wi
             continue  # axis 1 runs through 0 in the first second
         for measured in (tp, jp, mp):  # the fixture's float32 binades over the whole window
             assert set(np.unique(np.floor(np.log2(np.abs(normal_windows[:, :, measured]))))) <= set(np.unique(np.floor(np.log2(np.abs(real[:, :, measured])))))
-    for axis in (2, 3, 4):  # gravity at rest, the controller's model torque
-        ct = col[f"computed_torque_{axis}"]
-        assert set(np.sign(normal_windows[:, 0, ct])) == set(np.sign(real[:, 0, ct])), axis
+    for axis in (2, 3, 4):  # gravity at rest: the model's torque and what the drive and sensors measure
+        for stem in ("computed_torque", "motor_torque", "torque_sensor_a", "torque_sensor_b", "motor_iq"):
+            c = col[f"{stem}_{axis}"]
+            assert set(np.sign(normal_windows[:, :40, c]).ravel()) == set(np.sign(real[:, :40, c]).ravel()), (stem, axis)
+    for axis in range(1, 7):  # the other signed signals turn with the positions
+        tp, tv, ta = (col[f"{stem}_{axis}"] for stem in ("target_position", "target_velocity", "target_acceleration"))
+        moving = np.abs(normal_windows[:, 1:, tv]) > 1e-3  # (the first steps off rest are below a float32 ulp)
+        step = np.diff(normal_windows[:, :, tp], axis=1)
+        assert moving.sum() > 50 and np.all(np.sign(normal_windows[:, 1:, tv][moving]) == np.sign(step[moving]))
+        starting = (normal_windows[:, :, ta] != 0.0) & (np.abs(normal_windows[:, :, tv]) < 0.01)
+        assert np.all(np.sign(normal_windows[:, :, ta][starting]) == np.sign(step[:, -1])[:, None].repeat(WINDOW_ROWS, 1)[starting])
+        for stem in ("motor_velocity", "joint_velocity"):
+            fast = np.abs(normal_windows[:, :, tv]) > 0.05
+            assert np.mean(np.sign(normal_windows[:, :, col[f"{stem}_{axis}"]][fast]) == np.sign(normal_windows[:, :, tv][fast])) > 0.99
+        if axis != 5:  # at rest the q-axis voltage is R x iq (axis 5's current sits near 0; the fixture's too)
+            iq, u = normal_windows[:, :40, col[f"motor_iq_{axis}"]], normal_windows[:, :40, col[f"motor_voltage_{axis}"]]
+            assert np.mean(np.sign(u) == np.sign(iq)) > 0.95
