@@ -767,12 +767,9 @@ def test_the_angles_and_signs_are_logged_in_the_real_robots_convention(normal_wi
     torques have the other sign than the model's. The simulated cycles start at the same float32
     values, move every axis the fixture's way, carry the fixture's gravity-torque signs at rest, and
     log joint and motor positions in the same float32 binades as the fixture's."""
-    import pyarrow.parquet as pq
+    from vorausad.benchmark.realism import read_windows
 
-    from vorausad.benchmark.realism import WINDOW_ROWS
-
-    table = pq.read_table(FIXTURE_FILE).to_pandas()
-    real = np.stack([table[table["sample"] == s][list(schema.MACHINE_SIGNALS)].to_numpy()[:WINDOW_ROWS] for s in (755, 1702, 1703)])
+    real = np.concatenate(list(read_windows(FIXTURE_FILE).values()))  # the fixture's three normal cycles
     col = {name: i for i, name in enumerate(schema.MACHINE_SIGNALS)}
     for axis in range(1, 7):
         tp, jp, mp = col[f"target_position_{axis}"], col[f"joint_position_{axis}"], col[f"motor_position_{axis}"]
@@ -793,7 +790,7 @@ def test_the_angles_and_signs_are_logged_in_the_real_robots_convention(normal_wi
         step = np.diff(normal_windows[:, :, tp], axis=1)
         assert moving.sum() > 50 and np.all(np.sign(normal_windows[:, 1:, tv][moving]) == np.sign(step[moving]))
         starting = (normal_windows[:, :, ta] != 0.0) & (np.abs(normal_windows[:, :, tv]) < 0.01)
-        assert np.all(np.sign(normal_windows[:, :, ta][starting]) == np.sign(step[:, -1])[:, None].repeat(WINDOW_ROWS, 1)[starting])
+        assert np.all(np.sign(normal_windows[:, :, ta][starting]) == np.broadcast_to(np.sign(step[:, -1:]), starting.shape)[starting])
         for stem in ("motor_velocity", "joint_velocity"):
             fast = np.abs(normal_windows[:, :, tv]) > 0.05
             assert np.mean(np.sign(normal_windows[:, :, col[f"{stem}_{axis}"]][fast]) == np.sign(normal_windows[:, :, tv][fast])) > 0.99
