@@ -797,3 +797,43 @@ def test_the_angles_and_signs_are_logged_in_the_real_robots_convention(normal_wi
         if axis != 5:  # at rest the q-axis voltage is R x iq (axis 5's current sits near 0; the fixture's too)
             iq, u = normal_windows[:, :40, col[f"motor_iq_{axis}"]], normal_windows[:, :40, col[f"motor_voltage_{axis}"]]
             assert np.mean(np.sign(u) == np.sign(iq)) > 0.95
+
+
+def _rest_motor_steps(windows: np.ndarray) -> np.ndarray:
+    """windows: (N, T, 130) -> the nonzero steps (in motor counts) of the logged motor position
+    on axes 1-3 in the rows before any target moves."""
+    from vorausad.simulate.dynamics import MOTOR_COUNT
+
+    col = {name: i for i, name in enumerate(schema.MACHINE_SIGNALS)}
+    target_v = windows[:, :, [col[f"target_velocity_{a}"] for a in range(1, 7)]]
+    steps = []
+    for w, tv in zip(windows, target_v):
+        first = int(np.flatnonzero(np.abs(tv).max(1) != 0.0)[0])
+        for axis in (1, 2, 3):
+            s = np.abs(np.diff(w[: first + 1, col[f"motor_position_{axis}"]].astype(np.float64))) / MOTOR_COUNT
+            steps.append(s[s != 0.0])
+    return np.concatenate(steps)
+
+
+@pytest.mark.skipif(not FIXTURE_FILE.exists(), reason=f"real-data fixture not present at {FIXTURE_FILE}")
+def test_a_standing_motor_creeps_by_the_fixtures_fractional_slips(normal_windows: np.ndarray) -> None:
+    """Version 17: at rest the fixture's logged motor positions of axes 1-3 move by slips of
+    0.19-3.8 motor counts (median 1.68), not by whole counts, and their distinct values lie down
+    to one float32 ulp apart (0.13 counts on axis 3): the logged position is the encoder's fine
+    angle. Version 16 logged the count, whose steps at rest were one count each."""
+    from vorausad.benchmark.realism import read_windows
+    from vorausad.simulate.dynamics import MOTOR_COUNT
+
+    real = _rest_motor_steps(np.concatenate(list(read_windows(FIXTURE_FILE).values())))
+    sim = _rest_motor_steps(normal_windows)
+    assert len(real) == 35 and len(sim) >= 20
+    lo, hi = np.quantile(real, [0.1, 0.9])
+    assert lo < np.median(sim) < hi, (np.median(sim), lo, hi)
+    # fractional: few steps within 0.05 of a whole count (the fixture: 7 of 35, all near 2 counts)
+    whole = lambda s: np.mean(np.abs(s - np.round(s)) < 0.05)  # noqa: E731
+    assert whole(real) < 0.25 and whole(sim) < 0.25, (whole(real), whole(sim))
+    # the smallest gap between distinct values of axis 3 in a window: below a count, as the
+    # fixture's (0.25 / 0.38 / 1.0 counts; version 16: one count at least)
+    col = schema.MACHINE_SIGNALS.index("motor_position_3")
+    gap = lambda w: np.diff(np.unique(w[:, col].astype(np.float64))).min() / MOTOR_COUNT  # noqa: E731
+    assert np.median([gap(w) for w in normal_windows]) < 0.8, [gap(w) for w in normal_windows]

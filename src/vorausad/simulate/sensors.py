@@ -105,9 +105,15 @@ BUS_PERIOD = 0.002
 #: the latest bus tick and the loop's own following error; docs/experiments/simulator-v7-dev.md,
 #: part 6).
 FEEDBACK_DELAY_STEPS = 3
-#: Count changes per second while a joint stands: the motor creeps under its held torque
+#: Creep slips per second while a joint stands: the motor creeps under its held torque
 #: (pre-sliding). Fixture: 4-5 decays per 0.5 s at rest on axes 1-3, none on axes 4-6.
 CREEP_RATE = np.array([8.0, 8.0, 8.0, 0.0, 0.0, 0.0])
+#: Size of one creep slip (motor counts, ``dynamics.MOTOR_COUNT``), log-normal: the fixture's
+#: three normal cycles move their logged motor_position at rest on axes 1-3 by 35 steps of
+#: 0.19-3.77 counts (median 1.68, std of the log 0.48; 10/90 % 1.08 / 2.34), never by a whole
+#: count: a slip is a continuous displacement, not a count.
+CREEP_STEP_MEDIAN = 1.68
+CREEP_STEP_LOG_STD = 0.48
 #: The held torque (``dynamics.standstill_hold``) fades in and out over this time in the
 #: measured motor torque.
 HELD_RAMP_S = 0.02
@@ -631,18 +637,20 @@ def motor_encoder(q: np.ndarray, v: np.ndarray, still: np.ndarray, creep_sign: n
     q, v: (n, 6) simulated motor angle and velocity (joint side). still: (n, 6) bool: the
     target stands. creep_sign: (n, 6) direction of the held torque. Returns (position,
     velocity) (n, 6): the encoder angle in counts (static friction holds a standing motor;
-    ``_locked_angle``; ``CREEP_RATE`` single counts of creep; its floor is the count), and the
-    count difference per bus period through the ``MOTOR_VEL_POLE`` filter, the
+    ``_locked_angle``; ``CREEP_RATE`` slips of ``CREEP_STEP_MEDIAN`` counts; its floor is the
+    count), and the count difference per bus period through the ``MOTOR_VEL_POLE`` filter, the
     filter's double-precision state (logged as float32 it decays after a count change through
     subnormals to exactly 0, as in the real file).
     """
     angle = np.stack([_locked_angle(q[:, j], v[:, j], still[:, j]) for j in range(6)], 1)
     angle += lost_motion(v, still, rng)
     creep = np.zeros(q.shape, dtype=bool)
+    # the slips' sizes from a child stream, so that ``rng``'s draws stay version 16's
+    slip = CREEP_STEP_MEDIAN * np.exp(CREEP_STEP_LOG_STD * _child_stream(rng, 4).standard_normal(q.shape))
     for j in range(6):
         if CREEP_RATE[j] > 0:
             creep[:, j] = still[:, j] & (rng.random(len(q)) < CREEP_RATE[j] * DT)
-            angle[:, j] += np.cumsum(creep[:, j] * creep_sign[:, j]) * MOTOR_COUNT
+            angle[:, j] += np.cumsum(creep[:, j] * creep_sign[:, j] * slip[:, j]) * MOTOR_COUNT
     angle /= MOTOR_COUNT
     counts = np.floor(angle)
     diff = np.diff(counts, axis=0, prepend=counts[:1]) * (MOTOR_COUNT / DT)
@@ -794,8 +802,12 @@ def machine_signals(
     jv = feedback(joint_vel)
     # the drive commutates with its own encoder reading (``motor_pos``); the log's is older
     motor_pos = f32(np.floor(drive(motor_angle)) * MOTOR_COUNT)
-    # the logged motor position: the count in the robot's own convention (``logged_angle``)
-    logged_pos = f32(logged_angle(np.floor(feedback(motor_angle)) * MOTOR_COUNT))
+    # the logged motor position, in the robot's own convention (``logged_angle``): the encoder's
+    # fine angle, not its count. The fixture's values at rest and in motion lie whole float32
+    # ulps apart, down to one ulp (axis 3 at 2.2 rad: 2.4e-7 rad = 0.126 counts; axis 2: 3 ulps
+    # = 0.19 counts), so what the controller logs resolves far below a count; the count (its
+    # floor) is what the drive commutates and differentiates (``motor_pos``, the velocity)
+    logged_pos = f32(logged_angle(feedback(motor_angle) * MOTOR_COUNT))
     cos_d = np.cos(scenario.commutation_error)
     sin_d = np.sin(scenario.commutation_error)
     k_t = d.k_torque * conditions.magnet_scale
