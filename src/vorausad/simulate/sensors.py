@@ -257,7 +257,7 @@ BRAKE_GLITCH_RISE_P = np.array([0.05, 0.05, 0.05, 0.05, 0.05, 0.75])
 #: Phase currents: the drives measure two phase currents with this ADC step (A) and turn them
 #: into iq / id with the electrical angle (Park transform), so iq, id and motor_torque repeat
 #: values at rest as the real ones do. Axes 1-3: E, from the lattice of the fixture's iq values
-#: at rest, whose steps are 1.4-7.7 mA (their creep counts turn the angle, which makes new values
+#: at rest, whose steps are 1.4-7.7 mA (their creep slips turn the angle, which makes new values
 #: at rest, so their repeats do not tell the step). Axes 4-6 (version 13; versions up to 12:
 #: 3.5 mA): at rest (rows 0-44, no creep) the fixture's iq and id take only 14 / 14 / 19 distinct
 #: values in 45 rows (medians of the three cycles) at stds of 0.009-0.011 A (iq) and
@@ -297,8 +297,9 @@ PHASE_CURRENT_ZERO = 7.3e-18
 #: against 2.36 / 3.02 / 1.37 / -0.52 / -0.35), on axis 4 -0.19 Nm in two cycles and -0.01 in the
 #: third against -0.30 in all three: the offset at rest is not only this sinusoid (not modelled;
 #: ``k_torque``, the median ratio of torque to current, folds the rest in). At rest the fixture's
-#: difference also jumps by 0.008-0.014 Nm where a creep count of axes 1-3 changes the angle, more
-#: than this sinusoid changes per count (at most 0.005 Nm): not modelled either. Since version 16
+#: difference also jumps by 0.008-0.014 Nm where a creep slip of axes 1-3 changes the angle; this
+#: sinusoid changes by at most 0.005 Nm per count, 0.008 per median slip (``CREEP_STEP_MEDIAN``,
+#: version 17; a one-count step before). Since version 16
 #: it is read at the logged motor angle in the real robot's convention (``LOGGED_START_POSE``),
 #: where it was fitted (versions 13-15 read it at the UR10 model's angles, another point of the
 #: same sinusoid). docs/experiments/simulator-v13-dev.md.
@@ -605,7 +606,7 @@ def play_offset(v: np.ndarray, still: np.ndarray, width: np.ndarray, rng: np.ran
 
 
 #: Velocity below which a standing joint's static friction holds the motor (E): from then on
-#: until the next move the encoder count stays where it stopped (but for creep counts).
+#: until the next move the encoder angle stays where it stopped (but for creep slips).
 V_LOCK = 2e-3
 
 
@@ -655,7 +656,7 @@ def motor_encoder(q: np.ndarray, v: np.ndarray, still: np.ndarray, creep_sign: n
     counts = np.floor(angle)
     diff = np.diff(counts, axis=0, prepend=counts[:1]) * (MOTOR_COUNT / DT)
     a = MOTOR_VEL_POLE
-    # a creep count falls at a random instant of the bus period: the drive's faster filter has
+    # a creep slip falls at a random instant of the bus period: the drive's faster filter has
     # decayed it by a fraction of a period when the bus samples it (the real values at rest
     # spread evenly over 1e-3 ... 1e-13 rad/s on a log scale)
     diff[creep] *= a ** rng.random(creep.shape)[creep]
@@ -816,7 +817,7 @@ def machine_signals(
     iq_true = tau_m / (k_t * cos_d)
     id_true = 0.05 * v * iq_true + 0.2 * sin_d * v * np.sign(iq_true)
     # the drive commutates with its encoder: the Park transform's angle is the measured motor
-    # angle (counts held at rest, creep counts, lost motion), not the true one
+    # angle (counts held at rest, creep slips, lost motion), not the true one
     theta = POLE_PAIRS * GEAR_RATIO * motor_pos.astype(np.float64)
     # the ripple compensation's current, at the logged motor angle (``RIPPLE_COMPENSATION``)
     # (fitted in the logged convention; here turned into the model's)
