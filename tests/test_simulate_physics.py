@@ -99,8 +99,10 @@ def test_static_friction_delays_each_motor_behind_its_target() -> None:
     """Version 4: a standing joint breaks away only when the loop has built up more than its
     static friction, so each motor's encoder count first changes a few rows (10 ms each) after
     its target starts to move (the fixture: 1-5 rows; version 3: the same row). A standing
-    motor's creep moves its count by one at random instants (``sensors.CREEP_RATE``), so the
-    motion is the first change of more than one count. The logged count is 6 ms late
+    motor creeps by slips of 0.2-4 counts at random instants (``sensors.CREEP_RATE``,
+    ``CREEP_STEP_MEDIAN``; versions up to 16: one count), so the motion is the first change of
+    more than 6 counts (the fixture's first moving steps: 2.8-20 counts, most above 6). The
+    logged position is 6 ms late
     (``sensors.FEEDBACK_DELAY_STEPS``), which alone would put the change at most one row later, so
     the median delay over the axes must be two rows or more."""
     from vorausad.simulate.dynamics import MOTOR_COUNT
@@ -112,7 +114,7 @@ def test_static_friction_delays_each_motor_behind_its_target() -> None:
             target = out.signals[f"target_position_{axis}"]
             motor = out.signals[f"motor_position_{axis}"]
             start = int(np.flatnonzero(np.diff(target) != 0.0)[0]) + 1
-            moved = int(np.flatnonzero(np.abs(motor[start:].astype(float) - motor[start - 1]) > 1.5 * MOTOR_COUNT)[0])
+            moved = int(np.flatnonzero(np.abs(motor[start:].astype(float) - motor[start - 1]) > 6 * MOTOR_COUNT)[0])
             assert 1 <= moved <= 10, (axis, moved)
             delays.append(moved)
     assert np.median(delays) >= 2, delays
@@ -817,23 +819,23 @@ def _rest_motor_steps(windows: np.ndarray) -> np.ndarray:
 
 @pytest.mark.skipif(not FIXTURE_FILE.exists(), reason=f"real-data fixture not present at {FIXTURE_FILE}")
 def test_a_standing_motor_creeps_by_the_fixtures_fractional_slips(normal_windows: np.ndarray) -> None:
-    """Version 17: at rest the fixture's logged motor positions of axes 1-3 move by slips of
-    0.19-3.8 motor counts (median 1.68), not by whole counts, and their distinct values lie down
-    to one float32 ulp apart (0.13 counts on axis 3): the logged position is the encoder's fine
-    angle. Version 16 logged the count, whose steps at rest were one count each."""
+    """Version 17: at rest the fixture's logged motor positions of axes 1-3 move by 35 slips of
+    0.19-3.8 motor counts (median 1.68, std of the log 0.48), 29 of them more than 0.05 counts off
+    a whole count, each in a row of its own: the logged position is the encoder's fine angle, and
+    a slip is a step (sampled at a bus tick, not spread over two rows). Version 16 logged the
+    count, whose steps at rest were one count each."""
     from vorausad.benchmark.realism import read_windows
-    from vorausad.simulate.dynamics import MOTOR_COUNT
 
     real = _rest_motor_steps(np.concatenate(list(read_windows(FIXTURE_FILE).values())))
     sim = _rest_motor_steps(normal_windows)
     assert len(real) == 35 and len(sim) >= 20
     lo, hi = np.quantile(real, [0.1, 0.9])
     assert lo < np.median(sim) < hi, (np.median(sim), lo, hi)
-    # fractional: few steps within 0.05 of a whole count (the fixture: 7 of 35, all near 2 counts)
+    # fractional: few steps within 0.05 of a whole count (the fixture: 6 of 35; version 16: 96 %)
     whole = lambda s: np.mean(np.abs(s - np.round(s)) < 0.05)  # noqa: E731
     assert whole(real) < 0.25 and whole(sim) < 0.25, (whole(real), whole(sim))
-    # the smallest gap between distinct values of axis 3 in a window: below a count, as the
-    # fixture's (0.25 / 0.38 / 1.0 counts; version 16: one count at least)
-    col = schema.MACHINE_SIGNALS.index("motor_position_3")
-    gap = lambda w: np.diff(np.unique(w[:, col].astype(np.float64))).min() / MOTOR_COUNT  # noqa: E731
-    assert np.median([gap(w) for w in normal_windows]) < 0.8, [gap(w) for w in normal_windows]
+    # one step per slip: their spread is the fixture's (std of the log 0.48), not that of slips
+    # split over two rows (0.80 when the tick interpolated them), and few are below half a count
+    # (the fixture: 1 of 35)
+    assert np.log(real).std() < 0.65 and np.log(sim).std() < 0.65, (np.log(real).std(), np.log(sim).std())
+    assert np.mean(sim < 0.5) < 0.1, np.sort(sim)[:5]

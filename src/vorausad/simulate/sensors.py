@@ -110,8 +110,8 @@ FEEDBACK_DELAY_STEPS = 3
 CREEP_RATE = np.array([8.0, 8.0, 8.0, 0.0, 0.0, 0.0])
 #: Size of one creep slip (motor counts, ``dynamics.MOTOR_COUNT``), log-normal: the fixture's
 #: three normal cycles move their logged motor_position at rest on axes 1-3 by 35 steps of
-#: 0.19-3.77 counts (median 1.68, std of the log 0.48; 10/90 % 1.08 / 2.34), never by a whole
-#: count: a slip is a continuous displacement, not a count.
+#: 0.19-3.77 counts (median 1.68, std of the log 0.48; 10/90 % 1.08 / 2.34), 29 of them more
+#: than 0.05 counts off a whole count: a slip is a continuous displacement, not a count.
 CREEP_STEP_MEDIAN = 1.68
 CREEP_STEP_LOG_STD = 0.48
 #: The held torque (``dynamics.standstill_hold``) fades in and out over this time in the
@@ -632,27 +632,30 @@ def _locked_angle(q: np.ndarray, v: np.ndarray, still: np.ndarray) -> np.ndarray
     return out
 
 
-def motor_encoder(q: np.ndarray, v: np.ndarray, still: np.ndarray, creep_sign: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+def motor_encoder(q: np.ndarray, v: np.ndarray, still: np.ndarray, creep_sign: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Motor-side encoder angle and velocity as the drive measures them, at the simulation rate.
 
     q, v: (n, 6) simulated motor angle and velocity (joint side). still: (n, 6) bool: the
     target stands. creep_sign: (n, 6) direction of the held torque. Returns (position,
-    velocity) (n, 6): the encoder angle in counts (static friction holds a standing motor;
+    velocity, slips) (n, 6): the encoder angle in counts (static friction holds a standing motor;
     ``_locked_angle``; ``CREEP_RATE`` slips of ``CREEP_STEP_MEDIAN`` counts; its floor is the
     count), and the count difference per bus period through the ``MOTOR_VEL_POLE`` filter, the
     filter's double-precision state (logged as float32 it decays after a count change through
-    subnormals to exactly 0, as in the real file).
+    subnormals to exactly 0, as in the real file); and the slips' running sum in counts (a step
+    function, part of the position: a slip has happened at a bus tick or not, so it is sampled
+    at the nearest tick and not interpolated between two simulation steps).
     """
     angle = np.stack([_locked_angle(q[:, j], v[:, j], still[:, j]) for j in range(6)], 1)
     angle += lost_motion(v, still, rng)
     creep = np.zeros(q.shape, dtype=bool)
+    slips = np.zeros(q.shape)
     # the slips' sizes from a child stream, so that ``rng``'s draws stay version 16's
     slip = CREEP_STEP_MEDIAN * np.exp(CREEP_STEP_LOG_STD * _child_stream(rng, 4).standard_normal(q.shape))
     for j in range(6):
         if CREEP_RATE[j] > 0:
             creep[:, j] = still[:, j] & (rng.random(len(q)) < CREEP_RATE[j] * DT)
-            angle[:, j] += np.cumsum(creep[:, j] * creep_sign[:, j] * slip[:, j]) * MOTOR_COUNT
-    angle /= MOTOR_COUNT
+            slips[:, j] = np.cumsum(creep[:, j] * creep_sign[:, j] * slip[:, j])
+    angle = angle / MOTOR_COUNT + slips
     counts = np.floor(angle)
     diff = np.diff(counts, axis=0, prepend=counts[:1]) * (MOTOR_COUNT / DT)
     a = MOTOR_VEL_POLE
@@ -661,7 +664,7 @@ def motor_encoder(q: np.ndarray, v: np.ndarray, still: np.ndarray, creep_sign: n
     # spread evenly over 1e-3 ... 1e-13 rad/s on a log scale)
     diff[creep] *= a ** rng.random(creep.shape)[creep]
     velocity = lfilter(np.array([1 - a]), np.array([1, -a]), diff, axis=0)
-    return angle, velocity
+    return angle, velocity, slips
 
 
 @lru_cache(maxsize=16)
@@ -792,7 +795,7 @@ def machine_signals(
     diq = np.gradient(tau_motor, DT, axis=0)
     # a standing motor: static friction holds it (exactly zero speed in the plant, ``dynamics``)
     still = motion.v == 0.0
-    motor_angle, motor_vel = motor_encoder(motion.q, motion.v, still, held_sign, rng)
+    motor_angle, motor_vel, slips = motor_encoder(motion.q, motion.v, still, held_sign, rng)
 
     # drive quantities: continuous states interpolated at the bus tick, discrete ones (the
     # velocity loop's quantisation torque, the encoder's velocity filter) at the nearest tick
@@ -804,11 +807,13 @@ def machine_signals(
     # the drive commutates with its own encoder reading (``motor_pos``); the log's is older
     motor_pos = f32(np.floor(drive(motor_angle)) * MOTOR_COUNT)
     # the logged motor position, in the robot's own convention (``logged_angle``): the encoder's
-    # fine angle, not its count. The fixture's values at rest and in motion lie whole float32
-    # ulps apart, down to one ulp (axis 3 at 2.2 rad: 2.4e-7 rad = 0.126 counts; axis 2: 3 ulps
-    # = 0.19 counts), so what the controller logs resolves far below a count; the count (its
-    # floor) is what the drive commutates and differentiates (``motor_pos``, the velocity)
-    logged_pos = f32(logged_angle(feedback(motor_angle) * MOTOR_COUNT))
+    # fine angle, not its count. The fixture's normal cycles' distinct values lie whole float32
+    # ulps apart, down to two or three ulps (axis 3 at 2.2 rad: 2 ulps = 0.25 counts; axis 2 at
+    # 1.58 rad: 3 ulps = 0.19 counts), so what the controller logs resolves far below a count;
+    # the count (its floor) is what the drive commutates and differentiates (``motor_pos``, the
+    # velocity). The angle's motion is interpolated at the bus tick; its slips, steps, are taken
+    # at the nearest tick (interpolated, one slip in five split over two rows)
+    logged_pos = f32(logged_angle((feedback(motor_angle - slips) + at(slips, nearest_fb)) * MOTOR_COUNT))
     cos_d = np.cos(scenario.commutation_error)
     sin_d = np.sin(scenario.commutation_error)
     k_t = d.k_torque * conditions.magnet_scale
