@@ -564,10 +564,26 @@ SENSOR_HELD_SHARE = 0.08
 #: (0.5 against 1.7 Nm on axis 1), correlated with it negatively on axes 1-3 and 6, positively on
 #: axes 4 and 5.
 SENSOR_QUANT_SHARE = np.array([-0.29, -0.46, -0.38, 0.24, 0.34, -0.19])
-#: The same for target_torque (the cascade's torque command without its gravity and friction
-#: feed-forward): 0.65 times the motor torque's residual in motion, plus its own noise at rest
-#: (the fixture's target torques at rest scatter by 0.11-0.28 Nm).
+#: The same for target_torque: 0.65 times the motor torque's residual in motion, plus its own
+#: noise at rest (the fixture's target torques at rest scatter by 0.11-0.28 Nm).
 TARGET_QUANT_SHARE = 0.65
+#: target_torque's smooth part: ``TARGET_TORQUE_PER_VELOCITY x target velocity +
+#: TARGET_TORQUE_PER_ACCELERATION x target acceleration`` per axis (Nm per rad/s, Nm per
+#: rad/s^2). What the signal is inside the controller is not known; the fixture shows what it is
+#: not. Over the first move of the fixture's three normal cycles (constant acceleration on every
+#: axis from row ~52) it rises smoothly from its rest noise, in proportion to the axis's target
+#: velocity (correlation 0.9-0.99 on axes 1-5, 0.5-0.7 on axis 6), without the step at the
+#: acceleration's start that an inertial (M qdd) or Coulomb friction feed-forward makes, and with
+#: signs that follow neither the motion (axes 2 and 5 move negatively and read positive) nor the
+#: friction. Versions 1-17 logged the feed-forward's dynamic part (axis 1: 30 Nm six rows after
+#: the acceleration starts, where the fixture's rises from 0 to 18-24 Nm over 0.45 s). The
+#: coefficients are the least-squares fit without lag or constant of ``python
+#: benchmarks/target_torque_fit.py`` (rows 20-96; residual 1.24 / 0.67 / 0.92 / 0.64 / 0.53 /
+#: 0.65 Nm; a lag of the velocity, which that window cannot tell from the acceleration term under
+#: a constant acceleration, lowers it to 1.03 on axis 1 and by 0-0.07 Nm elsewhere). Outside the
+#: first move, which the fixture does not show, the same law is assumed.
+TARGET_TORQUE_PER_VELOCITY = np.array([15.73, -27.11, 25.32, 14.15, -46.41, -1.76])
+TARGET_TORQUE_PER_ACCELERATION = np.array([-0.73, -2.01, 2.29, 1.33, 1.37, 0.38])
 TARGET_TORQUE_NOISE = np.array([0.147, 0.225, 0.281, 0.21, 0.109, 0.111])
 
 
@@ -649,12 +665,18 @@ def motor_encoder(q: np.ndarray, v: np.ndarray, still: np.ndarray, creep_sign: n
     angle += lost_motion(v, still, rng)
     creep = np.zeros(q.shape, dtype=bool)
     slips = np.zeros(q.shape)
-    # the slips' sizes from a child stream, so that ``rng``'s draws stay version 16's
-    slip = CREEP_STEP_MEDIAN * np.exp(CREEP_STEP_LOG_STD * _child_stream(rng, 4).standard_normal(q.shape))
+    # the slips' sizes from a child stream, so that ``rng``'s draws stay version 16's, one
+    # stream per axis, drawn at the events only (a standstill more or less on one axis changes
+    # no other axis's slips)
+    base = int(_child_stream(rng, 4).integers(2**62))
     for j in range(6):
         if CREEP_RATE[j] > 0:
             creep[:, j] = still[:, j] & (rng.random(len(q)) < CREEP_RATE[j] * DT)
-            slips[:, j] = np.cumsum(creep[:, j] * creep_sign[:, j] * slip[:, j])
+            events = np.flatnonzero(creep[:, j])
+            size = CREEP_STEP_MEDIAN * np.exp(CREEP_STEP_LOG_STD * np.random.default_rng([base, j]).standard_normal(len(events)))
+            step = np.zeros(len(q))
+            step[events] = creep_sign[events, j] * size
+            slips[:, j] = np.cumsum(step)
     angle = angle / MOTOR_COUNT + slips
     counts = np.floor(angle)
     diff = np.diff(counts, axis=0, prepend=counts[:1]) * (MOTOR_COUNT / DT)
@@ -812,7 +834,7 @@ def machine_signals(
     # 1.58 rad: 3 ulps = 0.19 counts), so what the controller logs resolves far below a count;
     # the count (its floor) is what the drive commutates and differentiates (``motor_pos``, the
     # velocity). The angle's motion is interpolated at the bus tick; its slips, steps, are taken
-    # at the nearest tick (interpolated, one slip in five split over two rows)
+    # at the nearest tick (interpolating them would split one slip in five over two rows)
     logged_pos = f32(logged_angle((feedback(motor_angle - slips) + at(slips, nearest_fb)) * MOTOR_COUNT))
     cos_d = np.cos(scenario.commutation_error)
     sin_d = np.sin(scenario.commutation_error)
@@ -894,7 +916,7 @@ def machine_signals(
         "target_position": logged_angle(plan.q[idx]),
         "target_velocity": plan.qd[idx],
         "target_acceleration": plan.qdd[idx],
-        "target_torque": ff.tau[idx] - ff.gravity[idx] + TARGET_QUANT_SHARE * quant + target_torque_noise,
+        "target_torque": TARGET_TORQUE_PER_VELOCITY * plan.qd[idx] + TARGET_TORQUE_PER_ACCELERATION * plan.qdd[idx] + TARGET_QUANT_SHARE * quant + target_torque_noise,
         "computed_inertia": ff.inertia[idx],
         "computed_torque": ff.rigid[idx],
         "motor_position": logged_pos,
