@@ -839,3 +839,38 @@ def test_a_standing_motor_creeps_by_the_fixtures_fractional_slips(normal_windows
     # (the fixture: 1 of 35)
     assert np.log(real).std() < 0.65 and np.log(sim).std() < 0.65, (np.log(real).std(), np.log(sim).std())
     assert np.mean(sim < 0.5) < 0.1, np.sort(sim)[:5]
+
+
+def _column(windows: np.ndarray, stem: str, axis: int) -> np.ndarray:
+    return windows[:, :, schema.MACHINE_SIGNALS.index(f"{stem}_{axis}")]
+
+
+def test_the_models_wrist_inertias_are_the_fixtures_gripper(normal_windows: np.ndarray) -> None:
+    """The fixture's computed_inertia_6 is 0.002211 throughout, and its computed_inertia_5 is
+    0.068196 - 0.000431 cos(2 q6) to float32 resolution (``benchmarks/gripper_inertia_fit.py``).
+    Versions 1-17's round 4 cm gripper gave 0.0008 and a harmonic of 2e-5."""
+    q6 = _column(normal_windows, "target_position", 6).ravel()
+    m55 = _column(normal_windows, "computed_inertia", 5).ravel()
+    m66 = _column(normal_windows, "computed_inertia", 6)
+    assert np.allclose(m66, 0.002211, atol=2e-5), (m66.min(), m66.max())
+    design = np.stack([np.ones_like(q6), np.cos(2 * q6), np.sin(2 * q6)], 1)
+    (_, c, s), *_ = np.linalg.lstsq(design, m55, rcond=None)
+    assert -4.5e-4 < c < -4.1e-4, c
+    assert abs(s) < 1e-5, s
+    assert np.ptp(q6) > 0.2  # the scan move turns axis 6, so the harmonic shows
+
+
+def test_target_torque_follows_the_target_velocity_without_the_feed_forwards_step(normal_windows: np.ndarray) -> None:
+    """The fixture's target_torque rises smoothly through the first move, in proportion to the
+    target velocity (correlation 0.9-0.99 on axes 1-5 over rows 20-96) and 1-2 Nm on axis 1
+    70 ms after the acceleration starts; versions 1-17 logged the inertial feed-forward, 30 Nm
+    there."""
+    for axis in range(1, 6):
+        tt, v = _column(normal_windows, "target_torque", axis), _column(normal_windows, "target_velocity", axis)
+        corr = [np.corrcoef(tt[i, 20:97], v[i, 20:97])[0, 1] for i in range(len(tt))]
+        assert np.min(np.abs(corr)) > 0.9, (axis, corr)
+    tt, acc = _column(normal_windows, "target_torque", 1), _column(normal_windows, "target_acceleration", 1)
+    for i in range(len(tt)):
+        start = int(np.argmax(np.abs(acc[i]) > 0))
+        assert 0 < start < 90
+        assert abs(tt[i, start + 7]) < 4.0, (i, tt[i, start : start + 10])

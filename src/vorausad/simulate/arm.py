@@ -30,6 +30,17 @@ GRAVITY = 9.81
 #: Tool (vacuum gripper) mass in kg and its centre of mass along the flange z axis (m).
 GRIPPER_MASS = 0.35
 GRIPPER_COM = 0.045
+#: The gripper's rotational inertia about its centre of mass, in the flange frame (kg m^2). The
+#: fixture's model values say what the controller takes the last link and the tool to be: M_66
+#: (computed_inertia_6) 0.002211, constant, and M_55 = 0.068196 - 0.000431 cos(2 q6) to the
+#: file's float32 resolution (residual 1.6e-9 over three cycles' first move, q6 -0.84 ... -0.52
+#: rad); the in-plane difference of principal inertias that this harmonic needs sits in the
+#: tool, the only body of the cell's that is not the published arm's. ``python
+#: benchmarks/gripper_inertia_fit.py`` fits Izz to M_66 and the in-plane part to the harmonic,
+#: with Ixx + Iyy = Izz (a flat body, the least in-plane inertia that Izz allows): principal
+#: 0.00041 / 0.00127 / 0.00168, the radii of gyration of a 0.35 kg plate of about 12 x 21 cm.
+#: Versions 1-17 had a 4 cm disc (0.00028 each), M_66 0.0008 and a harmonic of 2e-5.
+GRIPPER_INERTIA = np.array([[8.2010e-4, -4.2843e-4, 0.0], [-4.2843e-4, 8.6462e-4, 0.0], [0.0, 0.0, 1.6847e-3]])
 #: Height of the robot's base below the conveyor and place-table surfaces (m; the world frame's z = 0
 #: is the surfaces). It puts the start pose's suction cup 0.12 m above a placed can's top
 #: (``trajectory.PLACE_HEIGHT``), as in versions 1-6, so that the cycle keeps the real file's
@@ -130,6 +141,8 @@ class Drive:
 #: rotor inertia (gripper mounted, nothing held) over six normal cycles' targets, sampled every
 #: 0.1 s (``benchmarks/arm_model_fit.py --wrist``). The candidate's UR10 values before the wrist
 #: fit, 2.65 / 5.34 / 2.22 / 0.085 / 0.073 / 0.051, held the rotor inertia on axes 4-6.
+#: Version 18's gripper (``GRIPPER_INERTIA``) moved axes 5 and 6 to 0.065 / 0.002; the gains
+#: were kept (axis 6's effective inertia with its rotor changes by 0.2 %).
 LINK_INERTIA = (2.74, 5.32, 2.69, 0.170, 0.064, 0.001)
 
 
@@ -268,7 +281,8 @@ class Arm:
     def gripper(self) -> pin.Inertia:
         """Inertia of the vacuum gripper in the joint-6 frame."""
         com = self.flange_point(GRIPPER_COM)
-        return pin.Inertia(GRIPPER_MASS, com, np.eye(3) * GRIPPER_MASS * 0.04**2 / 2)
+        rot = self.model.frames[self.flange_frame].placement.rotation
+        return pin.Inertia(GRIPPER_MASS, com, rot @ GRIPPER_INERTIA @ rot.T)
 
     def tcp(self, q: np.ndarray) -> pin.SE3:
         """Pose of the TCP (suction cup) for joint angles ``q``: (6,)."""
