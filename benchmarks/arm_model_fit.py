@@ -40,7 +40,7 @@ from scipy.optimize import least_squares
 
 from vorausad import schema
 from vorausad.benchmark.realism import read_windows
-from vorausad.simulate.arm import GRIPPER_COM, GRIPPER_MASS, UR10_MASSES, LinkMasses, load_arm
+from vorausad.simulate.arm import GRIPPER_COM, GRIPPER_INERTIA, GRIPPER_MASS, UR10_MASSES, LinkMasses, load_arm
 from vorausad.simulate.trajectory import JOINT_SIGNS, SCAN_RATIOS, SCAN_TURN, Planner, start_pose
 
 FIXTURE = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "voraus-ad-fixture-4samples.parquet"
@@ -59,12 +59,17 @@ def real_model_values(path: Path) -> tuple[np.ndarray, np.ndarray]:
 
 
 def arm_with_gripper(name: str) -> tuple[pin.Model, pin.Data]:
-    """The ``example-robot-data`` arm ``name`` with the simulator's gripper at its flange."""
+    """The ``example-robot-data`` arm ``name`` with the simulator's gripper at its flange
+    (``GRIPPER_INERTIA`` since version 18; the records in docs/experiments/arm-*-fit.txt were
+    made with versions 7-17's round 4 cm disc, 0.00028 kg m^2 on every axis)."""
     import example_robot_data as erd
 
     model = erd.load(name).model
     last = model.njoints - 1
-    model.inertias[last] = model.inertias[last] + pin.Inertia(GRIPPER_MASS, np.array([0.0, 0.0, GRIPPER_COM]), np.eye(3) * GRIPPER_MASS * 0.04**2 / 2)
+    flange = model.frames[model.getFrameId("tool0")].placement
+    com = flange.act(np.array([0.0, 0.0, GRIPPER_COM]))
+    rot = flange.rotation
+    model.inertias[last] = model.inertias[last] + pin.Inertia(GRIPPER_MASS, com, rot @ GRIPPER_INERTIA @ rot.T)
     return model, model.createData()
 
 
