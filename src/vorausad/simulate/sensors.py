@@ -572,12 +572,12 @@ TARGET_QUANT_SHARE = 0.65
 #: rad/s^2). What the signal is inside the controller is not known; the fixture shows what it is
 #: not. Over the first move of the fixture's three normal cycles (constant acceleration on every
 #: axis from row ~52) it rises smoothly from its rest noise, in proportion to the axis's target
-#: velocity (correlation 0.9-0.99 on axes 1-5, 0.5-0.7 on axis 6), without the step at the
+#: velocity (correlation 0.90-0.99 on axes 1-5, 0.34-0.45 on axis 6), without the step at the
 #: acceleration's start that an inertial (M qdd) or Coulomb friction feed-forward makes, and with
 #: signs that follow neither the motion (axes 2 and 5 move negatively and read positive) nor the
-#: friction. Versions 1-17 logged the feed-forward's dynamic part (axis 1: 30 Nm six rows after
-#: the acceleration starts, where the fixture's rises from 0 to 18-24 Nm over 0.45 s). The
-#: coefficients are the least-squares fit without lag or constant of ``python
+#: friction. Versions 1-17 logged the feed-forward's dynamic part (axis 1: 27-31 Nm seven rows
+#: after the acceleration starts, where the fixture's reads 1.0-1.1 Nm, rising to 18-24 Nm over
+#: 0.45 s). The coefficients are the least-squares fit without lag or constant of ``python
 #: benchmarks/target_torque_fit.py`` (rows 20-96; residual 1.24 / 0.67 / 0.92 / 0.64 / 0.53 /
 #: 0.65 Nm; a lag of the velocity, which that window cannot tell from the acceleration term under
 #: a constant acceleration, lowers it to 1.03 on axis 1 and by 0-0.07 Nm elsewhere). Outside the
