@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -38,3 +39,22 @@ def windows(args: argparse.Namespace) -> tuple[np.ndarray, np.ndarray] | None:
         print(f"error: {exc}", file=sys.stderr)
         return None
     return real, sim
+
+
+def main_over_files(argv: list[str] | None, description: str, facts: Callable[[Path], list[str]]) -> int:
+    """Print ``facts(path)`` for each file named on the command line (default: the fixture); one
+    ``error:`` line and 2 for a missing or unreadable file."""
+    parser = argparse.ArgumentParser(description=description)
+    parser.add_argument("files", nargs="*", type=Path, help="official-layout parquet files (default: the fixture)")
+    args = parser.parse_args(argv)
+    for path in args.files or [FIXTURE]:
+        if not path.is_file():
+            print(f"error: file not found: {path}", file=sys.stderr)
+            return 2
+        try:
+            lines = facts(path)
+        except Exception as exc:  # pyarrow raises its own types for unreadable or foreign files
+            print(f"error: cannot read {path}: {' '.join(str(exc).split())[:200]}", file=sys.stderr)
+            return 2
+        print("\n".join(lines))
+    return 0

@@ -19,16 +19,14 @@ Run it on a simulated file to compare (same windows)::
 
 from __future__ import annotations
 
-import argparse
-import sys
 from pathlib import Path
 
+import _fixture
 import numpy as np
 
 from vorausad import schema
 from vorausad.benchmark.realism import read_windows
 
-FIXTURE = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "voraus-ad-fixture-4samples.parquet"
 REST_ROWS = slice(0, 40)
 MOVE_ROWS = slice(60, 99)
 
@@ -56,21 +54,7 @@ def drive_facts(path: Path, cycles: int = 3) -> list[str]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("files", nargs="*", type=Path, help="official-layout parquet files (default: the fixture)")
-    args = parser.parse_args(argv)
-    for path in args.files or [FIXTURE]:
-        if not path.is_file():
-            print(f"error: file not found: {path}", file=sys.stderr)
-            return 2
-        try:
-            lines = drive_facts(path)
-        except Exception as exc:  # pyarrow raises its own types for unreadable or foreign files
-            print(f"error: cannot read {path}: {' '.join(str(exc).split())[:200]}", file=sys.stderr)
-            return 2
-        print("\n".join(lines))
-    return 0
-
+    return _fixture.main_over_files(argv, __doc__.splitlines()[0], drive_facts)
 
 if __name__ == "__main__":
     raise SystemExit(main())

@@ -238,6 +238,38 @@ def test_drive_fit_reads_the_fixtures_torque_constants_and_held_torques(tmp_path
         assert bad.returncode == 2 and "error:" in last and message in last and "Traceback" not in bad.stderr
 
 
+def test_target_torque_fit_gives_the_simulators_law(tmp_path: Path) -> None:
+    """The simulator's target_torque coefficients are the script's fit of the fixture (rounded
+    to 2 decimals), so the constants cannot drift from the script that justifies them."""
+    from vorausad.simulate.sensors import TARGET_TORQUE_PER_ACCELERATION, TARGET_TORQUE_PER_VELOCITY
+
+    res = _run(script="target_torque_fit.py")
+    assert res.returncode == 0, res.stderr
+    laws = [line for line in res.stdout.splitlines() if "no lag, no constant" in line]
+    assert len(laws) == 6
+    k = [float(line.split(" k ")[1].split()[0]) for line in laws]
+    a = [float(line.split(" a ")[1].split()[0]) for line in laws]
+    assert k == pytest.approx(list(TARGET_TORQUE_PER_VELOCITY), abs=0.006)
+    assert a == pytest.approx(list(TARGET_TORQUE_PER_ACCELERATION), abs=0.006)
+    bad = _run(str(tmp_path / "none.parquet"), script="target_torque_fit.py")
+    assert bad.returncode == 2 and bad.stderr.strip().startswith("error: file not found")
+
+
+def test_gripper_inertia_fit_gives_the_simulators_gripper() -> None:
+    """``arm.GRIPPER_INERTIA`` is the script's fit of the fixture's computed_inertia_5 / _6 (the
+    simulator's arm then has the fixture's harmonic and M66), and the fitted body is physical."""
+    from vorausad.simulate.arm import GRIPPER_INERTIA
+
+    res = _run(script="gripper_inertia_fit.py")
+    assert res.returncode == 0, res.stderr
+    fit = next(line for line in res.stdout.splitlines() if line.startswith("fitted gripper inertia"))
+    values = {name: float(fit.split(f" {name} ")[1].split()[0]) for name in ("Ixx", "Iyy", "Ixy", "Izz")}
+    expected = {"Ixx": GRIPPER_INERTIA[0, 0], "Iyy": GRIPPER_INERTIA[1, 1], "Ixy": GRIPPER_INERTIA[0, 1], "Izz": GRIPPER_INERTIA[2, 2]}
+    assert values == pytest.approx(expected, rel=1e-3)
+    fixture, simulator = (line for line in res.stdout.splitlines() if "cos 2q6" in line and "with it" not in line)
+    assert "M66 0.002211" in simulator and "-4.306e-04 cos 2q6" in simulator, simulator
+
+
 @pytest.mark.parametrize(
     ("script", "args", "message"),
     [
