@@ -56,5 +56,6 @@ def drive_facts(path: Path, cycles: int = 3) -> list[str]:
 def main(argv: list[str] | None = None) -> int:
     return _fixture.main_over_files(argv, __doc__.splitlines()[0], drive_facts)
 
+
 if __name__ == "__main__":
     raise SystemExit(main())

@@ -18,8 +18,8 @@ leaves A and the other axes' inertias least changed)::
 from __future__ import annotations
 
 import sys
-from pathlib import Path
 
+import _fixture
 import numpy as np
 import pinocchio as pin
 
@@ -28,8 +28,6 @@ from vorausad.benchmark.realism import read_windows
 from vorausad.simulate import arm as arm_module
 from vorausad.simulate.sensors import LOGGED_START_POSE
 from vorausad.simulate.trajectory import JOINT_SIGNS, start_pose
-
-FIXTURE = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "voraus-ad-fixture-4samples.parquet"
 
 
 def harmonic(q6: np.ndarray, m55: np.ndarray) -> tuple[np.ndarray, float]:
@@ -51,10 +49,10 @@ def diagonal(arm: arm_module.Arm, q: np.ndarray, gripper_inertia: np.ndarray) ->
 
 
 def main() -> int:
-    if not FIXTURE.is_file():
-        print(f"error: file not found: {FIXTURE}", file=sys.stderr)
+    if not _fixture.FIXTURE.is_file():
+        print(f"error: file not found: {_fixture.FIXTURE}", file=sys.stderr)
         return 2
-    windows = np.concatenate(list(read_windows(FIXTURE).values()))[:3]
+    windows = np.concatenate(list(read_windows(_fixture.FIXTURE).values()))[:3]
     logged = windows[:, :, [schema.MACHINE_SIGNALS.index(f"target_position_{a}") for a in range(1, 7)]].reshape(-1, 6)
     inertia = windows[:, :, [schema.MACHINE_SIGNALS.index(f"computed_inertia_{a}") for a in (5, 6)]].reshape(-1, 2)
     q6 = logged[:, 5]
@@ -67,35 +65,35 @@ def main() -> int:
     arm = arm_module.load_arm()
     current = arm_module.GRIPPER_INERTIA
 
-    def law(tensor: np.ndarray) -> tuple[np.ndarray, float]:
+    def law(tensor: np.ndarray) -> tuple[np.ndarray, float, np.ndarray]:
+        """M55's harmonic (A, C, S), the mean M66 and the mean diagonal (6,) with ``tensor``."""
         diag = diagonal(arm, q, tensor)
         coef, _ = harmonic(q6, diag[:, 4])
-        return coef, float(diag[:, 5].mean())
+        return coef, float(diag[:, 5].mean()), diag.mean(0)
 
-    (a0, c0, s0), m66_0 = law(current)
+    (a0, c0, s0), m66_0, current_diag = law(current)
     print(f"simulator ({'flange-frame gripper inertia ' + np.array2string(np.diag(current), precision=6)}):")
     print(f"  M55 = {a0:.6f} + {c0:+.3e} cos 2q6 + {s0:+.3e} sin 2q6; M66 {m66_0:.6f}")
     # M is linear in the tensor: the responses, around a flat reference body, to a change of Izz
     # (a flat body: Ixx + Iyy change with it), of the in-plane difference Ixx - Iyy, and of Ixy
     ref, h = np.diag([1e-3, 1e-3, 2e-3]), 2e-4
     basis = {"izz": np.diag([0.5, 0.5, 1.0]), "diff": np.diag([0.5, -0.5, 0.0]), "ixy": np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 0.0]])}
-    (_, c_ref, s_ref), m66_ref = law(ref)
+    (_, c_ref, s_ref), m66_ref, _ = law(ref)
     unit = {}
     for key, tensor in basis.items():
-        (_, ck, sk), mk = law(ref + h * tensor)
+        (_, ck, sk), mk, _ = law(ref + h * tensor)
         unit[key] = (np.array([ck - c_ref, sk - s_ref]) / h, (mk - m66_ref) / h)
     d_izz = (m66 - m66_ref) / unit["izz"][1]
     target = np.array([c - c_ref, s - s_ref]) - unit["izz"][0] * d_izz
     diff, ixy = np.linalg.solve(np.stack([unit["diff"][0], unit["ixy"][0]], 1), target)
-    izz = ref[2, 2] + d_izz
     fitted = ref + basis["izz"] * d_izz + basis["diff"] * diff + basis["ixy"] * ixy
     eig = np.linalg.eigvalsh(fitted)
-    (a1, c1, s1), m66_1 = law(fitted)
-    print(f"fitted gripper inertia about its centre of mass (flange frame, kg m^2): Ixx {fitted[0, 0]:.4e} Iyy {fitted[1, 1]:.4e} Ixy {ixy:+.4e} Izz {izz:.4e} (principal {np.array2string(eig, precision=6)})")
+    (a1, c1, s1), m66_1, fitted_diag = law(fitted)
+    print(f"fitted gripper inertia about its centre of mass (flange frame, kg m^2): Ixx {fitted[0, 0]:.4e} Iyy {fitted[1, 1]:.4e} Ixy {fitted[0, 1]:+.4e} Izz {fitted[2, 2]:.4e} (principal {np.array2string(eig, precision=6)})")
     print(f"  with it: M55 = {a1:.6f} + {c1:+.3e} cos 2q6 + {s1:+.3e} sin 2q6; M66 {m66_1:.6f}")
     real_diag = windows[:, :, [schema.MACHINE_SIGNALS.index(f"computed_inertia_{a}") for a in range(1, 7)]].reshape(-1, 6).mean(0)
     print("mean mass-matrix diagonal over the rows, axes 1-6 (kg m^2):")
-    for name, values in (("fixture", real_diag), ("simulator", diagonal(arm, q, current).mean(0)), ("with the fit", diagonal(arm, q, fitted).mean(0))):
+    for name, values in (("fixture", real_diag), ("simulator", current_diag), ("with the fit", fitted_diag)):
         print(f"  {name:13s}" + " ".join(f"{v:9.6f}" for v in values))
     return 0 if eig.min() >= -1e-12 else 1
 

@@ -91,5 +91,6 @@ def target_torque_facts(path: Path, cycles: int = 3) -> list[str]:
 def main(argv: list[str] | None = None) -> int:
     return _fixture.main_over_files(argv, __doc__.splitlines()[0], target_torque_facts)
 
+
 if __name__ == "__main__":
     raise SystemExit(main())

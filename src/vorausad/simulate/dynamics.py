@@ -190,12 +190,11 @@ class Feedforward:
 
     tau: feed-forward torque (rigid body + rotor inertia + friction model, believed payload).
     rigid: rigid-body inverse dynamics incl. gravity (the file's computed_torque).
-    gravity: gravity torque of the target. inertia: diagonal of the joint-space mass matrix.
+    inertia: diagonal of the joint-space mass matrix.
     """
 
     tau: np.ndarray
     rigid: np.ndarray
-    gravity: np.ndarray
     inertia: np.ndarray
 
 
@@ -218,7 +217,7 @@ def feedforward(arm: Arm, plan: Plan, grip_step: int, release_step: int, every: 
     """Inverse dynamics of the target with the payload the controller believes it carries.
 
     The controller assumes a nominal can between the grip and the release instants. The mass
-    matrix M(q), the bias h(q, qd) and the gravity torque are evaluated every 20 ms (``every``
+    matrix M(q) and the bias h(q, qd) are evaluated every 20 ms (``every``
     steps if larger) and interpolated by cubic splines in between (the grip and release change
     the payload between two knots; the spline smooths that step over 40 ms); tau = M qdd + h
     then uses the exact target acceleration of every step. ``rigid`` excludes the rotor inertia.
@@ -229,7 +228,6 @@ def feedforward(arm: Arm, plan: Plan, grip_step: int, release_step: int, every: 
     knots = np.unique(np.r_[np.arange(0, n, spacing), n - 1])
     mass = np.empty((len(knots), 6, 6))
     bias = np.empty((len(knots), 6))
-    grav = np.empty((len(knots), 6))
     arm.reset_payloads()
     held = False
     for j, k in enumerate(knots):
@@ -238,28 +236,25 @@ def feedforward(arm: Arm, plan: Plan, grip_step: int, release_step: int, every: 
             arm.set_can(CAN_MASS if held else 0.0)
         mass[j] = _mass_matrix(model, data, plan.q[k])
         bias[j] = pin.nonLinearEffects(model, data, plan.q[k], plan.qd[k])
-        grav[j] = pin.computeGeneralizedGravity(model, data, plan.q[k])
     arm.reset_payloads()
     steps = np.arange(n)
     if len(knots) > 3:  # smooth (C2) interpolation between the knots, as the controller's model is
-        m_all, b_all, g_all = (CubicSpline(knots, x, axis=0)(steps) for x in (mass, bias, grav))
+        m_all, b_all = (CubicSpline(knots, x, axis=0)(steps) for x in (mass, bias))
     else:
-        m_all, b_all, g_all = (np.stack([np.interp(steps, knots, x.reshape(len(knots), -1)[:, c]) for c in range(x[0].size)], 1).reshape((n,) + x.shape[1:]) for x in (mass, bias, grav))
+        m_all, b_all = (np.stack([np.interp(steps, knots, x.reshape(len(knots), -1)[:, c]) for c in range(x[0].size)], 1).reshape((n,) + x.shape[1:]) for x in (mass, bias))
     tau_rigid = np.einsum("nij,nj->ni", m_all, plan.qdd) + b_all
     tau = tau_rigid + friction_torque(arm, plan.qd)
     rigid = tau_rigid - model.armature * plan.qdd
-    # axis 1 turns about the vertical: gravity exerts no torque on it, and the controller's
-    # model gives exactly 0 there (the fixture: computed_torque_1 is exactly 0 while the arm
-    # stands); the interpolated model would leave rounding residue of 1e-15 Nm.
-    g_all[:, 0] = 0.0
     inertia = np.diagonal(m_all, axis1=1, axis2=2) - model.armature
-    out = Feedforward(tau, rigid, g_all, inertia)
+    out = Feedforward(tau, rigid, inertia)
     # while the whole arm stands the controller's model values stay exactly constant
     still = np.all(plan.qd == 0.0, axis=1) & np.all(plan.qdd == 0.0, axis=1)
     edges = np.flatnonzero(np.diff(np.r_[0, still.astype(np.int8), 0]))
     for lo, hi in zip(edges[::2], edges[1::2]):
-        for arr in (out.tau, out.rigid, out.gravity, out.inertia):
+        for arr in (out.tau, out.rigid, out.inertia):
             arr[lo:hi] = arr[lo]
+        # axis 1 turns about the vertical: the controller's model gives exactly 0 there while the
+        # arm stands (the fixture's computed_torque_1), where the spline leaves 1e-15 Nm of residue
         out.rigid[lo:hi, 0] = 0.0
     return out
 
