@@ -159,7 +159,7 @@ def test_pca_feature_drift_refuses_bad_input_with_one_error_line(args: tuple[str
 @pytest.mark.parametrize(
     ("args", "message"),
     [(("--axes", "9"), "axes must be 1-6"), (("--rows", "x"), "--rows START:STOP"), (("--f-min", "0"), "--f-min"),
-     (("nofile.parquet",), "file not found")],
+     (("--zeta-max", "1.5"), "--zeta-max"), (("nofile.parquet",), "file not found")],
 )
 def test_torque_ringing_refuses_bad_input_with_one_error_line(args: tuple[str, ...], message: str, tmp_path: Path) -> None:
     env = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
@@ -180,6 +180,22 @@ def test_torque_ringing_finds_a_known_damped_sine() -> None:
     x = 3.0 + 2.0 * t - 4.0 * t**2 + 0.8 * np.exp(-0.02 * 2 * np.pi * 9.0 * t) * np.sin(2 * np.pi * 9.0 * t + 0.3)
     f, zeta, amp, r2 = fit_ringing(x, np.arange(5.0, 15.0, 0.05), np.arange(0.0, 0.2, 0.005))
     assert abs(f - 9.0) < 0.03 and abs(zeta - 0.02) < 0.003 and abs(amp - 0.8) < 0.01 and r2 > 0.999
+
+
+def test_torque_ringing_needs_the_wider_damping_grid_for_a_heavily_damped_response() -> None:
+    """A response damped at 0.6 fits at the default grid's last damping (its frequency then is
+    not the response's), and at its own damping and frequency on ``damping_grid(0.95)``."""
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    import numpy as np
+    from torque_ringing import PERIOD_S, damping_grid, fit_ringing
+
+    t = np.arange(41) * PERIOD_S
+    x = 1.0 - 3.0 * t + 2.5 * np.exp(-0.6 * 2 * np.pi * 15.0 * t) * np.sin(2 * np.pi * 15.0 * t + 0.4)
+    freqs = np.arange(5.0, 49.0, 0.05)
+    _, zeta_default, _, _ = fit_ringing(x, freqs, damping_grid())
+    f, zeta, _, r2 = fit_ringing(x, freqs, damping_grid(0.95))
+    assert zeta_default == damping_grid()[-1]
+    assert abs(zeta - 0.6) < 0.021 and abs(f - 15.0) < 0.3 and r2 > 0.999
 
 
 @pytest.mark.parametrize(
