@@ -40,7 +40,7 @@ from scipy.optimize import least_squares
 
 from vorausad import schema
 from vorausad.benchmark.realism import read_windows
-from vorausad.simulate.arm import GRIPPER_COM, GRIPPER_INERTIA, GRIPPER_MASS, UR10_MASSES, LinkMasses, load_arm
+from vorausad.simulate.arm import GRIPPER_MASS, UR10_MASSES, LinkMasses, gripper_inertia, load_arm
 from vorausad.simulate.trajectory import JOINT_SIGNS, SCAN_RATIOS, SCAN_TURN, Planner, start_pose
 
 FIXTURE = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "voraus-ad-fixture-4samples.parquet"
@@ -66,10 +66,7 @@ def arm_with_gripper(name: str) -> tuple[pin.Model, pin.Data]:
 
     model = erd.load(name).model
     last = model.njoints - 1
-    flange = model.frames[model.getFrameId("tool0")].placement
-    com = flange.act(np.array([0.0, 0.0, GRIPPER_COM]))
-    rot = flange.rotation
-    model.inertias[last] = model.inertias[last] + pin.Inertia(GRIPPER_MASS, com, rot @ GRIPPER_INERTIA @ rot.T)
+    model.inertias[last] = model.inertias[last] + gripper_inertia(model.frames[model.getFrameId("tool0")].placement)
     return model, model.createData()
 
 

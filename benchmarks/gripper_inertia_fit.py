@@ -41,8 +41,7 @@ def diagonal(arm: arm_module.Arm, q: np.ndarray, gripper_inertia: np.ndarray) ->
     """(N, 6) mass-matrix diagonal less the rotor inertia for model angles q (N, 6), with the
     gripper's inertia about its centre of mass ``gripper_inertia`` (3, 3) in the flange frame."""
     model, data = arm.model, arm.data
-    rot = model.frames[arm.flange_frame].placement.rotation
-    model.inertias[6] = arm.link_inertias[6] + pin.Inertia(arm_module.GRIPPER_MASS, arm.flange_point(arm_module.GRIPPER_COM), rot @ gripper_inertia @ rot.T)
+    model.inertias[6] = arm.link_inertias[6] + arm_module.gripper_inertia(model.frames[arm.flange_frame].placement, gripper_inertia)
     out = np.array([np.diag(pin.crba(model, data, row)) for row in q]) - model.armature
     arm.reset_payloads()
     return out

@@ -203,10 +203,13 @@ def default_drive() -> Drive:
         # 9.95 Hz, damping 0.02 (version 6; versions 1-5 had 17, 30 and 35 Hz at damping 0.10-0.15).
         # Axes 1, 5, 6, the gears' own modes (version 7; searched within 12-30 Hz on axis 1 and
         # 25-49 Hz on axes 5 and 6): axis 1 16.7-17.8 Hz in sensor a and 12.0-12.5 in sensor b
-        # (median 14.6), axis 5 38.6-39.2 in four fits, 42.5 and 46 (median 39.0), axis 6 43-49 in
+        # (median 14.6; those fits sat at the damping grid's edge, 0.195: on a grid to 0.95 both
+        # sensors respond heavily damped, 0.64-0.90, v18 dev log part 6), axis 5 38.6-39.2 in four fits, 42.5 and 46 (median 39.0), axis 6 43-49 in
         # four fits and 29.3 in two (median 44.0). Versions 1-6 computed them as sqrt(k / J_eff):
         # 19, 39, 60 Hz; with version 7's inertias that would give 14, 48 and 50 Hz.
         mode_hz=_a(14.6, 8.8, 9.6, 9.95, 39.0, 44.0),
+        # Axes 1, 5 and 6's dampings are version 1's estimates (E); the candidate with the
+        # fixture's (0.7 / 0.02 / 0.02) was not merged (the v18 dev log, part 6).
         mode_zeta=_a(0.12, 0.02, 0.02, 0.02, 0.15, 0.15),
         # The ringing's amplitude in those fits is 0.67-0.81 Nm on axis 2 (median 0.80), 0.42-0.91
         # on axis 3 (0.63) and 0.09-0.14 on axis 4 (0.115). Each joint takes that share of the
@@ -219,6 +222,14 @@ def default_drive() -> Drive:
         kd=_a(*(j_eff * 2 * 0.8 * w)),
         ki=_a(*(j_eff * w * w * 2 * np.pi * 1.5)),
     )
+
+
+def gripper_inertia(flange: pin.SE3, tensor: np.ndarray = GRIPPER_INERTIA) -> pin.Inertia:
+    """The gripper as a body of the last joint: ``GRIPPER_MASS`` at ``GRIPPER_COM`` m down the tool
+    axis, with ``tensor`` (3, 3), its inertia about its centre of mass in the flange frame, turned
+    into the joint's frame. ``flange``: the flange's placement in that frame."""
+    rot = flange.rotation
+    return pin.Inertia(GRIPPER_MASS, flange.act(np.array([0.0, 0.0, GRIPPER_COM])), rot @ tensor @ rot.T)
 
 
 @dataclass
@@ -280,9 +291,7 @@ class Arm:
     @property
     def gripper(self) -> pin.Inertia:
         """Inertia of the vacuum gripper in the joint-6 frame."""
-        com = self.flange_point(GRIPPER_COM)
-        rot = self.model.frames[self.flange_frame].placement.rotation
-        return pin.Inertia(GRIPPER_MASS, com, rot @ GRIPPER_INERTIA @ rot.T)
+        return gripper_inertia(self.model.frames[self.flange_frame].placement)
 
     def tcp(self, q: np.ndarray) -> pin.SE3:
         """Pose of the TCP (suction cup) for joint angles ``q``: (6,)."""
