@@ -526,6 +526,39 @@ def test_each_drive_slips_a_bus_tick_at_its_own_row_as_in_the_fixture(normal_win
     assert np.abs(motor[both] - joint[both]).max() <= 1, (motor, joint)
 
 
+def first_slip_rows(windows: np.ndarray, first: int = 63) -> np.ndarray:
+    """(K, 6) the first row in ``first``-92 into which a drive's measured motor position steps
+    over 12 % further than its target did a row earlier (a bus tick's slip;
+    ``realism.bus_slip_rows``' criterion; from row 63 the fixture's first move's start no longer
+    passes it, the simulated axis 4's up to row 64), -1 where none."""
+    from vorausad.benchmark.realism import JOINT_COUNT
+
+    rows = np.arange(first - 1, 92)
+    out = np.full((windows.shape[0], 6), -1)
+    for a in range(6):
+        x = np.diff(windows[:, :, schema.MACHINE_SIGNALS.index(f"motor_position_{a + 1}")], axis=1)
+        t = np.diff(windows[:, :, schema.MACHINE_SIGNALS.index(f"target_position_{a + 1}")], axis=1)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            slip = (x[:, rows] / t[:, rows - 1] > 1.12) & (np.abs(t[:, rows - 1]) > 50 * JOINT_COUNT)
+        hit = slip.any(1)
+        out[hit, a] = rows[np.argmax(slip[hit], 1)] + 1
+    return out
+
+
+def test_the_drives_slip_in_step_with_the_recording_as_in_the_fixture(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The fixture's slips fall at rows 63-73 for 13 of axes 1-5's 15 (``sensors.BUS_SLIP_ROW``):
+    the recorder starts in step with the drives' bus. Without the wander every cycle's first slip
+    is on the drawn row rounded, whatever the recording's first sample (``start``) and the move's
+    timing; versions 12-18 drew every cycle's phases uniformly, a slip anywhere in its period."""
+    from vorausad.simulate import sensors
+
+    monkeypatch.setattr(sensors, "BUS_SLIP_WANDER_ROWS", (0.0, 0.0))
+    cycles = simulate_cycles([_spec(schema.NORMAL_CATEGORY, schema.TRAIN_SETTING, sample=s) for s in range(3)])
+    windows = np.stack([np.column_stack([c.signals[name][:99] for name in schema.MACHINE_SIGNALS]) for c in cycles])
+    expected = np.round(sensors.BUS_SLIP_ROW).astype(int)
+    np.testing.assert_array_equal(first_slip_rows(windows, first=65), np.broadcast_to(expected, (3, 6)))
+
+
 def test_the_wrists_start_without_passing_their_targets_as_in_the_fixture(normal_windows: np.ndarray) -> None:
     """The fixture's motors all trail their targets through the first move's start
     (``test_the_fixtures_motors_trail_their_targets_at_the_start_and_their_velocity_is_noisy_in_motion``).
@@ -879,3 +912,21 @@ def test_target_torque_follows_the_target_velocity_without_the_feed_forwards_ste
         start = int(np.argmax(np.abs(acc[i]) > 0))
         assert 0 < start < 90
         assert abs(tt[i, start + 7]) < 4.0, (i, tt[i, start : start + 10])
+
+
+@pytest.mark.skipif(not FIXTURE_FILE.is_file(), reason="the real fixture ../shared/data/voraus-ad-fixture-4samples.parquet is absent")
+def test_the_fixtures_slips_give_the_simulators_slip_rows() -> None:
+    """``sensors.BUS_SLIP_ROW`` and ``BUS_SLIP_WANDER_ROWS`` are the fixture's first slips'
+    per-axis means and their spread, split into the cycles' common part and the rest."""
+    from vorausad.benchmark.realism import read_windows
+    from vorausad.simulate.sensors import BUS_SLIP_ROW, BUS_SLIP_WANDER_ROWS
+
+    real = np.concatenate(list(read_windows(FIXTURE_FILE).values()))
+    rows = first_slip_rows(real).astype(float)
+    assert (rows >= 0).all(), rows
+    np.testing.assert_allclose(rows.mean(0), BUS_SLIP_ROW, atol=0.05)
+    dev = rows - rows.mean(0)
+    common = dev.mean(1)
+    own = dev - common[:, None]
+    np.testing.assert_allclose(np.std(common, ddof=1), BUS_SLIP_WANDER_ROWS[0], atol=0.05)
+    np.testing.assert_allclose(np.sqrt((own**2).sum() / (own.size - 6 - 2)), BUS_SLIP_WANDER_ROWS[1], atol=0.05)

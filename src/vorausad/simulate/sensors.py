@@ -94,6 +94,20 @@ MOTOR_VEL_POLE = 0.01222
 #: 64 / 98 of the three normal cycles; 10.066 ms / (10.066 - 10) ms = 30 rows), while the
 #: target positions, computed for the recorder's instants, are smooth.
 BUS_PERIOD = 0.002
+#: Where each drive's bus tick falls against the recorder's rows: the row (100 Hz, counted from
+#: the recording's first row) at which its measured position slips by a tick for the first time
+#: in the first move, and how that row scatters between recordings. The fixture's slips (steps of
+#: motor_position over 12 % longer than the target's, rows 56-98; the v18 dev log, part 6) fall at
+#: rows 68 / 63 / 64 / 81 / 89 / 79 for axes 1-6 in cycle 755, 63 / 69 / 67 / 66 / 68 / 81 in
+#: 1702 and 67 / 73 / 71 / 69 / 72 / 84 in 1703: 13 of the 15 of axes 1-5 within rows 63-73, a
+#: third of the 30-row period (independent uniform phases, versions 12-18, would put them there
+#: with a chance of about 3e-5). So the recorder starts its recordings in step with the drives'
+#: bus, each drive at its own offset; here the rows' means per axis, and a wander of each
+#: recording's rows (their spread about the per-axis means is 6.3 rows), split into a part common
+#: to all drives (the cycles' mean deviations +2.1 / -2.9 / +0.8 rows, std 2.6) and one per drive
+#: (the rest, 6.3 rows on 10 degrees of freedom). Three cycles: the wander is rough.
+BUS_SLIP_ROW = np.array([66.0, 68.3, 67.3, 72.0, 76.3, 81.3])
+BUS_SLIP_WANDER_ROWS = (2.6, 6.3)
 #: Age of the measured motion the controller logs beside its targets and torques, in simulation
 #: steps (``DT``, 2.01 ms; 3 steps = 6.0 ms, three bus periods): the encoders' positions and
 #: velocities reach the controller through the drives and the bus, while the currents and torques
@@ -757,14 +771,20 @@ def machine_signals(
     m = len(idx)
     # the drives' values reach the recorder from the latest tick of their own bus clock
     # (``BUS_PERIOD``): a delay ``lag`` (m, 6) (in simulation steps) that grows by 0.066 ms a row
-    # and wraps every ~30 rows, at each drive's own phase (version 12: the fixture's axes slip by
-    # a tick at different rows, e.g. 97, 92, 94, 81, 89, 79 in cycle 755, each joint position
-    # with its motor position; version 11 drew one phase for all six)
+    # and wraps every ~30 rows, at each drive's own phase (version 12: each joint position slips
+    # with its motor position, each axis at its own row). The phases are in step with the
+    # recording's start (version 19, ``BUS_SLIP_ROW``): the wrap falls just before the row drawn
+    # for each drive, so that row's step is a tick longer.
     if substeps > 1:
-        clock = np.full(6, rng.random())
-        # the other drives' phases from a child stream: ``rng``'s own draws stay version 11's
-        clock[1:] = _child_stream(rng).random(5)
-        lag = np.mod(idx[:, None] * DT + clock * BUS_PERIOD, BUS_PERIOD) / DT
+        common, own = BUS_SLIP_WANDER_ROWS
+        slip_row = BUS_SLIP_ROW + rng.normal(0.0, common) + rng.normal(0.0, own, 6)
+        # a row's sample moves against the bus by ``drift`` (0.066 ms a row; whole rows are
+        # whole ticks, so a fraction of a row is that fraction of the drift): the lag wraps half
+        # a row before the drawn row (a measured slip row is the first row after its wrap), so
+        # the first row with the fresh sample is the drawn row rounded
+        drift = SUBSTEPS * (DT - BUS_PERIOD)
+        at_wrap = start * DT + (slip_row - 0.5) * drift
+        lag = np.mod(idx[:, None] * DT - at_wrap, BUS_PERIOD) / DT
     else:
         lag = np.zeros((m, 6))
     rows = np.broadcast_to(idx[:, None], (m, 6))
