@@ -776,8 +776,8 @@ def machine_signals(
     # recording's start (version 19, ``BUS_SLIP_ROW``): the wrap falls just before the row drawn
     # for each drive, so that row's step is a tick longer.
     if substeps > 1:
-        common, own = BUS_SLIP_WANDER_ROWS
-        slip_row = BUS_SLIP_ROW + rng.normal(0.0, common) + rng.normal(0.0, own, 6)
+        common_rows, own_rows = BUS_SLIP_WANDER_ROWS
+        slip_row = BUS_SLIP_ROW + rng.normal(0.0, common_rows) + rng.normal(0.0, own_rows, 6)
         # a row's sample moves against the bus by ``drift`` (0.066 ms a row; whole rows are
         # whole ticks, so a fraction of a row is that fraction of the drift): the lag wraps half
         # a row before the drawn row (a measured slip row is the first row after its wrap), so
