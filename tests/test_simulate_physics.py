@@ -506,8 +506,8 @@ def test_joint_velocity_and_position_share_the_encoders_reading_noise_as_in_the_
 def test_each_drive_slips_a_bus_tick_at_its_own_row_as_in_the_fixture(normal_windows: np.ndarray) -> None:
     """In the fixture each axis's measured positions slip by a bus tick at its own row (755:
     rows 97, 92, 94, 81, 89, 79), its joint position with its motor position; version 11 slipped
-    all six axes on the same row. Independent clock phases put two axes' slips on one row about
-    once in 30 pairs."""
+    all six axes on the same row. Version 19's phases (each drive about its own row, 66-81, with
+    a per-drive wander of 2.3 rows) put two axes' slips on one row in about one pair of ten."""
     from itertools import combinations
 
     from vorausad.benchmark.realism import bus_slip_rows
@@ -526,37 +526,42 @@ def test_each_drive_slips_a_bus_tick_at_its_own_row_as_in_the_fixture(normal_win
     assert np.abs(motor[both] - joint[both]).max() <= 1, (motor, joint)
 
 
-def first_slip_rows(windows: np.ndarray, first: int = 63) -> np.ndarray:
-    """(K, 6) the first row in ``first``-92 into which a drive's measured motor position steps
-    over 12 % further than its target did a row earlier (a bus tick's slip;
-    ``realism.bus_slip_rows``' criterion; from row 63 the fixture's first move's start no longer
-    passes it, the simulated axis 4's up to row 64), -1 where none."""
-    from vorausad.benchmark.realism import JOINT_COUNT
-
-    rows = np.arange(first - 1, 92)
-    out = np.full((windows.shape[0], 6), -1)
-    for a in range(6):
-        x = np.diff(windows[:, :, schema.MACHINE_SIGNALS.index(f"motor_position_{a + 1}")], axis=1)
-        t = np.diff(windows[:, :, schema.MACHINE_SIGNALS.index(f"target_position_{a + 1}")], axis=1)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            slip = (x[:, rows] / t[:, rows - 1] > 1.12) & (np.abs(t[:, rows - 1]) > 50 * JOINT_COUNT)
-        hit = slip.any(1)
-        out[hit, a] = rows[np.argmax(slip[hit], 1)] + 1
-    return out
+def _first_seconds(cycles: list) -> np.ndarray:
+    return np.stack([np.column_stack([c.signals[name][:99] for name in schema.MACHINE_SIGNALS]) for c in cycles])
 
 
-def test_the_drives_slip_in_step_with_the_recording_as_in_the_fixture(monkeypatch: pytest.MonkeyPatch) -> None:
-    """The fixture's slips fall at rows 63-73 for 13 of axes 1-5's 15 (``sensors.BUS_SLIP_ROW``):
-    the recorder starts in step with the drives' bus. Without the wander every cycle's first slip
-    is on the drawn row rounded, whatever the recording's first sample (``start``) and the move's
-    timing; versions 12-18 drew every cycle's phases uniformly, a slip anywhere in its period."""
-    from vorausad.simulate import sensors
+@pytest.mark.parametrize("first_sample", [0, 3])
+def test_the_drives_slip_in_step_with_the_recording_as_in_the_fixture(first_sample: int, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The fixture's first slips fall at rows 63-73 for 13 of axes 1-5's 15 (``sensors.BUS_SLIP_ROW``):
+    the drives' ticks keep their place against the recording's start. Without the wander and the
+    new phases every cycle's first slip is on its axis's row rounded, whatever simulation step
+    the recording's first row samples (``first_sample``); versions 12-18 drew every cycle's
+    phases uniformly, a slip anywhere in its period."""
+    from vorausad.benchmark.realism import first_slip_rows
+    from vorausad.simulate import cycle, sensors
+    from vorausad.simulate.trajectory import DT
 
     monkeypatch.setattr(sensors, "BUS_SLIP_WANDER_ROWS", (0.0, 0.0))
-    cycles = simulate_cycles([_spec(schema.NORMAL_CATEGORY, schema.TRAIN_SETTING, sample=s) for s in range(3)])
-    windows = np.stack([np.column_stack([c.signals[name][:99] for name in schema.MACHINE_SIGNALS]) for c in cycles])
+    monkeypatch.setattr(sensors, "BUS_RESYNC_SHARE", 0.0)
+    monkeypatch.setattr(cycle, "first_stamp", lambda substeps, rng: first_sample * DT)
+    windows = _first_seconds(simulate_cycles([_spec(schema.NORMAL_CATEGORY, schema.TRAIN_SETTING, sample=s) for s in range(3)]))
     expected = np.round(sensors.BUS_SLIP_ROW).astype(int)
     np.testing.assert_array_equal(first_slip_rows(windows, first=65), np.broadcast_to(expected, (3, 6)))
+
+
+def test_the_simulated_slips_cluster_at_the_fixtures_rows() -> None:
+    """With the wander and the drives set anew, the simulated first slips of axes 1-5 lie within
+    rows 63-73 about as often as the fixture's (13 of 15; expected here about 0.8; independent
+    uniform phases give 0.36), and per axis their median is within 3 rows of its row."""
+    from vorausad.benchmark.realism import first_slip_rows
+    from vorausad.simulate.sensors import BUS_SLIP_ROW
+
+    windows = _first_seconds(simulate_cycles([_spec(schema.NORMAL_CATEGORY, schema.TRAIN_SETTING, sample=s) for s in range(24)]))
+    found = first_slip_rows(windows)
+    axes15 = found[:, :5]
+    assert ((axes15 >= 63) & (axes15 <= 73)).mean() >= 0.65, found
+    medians = np.array([np.median(found[found[:, a] >= 0, a]) for a in range(6)])
+    assert (np.abs(medians - BUS_SLIP_ROW) <= 3.0).all(), (medians, found)
 
 
 def test_the_wrists_start_without_passing_their_targets_as_in_the_fixture(normal_windows: np.ndarray) -> None:
@@ -916,17 +921,14 @@ def test_target_torque_follows_the_target_velocity_without_the_feed_forwards_ste
 
 @pytest.mark.skipif(not FIXTURE_FILE.is_file(), reason="the real fixture ../shared/data/voraus-ad-fixture-4samples.parquet is absent")
 def test_the_fixtures_slips_give_the_simulators_slip_rows() -> None:
-    """``sensors.BUS_SLIP_ROW`` and ``BUS_SLIP_WANDER_ROWS`` are the fixture's first slips'
-    per-axis means and their spread, split into the cycles' common part and the rest."""
-    from vorausad.benchmark.realism import read_windows
-    from vorausad.simulate.sensors import BUS_SLIP_ROW, BUS_SLIP_WANDER_ROWS
+    """``sensors.BUS_SLIP_ROW``, ``BUS_SLIP_WANDER_ROWS`` and ``BUS_RESYNC_SHARE`` are
+    ``realism.slip_row_fit`` of the fixture's first slips."""
+    from vorausad.benchmark.realism import first_slip_rows, read_windows, slip_row_fit
+    from vorausad.simulate.sensors import BUS_RESYNC_SHARE, BUS_SLIP_ROW, BUS_SLIP_WANDER_ROWS
 
-    real = np.concatenate(list(read_windows(FIXTURE_FILE).values()))
-    rows = first_slip_rows(real).astype(float)
+    rows = first_slip_rows(np.concatenate(list(read_windows(FIXTURE_FILE).values())))
     assert (rows >= 0).all(), rows
-    np.testing.assert_allclose(rows.mean(0), BUS_SLIP_ROW, atol=0.05)
-    dev = rows - rows.mean(0)
-    common = dev.mean(1)
-    own = dev - common[:, None]
-    np.testing.assert_allclose(np.std(common, ddof=1), BUS_SLIP_WANDER_ROWS[0], atol=0.05)
-    np.testing.assert_allclose(np.sqrt((own**2).sum() / (own.size - 6 - 2)), BUS_SLIP_WANDER_ROWS[1], atol=0.05)
+    per_axis, common, own, anew = slip_row_fit(rows)
+    np.testing.assert_allclose(per_axis, BUS_SLIP_ROW, atol=0.01)
+    np.testing.assert_allclose((common, own), BUS_SLIP_WANDER_ROWS, atol=0.01)
+    assert anew == pytest.approx(BUS_RESYNC_SHARE)

@@ -606,3 +606,44 @@ def bus_slip_rows(windows: np.ndarray, measured: str = "motor_position") -> np.n
         ok = moving & (excess[np.arange(len(x)), best] > 0.12)
         out[ok, a] = rows[best[ok]] + 1  # the step into row r + 1
     return out
+
+
+def first_slip_rows(windows: np.ndarray, first: int = 63, last: int = 92) -> np.ndarray:
+    """(K, 6) the first row in ``first``-``last`` into which each drive's measured motor position
+    steps over 12 % further than its target did a row earlier (a bus tick's slip, the criterion
+    of ``bus_slip_rows``), -1 where there is none. From row 63 the fixture's first move's start no
+    longer passes the criterion (the simulated axis 4's does up to row 64)."""
+    _require_windows(windows, last + 1)
+    rows = np.arange(first - 1, last)
+    out = np.full((windows.shape[0], 6), -1)
+    for a in range(6):
+        x = np.diff(windows[:, :, schema.MACHINE_SIGNALS.index(f"motor_position_{a + 1}")], axis=1)
+        t = np.diff(windows[:, :, schema.MACHINE_SIGNALS.index(f"target_position_{a + 1}")], axis=1)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            slip = (x[:, rows] / t[:, rows - 1] > 1.12) & (np.abs(t[:, rows - 1]) > 50 * JOINT_COUNT)
+        hit = slip.any(1)
+        out[hit, a] = rows[np.argmax(slip[hit], 1)] + 1
+    return out
+
+
+def slip_row_fit(rows: np.ndarray, outlier_rows: float = 10.0) -> tuple[np.ndarray, float, float, float]:
+    """The simulator's bus-phase constants from first slip rows (K, 6) of K >= 2 recordings
+    (``first_slip_rows``, all found): rows within ``outlier_rows`` of their axis's median are fitted
+    as a row per axis plus a shift per recording common to the drives plus a rest per drive
+    (least squares); returns (rows per axis (6,), the common shift's std, the rest's std, the
+    share of the other rows, drives whose phase was set anew). The common shift's variance is the
+    recordings' shifts' less the rest's share of it."""
+    rows = np.asarray(rows, dtype=float)
+    if rows.ndim != 2 or rows.shape[1] != 6 or rows.shape[0] < 2 or (rows < 0).any():
+        raise ValueError(f"rows must be (K >= 2, 6) found slip rows, got {rows.shape}")
+    keep = np.abs(rows - np.median(rows, axis=0)) <= outlier_rows
+    per_axis = np.array([rows[keep[:, a], a].mean() for a in range(6)])
+    shift = np.zeros(len(rows))
+    for _ in range(200):  # alternating least squares of the two-way layout with gaps
+        shift = np.array([np.mean((rows[k] - per_axis)[keep[k]]) for k in range(len(rows))])
+        shift -= shift.mean()
+        per_axis = np.array([np.mean((rows[:, a] - shift)[keep[:, a]]) for a in range(6)])
+    rest = (rows - per_axis - shift[:, None])[keep]
+    own = float(np.sqrt((rest**2).sum() / (keep.sum() - 6 - (len(rows) - 1))))
+    common = float(np.sqrt(max(np.var(shift, ddof=1) - np.mean(own**2 / keep.sum(1)), 0.0)))
+    return per_axis, common, own, float(1.0 - keep.mean())

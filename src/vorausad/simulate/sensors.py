@@ -96,18 +96,20 @@ MOTOR_VEL_POLE = 0.01222
 BUS_PERIOD = 0.002
 #: Where each drive's bus tick falls against the recorder's rows: the row (100 Hz, counted from
 #: the recording's first row) at which its measured position slips by a tick for the first time
-#: in the first move, and how that row scatters between recordings. The fixture's slips (steps of
-#: motor_position over 12 % longer than the target's, rows 56-98; the v18 dev log, part 6) fall at
-#: rows 68 / 63 / 64 / 81 / 89 / 79 for axes 1-6 in cycle 755, 63 / 69 / 67 / 66 / 68 / 81 in
-#: 1702 and 67 / 73 / 71 / 69 / 72 / 84 in 1703: 13 of the 15 of axes 1-5 within rows 63-73, a
-#: third of the 30-row period (independent uniform phases, versions 12-18, would put them there
-#: with a chance of about 3e-5). So the recorder starts its recordings in step with the drives'
-#: bus, each drive at its own offset; here the rows' means per axis, and a wander of each
-#: recording's rows (their spread about the per-axis means is 6.3 rows), split into a part common
-#: to all drives (the cycles' mean deviations +2.1 / -2.9 / +0.8 rows, std 2.6) and one per drive
-#: (the rest, 6.3 rows on 10 degrees of freedom). Three cycles: the wander is rough.
-BUS_SLIP_ROW = np.array([66.0, 68.3, 67.3, 72.0, 76.3, 81.3])
-BUS_SLIP_WANDER_ROWS = (2.6, 6.3)
+#: in the first move, and how that row scatters between recordings. The fixture's first slips
+#: (steps of motor_position over 12 % longer than the target's, rows 63-92;
+#: docs/experiments/simulator-v19-dev.md) fall at rows 68 / 63 / 64 / 81 / 89 / 79 for axes 1-6
+#: in cycle 755, 63 / 69 / 67 / 66 / 68 / 81 in 1702 and 67 / 73 / 71 / 69 / 72 / 84 in 1703: 13
+#: of the 15 of axes 1-5 within rows 63-73, 11 of the 30.3-row period (uniform phases, as versions
+#: 12-18 drew them per cycle and drive, give that with a chance of about 9e-5). So the drives'
+#: ticks keep their place against the recording's start, each drive at its own offset. The fit
+#: (``slip_row_fit``): per axis a row, per recording a shift common to the drives (std 2.5 rows)
+#: and a rest per drive (std 2.3 rows), on the 16 rows within 10 of their axis's median; the
+#: other two (755's axes 4 and 5, 17 and 22 rows off) are drives whose phase was set anew, 2 of
+#: the 18 drive recordings (``BUS_RESYNC_SHARE``; such a drive draws its phase uniformly).
+BUS_SLIP_ROW = np.array([66.0, 68.33, 67.33, 66.38, 68.88, 81.33])
+BUS_SLIP_WANDER_ROWS = (2.47, 2.34)
+BUS_RESYNC_SHARE = 2 / 18
 #: Age of the measured motion the controller logs beside its targets and torques, in simulation
 #: steps (``DT``, 2.01 ms; 3 steps = 6.0 ms, three bus periods): the encoders' positions and
 #: velocities reach the controller through the drives and the bus, while the currents and torques
@@ -773,11 +775,15 @@ def machine_signals(
     # (``BUS_PERIOD``): a delay ``lag`` (m, 6) (in simulation steps) that grows by 0.066 ms a row
     # and wraps every ~30 rows, at each drive's own phase (version 12: each joint position slips
     # with its motor position, each axis at its own row). The phases are in step with the
-    # recording's start (version 19, ``BUS_SLIP_ROW``): the wrap falls just before the row drawn
-    # for each drive, so that row's step is a tick longer.
+    # recording's start (version 19, ``BUS_SLIP_ROW``), but for a drive whose phase was set anew
+    # (``BUS_RESYNC_SHARE``): the wrap falls just before the row drawn for each drive, so that
+    # row's step is a tick longer.
     if substeps > 1:
         common_rows, own_rows = BUS_SLIP_WANDER_ROWS
         slip_row = BUS_SLIP_ROW + rng.normal(0.0, common_rows) + rng.normal(0.0, own_rows, 6)
+        period = BUS_PERIOD / (SUBSTEPS * (DT - BUS_PERIOD))  # rows from one slip to the next
+        anew = rng.random(6) < BUS_RESYNC_SHARE
+        slip_row = np.where(anew, BUS_SLIP_ROW + rng.uniform(0.0, period, 6), slip_row)
         # a row's sample moves against the bus by ``drift`` (0.066 ms a row; whole rows are
         # whole ticks, so a fraction of a row is that fraction of the drift): the lag wraps half
         # a row before the drawn row (a measured slip row is the first row after its wrap), so
