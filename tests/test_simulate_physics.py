@@ -507,7 +507,7 @@ def test_each_drive_slips_a_bus_tick_at_its_own_row_as_in_the_fixture(normal_win
     """In the fixture each axis's measured positions slip by a bus tick at its own row (755:
     rows 97, 92, 94, 81, 89, 79), its joint position with its motor position; version 11 slipped
     all six axes on the same row. Version 19's phases (each drive about its own row, 66-81, with
-    a per-drive wander of 2.3 rows) put two axes' slips on one row in about one pair of ten."""
+    a per-drive wander of 2.3 rows) put two axes' slips on one row in about one pair of 15."""
     from itertools import combinations
 
     from vorausad.benchmark.realism import bus_slip_rows
