@@ -582,6 +582,17 @@ def transmission_error_fit(windows: np.ndarray, axis: int, order: float) -> tupl
     return _sinusoid_fit(y.ravel(), order * GEAR_RATIO * motor.ravel(), trend)
 
 
+def _step_ratio(windows: np.ndarray, measured: str, axis: int, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(ratio, |target step|), each (K, len(rows)): the step of ``measured`` into row r + 1 over
+    the target position's step a row earlier (the logged motion is a row late), for axis index
+    ``axis`` (0-5); the bus slips' criterion of ``bus_slip_rows`` and ``first_slip_rows``."""
+    x = np.diff(windows[:, :, schema.MACHINE_SIGNALS.index(f"{measured}_{axis + 1}")], axis=1)
+    t = np.diff(windows[:, :, schema.MACHINE_SIGNALS.index(f"target_position_{axis + 1}")], axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = x[:, rows] / t[:, rows - 1]
+    return ratio, np.abs(t[:, rows - 1])
+
+
 def bus_slip_rows(windows: np.ndarray, measured: str = "motor_position") -> np.ndarray:
     """The row at which each axis's measured position slips by a bus tick in the first move.
 
@@ -597,13 +608,11 @@ def bus_slip_rows(windows: np.ndarray, measured: str = "motor_position") -> np.n
     rows = np.arange(70, WINDOW_ROWS - 1)
     out = np.full((windows.shape[0], 6), -1)
     for a in range(6):
-        x = np.diff(windows[:, :, schema.MACHINE_SIGNALS.index(f"{measured}_{a + 1}")], axis=1)
-        t = np.diff(windows[:, :, schema.MACHINE_SIGNALS.index(f"target_position_{a + 1}")], axis=1)
-        moving = np.abs(t[:, rows - 1]).min(1) > 50 * JOINT_COUNT
-        with np.errstate(divide="ignore", invalid="ignore"):
-            excess = x[:, rows] / t[:, rows - 1] - 1.0
+        ratio, target_step = _step_ratio(windows, measured, a, rows)
+        moving = target_step.min(1) > 50 * JOINT_COUNT
+        excess = ratio - 1.0
         best = np.argmax(np.where(np.isfinite(excess), excess, -np.inf), axis=1)
-        ok = moving & (excess[np.arange(len(x)), best] > 0.12)
+        ok = moving & (excess[np.arange(len(excess)), best] > 0.12)
         out[ok, a] = rows[best[ok]] + 1  # the step into row r + 1
     return out
 
@@ -617,10 +626,8 @@ def first_slip_rows(windows: np.ndarray, first: int = 63, last: int = 92) -> np.
     rows = np.arange(first - 1, last)
     out = np.full((windows.shape[0], 6), -1)
     for a in range(6):
-        x = np.diff(windows[:, :, schema.MACHINE_SIGNALS.index(f"motor_position_{a + 1}")], axis=1)
-        t = np.diff(windows[:, :, schema.MACHINE_SIGNALS.index(f"target_position_{a + 1}")], axis=1)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            slip = (x[:, rows] / t[:, rows - 1] > 1.12) & (np.abs(t[:, rows - 1]) > 50 * JOINT_COUNT)
+        ratio, target_step = _step_ratio(windows, "motor_position", a, rows)
+        slip = (ratio > 1.12) & (target_step > 50 * JOINT_COUNT)
         hit = slip.any(1)
         out[hit, a] = rows[np.argmax(slip[hit], 1)] + 1
     return out
