@@ -35,8 +35,10 @@ from vorausad.benchmark.audit import (
 )
 from vorausad.benchmark.realism import (
     JOINT_COUNT,
+    REPEAT_ROWS,
     REST_ROWS,
     WINDOW_ROWS,
+    best_lag_correlation,
     bus_slip_rows,
     current_torque_split,
     following_lag,
@@ -99,6 +101,28 @@ def test_window_stats_on_known_windows() -> None:
     m = x[:3].mean(1)
     sd = x[:3].std(1)
     np.testing.assert_allclose(vals["mean spread"][0, 3:], (m.max(0) - m.min(0))[3:] / sd.mean(0)[3:])
+
+
+def test_residual_repeat_finds_a_structure_that_two_cycles_share_at_a_shift() -> None:
+    rng = np.random.default_rng(3)
+    k, w, s = 4, WINDOW_ROWS, len(schema.MACHINE_SIGNALS)
+    pattern = rng.standard_normal(w + 10)
+    x = 0.01 * rng.standard_normal((k, w, s))  # independent noise on every signal
+    x[0, :, 5] += pattern[2 : 2 + w]
+    x[1, :, 5] += pattern[4 : 4 + w]  # the same structure, two rows later in the window
+    x[:, :, 0] = 1.0  # constant: no correlation defined
+    st = window_stats(x)
+    assert st.move_residual.shape == (k, REPEAT_ROWS.stop - REPEAT_ROWS.start, s)
+    corr = best_lag_correlation(st.move_residual[:1], st.move_residual[1:2])
+    assert corr[0, 5] > 0.99
+    assert np.isnan(corr[0, 0])
+    # noise alone: the best of seven shifts of 35 rows, well below a shared structure
+    assert np.nanmedian(corr[0, 10:]) < 0.5
+    vals = trio_values(st, np.array([[0, 1, 2], [1, 2, 3], [3, 2, 0]]))["residual repeat"]
+    assert vals[0, 5] > 0.99 and vals[1, 5] < 0.7 and vals[2, 5] < 0.7
+    assert np.isnan(vals[:, 0]).all()
+    with pytest.raises(ValueError, match="equal"):
+        best_lag_correlation(st.move_residual[:1], st.move_residual[:2])
 
 
 def test_max_abs_z_and_pca_residual_by_hand() -> None:

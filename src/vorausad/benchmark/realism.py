@@ -18,6 +18,12 @@ Per signal (130 signals):
   window (median over the trio); NaN for a constant window.
 - ``residual lag-1 AC``: lag-1 autocorrelation of the high-pass residual ``x - moving average
   over 5 rows`` (median over the trio): white noise gives -0.30, smooth or correlated noise more.
+- ``residual repeat``: how far that residual's fine structure in the first move repeats from
+  cycle to cycle: the correlation of two windows' residuals over ``REPEAT_ROWS``, aligned by the
+  shift of at most ``REPEAT_MAX_LAG`` rows that correlates best, for the two most alike windows
+  of the trio (the largest of its three pairs). Noise gives about +0.3 (the best of seven
+  shifts of 35 rows); a structure that every cycle repeats, up to 1 (the fixture's torque
+  sensors: +0.85...+0.95 between cycles 1702 and 1703).
 
 Per axis, for ``torque_sensor_a_i``: the share of the residual's power spectrum (Welch, 32-row
 segments) in each of the bands of ``PSD_BANDS``.
@@ -45,7 +51,14 @@ WINDOW_ROWS = 99
 TRIO_SETTINGS = (schema.TRAIN_SETTING, schema.TRAIN_SETTING, 73)
 #: Frequency bands (Hz) of the torque-sensor power spectrum at 100 Hz.
 PSD_BANDS: tuple[tuple[float, float], ...] = ((0.0, 5.0), (5.0, 15.0), (15.0, 30.0), (30.0, 51.0))
-SIGNAL_STATISTICS = ("mean spread", "std spread", "zero fraction", "quantisation", "residual lag-1 AC")
+SIGNAL_STATISTICS = ("mean spread", "std spread", "zero fraction", "quantisation", "residual lag-1 AC", "residual repeat")
+#: Rows over which ``residual repeat`` compares windows: the fixture's first move accelerates from
+#: row 52-55 on, and the 5-row moving average of the residual needs two rows on each side.
+REPEAT_ROWS = slice(56, 97)
+#: Largest shift (rows) by which ``residual repeat`` aligns two windows: the recorder's first row
+#: falls at another moment of the motion in every cycle (the fixture's 1703 runs one row ahead of
+#: 1702, 755 two rows behind).
+REPEAT_MAX_LAG = 3
 PSD_SIGNALS = schema.axis_signals(("torque_sensor_a",))
 
 #: Signal groups of the report, by stem.
@@ -114,7 +127,9 @@ def read_windows(
 
 @dataclass(frozen=True)
 class WindowStats:
-    """Per-window statistics of K windows: each (K, 130) except ``psd`` (K, 6, len(PSD_BANDS))."""
+    """Per-window statistics of K windows: each (K, 130) except ``psd`` (K, 6, len(PSD_BANDS))
+    and ``move_residual`` (K, rows of ``REPEAT_ROWS``, 130), the high-pass residual in the first
+    move, from which ``trio_values`` compares windows pairwise."""
 
     mean: np.ndarray
     std: np.ndarray
@@ -122,6 +137,7 @@ class WindowStats:
     quant: np.ndarray
     ac1: np.ndarray
     psd: np.ndarray
+    move_residual: np.ndarray
 
 
 def _min_step(x: np.ndarray) -> float:
@@ -159,7 +175,41 @@ def window_stats(windows: np.ndarray) -> WindowStats:
     bands = np.stack([power[:, (freq >= lo) & (freq < hi)].sum(1) for lo, hi in PSD_BANDS], -1)
     with np.errstate(invalid="ignore", divide="ignore"):
         psd = bands / total[:, :, None]
-    return WindowStats(windows.mean(1), windows.std(1), (windows == 0.0).mean(1), quant, ac1, psd)
+    move = highpass_residual(windows)[:, REPEAT_ROWS]
+    return WindowStats(windows.mean(1), windows.std(1), (windows == 0.0).mean(1), quant, ac1, psd, move)
+
+
+def best_lag_correlation(a: np.ndarray, b: np.ndarray, max_lag: int = REPEAT_MAX_LAG) -> np.ndarray:
+    """a, b: (P, T, S) pairs of series -> (P, S): the largest Pearson correlation of ``a[:, L:T-L]``
+    with ``b`` shifted by -L...+L rows (L = ``max_lag``); NaN where every shift meets a constant
+    series."""
+    t = a.shape[1]
+    if b.shape != a.shape or t <= 2 * max_lag + 2:
+        raise ValueError(f"need two equal (P, T, S) arrays with T > {2 * max_lag + 2}, got {a.shape} and {b.shape}")
+    x = a[:, max_lag : t - max_lag]
+    x = x - x.mean(1, keepdims=True)
+    sx = (x**2).sum(1)
+    best = np.full((a.shape[0], a.shape[2]), -np.inf)
+    for lag in range(-max_lag, max_lag + 1):
+        y = b[:, max_lag + lag : t - max_lag + lag]
+        y = y - y.mean(1, keepdims=True)
+        den = np.sqrt(sx * (y**2).sum(1))
+        with np.errstate(invalid="ignore", divide="ignore"):
+            corr = np.where(den > 0, (x * y).sum(1) / np.where(den > 0, den, 1.0), -np.inf)
+        best = np.maximum(best, corr)
+    return np.where(np.isinf(best), np.nan, best)
+
+
+def _trio_repeat(move_residual: np.ndarray, trio: np.ndarray, chunk: int = 256) -> np.ndarray:
+    """(D, 130) ``residual repeat`` of trios (D, 3): the best pair's best-lag correlation."""
+    out = np.empty((len(trio), move_residual.shape[2]))
+    pairs = ((0, 1), (0, 2), (1, 2))
+    for lo in range(0, len(trio), chunk):
+        part = trio[lo : lo + chunk]
+        corr = np.stack([best_lag_correlation(move_residual[part[:, i]], move_residual[part[:, j]]) for i, j in pairs])
+        with np.errstate(invalid="ignore"):
+            out[lo : lo + chunk] = np.where(np.isnan(corr).all(0), np.nan, np.nanmax(np.where(np.isnan(corr), -np.inf, corr), 0))
+    return out
 
 
 def _nanmedian(x: np.ndarray) -> np.ndarray:
@@ -184,6 +234,7 @@ def trio_values(stats: WindowStats, trio: np.ndarray) -> dict[str, np.ndarray]:
         "zero fraction": stats.zeros[trio].mean(1),
         "quantisation": _nanmedian(stats.quant[trio]),
         "residual lag-1 AC": _nanmedian(stats.ac1[trio]),
+        "residual repeat": _trio_repeat(stats.move_residual, trio),
     }
     psd = _nanmedian(stats.psd[trio])  # (D, 6, B)
     for b, (lo, hi) in enumerate(PSD_BANDS):
@@ -193,9 +244,9 @@ def trio_values(stats: WindowStats, trio: np.ndarray) -> dict[str, np.ndarray]:
 
 #: Values closer than this count as equal (ties) when ranking the real value: the quantisation
 #: statistic is a log10 step, and 0.005 there is a 1 % difference of the step; an
-#: autocorrelation from 95 rows has a sampling error of about 0.1, of which 0.02 is a fifth; a
-#: band's share of the spectrum and a zero fraction are resolved to 0.01 and 0.005.
-TIE_TOLERANCE = {"quantisation": 0.005, "residual lag-1 AC": 0.02, "zero fraction": 0.005}
+#: autocorrelation from 95 rows has a sampling error of about 0.1, of which 0.02 is a fifth (the
+#: same for the correlation of ``residual repeat``); a band's share of the spectrum and a zero fraction are resolved to 0.01 and 0.005.
+TIE_TOLERANCE = {"quantisation": 0.005, "residual lag-1 AC": 0.02, "residual repeat": 0.02, "zero fraction": 0.005}
 PSD_TIE = 0.01
 
 
