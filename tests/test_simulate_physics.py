@@ -906,10 +906,15 @@ def test_the_models_wrist_inertias_are_the_fixtures_gripper(normal_windows: np.n
 def test_target_torque_follows_the_target_velocity_without_the_feed_forwards_step(normal_windows: np.ndarray) -> None:
     """The fixture's target_torque rises smoothly through the first move, in proportion to the
     target velocity (correlation 0.90-0.99 on axes 1-5 over rows 20-96, the lowest axis 4 of
-    cycle 755) and 1.0-1.1 Nm on axis 1 seven rows after the acceleration starts; versions 1-17
-    logged the inertial feed-forward, 27-31 Nm there (lowest correlation 0.82-0.87)."""
+    cycle 755, whose one-row event (``sensors.TARGET_EVENT_ROWS``) is its largest; 0.97-0.995
+    once a 3-row median takes the one-row events out) and 1.0-1.1 Nm on axis 1 seven rows after
+    the acceleration starts; versions 1-17 logged the inertial feed-forward, 27-31 Nm there
+    (lowest correlation 0.82-0.87)."""
+    from scipy.ndimage import median_filter
+
     for axis in range(1, 6):
         tt, v = _column(normal_windows, "target_torque", axis), _column(normal_windows, "target_velocity", axis)
+        tt = median_filter(tt, size=(1, 3), mode="nearest")
         corr = [np.corrcoef(tt[i, 20:97], v[i, 20:97])[0, 1] for i in range(len(tt))]
         assert np.min(np.abs(corr)) > 0.9, (axis, corr)
     tt, acc = _column(normal_windows, "target_torque", 1), _column(normal_windows, "target_acceleration", 1)
@@ -932,3 +937,97 @@ def test_the_fixtures_slips_give_the_simulators_slip_rows() -> None:
     np.testing.assert_allclose(per_axis, BUS_SLIP_ROW, atol=0.01)
     np.testing.assert_allclose((common, own), BUS_SLIP_WANDER_ROWS, atol=0.01)
     assert anew == pytest.approx(BUS_RESYNC_SHARE)
+
+
+def test_target_torque_events_add_the_dropped_or_doubled_velocity_term_at_their_rate() -> None:
+    from vorausad.simulate.sensors import (
+        TARGET_EVENT_DOUBLE_SHARE,
+        TARGET_EVENT_GROUPS,
+        TARGET_EVENT_RATE,
+        TARGET_EVENT_RATIO,
+        TARGET_TORQUE_PER_VELOCITY,
+        target_torque_events,
+    )
+
+    m = 200_000
+    qd = np.full((m, 6), 0.5)
+    qd[: m // 2, 0] = 0.0  # axis 1 stands: its group still moves (axes 5, 6)
+    qd[m // 2 :, [1, 2, 3]] = 0.0  # the second half: axes 2-4 stand, no events there
+    delta = target_torque_events(qd, np.random.default_rng(0))
+    for g, axes in enumerate(TARGET_EVENT_GROUPS):
+        event = (delta[:, list(axes)] != 0.0).any(1)
+        moving = (qd[:, list(axes)] != 0.0).any(1)
+        assert not event[~moving].any()
+        assert event[moving].mean() == pytest.approx(TARGET_EVENT_RATE[g], rel=0.08)
+        a = axes[-1]  # never standing
+        ratio = delta[event, a] / (TARGET_TORQUE_PER_VELOCITY[a] * qd[event, a])
+        kinds = np.isclose(ratio[:, None], TARGET_EVENT_RATIO[:, a]).argmax(1)
+        assert np.isclose(ratio, TARGET_EVENT_RATIO[kinds, a]).all()
+        assert kinds.mean() == pytest.approx(TARGET_EVENT_DOUBLE_SHARE, abs=0.03)
+        # every axis of the group jumps in the same rows (a standing one by 0)
+        assert ((delta[event][:, list(axes)] != 0.0) | (qd[event][:, list(axes)] == 0.0)).all()
+    assert np.array_equal(target_torque_events(qd, np.random.default_rng(0)), delta)
+
+
+@pytest.mark.skipif(not FIXTURE_FILE.is_file(), reason="the real fixture ../shared/data/voraus-ad-fixture-4samples.parquet is absent")
+def test_the_fixtures_target_torque_events_give_the_simulators_constants() -> None:
+    """``sensors.TARGET_EVENT_RATIO`` / ``_RATE`` / ``_DOUBLE_SHARE`` are the fixture's seven events
+    (``TARGET_EVENT_ROWS``, all four cycles), and the detector ``realism.target_torque_events``
+    finds six of them (sample 12's row 83, where axis 5 moves by 0.8 Nm only, stays below it)."""
+    import pyarrow.parquet as pq
+
+    from vorausad.benchmark.realism import WINDOW_ROWS, target_torque_events
+    from vorausad.simulate.sensors import (
+        TARGET_EVENT_DOUBLE_SHARE,
+        TARGET_EVENT_RATE,
+        TARGET_EVENT_RATIO,
+        TARGET_EVENT_ROWS,
+        TARGET_TORQUE_PER_VELOCITY,
+    )
+
+    table = pq.read_table(FIXTURE_FILE).to_pandas()
+    samples = list(TARGET_EVENT_ROWS)
+    windows = np.stack([table[table["sample"] == s][list(schema.MACHINE_SIGNALS)].to_numpy()[:WINDOW_ROWS] for s in samples])
+    col = schema.MACHINE_SIGNALS.index
+    ratios: dict[int, list[np.ndarray]] = {0: [], 1: []}
+    counts = [0, 0]
+    listed = set()
+    for w, s in enumerate(samples):
+        for g, axes in enumerate(((1, 2, 3), (0, 4, 5))):
+            for r in TARGET_EVENT_ROWS[s].get(axes, ()):
+                x = windows[w, :, [col(f"target_torque_{a + 1}") for a in axes]]
+                qd = windows[w, r, [col(f"target_velocity_{a + 1}") for a in axes]]
+                ratio = (x[:, r] - 0.5 * (x[:, r - 1] + x[:, r + 1])) / (TARGET_TORQUE_PER_VELOCITY[list(axes)] * qd)
+                ratios[int(ratio[0] > 0)].append(np.zeros(6))
+                ratios[int(ratio[0] > 0)][-1][list(axes)] = ratio
+                counts[g] += 1
+                listed.add((w, g, r))
+    for kind in (0, 1):
+        per = np.array(ratios[kind])
+        mean = np.where((per != 0).sum(0) > 0, per.sum(0) / np.maximum((per != 0).sum(0), 1), np.nan)
+        np.testing.assert_allclose(mean, TARGET_EVENT_RATIO[kind], atol=0.01)
+    assert len(ratios[1]) / 7 == pytest.approx(TARGET_EVENT_DOUBLE_SHARE)
+    found, moving_rows = target_torque_events(windows)
+    np.testing.assert_allclose(np.array(counts) / np.array(moving_rows), TARGET_EVENT_RATE)
+    assert len(listed & {(w, g, r) for w, g, r, _ in found}) == 6
+
+
+def test_the_simulated_target_torque_events_are_found_as_in_the_fixture(normal_windows: np.ndarray, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The detector finds the simulated events with the drop / double multiples of the model and,
+    with the events off, nothing in the simulated target torques (their noise in motion alone)."""
+    from vorausad.benchmark.realism import target_torque_events
+    from vorausad.simulate import sensors
+
+    found, moving_rows = target_torque_events(normal_windows)
+    assert min(moving_rows) > 200
+    assert found, "six simulated first moves should show some events"
+    for _w, g, _r, ratio in found:
+        axes = ((1, 2, 3), (0, 4, 5))[g]
+        kind = int(ratio[0] > 0)
+        np.testing.assert_allclose(ratio, sensors.TARGET_EVENT_RATIO[kind][list(axes)], rtol=0.5, atol=0.3)
+    monkeypatch.setattr(sensors, "TARGET_EVENT_RATE", (0.0, 0.0))
+    quiet = simulate_cycles([_spec(schema.NORMAL_CATEGORY, schema.TRAIN_SETTING, sample=s) for s in range(3)])
+    from vorausad.benchmark.realism import WINDOW_ROWS
+
+    windows = np.stack([np.column_stack([c.signals[name][:WINDOW_ROWS] for name in schema.MACHINE_SIGNALS]) for c in quiet])
+    assert target_torque_events(windows)[0] == []

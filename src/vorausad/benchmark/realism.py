@@ -705,3 +705,51 @@ def slip_row_fit(rows: np.ndarray, outlier_rows: float = 10.0) -> tuple[np.ndarr
     own = float(np.sqrt((rest**2).sum() / (keep.sum() - 6 - (len(rows) - 1))))
     common = float(np.sqrt(max(np.var(shift, ddof=1) - np.mean(own**2 / keep.sum(1)), 0.0)))
     return per_axis, common, own, float(1.0 - keep.mean())
+
+
+#: The axis groups (0-based) whose target torques jump together for one row (``sensors.
+#: TARGET_EVENT_GROUPS``: axes 2-4, and axes 1, 5 and 6).
+TARGET_EVENT_GROUPS = ((1, 2, 3), (0, 4, 5))
+
+
+def target_torque_events(windows: np.ndarray, k: float = 3.0) -> tuple[list[tuple[int, int, int, np.ndarray]], list[int]]:
+    """target_torque's one-row events: rows where every axis of a group departs from the mean of
+    its two neighbour rows together.
+
+    windows: (K, W, 130). Per window and group of ``TARGET_EVENT_GROUPS``, over the rows where any
+    axis of the group has a target velocity (first and last row left out): the deviation ``d`` of
+    each axis from its neighbours' mean, scaled by its robust spread over those rows (1.4826 x
+    the median absolute deviation); an event is a row where every axis of the group exceeds
+    ``k`` and the group's smallest scaled deviation peaks (above the row before, at least the
+    row after), so that the neighbours of a one-row jump, which deviate by half as much the
+    other way, do not count. Returns (events: (window, group, row, ``d`` over the axis's velocity
+    term ``sensors.TARGET_TORQUE_PER_VELOCITY`` x target velocity (3,)), moving rows per group).
+    """
+    from vorausad.simulate.sensors import TARGET_TORQUE_PER_VELOCITY
+
+    _require_windows(windows, 3)
+    col = schema.MACHINE_SIGNALS.index
+    events: list[tuple[int, int, int, np.ndarray]] = []
+    moving_rows = [0] * len(TARGET_EVENT_GROUPS)
+    for w, window in enumerate(windows):
+        for g, axes in enumerate(TARGET_EVENT_GROUPS):
+            x = window[:, [col(f"target_torque_{a + 1}") for a in axes]]
+            qd = window[:, [col(f"target_velocity_{a + 1}") for a in axes]]
+            d = np.zeros_like(x)
+            d[1:-1] = x[1:-1] - 0.5 * (x[:-2] + x[2:])
+            moving = (qd != 0.0).any(1)
+            moving[[0, -1]] = False
+            moving_rows[g] += int(moving.sum())
+            if moving.sum() < 10:
+                continue
+            spread = 1.4826 * np.median(np.abs(d[moving] - np.median(d[moving], 0)), 0)
+            if (spread <= 0).any():
+                continue
+            z = (np.abs(d) / spread).min(1)
+            peak = np.zeros(len(x), dtype=bool)
+            peak[1:-1] = (z[1:-1] > z[:-2]) & (z[1:-1] >= z[2:])
+            term = TARGET_TORQUE_PER_VELOCITY[list(axes)] * qd
+            for r in np.flatnonzero(moving & (z > k) & peak):
+                with np.errstate(invalid="ignore", divide="ignore"):
+                    events.append((w, g, int(r), d[r] / term[r]))
+    return events, moving_rows

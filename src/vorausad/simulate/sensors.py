@@ -101,12 +101,17 @@ BUS_PERIOD = 0.002
 #: docs/experiments/simulator-v19-dev.md) fall at rows 68 / 63 / 64 / 81 / 89 / 79 for axes 1-6
 #: in cycle 755, 63 / 69 / 67 / 66 / 68 / 81 in 1702 and 67 / 73 / 71 / 69 / 72 / 84 in 1703: 13
 #: of the 15 of axes 1-5 within rows 63-73, 11 of the 30.3-row period (uniform phases, as versions
-#: 12-18 drew them per cycle and drive, give that with a chance of about 9e-5). So the drives'
-#: ticks keep their place against the recording's start, each drive at its own offset. The fit
+#: 12-18 drew them per cycle and drive, give that with a chance of about 9e-5). The simulator
+#: reads that as the drives' ticks keeping their place against the recording's start, each drive
+#: at its own offset; three cycles cannot rule out another reading (755 lies in another part of
+#: the training recording than 1702 and 1703, which share their offsets). The fit
 #: (``slip_row_fit``): per axis a row, per recording a shift common to the drives (std 2.5 rows)
 #: and a rest per drive (std 2.3 rows), on the 16 rows within 10 of their axis's median; the
 #: other two (755's axes 4 and 5, 17 and 22 rows off) are drives whose phase was set anew, 2 of
-#: the 18 drive recordings (``BUS_RESYNC_SHARE``; such a drive draws its phase uniformly).
+#: the 18 drive recordings (``BUS_RESYNC_SHARE``; such a drive draws its phase uniformly). A
+#: first estimate: the detection window (rows 63-92) censors early slips, so the fit's round
+#: trip on simulated cycles returns 66.8 / 68.5 / 68.0 / 66.4 / 69.1 / 81.4, wanders of 1.7 / 2.7
+#: rows and a resync share of 0.09 (docs/experiments/simulator-v19-dev.md, part 2).
 BUS_SLIP_ROW = np.array([66.0, 68.33, 67.33, 66.38, 68.88, 81.33])
 BUS_SLIP_WANDER_ROWS = (2.47, 2.34)
 BUS_RESYNC_SHARE = 2 / 18
@@ -601,6 +606,43 @@ TARGET_QUANT_SHARE = 0.65
 TARGET_TORQUE_PER_VELOCITY = np.array([15.73, -27.11, 25.32, 14.15, -46.41, -1.76])
 TARGET_TORQUE_PER_ACCELERATION = np.array([-0.73, -2.01, 2.29, 1.33, 1.37, 0.38])
 TARGET_TORQUE_NOISE = np.array([0.147, 0.225, 0.281, 0.21, 0.109, 0.111])
+#: target_torque's one-row events (version 20): for single rows the logged value of every axis of
+#: a group departs from its neighbours together, axes 2-4 as one group and axes 1, 5 and 6 as
+#: another, as if the controller's computation of that period had dropped its velocity term or
+#: counted it twice. The fixture's four cycles show seven (the v18 dev log, part 5; the rows
+#: ``TARGET_EVENT_ROWS``): the group's deviation from the mean of its two neighbour rows is, as a
+#: multiple of the axis's velocity term of the law above (``TARGET_TORQUE_PER_VELOCITY`` x target
+#: velocity), -1.21...-1.58 on axes 1-4 in five of them ("dropped"; the fitted law carries about
+#: 3/4 of the velocity term it drops) and +0.79...+0.95 in two ("doubled"); axes 5 and 6 of the
+#: second group move by other multiples of their small fitted terms (-0.39 / -0.68 and +0.09;
+#: -8.7 / -9.2 and +8.3: axis 6's law barely follows the velocity, its events do). Per axis
+#: ``TARGET_EVENT_RATIO`` holds the mean multiple of each kind (drop, double); the events come
+#: at ``TARGET_EVENT_RATE`` per row in which any axis of the group moves (the fixture: 4 in 184
+#: such rows on axes 2-4, 3 in 185 on axes 1, 5 and 6), a double with ``TARGET_EVENT_DOUBLE_SHARE``
+#: (2 of the 7). They do not line up with the drives' bus slips nor with the time stamps' long
+#: steps. Outside the first move, which the fixture does not show, the same law is assumed; at
+#: rest the velocity term is 0 and so are the events.
+TARGET_EVENT_GROUPS = ((1, 2, 3), (0, 4, 5))
+TARGET_EVENT_ROWS = {755: {(1, 2, 3): (94,)}, 1702: {(1, 2, 3): (67,), (0, 4, 5): (63,)}, 1703: {(1, 2, 3): (73,), (0, 4, 5): (67,)}, 12: {(1, 2, 3): (89,), (0, 4, 5): (83,)}}
+TARGET_EVENT_RATE = (4 / 184, 3 / 185)
+TARGET_EVENT_DOUBLE_SHARE = 2 / 7
+TARGET_EVENT_RATIO = np.array([[-1.37, -1.267, -1.30, -1.467, -0.535, -8.96], [0.87, 0.95, 0.79, 0.95, 0.09, 8.29]])
+
+
+def target_torque_events(qd: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """(m, 6) what target_torque's one-row events (``TARGET_EVENT_RATIO``) add to the rows of a
+    cycle whose target velocities are ``qd`` (m, 6) (rad/s): per group of axes, each moving row
+    is an event with ``TARGET_EVENT_RATE``, a double with ``TARGET_EVENT_DOUBLE_SHARE``."""
+    m = len(qd)
+    u = rng.random((len(TARGET_EVENT_GROUPS), 2, m))
+    out = np.zeros((m, 6))
+    for g, axes in enumerate(TARGET_EVENT_GROUPS):
+        cols = list(axes)
+        moving = (qd[:, cols] != 0.0).any(1)
+        event = moving & (u[g, 0] < TARGET_EVENT_RATE[g])
+        kind = (u[g, 1] < TARGET_EVENT_DOUBLE_SHARE).astype(int)
+        out[:, cols] = event[:, None] * TARGET_EVENT_RATIO[kind][:, cols] * TARGET_TORQUE_PER_VELOCITY[cols] * qd[:, cols]
+    return out
 
 
 #: Lost motion of the gears between motor and output (rad, full width): the fixture's motor
@@ -942,7 +984,12 @@ def machine_signals(
         "target_position": logged_angle(plan.q[idx]),
         "target_velocity": plan.qd[idx],
         "target_acceleration": plan.qdd[idx],
-        "target_torque": TARGET_TORQUE_PER_VELOCITY * plan.qd[idx] + TARGET_TORQUE_PER_ACCELERATION * plan.qdd[idx] + TARGET_QUANT_SHARE * quant + target_torque_noise,
+        "target_torque": TARGET_TORQUE_PER_VELOCITY * plan.qd[idx]
+        + TARGET_TORQUE_PER_ACCELERATION * plan.qdd[idx]
+        + TARGET_QUANT_SHARE * quant
+        + target_torque_noise
+        # a child stream: the cycle's other draws stay version 19's
+        + target_torque_events(plan.qd[idx], _child_stream(rng, 5)),
         "computed_inertia": ff.inertia[idx],
         "computed_torque": ff.rigid[idx],
         "motor_position": logged_pos,
