@@ -118,8 +118,9 @@ def test_residual_repeat_finds_a_structure_that_two_cycles_share_at_a_shift() ->
     assert np.isnan(corr[0, 0])
     # noise alone: the best of seven shifts of 35 rows, well below a shared structure
     assert np.nanmedian(corr[0, 10:]) < 0.5
-    vals = trio_values(st, np.array([[0, 1, 2], [1, 2, 3], [3, 2, 0]]))["residual repeat"]
-    assert vals[0, 5] > 0.99 and vals[1, 5] < 0.7 and vals[2, 5] < 0.7
+    # the matching pair as the trio's first, second (swapped: a lag the other way) or third pair
+    vals = trio_values(st, np.array([[0, 1, 2], [2, 1, 0], [3, 0, 1], [1, 2, 3], [3, 2, 0]]))["residual repeat"]
+    assert (vals[:3, 5] > 0.99).all() and vals[3, 5] < 0.7 and vals[4, 5] < 0.7
     assert np.isnan(vals[:, 0]).all()
     with pytest.raises(ValueError, match="equal"):
         best_lag_correlation(st.move_residual[:1], st.move_residual[:2])

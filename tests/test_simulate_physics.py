@@ -959,13 +959,16 @@ def test_target_torque_events_add_the_dropped_or_doubled_velocity_term_at_their_
         moving = (qd[:, list(axes)] != 0.0).any(1)
         assert not event[~moving].any()
         assert event[moving].mean() == pytest.approx(TARGET_EVENT_RATE[g], rel=0.08)
-        a = axes[-1]  # never standing
+        a = axes[-1]  # axis 6 never stands; axis 4 stands only where its group does
         ratio = delta[event, a] / (TARGET_TORQUE_PER_VELOCITY[a] * qd[event, a])
         kinds = np.isclose(ratio[:, None], TARGET_EVENT_RATIO[:, a]).argmax(1)
-        assert np.isclose(ratio, TARGET_EVENT_RATIO[kinds, a]).all()
         assert kinds.mean() == pytest.approx(TARGET_EVENT_DOUBLE_SHARE, abs=0.03)
-        # every axis of the group jumps in the same rows (a standing one by 0)
-        assert ((delta[event][:, list(axes)] != 0.0) | (qd[event][:, list(axes)] == 0.0)).all()
+        # every axis of the group jumps in the same rows by its own multiple of its velocity
+        # term, of the row's kind (a standing axis by 0)
+        cols = list(axes)
+        expected = TARGET_EVENT_RATIO[kinds][:, cols] * TARGET_TORQUE_PER_VELOCITY[cols] * qd[event][:, cols]
+        np.testing.assert_allclose(delta[event][:, cols], expected, rtol=1e-12, atol=0.0)
+        assert ((delta[event][:, cols] != 0.0) | (qd[event][:, cols] == 0.0)).all()
     assert np.array_equal(target_torque_events(qd, np.random.default_rng(0)), delta)
 
 
@@ -979,6 +982,7 @@ def test_the_fixtures_target_torque_events_give_the_simulators_constants() -> No
     from vorausad.benchmark.realism import WINDOW_ROWS, target_torque_events
     from vorausad.simulate.sensors import (
         TARGET_EVENT_DOUBLE_SHARE,
+        TARGET_EVENT_GROUPS,
         TARGET_EVENT_RATE,
         TARGET_EVENT_RATIO,
         TARGET_EVENT_ROWS,
@@ -993,7 +997,7 @@ def test_the_fixtures_target_torque_events_give_the_simulators_constants() -> No
     counts = [0, 0]
     listed = set()
     for w, s in enumerate(samples):
-        for g, axes in enumerate(((1, 2, 3), (0, 4, 5))):
+        for g, axes in enumerate(TARGET_EVENT_GROUPS):
             for r in TARGET_EVENT_ROWS[s].get(axes, ()):
                 x = windows[w, :, [col(f"target_torque_{a + 1}") for a in axes]]
                 qd = windows[w, r, [col(f"target_velocity_{a + 1}") for a in axes]]
@@ -1022,7 +1026,7 @@ def test_the_simulated_target_torque_events_are_found_as_in_the_fixture(normal_w
     assert min(moving_rows) > 200
     assert found, "six simulated first moves should show some events"
     for _w, g, _r, ratio in found:
-        axes = ((1, 2, 3), (0, 4, 5))[g]
+        axes = sensors.TARGET_EVENT_GROUPS[g]
         kind = int(ratio[0] > 0)
         np.testing.assert_allclose(ratio, sensors.TARGET_EVENT_RATIO[kind][list(axes)], rtol=0.5, atol=0.3)
     monkeypatch.setattr(sensors, "TARGET_EVENT_RATE", (0.0, 0.0))
@@ -1030,4 +1034,5 @@ def test_the_simulated_target_torque_events_are_found_as_in_the_fixture(normal_w
     from vorausad.benchmark.realism import WINDOW_ROWS
 
     windows = np.stack([np.column_stack([c.signals[name][:WINDOW_ROWS] for name in schema.MACHINE_SIGNALS]) for c in quiet])
-    assert target_torque_events(windows)[0] == []
+    events, moving = target_torque_events(windows)
+    assert min(moving) > 100 and events == []

@@ -21,9 +21,10 @@ Per signal (130 signals):
 - ``residual repeat``: how far that residual's fine structure in the first move repeats from
   cycle to cycle: the correlation of two windows' residuals over ``REPEAT_ROWS``, aligned by the
   shift of at most ``REPEAT_MAX_LAG`` rows that correlates best, for the two most alike windows
-  of the trio (the largest of its three pairs). Noise gives about +0.3 (the best of seven
-  shifts of 35 rows); a structure that every cycle repeats, up to 1 (the fixture's torque
-  sensors: +0.85...+0.95 between cycles 1702 and 1703).
+  of the trio (the largest of its three pairs). White noise gives about +0.27 for one pair (the
+  best of seven shifts of 35 rows) and +0.37 for the trio's best pair; a structure that every
+  cycle repeats, up to 1 (the fixture's torque sensors: +0.85...+0.95 between cycles 1702 and
+  1703).
 
 Per axis, for ``torque_sensor_a_i``: the share of the residual's power spectrum (Welch, 32-row
 segments) in each of the bands of ``PSD_BANDS``.
@@ -245,7 +246,8 @@ def trio_values(stats: WindowStats, trio: np.ndarray) -> dict[str, np.ndarray]:
 #: Values closer than this count as equal (ties) when ranking the real value: the quantisation
 #: statistic is a log10 step, and 0.005 there is a 1 % difference of the step; an
 #: autocorrelation from 95 rows has a sampling error of about 0.1, of which 0.02 is a fifth (the
-#: same for the correlation of ``residual repeat``); a band's share of the spectrum and a zero fraction are resolved to 0.01 and 0.005.
+#: correlation of ``residual repeat``, from 35 rows, has one of about 0.17: 0.02 is well inside
+#: it); a band's share of the spectrum and a zero fraction are resolved to 0.01 and 0.005.
 TIE_TOLERANCE = {"quantisation": 0.005, "residual lag-1 AC": 0.02, "residual repeat": 0.02, "zero fraction": 0.005}
 PSD_TIE = 0.01
 
@@ -707,16 +709,12 @@ def slip_row_fit(rows: np.ndarray, outlier_rows: float = 10.0) -> tuple[np.ndarr
     return per_axis, common, own, float(1.0 - keep.mean())
 
 
-#: The axis groups (0-based) whose target torques jump together for one row (``sensors.
-#: TARGET_EVENT_GROUPS``: axes 2-4, and axes 1, 5 and 6).
-TARGET_EVENT_GROUPS = ((1, 2, 3), (0, 4, 5))
-
-
 def target_torque_events(windows: np.ndarray, k: float = 3.0) -> tuple[list[tuple[int, int, int, np.ndarray]], list[int]]:
     """target_torque's one-row events: rows where every axis of a group departs from the mean of
     its two neighbour rows together.
 
-    windows: (K, W, 130). Per window and group of ``TARGET_EVENT_GROUPS``, over the rows where any
+    windows: (K, W, 130). Per window and group of ``sensors.TARGET_EVENT_GROUPS`` (axes 2-4, and
+    axes 1, 5 and 6; 0-based there), over the rows where any
     axis of the group has a target velocity (first and last row left out): the deviation ``d`` of
     each axis from its neighbours' mean, scaled by its robust spread over those rows (1.4826 x
     the median absolute deviation); an event is a row where every axis of the group exceeds
@@ -725,7 +723,7 @@ def target_torque_events(windows: np.ndarray, k: float = 3.0) -> tuple[list[tupl
     other way, do not count. Returns (events: (window, group, row, ``d`` over the axis's velocity
     term ``sensors.TARGET_TORQUE_PER_VELOCITY`` x target velocity (3,)), moving rows per group).
     """
-    from vorausad.simulate.sensors import TARGET_TORQUE_PER_VELOCITY
+    from vorausad.simulate.sensors import TARGET_EVENT_GROUPS, TARGET_TORQUE_PER_VELOCITY
 
     _require_windows(windows, 3)
     col = schema.MACHINE_SIGNALS.index
