@@ -11,7 +11,7 @@ import pytest
 from vorausad import schema
 from vorausad.simulate.anomalies import CATEGORY_SETTINGS, COMMUTATION
 from vorausad.simulate.arm import CAN_HEIGHT, GRAVITY, LINK_INERTIA, TCP_OFFSET, load_arm
-from vorausad.simulate.cycle import STOP_GRID, STOP_MIN_IDLE_S, STOP_PERIOD_S, STOP_PHASE_S, CycleSpec, _workspace, draw_normal, simulate_cycles
+from vorausad.simulate.cycle import STOP_GRID, STOP_MIN_IDLE_S, STOP_PERIOD_S, STOP_PHASE_S, CycleResult, CycleSpec, _workspace, draw_normal, simulate_cycles
 from vorausad.simulate.dynamics import _mass_matrix
 from vorausad.simulate.sensors import PHASE_CURRENT_ZERO
 from vorausad.simulate.trajectory import ACTION_IDS, DT, JOINT_SIGNS, PLACE_HEIGHT, SUBSTEPS, wrap_near
@@ -471,9 +471,13 @@ def test_joint_positions_step_in_float32_ulps_of_the_encoder_reading_as_in_the_f
 @pytest.fixture(scope="module")
 def normal_windows() -> np.ndarray:
     """(6, WINDOW_ROWS, 130) the first second of six simulated PRE_A normal cycles."""
+    return _first_seconds(simulate_cycles([_spec(schema.NORMAL_CATEGORY, schema.TRAIN_SETTING, sample=s) for s in range(6)]))
+
+
+def _first_seconds(cycles: list[CycleResult]) -> np.ndarray:
+    """(len(cycles), WINDOW_ROWS, 130) the first rows of simulated cycles, the realism report's windows."""
     from vorausad.benchmark.realism import WINDOW_ROWS
 
-    cycles = simulate_cycles([_spec(schema.NORMAL_CATEGORY, schema.TRAIN_SETTING, sample=s) for s in range(6)])
     return np.stack([np.column_stack([c.signals[name][:WINDOW_ROWS] for name in schema.MACHINE_SIGNALS]) for c in cycles])
 
 
@@ -526,7 +530,7 @@ def test_each_drive_slips_a_bus_tick_at_its_own_row_as_in_the_fixture(normal_win
     assert np.abs(motor[both] - joint[both]).max() <= 1, (motor, joint)
 
 
-def _first_seconds(cycles: list) -> np.ndarray:
+def _first_seconds(cycles: list[CycleResult]) -> np.ndarray:
     return np.stack([np.column_stack([c.signals[name][:99] for name in schema.MACHINE_SIGNALS]) for c in cycles])
 
 
@@ -1031,8 +1035,5 @@ def test_the_simulated_target_torque_events_are_found_as_in_the_fixture(normal_w
         np.testing.assert_allclose(ratio, sensors.TARGET_EVENT_RATIO[kind][list(axes)], rtol=0.5, atol=0.3)
     monkeypatch.setattr(sensors, "TARGET_EVENT_RATE", (0.0, 0.0))
     quiet = simulate_cycles([_spec(schema.NORMAL_CATEGORY, schema.TRAIN_SETTING, sample=s) for s in range(3)])
-    from vorausad.benchmark.realism import WINDOW_ROWS
-
-    windows = np.stack([np.column_stack([c.signals[name][:WINDOW_ROWS] for name in schema.MACHINE_SIGNALS]) for c in quiet])
-    events, moving = target_torque_events(windows)
+    events, moving = target_torque_events(_first_seconds(quiet))
     assert min(moving) > 100 and events == []

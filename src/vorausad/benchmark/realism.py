@@ -164,7 +164,8 @@ def window_stats(windows: np.ndarray) -> WindowStats:
     """Statistics of windows (K, W, S) of the 130 machine signals."""
     k, _, s = windows.shape
     quant = np.array([[_min_step(windows[i, :, j]) for j in range(s)] for i in range(k)])
-    resid = highpass_residual(windows)[:, 2:-2]
+    full = highpass_residual(windows)
+    resid = full[:, 2:-2]
     r0, r1 = resid[:, :-1], resid[:, 1:]
     num = ((r0 - r0.mean(1, keepdims=True)) * (r1 - r1.mean(1, keepdims=True))).sum(1)
     den = np.sqrt(((r0 - r0.mean(1, keepdims=True)) ** 2).sum(1) * ((r1 - r1.mean(1, keepdims=True)) ** 2).sum(1))
@@ -176,8 +177,7 @@ def window_stats(windows: np.ndarray) -> WindowStats:
     bands = np.stack([power[:, (freq >= lo) & (freq < hi)].sum(1) for lo, hi in PSD_BANDS], -1)
     with np.errstate(invalid="ignore", divide="ignore"):
         psd = bands / total[:, :, None]
-    move = highpass_residual(windows)[:, REPEAT_ROWS]
-    return WindowStats(windows.mean(1), windows.std(1), (windows == 0.0).mean(1), quant, ac1, psd, move)
+    return WindowStats(windows.mean(1), windows.std(1), (windows == 0.0).mean(1), quant, ac1, psd, full[:, REPEAT_ROWS])
 
 
 def best_lag_correlation(a: np.ndarray, b: np.ndarray, max_lag: int = REPEAT_MAX_LAG) -> np.ndarray:
