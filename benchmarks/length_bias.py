@@ -1,13 +1,17 @@
 """Length bias of every detector's score on a simulated *development* set (label-free check).
 
-For each detector (quick preset, its frequency divider): fit on 80 % of the training normals,
+For each detector (quick preset unless ``--preset``, with its frequency divider): fit on 80 % of the training normals,
 score the 20 % held out, and print the Spearman rank correlation of their scores with their
 lengths (real steps) for the default score and every alternative aggregation the detector
 offers (``score_reduce``; 1-NN: also ``steps``), next to the same correlation among the test
 normals and the development test split's mean AUROC. The criterion (``evaluate.length``) is
 |rho| <= 0.2 on the held-out *training* normals; the AUROC is shown, never used to choose.
 
-    .venv/bin/python benchmarks/length_bias.py [--seed 1] [--scale 0.2] [--methods all] [--folds K]
+    .venv/bin/python benchmarks/length_bias.py [--seed 1] [--scale 0.2] [--methods all] [--folds K] [--preset quick]
+
+A detector's per-step scores at rest and in motion can differ more once it is trained longer (a
+flow's NLL at rest falls far below its NLL in motion), so a check at the quick preset does not
+stand for the paper preset: ``--preset paper`` runs the same check there.
 
 With ``--folds K`` (K >= 2) the training normals are cross-fitted instead: K seeded folds, each
 scored by a model fitted on the other K - 1; the row shows the mean over the folds (of the
@@ -33,6 +37,7 @@ from _devset import development_set
 from vorausad.benchmark.runner import downsample
 from vorausad.evaluate import per_category_auroc
 from vorausad.evaluate.length import LENGTH_BIAS_LIMIT, length_correlation
+from vorausad.models.params import preset_setting
 from vorausad.models.registry import available_detectors, get_detector_class
 
 #: Scoring-only alternatives per detector: (label, attributes to set on the fitted detector).
@@ -40,6 +45,7 @@ VARIANTS: dict[str, list[tuple[str, dict[str, str]]]] = {
     "1nn": [("union sum (paper, default)", {}), ("common mean", {"steps": "common", "score_reduce": "mean"}), ("test sum", {"steps": "test", "score_reduce": "sum"}), ("window_max 2 s", {"steps": "union", "score_reduce": "window_max"})],
     "hmm": [("default", {})],
     "mvt-flow": [("window_max 2 s (default)", {}), ("mean", {"score_reduce": "mean"}), ("sum", {"score_reduce": "sum"})],
+    "ganf": [("mean (default)", {}), ("sum", {"score_reduce": "sum"}), ("window_max 2 s", {"score_reduce": "window_max"})],
 }
 DEFAULT_VARIANTS = [("mean (default)", {}), ("sum", {"score_reduce": "sum"})]
 
@@ -50,6 +56,7 @@ def main() -> None:
     ap.add_argument("--scale", type=float, default=0.2, help="scale of the development set (default 0.2)")
     ap.add_argument("--methods", default="all")
     ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--preset", default="quick", help="preset of every detector (default quick; paper: the paper's settings)")
     ap.add_argument("--benchmark-data", action="store_true",
                     help="the benchmark's data (simulator seed 0) instead of a development set: for reporting only")
     ap.add_argument("--folds", type=int, default=0, help="cross-fit the training normals in K folds (default: one 80/20 split)")
@@ -75,12 +82,14 @@ def main() -> None:
     methods = available_detectors() if args.methods == "all" else args.methods.split(",")
     held_n = sum(len(h) for _, h in splits)
     how = f"{args.folds}-fold cross-fitted" if args.folds else "one 80/20 split"
+    print(f"preset: {args.preset}")
     print(f"held-out training normals: {held_n} ({how}), test normals: {int((~ds.test.anomaly).sum())}; limit |rho| <= {LENGTH_BIAS_LIMIT}")
     print(f"{'method':<10} {'score':<28} {'rho held-out':>12} {'rho test normals':>17} {'mean AUROC %':>13}")
     for name in methods:
         cls = get_detector_class(name)
-        params = dict(cls.presets["quick"].params)
-        divider = cls.presets["quick"].frequency_divider
+        setting = preset_setting(name, cls.presets, args.preset)
+        params = dict(setting.params)
+        divider = setting.frequency_divider
         train = downsample(ds.train, divider)
         test = downsample(ds.test, divider)
         normals = test[~test.anomaly]

@@ -105,6 +105,27 @@ def test_fit_scores_shapes_and_consistency(fitted, make_episodes):
     np.testing.assert_allclose(ts.sum(axis=1) / test.mask.sum(axis=1), s, rtol=1e-9)  # per real step
 
 
+def test_window_max_is_the_worst_window_of_real_steps(fitted, make_episodes):
+    test = make_episodes(n_normal=4, n_anomalous=3, n_steps=40, n_signals=5, seed=1)
+    ts = fitted.score_timesteps(test)
+    mean = fitted.score(test)
+    w = 7
+    try:  # scoring parameters: set on the fitted model, no refit
+        fitted.score_reduce, fitted.score_window_s = "window_max", w / fitted.hz_
+        s = fitted.score(test)
+        for i in range(len(test)):
+            n = int(test.mask[i].sum())
+            assert n >= w
+            best = max(ts[i, a : a + w].mean() for a in range(n - w + 1))
+            assert s[i] == pytest.approx(best, rel=1e-9)
+        assert np.all(s > mean)  # the worst window lies above the cycle's mean here
+        # a window of the whole cycle or more is the mean
+        fitted.score_window_s = 1000.0
+        np.testing.assert_allclose(fitted.score(test), mean, rtol=1e-9)
+    finally:
+        fitted.score_reduce, fitted.score_window_s = "mean", 2.0
+
+
 def test_adjacency_zero_diagonal_and_constraint_decreases(fitted):
     a = fitted.adjacency_
     assert a.shape == (5, 5)

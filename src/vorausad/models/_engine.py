@@ -362,8 +362,12 @@ class TorchDetector(Detector, Generic[N]):
         return out, prepared.mask
 
     def _score_window(self) -> int:
-        """Steps of the ``"window_max"`` reduction (MVT-Flow: ``score_window_s`` seconds)."""
-        return 1
+        """Steps of the ``"window_max"`` reduction: ``score_window_s`` seconds at the training rate
+        for a detector with that parameter (MVT-Flow, GANF), else 1."""
+        seconds = getattr(self, "score_window_s", None)
+        if seconds is None:
+            return 1
+        return max(1, int(round(float(seconds) * float(self.hz_))))
 
     def score(self, episodes: Episodes) -> np.ndarray:
         """(N,) anomaly score per cycle: the per-step scores reduced by ``score_reduce``."""

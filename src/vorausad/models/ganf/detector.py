@@ -18,10 +18,10 @@ diagonal and is projected to [0, 1] (zero diagonal) after each step; a fresh Ada
 (weight decay on the network, none on ``A``) is made per sub-problem; gradients of the
 network are clipped by value.
 
-Scores: ``score`` = negative log-likelihood of the cycle, summed over its real steps and all
-signals; ``score_timesteps`` = per-step negative log-density summed over signals (0 on
-padding); the two are consistent (the time sum of one is the other) and the training loss is
-the same quantity averaged. Padded steps are zeroed before the network, so padding values and
+Scores: ``score_timesteps`` = per-step negative log-density summed over signals (0 on
+padding); ``score`` = those per-step scores reduced by ``score_reduce`` (the mean over the
+cycle's real steps by default; with ``"sum"`` it is the cycle's negative log-likelihood), and the
+training loss is the same quantity averaged over steps and signals. Padded steps are zeroed before the network, so padding values and
 extra padding never change a score.
 
 Settings. The voraus-AD paper ran GANF with "hyperparameters from their experiments with
@@ -105,7 +105,9 @@ class GANFDetector(TorchDetector[GANFNet]):
         grad_clip: clip network gradients to [-grad_clip, grad_clip] (0 = off).
         seed: seeds initialisation and batch order.
         score_reduce: "mean" (default) = the per-step score averaged over the cycle's real
-            steps (length-free), "sum" = summed over them (``models.base.reduce_steps``).
+            steps, "sum" = summed over them, "window_max" = the largest mean over
+            ``score_window_s`` seconds of consecutive real steps (``models.base.reduce_steps``).
+        score_window_s: window of ``"window_max"`` in seconds (2.0; ``round(seconds * hz)`` steps).
         precision: "fp32" (default), "bf16" or "auto" (``models._engine``).
         device: "auto", "cpu", "cuda", "cuda:N" or "mps".
         compile_mode: "off" (default), or a ``torch.compile`` mode ("default",
@@ -131,7 +133,7 @@ class GANFDetector(TorchDetector[GANFNet]):
         "max_outer": Int(low=0), "epochs_per_solve": Int(low=1), "final_epochs": Int(low=0),
         "rho_init": Float(gt=0), "alpha_init": Float(), "rho_max": Float(gt=0), "h_tol": Float(ge=0),
         "progress_rate": Float(gt=0, le=1), "grad_clip": Float(ge=0), "seed": SEED,
-        "score_reduce": Choice(SCORE_REDUCTIONS), "precision": Choice(("fp32", "bf16", "auto")), "device": Device(), "compile_mode": Choice(COMPILE_MODES),
+        "score_reduce": Choice(SCORE_REDUCTIONS), "score_window_s": Float(gt=0), "precision": Choice(("fp32", "bf16", "auto")), "device": Device(), "compile_mode": Choice(COMPILE_MODES),
     }
 
     # hyperparameters (set and checked by ``_init_params`` from the table above)
@@ -154,6 +156,7 @@ class GANFDetector(TorchDetector[GANFNet]):
     grad_clip: float
     seed: int
     score_reduce: str
+    score_window_s: float
     precision: str
     device: str
     compile_mode: str
@@ -180,6 +183,7 @@ class GANFDetector(TorchDetector[GANFNet]):
         grad_clip: float = 1.0,
         seed: int = 0,
         score_reduce: str = "mean",
+        score_window_s: float = 2.0,
         precision: str = "fp32",
         device: str = "auto",
         compile_mode: str = "off",

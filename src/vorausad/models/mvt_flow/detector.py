@@ -214,6 +214,3 @@ class MVTFlowDetector(TorchDetector[MVTFlow]):
 
     def _step_scores(self, net: MVTFlow, x: torch.Tensor, m: torch.Tensor) -> torch.Tensor:
         return net.nll_steps(x, m).float()
-
-    def _score_window(self) -> int:
-        return max(1, int(round(self.score_window_s * float(self.hz_))))
