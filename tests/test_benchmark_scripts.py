@@ -294,6 +294,8 @@ def test_gripper_inertia_fit_gives_the_simulators_gripper() -> None:
         ("following_error.py", ("--data", "nofile.parquet"), "file not found: nofile.parquet"),
         ("following_error.py", ("--data", "x.parquet", "--cycles", "0"), "--cycles must be at least 1"),
         ("motion_noise.py", ("--data", "nofile.parquet"), "file not found: nofile.parquet"),
+        ("sensor_angle_scan.py", ("--data", "nofile.parquet"), "file not found: nofile.parquet"),
+        ("sensor_angle_scan.py", ("--data", "x.parquet", "--cycles", "0"), "--cycles must be at least 1"),
         ("realism.py", ("--data", "x.parquet", "--trio-ends", "0"), "--trio-ends must be at least 1"),
         ("motion_noise.py", ("--data", "x.parquet", "--cycles", "0"), "--cycles must be at least 1"),
         ("anomaly_magnitudes.py", ("--data", "nofile.parquet"), "file not found: nofile.parquet"),
@@ -494,6 +496,31 @@ def test_dev_hyperparameter_runs_every_value_and_prints_its_auroc_and_losses(mon
     assert module.main(["--method", "1nn", "--preset", "quick", "--param", "chunk_size", "--values", "4,64"]) == 0
     out = capsys.readouterr().out
     assert out.count(": mean ") == 2 and "loss by epoch" not in out
+
+
+def test_sensor_angle_scan_tells_an_angle_locked_from_a_time_locked_sinusoid() -> None:
+    """A move at constant acceleration: sensor a_3 carries order 5 of the motor angle, sensor a_5 a
+    fixed 20 Hz sinusoid of the time since the move's start, each cycle starting at another
+    moment: the scan finds each at its own kind with nearly all of the variance, and the other
+    kind explains far less."""
+    from vorausad import schema
+
+    mod = _script_module("sensor_angle_scan")
+    t = np.arange(99) * mod.ROW_PERIOD_S
+    w = np.zeros((3, 99, len(schema.MACHINE_SIGNALS)))
+    for k, t0 in enumerate((0.52, 0.5253, 0.5311)):
+        moving = np.clip(t - t0, 0.0, None)
+        w[k, :, schema.MACHINE_SIGNALS.index("target_velocity_1")] = 3.6 * moving
+        for axis, accel in ((3, -0.9), (5, -0.7)):
+            w[k, :, schema.MACHINE_SIGNALS.index(f"motor_position_{axis}")] = 2.0 + 0.5 * accel * moving**2
+        angle = mod.GEAR_RATIO * w[k, :, schema.MACHINE_SIGNALS.index("motor_position_3")]
+        w[k, :, schema.MACHINE_SIGNALS.index("torque_sensor_a_3")] = 0.2 * np.sin(5 * angle + 0.3) * (moving > 0)
+        w[k, :, schema.MACHINE_SIGNALS.index("torque_sensor_a_5")] = 0.1 * np.sin(2 * np.pi * 20 * moving + 1.0) * (moving > 0)
+    out = mod.scan(w, np.broadcast_to(t, (3, 99)))
+    order, share_angle, freq, share_time = out["torque_sensor_a_3"]
+    assert order == 5.0 and share_angle > 0.95 and share_time < 0.6
+    order, share_angle, freq, share_time = out["torque_sensor_a_5"]
+    assert abs(freq - 20.0) <= 0.125 and share_time > 0.95 and share_angle < 0.6
 
 
 def test_motion_noise_finds_the_torques_slope_at_rest_and_the_noise_the_current_lacks() -> None:
