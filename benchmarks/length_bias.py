@@ -45,7 +45,7 @@ VARIANTS: dict[str, list[tuple[str, dict[str, str]]]] = {
     "1nn": [("union sum (paper, default)", {}), ("common mean", {"steps": "common", "score_reduce": "mean"}), ("test sum", {"steps": "test", "score_reduce": "sum"}), ("window_max 2 s", {"steps": "union", "score_reduce": "window_max"})],
     "hmm": [("default", {})],
     "mvt-flow": [("window_max 2 s (default)", {}), ("mean", {"score_reduce": "mean"}), ("sum", {"score_reduce": "sum"})],
-    "ganf": [("mean (default)", {}), ("sum", {"score_reduce": "sum"}), ("window_max 2 s", {"score_reduce": "window_max"})],
+    "ganf": [("window_max 2 s (default)", {}), ("mean (before)", {"score_reduce": "mean"}), ("sum", {"score_reduce": "sum"})],
 }
 DEFAULT_VARIANTS = [("mean (default)", {}), ("sum", {"score_reduce": "sum"})]
 

@@ -102,7 +102,8 @@ def test_fit_scores_shapes_and_consistency(fitted, make_episodes):
     ts = fitted.score_timesteps(test)
     assert s.shape == (7,) and s.dtype == np.float64 and np.isfinite(s).all()
     assert ts.shape == (7, 40) and np.isfinite(ts).all()
-    np.testing.assert_allclose(ts.sum(axis=1) / test.mask.sum(axis=1), s, rtol=1e-9)  # per real step
+    # cycles shorter than the default 2-s window: its maximum is the mean per real step
+    np.testing.assert_allclose(ts.sum(axis=1) / test.mask.sum(axis=1), s, rtol=1e-9)
 
 
 def test_window_max_is_the_worst_window_of_real_steps(fitted, make_episodes):

@@ -36,10 +36,12 @@ on them):
   when training diverges, ``ModelFileError`` for model files / incompatible data).
 - Padding (``mask`` False) never changes a score; cycles are padded or cut to the training
   length (``_fit_length``) unless the method is exact for any length.
-- Detectors whose cycle score aggregates per-step scores take ``score_reduce`` (``"mean"``, the
-  default, or ``"sum"``; ``reduce_steps``): with the mean, a cycle's length alone does not move
-  its score (label-free check: ``evaluate.length.length_correlation`` on held-out training
-  normals, |rho| <= 0.2). 1-NN keeps the paper's sum as its default and offers the mean.
+- Detectors whose cycle score aggregates per-step scores take ``score_reduce`` (``"mean"``,
+  ``"sum"`` or ``"window_max"``; ``reduce_steps``), with a default under which a cycle's length
+  alone does not move its score (label-free check: ``evaluate.length.length_correlation`` on
+  held-out training normals, |rho| <= 0.2): the mean for PCA, the CAE and the LSTM-VAE, the
+  2-second window maximum for the two flows (MVT-Flow, GANF), whose per-step NLL at rest lies far
+  below their NLL in motion. 1-NN keeps the paper's sum as its default and offers the others.
 
 Model folder layout (no pickle anywhere, safe to load from strangers)::
 

@@ -19,9 +19,21 @@ diagonal and is projected to [0, 1] (zero diagonal) after each step; a fresh Ada
 network are clipped by value.
 
 Scores: ``score_timesteps`` = per-step negative log-density summed over signals (0 on
-padding); ``score`` = those per-step scores reduced by ``score_reduce`` (the mean over the
-cycle's real steps by default; with ``"sum"`` it is the cycle's negative log-likelihood), and the
-training loss is the same quantity averaged over steps and signals. Padded steps are zeroed before the network, so padding values and
+padding); ``score`` = those per-step scores reduced by ``score_reduce``: by default the largest
+mean over ``score_window_s`` (2 s) of consecutive real steps, the least likely two seconds of the
+cycle, as MVT-Flow's; ``"mean"`` over the real steps and ``"sum"`` (the cycle's negative
+log-likelihood) stay available. The training loss is the per-step score averaged over steps and
+signals.
+
+Why the window: a trained GANF's per-step NLL at rest lies far below its NLL in motion, so the
+mean falls as a cycle holds more rest. The label-free length check (``evaluate.length``: the
+Spearman correlation of held-out training normals' scores with their lengths, limit +-0.2) on a
+simulated development set (simulator version 20, seed 1, full scale, paper preset, one 80/20
+split of the training normals, 190 held out; ``benchmarks/length_bias.py --seed 1 --scale 1.0
+--methods ganf --preset paper``): mean -0.55 (test normals -0.51), sum -0.90, 2-second window
+maximum -0.07 (-0.09). The same check at the quick preset on versions 2 and 4 had found the mean
+length-free (-0.09 / -0.05): a short training leaves rest and motion scoring alike. The
+development set's mean AUROC, shown and not used to choose: mean 69.1 %, window maximum 61.9 %. Padded steps are zeroed before the network, so padding values and
 extra padding never change a score.
 
 Settings. The voraus-AD paper ran GANF with "hyperparameters from their experiments with
@@ -104,9 +116,9 @@ class GANFDetector(TorchDetector[GANFNet]):
         progress_rate: ``rho`` grows ×10 while ``h`` > ``progress_rate`` × previous ``h``.
         grad_clip: clip network gradients to [-grad_clip, grad_clip] (0 = off).
         seed: seeds initialisation and batch order.
-        score_reduce: "mean" (default) = the per-step score averaged over the cycle's real
-            steps, "sum" = summed over them, "window_max" = the largest mean over
-            ``score_window_s`` seconds of consecutive real steps (``models.base.reduce_steps``).
+        score_reduce: "window_max" (default) = the largest mean over ``score_window_s`` seconds
+            of consecutive real steps, "mean" = the per-step score averaged over the cycle's
+            real steps, "sum" = summed over them (``models.base.reduce_steps``).
         score_window_s: window of ``"window_max"`` in seconds (2.0; ``round(seconds * hz)`` steps).
         precision: "fp32" (default), "bf16" or "auto" (``models._engine``).
         device: "auto", "cpu", "cuda", "cuda:N" or "mps".
@@ -182,7 +194,7 @@ class GANFDetector(TorchDetector[GANFNet]):
         progress_rate: float = 0.5,
         grad_clip: float = 1.0,
         seed: int = 0,
-        score_reduce: str = "mean",
+        score_reduce: str = "window_max",
         score_window_s: float = 2.0,
         precision: str = "fp32",
         device: str = "auto",
