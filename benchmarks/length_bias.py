@@ -28,6 +28,7 @@ and after a choice made elsewhere; nothing may be chosen from that output.
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 
 import numpy as np
@@ -35,6 +36,7 @@ import torch
 from _devset import development_set
 
 from vorausad.benchmark.runner import downsample
+from vorausad.errors import ConfigError
 from vorausad.evaluate import per_category_auroc
 from vorausad.evaluate.length import LENGTH_BIAS_LIMIT, length_correlation
 from vorausad.models.params import preset_setting
@@ -63,6 +65,13 @@ def main() -> None:
     args = ap.parse_args()
     if args.folds == 1 or args.folds < 0:
         ap.error("--folds must be 0 (one 80/20 split) or at least 2")
+    methods = available_detectors() if args.methods == "all" else args.methods.split(",")
+    try:  # names first: the development set can take minutes to build
+        for name in methods:
+            preset_setting(name, get_detector_class(name).presets, args.preset)
+    except ConfigError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        raise SystemExit(2) from None
     torch.set_num_threads(args.threads)
     if args.benchmark_data:
         from vorausad.data import load_voraus
@@ -79,7 +88,6 @@ def main() -> None:
     else:
         cut = int(round(0.8 * len(order)))
         splits = [(np.sort(order[:cut]), np.sort(order[cut:]))]
-    methods = available_detectors() if args.methods == "all" else args.methods.split(",")
     held_n = sum(len(h) for _, h in splits)
     how = f"{args.folds}-fold cross-fitted" if args.folds else "one 80/20 split"
     print(f"preset: {args.preset}")

@@ -13,9 +13,13 @@ For every torque sensor and each trio (the fixture's three normal cycles; simula
 comparison), over rows 58-94: least squares of the high-pass residual (``realism.
 highpass_residual``) on the same high-pass of sin / cos of ``order x GEAR_RATIO x
 motor_position`` (one pair of coefficients for the trio, orders 0.5-60 in quarter steps), and
-of sin / cos of ``2 pi f (t - t0)`` (t0 the cycle's first row with a nonzero target velocity,
-f 1-50 Hz in eighth steps; t0 the move's start between rows, where the ramp of axis 1's target
-velocity over its first 15 moving rows extrapolates to zero). Printed: the best order and frequency with the share of the residual's
+of sin / cos of ``2 pi f (t - t0)`` (f 1-50 Hz in eighth steps; t0 where a line through axis 1's
+target velocity over its first 15 moving rows reaches zero: the move's start to within a
+fraction of a row in every cycle alike, since the ramp's short jerk phase is the same in each;
+a constant offset of t0 only turns the fitted phase). Time is the row index times the fixture's
+mean row period (``ROW_PERIOD_S``), in the simulated windows too. The simulated trios are
+consecutive cycles of the PRE_A and PRE_B draws (the fixture's trio holds two PRE_A cycles and
+one PRE_B). Printed: the best order and frequency with the share of the residual's
 variance each explains, for the fixture and as the median / 95 % of the simulated trios' best
 shares (a structure drawn anew in every cycle gives the scan's chance level there).
 
@@ -26,6 +30,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import warnings
 
 import numpy as np
 from _fixture import add_arguments, windows
@@ -59,6 +64,8 @@ def scan(trio: np.ndarray, time: np.ndarray) -> dict[str, tuple[float, float, fl
     start = np.empty(len(trio))
     for k, (t, v) in enumerate(zip(time, velocity)):
         first = int(np.argmax(v > 0))
+        if not v[first] > 0 or first + 15 > len(v):
+            raise ValueError("a window whose axis 1 does not start to move early enough: no first move to scan")
         slope, intercept = np.polyfit(t[first : first + 15], v[first : first + 15], 1)
         start[k] = -intercept / slope
     since = time - start[:, None]
@@ -81,25 +88,35 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     add_arguments(parser, cycles=30)
     args = parser.parse_args(argv)
+    if args.cycles == 1:
+        print("error: --cycles must be at least 2 (a trio needs three simulated cycles)", file=sys.stderr)
+        return 2
     pair = windows(args)
     if pair is None:
         return 2
     real, sim = pair
-    grid = np.arange(real.shape[1]) * ROW_PERIOD_S
-    fixture = scan(real, np.broadcast_to(grid, real.shape[:2]))
     n_trios = len(sim) // 3
     if n_trios < 1:
-        print("error: need at least 3 simulated normal cycles", file=sys.stderr)
+        print(f"error: need at least 3 simulated normal cycles, the file has {len(sim)}", file=sys.stderr)
         return 2
-    sims = [scan(sim[3 * k : 3 * k + 3], np.broadcast_to(grid, (3, sim.shape[1]))) for k in range(n_trios)]
+    grid = np.arange(real.shape[1]) * ROW_PERIOD_S
+    try:
+        fixture = scan(real, np.broadcast_to(grid, real.shape[:2]))
+        sims = [scan(sim[3 * k : 3 * k + 3], np.broadcast_to(grid, (3, sim.shape[1]))) for k in range(n_trios)]
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     print(f"fixture trio vs {n_trios} simulated trios; rows {SCAN_ROWS.start}-{SCAN_ROWS.stop - 1}; share of the high-pass residual's variance")
     print(f"{'sensor':<20} {'angle: order':>12} {'share':>6} {'sim med/95%':>12}   {'time: Hz':>9} {'share':>6} {'sim med/95%':>12}")
     for name in SENSORS:
         order, s_order, freq, s_freq = fixture[name]
         so = np.array([s[name][1] for s in sims])
         sf = np.array([s[name][3] for s in sims])
-        print(f"{name:<20} {order:>12g} {s_order:>6.2f} {np.median(so):>5.2f}/{np.quantile(so, 0.95):<6.2f}   "
-              f"{freq:>9g} {s_freq:>6.2f} {np.median(sf):>5.2f}/{np.quantile(sf, 0.95):<6.2f}")
+        with warnings.catch_warnings():  # a sensor constant in every simulated trio: NaN, said so
+            warnings.simplefilter("ignore", RuntimeWarning)
+            so_mid, so_hi, sf_mid, sf_hi = np.nanmedian(so), np.nanquantile(so, 0.95), np.nanmedian(sf), np.nanquantile(sf, 0.95)
+        print(f"{name:<20} {order:>12g} {s_order:>6.2f} {so_mid:>5.2f}/{so_hi:<6.2f}   "
+              f"{freq:>9g} {s_freq:>6.2f} {sf_mid:>5.2f}/{sf_hi:<6.2f}")
     return 0
 
 

@@ -111,6 +111,7 @@ def test_window_max_is_the_worst_window_of_real_steps(fitted, make_episodes):
     ts = fitted.score_timesteps(test)
     mean = fitted.score(test)
     w = 7
+    before = fitted.score_reduce, fitted.score_window_s
     try:  # scoring parameters: set on the fitted model, no refit
         fitted.score_reduce, fitted.score_window_s = "window_max", w / fitted.hz_
         s = fitted.score(test)
@@ -124,7 +125,38 @@ def test_window_max_is_the_worst_window_of_real_steps(fitted, make_episodes):
         fitted.score_window_s = 1000.0
         np.testing.assert_allclose(fitted.score(test), mean, rtol=1e-9)
     finally:
-        fitted.score_reduce, fitted.score_window_s = "mean", 2.0
+        fitted.score_reduce, fitted.score_window_s = before
+
+
+def test_default_score_is_the_worst_two_seconds(make_episodes):
+    """By default a cycle longer than 2 s scores its worst 200 steps (at 100 Hz), not its mean."""
+    assert GANFDetector().score_reduce == "window_max" and GANFDetector().score_window_s == 2.0
+    train = make_episodes(n_normal=6, n_anomalous=0, n_steps=260, n_signals=3, seed=5)
+    det = GANFDetector(**{**TINY, "max_outer": 1, "final_epochs": 1}, seed=3).fit(train)
+    assert det.hz_ == 100.0
+    test = make_episodes(n_normal=3, n_anomalous=0, n_steps=260, n_signals=3, seed=6)
+    ts = det.score_timesteps(test)
+    s = det.score(test)
+    for i in range(len(test)):
+        n = int(test.mask[i].sum())
+        expected = max(ts[i, a : a + 200].mean() for a in range(n - 199)) if n >= 200 else ts[i, :n].mean()
+        assert s[i] == pytest.approx(expected, rel=1e-9)
+    assert not np.allclose(s, ts.sum(axis=1) / test.mask.sum(axis=1))
+
+
+def test_model_files_without_score_reduce_load_as_summed(fitted, make_episodes, tmp_path):
+    """Model files from before ``score_reduce`` existed were scored by the sum over the steps."""
+    import json
+
+    test = make_episodes(n_normal=2, n_anomalous=2, n_steps=40, n_signals=5, seed=7)
+    fitted.save(tmp_path / "m")
+    cfg = tmp_path / "m" / "model.json"
+    meta = json.loads(cfg.read_text())
+    del meta["params"]["score_reduce"], meta["params"]["score_window_s"]
+    cfg.write_text(json.dumps(meta))
+    loaded = Detector.load(tmp_path / "m")
+    assert loaded.score_reduce == "sum"
+    np.testing.assert_allclose(loaded.score(test), fitted.score_timesteps(test).sum(axis=1), rtol=1e-9)
 
 
 def test_adjacency_zero_diagonal_and_constraint_decreases(fitted):

@@ -55,6 +55,8 @@ class PCADetector(Detector):
     has_timestep_scores: ClassVar[bool] = True
     deterministic: ClassVar[bool] = True
     #: "quick" keeps the paper's variance fraction so that it also suits small training sets.
+    #: model files and runs from before ``score_reduce`` existed were scored by the sum over the steps
+    file_defaults: ClassVar[dict[str, Any]] = {"score_reduce": "sum"}
     presets: ClassVar[dict[str, Preset]] = {
         "quick": Preset({"n_components": 0.811}, note="a share of the variance for the small quick data"),
         "paper": Preset(note="the paper's 90 components (the constructor defaults)"),

@@ -83,8 +83,9 @@ class CAEDetector(TorchDetector[ConvAutoencoder]):
                         note="laptop / CI setting"),
         "paper": Preset(note="the paper's setting (the constructor defaults)"),
     }
-    #: model files written before ``bottleneck`` existed hold the convolutional code
-    file_defaults: ClassVar[dict[str, Any]] = {"bottleneck": "conv"}
+    #: model files written before ``bottleneck`` existed hold the convolutional code, and those from
+    #: before ``score_reduce`` existed were scored by the sum over the steps
+    file_defaults: ClassVar[dict[str, Any]] = {"bottleneck": "conv", "score_reduce": "sum"}
     hyperparameters: ClassVar[dict[str, Spec]] = {
         "hidden_channels": Int(low=1), "latent_channels": Int(low=1), "n_layers": Int(low=1),
         "kernel_size": check_odd(Int(low=1)), "bottleneck": Choice(BOTTLENECKS), "epochs": Int(low=1), "lr": Float(gt=0),

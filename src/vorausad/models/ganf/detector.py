@@ -133,6 +133,8 @@ class GANFDetector(TorchDetector[GANFNet]):
 
     name: ClassVar[str] = "ganf"
     deterministic: ClassVar[bool] = False
+    #: model files and runs from before ``score_reduce`` existed were scored by the sum over the steps
+    file_defaults: ClassVar[dict[str, Any]] = {"score_reduce": "sum"}
     presets: ClassVar[dict[str, Preset]] = {
         # ~100 cycles × 1100 steps × 130 signals in well under a minute on 2 cores.
         "quick": Preset({"hidden_size": 16, "patch_len": 20, "max_outer": 2, "final_epochs": 1, "batch_size": 16},

@@ -23,7 +23,7 @@ Choices made here (not fixed by the paper):
 
 from __future__ import annotations
 
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import torch
 
@@ -60,6 +60,8 @@ class LSTMVAEDetector(TorchDetector[LSTMVAE]):
     name: ClassVar[str] = "lstm-vae"
     deterministic: ClassVar[bool] = False
     #: both presets run at 10 Hz like the paper; "quick" trains 3 epochs.
+    #: model files and runs from before ``score_reduce`` existed were scored by the sum over the steps
+    file_defaults: ClassVar[dict[str, Any]] = {"score_reduce": "sum"}
     presets: ClassVar[dict[str, Preset]] = {
         "quick": Preset({"epochs": 3}, frequency_divider=10, note="laptop / CI setting at the paper's 10 Hz"),
         "paper": Preset(frequency_divider=10, note="the paper's setting: the constructor defaults at 10 Hz"),

@@ -27,7 +27,7 @@ down in ``vorausad.models.base``.
 
 from __future__ import annotations
 
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import torch
 
@@ -101,6 +101,8 @@ class MVTFlowDetector(TorchDetector[MVTFlow]):
     deterministic: ClassVar[bool] = False
     supports_checkpoint: ClassVar[bool] = True
     any_length: ClassVar[bool] = True
+    #: model files and runs from before ``score_reduce`` existed were scored by the sum over the steps
+    file_defaults: ClassVar[dict[str, Any]] = {"score_reduce": "sum"}
     presets: ClassVar[dict[str, Preset]] = {
         "paper": Preset(note="the paper's setting (the constructor defaults)"),
         # Laptop / CI setting for the quick benchmark (~95 simulated training cycles at 100 Hz):
