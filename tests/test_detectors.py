@@ -219,6 +219,37 @@ def test_scores_do_not_follow_the_cycle_length(name: str) -> None:
         assert abs(rho) <= LENGTH_BIAS_LIMIT, f"{name} {extra or 'default'}: rho(score, length) = {rho:+.2f}"
 
 
+WINDOWED = [n for n in DETECTORS if "score_window_s" in get_detector_class(n).param_names()]
+
+
+def test_every_detector_with_per_step_scores_has_a_window() -> None:
+    """``score_reduce="window_max"`` is the worst ``score_window_s`` of a cycle wherever it is
+    offered (not a silent one-step maximum)."""
+    from vorausad.models.base import SCORE_REDUCTIONS
+
+    for name in DETECTORS:
+        cls = get_detector_class(name)
+        spec = cls.hyperparameters.get("score_reduce")
+        if spec is not None and "window_max" in getattr(spec, "options", SCORE_REDUCTIONS):
+            assert name in WINDOWED, f"{name} offers window_max without score_window_s"
+    assert {"mvt-flow", "ganf", "pca", "cae", "lstm-vae", "1nn"} <= set(WINDOWED)
+
+
+@pytest.mark.parametrize("name", [n for n in WINDOWED if n != "1nn"])
+def test_window_max_is_the_worst_window_of_per_step_scores(name: str, data) -> None:
+    torch.set_num_threads(1)
+    train, test = data
+    det = _build(name, seed=3).fit(train)
+    steps = det.score_timesteps(test)
+    w = 5
+    det.score_reduce, det.score_window_s = "window_max", w / det.hz_
+    scores = det.score(test)
+    for i in range(len(test)):
+        n = int(test.mask[i].sum())
+        best = max(steps[i, a : a + w].mean() for a in range(n - w + 1))
+        assert scores[i] == pytest.approx(best, rel=1e-6, abs=1e-9), name
+
+
 def test_reduce_steps_by_hand() -> None:
     from vorausad.models.base import reduce_steps
 

@@ -98,7 +98,7 @@ def test_deterministic_and_round_trip(make_episodes, tmp_path):
     det.save(tmp_path / "m")
     loaded = Detector.load(tmp_path / "m")
     assert isinstance(loaded, PCADetector) and loaded.n_components_ == det.n_components_
-    assert loaded.get_params() == {"n_components": 0.9, "batch_size": 256, "score_reduce": "mean"}
+    assert loaded.get_params() == {"n_components": 0.9, "batch_size": 256, "score_reduce": "mean", "score_window_s": 2.0}
     np.testing.assert_array_equal(loaded.score(test), det.score(test))
     np.testing.assert_array_equal(loaded.score_timesteps(test), det.score_timesteps(test))
 

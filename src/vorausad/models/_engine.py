@@ -363,7 +363,7 @@ class TorchDetector(Detector, Generic[N]):
 
     def _score_window(self) -> int:
         """Steps of the ``"window_max"`` reduction: ``score_window_s`` seconds at the training rate
-        for a detector with that parameter (MVT-Flow, GANF), else 1."""
+        (every torch detector has that parameter; 1 step for one that had none)."""
         seconds = getattr(self, "score_window_s", None)
         if seconds is None:
             return 1

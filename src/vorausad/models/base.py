@@ -37,7 +37,8 @@ on them):
 - Padding (``mask`` False) never changes a score; cycles are padded or cut to the training
   length (``_fit_length``) unless the method is exact for any length.
 - Detectors whose cycle score aggregates per-step scores take ``score_reduce`` (``"mean"``,
-  ``"sum"`` or ``"window_max"``; ``reduce_steps``), with a default under which a cycle's length
+  ``"sum"`` or ``"window_max"``, the worst ``score_window_s`` seconds; ``reduce_steps``; every
+  one that offers the window has that parameter), with a default under which a cycle's length
   alone does not move its score (label-free check: ``evaluate.length.length_correlation`` on
   held-out training normals, |rho| <= 0.2): the mean for PCA, the CAE and the LSTM-VAE, the
   2-second window maximum for the two flows (MVT-Flow, GANF), whose per-step NLL at rest lies far

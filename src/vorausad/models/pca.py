@@ -45,7 +45,10 @@ class PCADetector(Detector):
             training variance to keep (``float`` in (0, 1)).
         batch_size: test cycles projected at a time (memory only).
         score_reduce: "mean" (default) = the per-step score averaged over the cycle's real
-            steps (length-free), "sum" = summed over them (``models.base.reduce_steps``).
+            steps (length-free), "sum" = summed over them, "window_max" = the largest mean over
+            ``score_window_s`` seconds of consecutive real steps (``models.base.reduce_steps``).
+        score_window_s: window of ``"window_max"`` in seconds (2.0; ``round(seconds * hz)`` steps
+            at the training rate).
 
     Learned state: ``mean_`` (T·S,), ``components_`` (k, T·S) orthonormal rows,
     ``explained_variance_`` (k,), ``explained_variance_ratio_`` (k,), ``n_components_``.
@@ -64,15 +67,16 @@ class PCADetector(Detector):
     hyperparameters: ClassVar[dict[str, Spec]] = {
         "n_components": AnyOf((Int(low=1, strict=True), Float(gt=0, lt=1))),
         "batch_size": Int(low=1),
-        "score_reduce": Choice(SCORE_REDUCTIONS),
+        "score_reduce": Choice(SCORE_REDUCTIONS), "score_window_s": Float(gt=0),
     }
 
     # hyperparameters (set and checked by ``_init_params`` from the table above)
     n_components: float
     batch_size: int
     score_reduce: str
+    score_window_s: float
 
-    def __init__(self, *, n_components: int | float = 90, batch_size: int = 256, score_reduce: str = "mean") -> None:
+    def __init__(self, *, n_components: int | float = 90, batch_size: int = 256, score_reduce: str = "mean", score_window_s: float = 2.0) -> None:
         self._init_params(locals())
 
     # -- fit ------------------------------------------------------------------------------------
@@ -158,7 +162,8 @@ class PCADetector(Detector):
 
     def score(self, episodes: Episodes) -> np.ndarray:
         """(N,) squared reconstruction error per real step (or summed: ``score_reduce``)."""
-        return reduce_steps(self._errors(episodes), episodes.mask, str(self.score_reduce))
+        window = max(1, int(round(float(self.score_window_s) * float(self.hz_))))
+        return reduce_steps(self._errors(episodes), episodes.mask, str(self.score_reduce), window)
 
     def score_timesteps(self, episodes: Episodes) -> np.ndarray:
         """(N, T) squared reconstruction error per step (summed over signals); 0 on padding."""

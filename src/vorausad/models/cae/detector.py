@@ -61,7 +61,10 @@ class CAEDetector(TorchDetector[ConvAutoencoder]):
         batch_size: cycles per training batch.
         seed: random seed of initialisation and batch order.
         score_reduce: "mean" (default) = the per-step score averaged over the cycle's real
-            steps (length-free), "sum" = summed over them (``models.base.reduce_steps``).
+            steps (length-free), "sum" = summed over them, "window_max" = the largest mean over
+            ``score_window_s`` seconds of consecutive real steps (``models.base.reduce_steps``).
+        score_window_s: window of ``"window_max"`` in seconds (2.0; ``round(seconds * hz)`` steps
+            at the training rate).
         precision: "fp32" (default), "bf16" or "auto" (bf16 autocast where the device has fast
             bf16 units; ``models._engine``).
         device: "auto" (a CUDA GPU if there is one, else MPS, else the CPU), "cpu", "cuda",
@@ -90,7 +93,7 @@ class CAEDetector(TorchDetector[ConvAutoencoder]):
         "hidden_channels": Int(low=1), "latent_channels": Int(low=1), "n_layers": Int(low=1),
         "kernel_size": check_odd(Int(low=1)), "bottleneck": Choice(BOTTLENECKS), "epochs": Int(low=1), "lr": Float(gt=0),
         "lr_decay_epoch": Int(low=0, optional=True), "lr_decay": Float(gt=0), "batch_size": Int(low=1),
-        "seed": SEED, "score_reduce": Choice(SCORE_REDUCTIONS), "precision": Choice(("fp32", "bf16", "auto")),
+        "seed": SEED, "score_reduce": Choice(SCORE_REDUCTIONS), "score_window_s": Float(gt=0), "precision": Choice(("fp32", "bf16", "auto")),
         "device": Device(), "compile_mode": Choice(COMPILE_MODES),
     }
 
@@ -107,6 +110,7 @@ class CAEDetector(TorchDetector[ConvAutoencoder]):
     batch_size: int
     seed: int
     score_reduce: str
+    score_window_s: float
     precision: str
     device: str
     compile_mode: str
@@ -126,6 +130,7 @@ class CAEDetector(TorchDetector[ConvAutoencoder]):
         batch_size: int = 32,
         seed: int = 0,
         score_reduce: str = "mean",
+        score_window_s: float = 2.0,
         precision: str = "fp32",
         device: str = "auto",
         compile_mode: str = "off",

@@ -46,7 +46,10 @@ class LSTMVAEDetector(TorchDetector[LSTMVAE]):
         batch_size: cycles per training batch.
         seed: random seed of initialisation, batch order and latent samples.
         score_reduce: "mean" (default) = the per-step score averaged over the cycle's real
-            steps (length-free), "sum" = summed over them (``models.base.reduce_steps``).
+            steps (length-free), "sum" = summed over them, "window_max" = the largest mean over
+            ``score_window_s`` seconds of consecutive real steps (``models.base.reduce_steps``).
+        score_window_s: window of ``"window_max"`` in seconds (2.0; ``round(seconds * hz)`` steps
+            at the training rate).
         precision: "fp32" (default), "bf16" or "auto" (``models._engine``).
         device: "auto", "cpu", "cuda", "cuda:N" or "mps".
         compile_mode: "off" (default), or a ``torch.compile`` mode ("default",
@@ -69,7 +72,7 @@ class LSTMVAEDetector(TorchDetector[LSTMVAE]):
     hyperparameters: ClassVar[dict[str, Spec]] = {
         "hidden_size": Int(low=1), "latent_size": Int(low=1), "n_layers": Int(low=1), "std_floor": Float(gt=0),
         "epochs": Int(low=1), "lr": Float(gt=0), "batch_size": Int(low=1), "seed": SEED,
-        "score_reduce": Choice(SCORE_REDUCTIONS), "precision": Choice(("fp32", "bf16", "auto")), "device": Device(), "compile_mode": Choice(COMPILE_MODES),
+        "score_reduce": Choice(SCORE_REDUCTIONS), "score_window_s": Float(gt=0), "precision": Choice(("fp32", "bf16", "auto")), "device": Device(), "compile_mode": Choice(COMPILE_MODES),
     }
 
     # hyperparameters (set and checked by ``_init_params`` from the table above)
@@ -82,6 +85,7 @@ class LSTMVAEDetector(TorchDetector[LSTMVAE]):
     batch_size: int
     seed: int
     score_reduce: str
+    score_window_s: float
     precision: str
     device: str
     compile_mode: str
@@ -98,6 +102,7 @@ class LSTMVAEDetector(TorchDetector[LSTMVAE]):
         batch_size: int = 32,
         seed: int = 0,
         score_reduce: str = "mean",
+        score_window_s: float = 2.0,
         precision: str = "fp32",
         device: str = "auto",
         compile_mode: str = "off",
