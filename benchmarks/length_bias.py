@@ -67,8 +67,7 @@ def main() -> None:
         ap.error("--folds must be 0 (one 80/20 split) or at least 2")
     methods = available_detectors() if args.methods == "all" else args.methods.split(",")
     try:  # names first: the development set can take minutes to build
-        for name in methods:
-            preset_setting(name, get_detector_class(name).presets, args.preset)
+        settings = {name: preset_setting(name, get_detector_class(name).presets, args.preset) for name in methods}
     except ConfigError as exc:
         print(f"error: {exc}", file=sys.stderr)
         raise SystemExit(2) from None
@@ -95,7 +94,7 @@ def main() -> None:
     print(f"{'method':<10} {'score':<28} {'rho held-out':>12} {'rho test normals':>17} {'mean AUROC %':>13}")
     for name in methods:
         cls = get_detector_class(name)
-        setting = preset_setting(name, cls.presets, args.preset)
+        setting = settings[name]
         params = dict(setting.params)
         divider = setting.frequency_divider
         train = downsample(ds.train, divider)

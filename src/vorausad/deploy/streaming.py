@@ -490,9 +490,7 @@ def _flow_trajectories(det: Detector, episodes: Episodes, delay: int) -> Traject
 
 
 def _flow_reduce(det: Detector) -> tuple[str, int]:
-    how = str(det.score_reduce)  # type: ignore[attr-defined]
-    window = max(1, int(round(float(det.score_window_s) * float(det.hz_))))  # type: ignore[attr-defined]
-    return how, window
+    return str(det.score_reduce), det.score_window_steps()  # type: ignore[attr-defined]
 
 
 # -- entry points ---------------------------------------------------------------------------------

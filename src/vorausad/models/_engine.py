@@ -361,18 +361,10 @@ class TorchDetector(Detector, Generic[N]):
                 self.network_ = net.to("cpu")
         return out, prepared.mask
 
-    def _score_window(self) -> int:
-        """Steps of the ``"window_max"`` reduction: ``score_window_s`` seconds at the training rate
-        (every torch detector has that parameter; 1 step for one that had none)."""
-        seconds = getattr(self, "score_window_s", None)
-        if seconds is None:
-            return 1
-        return max(1, int(round(float(seconds) * float(self.hz_))))
-
     def score(self, episodes: Episodes) -> np.ndarray:
         """(N,) anomaly score per cycle: the per-step scores reduced by ``score_reduce``."""
         steps, mask = self._prepared_steps(episodes)
-        return reduce_steps(steps, mask, str(getattr(self, "score_reduce", "mean")), self._score_window())
+        return reduce_steps(steps, mask, str(getattr(self, "score_reduce", "mean")), self.score_window_steps())
 
     def score_timesteps(self, episodes: Episodes) -> np.ndarray:
         """(N, T) per-step anomaly scores on the data's time axis; 0 on padding (and on steps

@@ -191,6 +191,14 @@ class Detector(ABC):
     def is_fitted(self) -> bool:
         return hasattr(self, "signal_names_")
 
+    def score_window_steps(self) -> int:
+        """Steps of the ``"window_max"`` reduction: ``score_window_s`` seconds at the training rate
+        ``hz_`` (at least 1); 1 for a detector without that parameter."""
+        seconds = getattr(self, "score_window_s", None)
+        if seconds is None:
+            return 1
+        return max(1, int(round(float(seconds) * float(self.hz_))))
+
     def check_compatible(self, episodes: Episodes) -> None:
         """Raise ``ModelFileError`` naming what differs between the model and ``episodes``."""
         if not self.is_fitted:

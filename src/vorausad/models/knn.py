@@ -158,8 +158,7 @@ class NearestNeighborDetector(Detector):
         step, or its worst window)."""
         if self.score_reduce == "window_max":
             steps = self.score_timesteps(episodes)
-            window = max(1, int(round(float(self.score_window_s) * float(self.hz_))))
-            return reduce_steps(steps, episodes.mask, "window_max", window)
+            return reduce_steps(steps, episodes.mask, "window_max", self.score_window_steps())
         return self.neighbors(episodes)[1]
 
     def score_timesteps(self, episodes: Episodes) -> np.ndarray:

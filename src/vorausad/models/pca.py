@@ -162,8 +162,7 @@ class PCADetector(Detector):
 
     def score(self, episodes: Episodes) -> np.ndarray:
         """(N,) squared reconstruction error per real step (or summed: ``score_reduce``)."""
-        window = max(1, int(round(float(self.score_window_s) * float(self.hz_))))
-        return reduce_steps(self._errors(episodes), episodes.mask, str(self.score_reduce), window)
+        return reduce_steps(self._errors(episodes), episodes.mask, str(self.score_reduce), self.score_window_steps())
 
     def score_timesteps(self, episodes: Episodes) -> np.ndarray:
         """(N, T) squared reconstruction error per step (summed over signals); 0 on padding."""

@@ -33,7 +33,9 @@ split of the training normals, 190 held out; ``benchmarks/length_bias.py --seed 
 --methods ganf --preset paper``): mean -0.55 (test normals -0.51), sum -0.90, 2-second window
 maximum -0.07 (-0.09). The same check at the quick preset on versions 2 and 4 had found the mean
 length-free (-0.09 / -0.05): a short training leaves rest and motion scoring alike. The
-development set's mean AUROC, shown and not used to choose: mean 69.1 %, window maximum 61.9 %. Padded steps are zeroed before the network, so padding values and
+development set's mean AUROC, shown and not used to choose: mean 69.1 %, window maximum 61.9 %.
+
+Padded steps are zeroed before the network, so padding values and
 extra padding never change a score.
 
 Settings. The voraus-AD paper ran GANF with "hyperparameters from their experiments with
