@@ -57,18 +57,24 @@ def _share(y: np.ndarray, phase: np.ndarray) -> float:
     return float(1.0 - np.sum((target - x @ coef) ** 2) / total) if total > 0 else float("nan")
 
 
-def scan(trio: np.ndarray, time: np.ndarray) -> dict[str, tuple[float, float, float, float]]:
-    """trio: (3, W, 130) windows, time: (3, W) seconds -> per sensor (best order, its share, best
-    frequency in Hz, its share)."""
-    velocity = np.abs(trio[:, :, schema.MACHINE_SIGNALS.index("target_velocity_1")])
-    start = np.empty(len(trio))
+def move_start(windows: np.ndarray, time: np.ndarray) -> np.ndarray:
+    """windows: (K, W, 130), time: (K, W) seconds -> (K,) the first move's start (s): where a line
+    through axis 1's target velocity over its first 15 moving rows reaches zero."""
+    velocity = np.abs(windows[:, :, schema.MACHINE_SIGNALS.index("target_velocity_1")])
+    start = np.empty(len(windows))
     for k, (t, v) in enumerate(zip(time, velocity)):
         first = int(np.argmax(v > 0))
         if not v[first] > 0 or first + 15 > len(v):
             raise ValueError("a window whose axis 1 does not start to move early enough: no first move to scan")
         slope, intercept = np.polyfit(t[first : first + 15], v[first : first + 15], 1)
         start[k] = -intercept / slope
-    since = time - start[:, None]
+    return start
+
+
+def scan(trio: np.ndarray, time: np.ndarray) -> dict[str, tuple[float, float, float, float]]:
+    """trio: (3, W, 130) windows, time: (3, W) seconds -> per sensor (best order, its share, best
+    frequency in Hz, its share)."""
+    since = time - move_start(trio, time)[:, None]
     out = {}
     for name in SENSORS:
         axis = name.rsplit("_", 1)[1]

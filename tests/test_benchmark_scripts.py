@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -295,6 +296,7 @@ def test_gripper_inertia_fit_gives_the_simulators_gripper() -> None:
         ("following_error.py", ("--data", "x.parquet", "--cycles", "0"), "--cycles must be at least 1"),
         ("motion_noise.py", ("--data", "nofile.parquet"), "file not found: nofile.parquet"),
         ("sensor_angle_scan.py", ("--data", "nofile.parquet"), "file not found: nofile.parquet"),
+        ("sensor_angle_profile.py", ("--fixture", "nofile.parquet"), "file not found: nofile.parquet"),
         ("length_bias.py", ("--preset", "nope", "--methods", "ganf"), "ganf has no preset 'nope'"),
         ("length_bias.py", ("--methods", "nope"), "unknown detector 'nope'"),
         ("sensor_angle_scan.py", ("--data", "x.parquet", "--cycles", "0"), "--cycles must be at least 1"),
@@ -544,3 +546,21 @@ def test_motion_noise_finds_the_torques_slope_at_rest_and_the_noise_the_current_
     assert table.shape == (6, len(mod.SIGNALS) + 1)
     assert 0.2 < table[3, -1] < 0.35 and table[3, -1] > table[3, 3] * 9.2
     assert np.isnan(mod.rest_slope(w, 1))  # no current at rest on axis 1
+
+
+@pytest.mark.skipif(not (Path(__file__).resolve().parents[2] / "shared" / "data" / "voraus-ad-fixture-4samples.parquet").is_file(), reason="the real fixture is absent")
+def test_sensor_angle_profile_prints_the_simulators_constant(capsys: pytest.CaptureFixture[str]) -> None:
+    """``sensor_angle_profile.py`` fits the profile to the fixture; the simulator's constant
+    ``sensors.SENSOR_ANGLE_PROFILE`` is its printed table (to the printed 1e-4 Nm), and the fit
+    predicts a held-out cycle's residual on axes 2-6 by more than a third."""
+    from vorausad.simulate.sensors import SENSOR_ANGLE_PROFILE
+
+    mod = _script_module("sensor_angle_profile")
+    assert mod.main([]) == 0
+    out = capsys.readouterr().out
+    table = out[out.index("SENSOR_ANGLE_PROFILE = np.array([") :]
+    numbers = [float(x) for x in re.findall(r"-?\d+\.\d{4}", table)]
+    np.testing.assert_allclose(np.array(numbers).reshape(SENSOR_ANGLE_PROFILE.shape), SENSOR_ANGLE_PROFILE, atol=5e-5)
+    assert "chosen: orders 1-12, ridge 3" in out
+    shares = {line.split()[0]: float(line.split()[2]) for line in out.splitlines() if line.startswith("torque_sensor_")}
+    assert len(shares) == 12 and all(v > 0.33 for k, v in shares.items() if not k.endswith("_1")), shares

@@ -1037,3 +1037,37 @@ def test_the_simulated_target_torque_events_are_found_as_in_the_fixture(normal_w
     quiet = simulate_cycles([_spec(schema.NORMAL_CATEGORY, schema.TRAIN_SETTING, sample=s) for s in range(3)])
     events, moving = target_torque_events(_first_seconds(quiet))
     assert min(moving) > 100 and events == []
+
+
+def test_the_torque_sensors_angle_profile_is_zero_at_the_scan_pose_and_repeats_each_motor_revolution() -> None:
+    """``sensors.sensor_angle_profile``: the sensors' offsets were read at the scan pose, so the
+    profile is zero there; a whole motor revolution later (``2 pi / GEAR_RATIO`` of the logged
+    motor position) it reads the same; between, it varies by tenths of a Nm on axes 1-3."""
+    from vorausad.simulate.sensors import GEAR_RATIO, LOGGED_START_POSE, sensor_angle_profile
+
+    assert np.abs(sensor_angle_profile(LOGGED_START_POSE[None])).max() < 1e-12
+    q = LOGGED_START_POSE + np.linspace(-0.3, 0.3, 401)[:, None]
+    here, turned = sensor_angle_profile(q), sensor_angle_profile(q + 2 * np.pi / GEAR_RATIO)
+    assert here.shape == (2, 401, 6)
+    np.testing.assert_allclose(here, turned, atol=1e-9)
+    spread = here.std(1)
+    assert np.all(spread[:, :3] > 0.2) and np.all(spread[:, 3:] > 0.03), spread
+
+
+def test_the_torque_sensors_fine_structure_repeats_from_cycle_to_cycle_as_in_the_fixture(normal_windows: np.ndarray) -> None:
+    """The fixture's torque sensors repeat their high-pass residual in the first move: +0.85...
+    +0.95 between its cycles 1702 and 1703 at the best shift (the realism report's "residual
+    repeat"). The simulated sensors read a fixed function of the motor angle and see the velocity
+    loop's quantisation noise only through the joint's mode, so the most alike of six cycles'
+    pairs repeat by more than 0.85 too (axis 4, whose sensors carry more of that noise: 0.6);
+    version 20, which drew the structure anew in every cycle, reached 0.38-0.61."""
+    import itertools
+
+    from vorausad.benchmark.realism import REPEAT_ROWS, best_lag_correlation, highpass_residual
+
+    names = [f"torque_sensor_{s}_{axis}" for s in "ab" for axis in range(1, 7)]
+    y = highpass_residual(normal_windows[:, :, [schema.MACHINE_SIGNALS.index(n) for n in names]])[:, REPEAT_ROWS]
+    pairs = list(itertools.combinations(range(len(y)), 2))
+    best = best_lag_correlation(np.stack([y[i] for i, _ in pairs]), np.stack([y[j] for _, j in pairs])).max(0)
+    for name, value in zip(names, best):
+        assert value > (0.6 if name.endswith("_4") else 0.85), (name, value)

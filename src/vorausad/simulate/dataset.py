@@ -37,7 +37,7 @@ from vorausad.simulate.sessions import recording_blocks, session_conditions
 from vorausad.simulate.writer import SIMULATOR_KEY, check_writable, write_cycles
 
 #: Bump when the simulated data changes; it is part of the cache file name.
-SIMULATOR_VERSION = "20"
+SIMULATOR_VERSION = "21"
 BATCH_CYCLES = 32
 SUPPORTED_HZ = tuple(SUBSTEPS_FOR_HZ)
 

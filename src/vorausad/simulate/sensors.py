@@ -579,12 +579,72 @@ def measured_hold(hold: Hold | None, n: int) -> tuple[np.ndarray, np.ndarray]:
 SENSOR_HELD_SHARE = 0.08
 
 
-#: Share of the velocity loop's quantisation torque (``dynamics.VELOCITY_QUANT_GAIN``) that the
-#: torque sensors on the gear output see directly, broadband: from the fixture's first move, the
-#: sensors' high-pass residual has 0.29, 0.46, 0.38, 0.24, 0.34 and 0.19 times the motor torque's
-#: (0.5 against 1.7 Nm on axis 1), correlated with it negatively on axes 1-3 and 6, positively on
-#: axes 4 and 5.
-SENSOR_QUANT_SHARE = np.array([-0.29, -0.46, -0.38, 0.24, 0.34, -0.19])
+#: The velocity loop's count-quantisation torque (``dynamics.VELOCITY_QUANT_GAIN``), broadband up
+#: to the loop's rate, reaches the torque sensors on the gear output only through the joint's
+#: compliance: its share in the rigid link torque (the link's part of the joint's inertia) passes
+#: the axis's elastic mode (``arm.Drive.mode_hz``) on every axis, also on axes 2-4, whose sensors
+#: see the rest of the link torque through the arm's mode only in part (``mode_share``). Versions
+#: 13-20 let the sensors see it directly (-0.29 / -0.46 / -0.38 / 0.24 / 0.34 / -0.19 times it,
+#: from the ratio of the fixture's sensor and motor-torque residuals in the first move) and, on
+#: axes 2-4, through the unfiltered part: a random fine structure drawn anew in every cycle. The
+#: fixture's sensors repeat theirs (``SENSOR_ANGLE_PROFILE``): what two of its cycles with the same
+#: sampling phase do not share (1702 and 1703, the best of seven shifts) is 0.164 / 0.097 / 0.089 /
+#: 0.029 / 0.030 / 0.018 Nm on the a sensors in the first move (rows 56-93), where version 20's
+#: trios' most alike pairs differ by a median 0.39 / 0.20 / 0.24 / 0.11 / 0.10 / 0.06 Nm (the
+#: fixture's below their 5 % on every axis) and version 21's by 0.24 / 0.08 / 0.12 / 0.07 / 0.03 /
+#: 0.04 (inside the 5-95 % band but on axis 4, still too random there; development seed 1, scale
+#: 0.1; the v21 dev log).
+
+
+#: The torque sensors' reading error as a fixed function of the motor angle: per sensor (a, b),
+#: axis and order k = 1-12 of the motor's revolution, the (sin, cos) coefficients (Nm) of
+#: ``k x GEAR_RATIO x motor_position`` in the robot's logged convention (angle and sign), added to
+#: the reading less its value at the scan pose (``LOGGED_START_POSE``, where the sensors' offsets
+#: were read). The fixture's sensors' high-pass residual in the first move repeats from cycle to
+#: cycle (+0.85...+0.95 between cycles 1702 and 1703, the v19 dev log part 5) and follows the
+#: motor angle rather than the time since the move's start (``benchmarks/sensor_angle_scan.py``,
+#: the v20 dev log part 4): what a strain gauge on a strain-wave gear reads of the wave
+#: generator's passing ellipse (order 2: axis 6, both sensors) and of the motor's torque ripple.
+#: One motor revolution is the period (the wave generator turns with the motor); the profile is
+#: the robot's own, the same in every cycle and dataset. The coefficients are the ridge fit of
+#: ``python benchmarks/sensor_angle_profile.py`` to the three normal cycles' first move (rows
+#: 50-96), beside the free response of the axis's elastic mode (which the simulator makes
+#: itself), orders and ridge weight chosen by leave-one-cycle-out prediction on the fixture (one
+#: standard error rule): a held-out cycle's residual is predicted by 0.24-0.28 on axis 1 (whose
+#: motor turns at up to 25 rev/s, beyond what 100 Hz resolves), 0.37-0.80 on axes 2-6. Where the
+#: cycles' motion passes angles that the first move did not, the series is read there as it is.
+SENSOR_ANGLE_PROFILE = np.array([
+    [  # torque_sensor_a
+        [[0.1093, -0.0596], [-0.3070, -0.0212], [0.0779, 0.1298], [0.0237, -0.2463], [-0.1892, 0.3732], [-0.1046, -0.0367], [-0.0028, 0.0775], [-0.0610, 0.0384], [0.1060, 0.0370], [-0.0506, -0.0792], [0.3210, -0.0342], [-0.1048, 0.1358]],
+        [[0.0132, 0.0044], [-0.0103, 0.0113], [-0.0411, -0.0106], [-0.2001, -0.0331], [-0.0437, -0.2167], [0.1507, 0.0817], [-0.0329, 0.0911], [0.0253, -0.0543], [0.0210, -0.0780], [0.1096, 0.0245], [0.1295, 0.1502], [-0.0296, -0.1115]],
+        [[-0.0057, 0.0220], [0.0293, -0.2021], [-0.1757, 0.1365], [0.1900, 0.1476], [0.2784, -0.4620], [0.0022, 0.1068], [-0.0544, -0.0058], [0.0437, -0.0757], [0.0836, 0.0026], [-0.0034, -0.0342], [-0.0440, 0.0465], [-0.0083, 0.1172]],
+        [[0.0055, 0.0030], [-0.0202, -0.0373], [0.0025, 0.0330], [-0.0287, 0.0008], [0.0318, 0.0051], [-0.0060, 0.0133], [-0.0160, 0.0143], [-0.0137, 0.0172], [0.0135, 0.0033], [-0.0556, -0.0147], [0.0175, 0.0295], [0.0147, -0.0183]],
+        [[-0.0011, 0.0025], [0.0220, 0.0025], [0.0071, -0.0150], [-0.0004, 0.0008], [-0.0124, -0.0115], [0.0137, 0.0116], [0.0228, -0.0064], [-0.0399, -0.0180], [-0.0248, -0.0251], [-0.0346, 0.0519], [0.1021, 0.0222], [-0.0200, -0.0001]],
+        [[0.0009, 0.0079], [-0.0367, 0.0366], [0.0167, 0.0139], [0.0013, 0.0043], [0.0006, -0.0037], [0.0108, -0.0123], [0.0004, 0.0095], [-0.0161, -0.0103], [-0.0454, 0.0427], [-0.0090, -0.0293], [-0.0072, 0.0129], [0.0109, -0.0058]],
+    ],
+    [  # torque_sensor_b
+        [[0.1038, 0.0385], [-0.2368, 0.1430], [0.1852, 0.1024], [0.1049, -0.2545], [-0.2702, 0.0826], [0.2573, -0.2407], [0.0644, 0.2248], [0.0982, 0.0980], [-0.1137, 0.1965], [-0.1622, 0.0817], [0.2338, 0.0431], [-0.0346, 0.0800]],
+        [[0.0227, -0.0003], [0.0514, 0.1255], [-0.1116, 0.1496], [-0.1954, -0.1667], [-0.1195, -0.1576], [-0.1561, 0.0746], [-0.0409, 0.0084], [-0.0129, -0.0112], [0.0130, -0.0729], [0.0587, 0.0416], [0.1658, 0.1642], [-0.0632, -0.0660]],
+        [[0.0217, -0.0012], [-0.0445, 0.0871], [-0.1207, 0.0907], [0.2576, 0.1227], [-0.2073, 0.1748], [0.0445, 0.0760], [-0.0621, -0.0323], [0.0287, -0.0549], [0.1028, -0.0199], [-0.0172, -0.0707], [-0.0216, 0.0519], [-0.0321, 0.1666]],
+        [[0.0101, -0.0005], [-0.0498, 0.0164], [0.0115, 0.0329], [-0.0332, -0.0062], [0.0333, 0.0089], [-0.0101, 0.0102], [-0.0189, 0.0013], [0.0062, 0.0078], [-0.0331, -0.0339], [-0.0590, -0.0129], [0.0317, 0.0276], [0.0208, -0.0023]],
+        [[-0.0009, -0.0020], [-0.0171, 0.0099], [0.0165, 0.0010], [-0.0037, 0.0154], [-0.0033, -0.0056], [0.0215, 0.0159], [0.0162, -0.0045], [-0.0432, -0.0303], [-0.0170, 0.0346], [-0.0295, 0.0487], [0.0985, 0.0249], [-0.0173, 0.0019]],
+        [[-0.0096, -0.0059], [0.0434, -0.0423], [-0.0004, 0.0136], [0.0135, 0.0033], [-0.0046, 0.0008], [0.0041, -0.0013], [-0.0052, -0.0065], [0.0048, 0.0037], [0.0421, -0.0401], [-0.0267, -0.0197], [-0.0012, 0.0279], [0.0294, -0.0070]],
+    ],
+])
+
+
+def sensor_angle_profile(motor_position: np.ndarray) -> np.ndarray:
+    """(2, n, 6) the a and b torque sensors' reading error (Nm, logged sign) at the logged motor
+    positions ``motor_position`` (n, 6), zero at the scan pose (``SENSOR_ANGLE_PROFILE``)."""
+    orders = np.arange(1, SENSOR_ANGLE_PROFILE.shape[2] + 1)
+
+    def series(position: np.ndarray) -> np.ndarray:
+        phase = GEAR_RATIO * np.asarray(position, dtype=np.float64)[..., None] * orders  # (n, 6, K)
+        return np.einsum("nak,sak->sna", np.sin(phase), SENSOR_ANGLE_PROFILE[..., 0]) + np.einsum("nak,sak->sna", np.cos(phase), SENSOR_ANGLE_PROFILE[..., 1])
+
+    return series(motor_position) - series(LOGGED_START_POSE[None])
+
+
 #: The same for target_torque: 0.65 times the motor torque's residual in motion, plus its own
 #: noise at rest (the fixture's target torques at rest scatter by 0.11-0.28 Nm).
 TARGET_QUANT_SHARE = 0.65
@@ -867,6 +927,12 @@ def machine_signals(
     # transmitted torque at the gear output (what the sensors see), with the elastic mode
     tau_link = motion.tau_motor - d.armature * motion.a - motion.friction
     tau_s = tau_link + d.mode_share * (_elastic_mode(tau_link, d.mode_hz, d.mode_zeta) - tau_link)
+    if motion.tau_quant is not None:
+        # the velocity loop's count-quantisation torque reaches the gear output only through the
+        # joint's compliance, on every axis (the comment above ``SENSOR_ANGLE_PROFILE``): its part
+        # of the rigid link torque less the part the mix above let through unfiltered
+        q_link = motion.tau_quant * (ff.inertia / (ff.inertia + d.armature))
+        tau_s = tau_s + (1.0 - d.mode_share) * (_elastic_mode(q_link, d.mode_hz, d.mode_zeta) - q_link)
     deflection = tau_s / d.stiffness
     # the gears' error as the fixture's fit gives it, a function of the logged motor angle
     error, error_rate = transmission_error(logged_angle(motion.q), JOINT_SIGNS * motion.v)
@@ -892,7 +958,7 @@ def machine_signals(
     v = drive(motion.v)
     tau_m = at(tau_motor, nearest)
     quant = at(motion.tau_quant, nearest) if motion.tau_quant is not None else np.zeros((m, 6))
-    ts = drive(tau_s) + SENSOR_HELD_SHARE * at(held, nearest) + SENSOR_QUANT_SHARE * quant
+    ts = drive(tau_s) + SENSOR_HELD_SHARE * at(held, nearest)
     jv = feedback(joint_vel)
     # the drive commutates with its own encoder reading (``motor_pos``); the log's is older
     motor_pos = f32(np.floor(drive(motor_angle)) * MOTOR_COUNT)
@@ -942,8 +1008,10 @@ def machine_signals(
     mv = at(motor_vel, nearest_fb) + turning_fb * MOTOR_VELOCITY_NOISE * _child_stream(rng, 2).standard_normal((m, 6))
     hyst_a = play_offset(motion.v, still, c.hysteresis_a, rng)[idx]
     hyst_b = play_offset(motion.v, still, c.hysteresis_b, rng)[idx]
-    sens_a = f32(quantise(ts + hyst_a + c.sensor_a_offset + conditions.zero_a + noise(SENSOR_NOISE), SENSOR_A_STEP, c.phase["torque_sensor_a"]))
-    sens_b = f32(quantise(ts * c.sensor_b_gain + hyst_b + c.sensor_b_offset + conditions.zero_b + noise(SENSOR_NOISE * 1.05), SENSOR_B_STEP, c.phase["torque_sensor_b"]))
+    # each sensor's reading error at the motor angle (``SENSOR_ANGLE_PROFILE``), in the model's sign
+    angle_a, angle_b = JOINT_SIGNS * sensor_angle_profile(logged_pos)
+    sens_a = f32(quantise(ts + angle_a + hyst_a + c.sensor_a_offset + conditions.zero_a + noise(SENSOR_NOISE), SENSOR_A_STEP, c.phase["torque_sensor_a"]))
+    sens_b = f32(quantise(ts * c.sensor_b_gain + angle_b + hyst_b + c.sensor_b_offset + conditions.zero_b + noise(SENSOR_NOISE * 1.05), SENSOR_B_STEP, c.phase["torque_sensor_b"]))
     # the joint encoder's reading noise JOINT_VELOCITY_BASE_STEPS steps before the logged one
     # (the reading after it is drawn below, where version 11 drew the position's noise)
     reading_noise_before = noise(JOINT_POS_NOISE)
