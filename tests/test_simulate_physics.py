@@ -11,7 +11,18 @@ import pytest
 from vorausad import schema
 from vorausad.simulate.anomalies import CATEGORY_SETTINGS, COMMUTATION
 from vorausad.simulate.arm import CAN_HEIGHT, GRAVITY, LINK_INERTIA, TCP_OFFSET, load_arm
-from vorausad.simulate.cycle import STOP_GRID, STOP_MIN_IDLE_S, STOP_PERIOD_S, STOP_PHASE_S, CycleResult, CycleSpec, _workspace, draw_normal, simulate_cycles
+from vorausad.simulate.cycle import (
+    STOP_GRID,
+    STOP_MIN_IDLE_S,
+    STOP_PERIOD_S,
+    STOP_PHASE_S,
+    CycleResult,
+    CycleSpec,
+    _prepare,
+    _workspace,
+    draw_normal,
+    simulate_cycles,
+)
 from vorausad.simulate.dynamics import _mass_matrix
 from vorausad.simulate.sensors import PHASE_CURRENT_ZERO
 from vorausad.simulate.trajectory import ACTION_IDS, DT, JOINT_SIGNS, PLACE_HEIGHT, SUBSTEPS, wrap_near
@@ -1071,3 +1082,25 @@ def test_the_torque_sensors_fine_structure_repeats_from_cycle_to_cycle_as_in_the
     best = best_lag_correlation(np.stack([y[i] for i, _ in pairs]), np.stack([y[j] for _, j in pairs])).max(0)
     for name, value in zip(names, best):
         assert value > (0.6 if name.endswith("_4") else 0.85), (name, value)
+
+
+def test_the_link_torque_does_not_jump_when_static_friction_lets_a_joint_go() -> None:
+    """The logged friction is the one that acted in each step (``simulate_batch``): at a
+    breakaway the link torque ``tau_motor - armature x a - friction`` moves no more than the
+    loop's own step-to-step noise (axis 6, whose link carries almost none of it: 0.2 % of the
+    Coulomb level). Versions 1-20 logged the friction at the step's end speed without the
+    breakaway's kinetic friction: a jump by 0.98-1.55 Coulomb levels at every breakaway, which
+    rang the torque sensors' modes."""
+    from vorausad.simulate.dynamics import simulate_batch
+
+    prepared = [_prepare(_spec(schema.NORMAL_CATEGORY, schema.TRAIN_SETTING, sample=s), True) for s in range(2)]
+    arms = _workspace().arms(len(prepared))
+    motions = simulate_batch(arms, [p.plan for p in prepared], [p.scenario for p in prepared], [p.ff for p in prepared])
+    drive = arms[0].drive
+    for motion in motions:
+        link = motion.tau_motor - drive.armature * motion.a - motion.friction
+        jump = np.abs(np.diff(link, axis=0)) / drive.coulomb
+        breakaway = (motion.v[:-1] == 0.0) & (motion.v[1:] != 0.0)
+        assert breakaway.sum(0).min() >= 3  # every axis starts from standstill a few times
+        worst = np.where(breakaway, jump, 0.0).max(0)
+        assert np.all(worst < 0.7) and worst[5] < 0.05, worst

@@ -480,6 +480,7 @@ def simulate_batch(arms: list[Arm], plans: list[Plan], scenarios: list[Scenario]
     kd = np.empty((b, 6))
     viscous = np.empty((b, 6))
     coulomb = np.empty((b, 6))
+    gear_coulomb = np.empty((b, 6))
     for i, (arm, plan, sc, ff) in enumerate(zip(arms, plans, scenarios, ffs)):
         d = arm.drive
         pad = n_max - plan.n
@@ -494,6 +495,7 @@ def simulate_batch(arms: list[Arm], plans: list[Plan], scenarios: list[Scenario]
         kd[i] = d.kd
         viscous[i] = sc.viscous_scale * d.viscous + sc.extra_viscous
         coulomb[i] = sc.coulomb_scale * d.coulomb + sc.extra_coulomb
+        gear_coulomb[i] = sc.coulomb_scale * d.coulomb
     inv_eps = 1.0 / arms[0].drive.friction_eps
     dt = DT
 
@@ -581,7 +583,13 @@ def simulate_batch(arms: list[Arm], plans: list[Plan], scenarios: list[Scenario]
                 acc[i] = aba(model, data, q, v, tn)
         if True in any_stuck:
             held = np.flatnonzero(any_stuck)
+            was_stuck = stuck[held]
             acc[held], stuck[held], out_hold[k, held] = stuck_accelerations([pairs[i] for i in held], qs[held], vs[held], net[held], stuck[held], static[held], coulomb[held])
+            # a joint that breaks away moves in this step against its kinetic friction (the
+            # gear's own part: an output-side extra friction is the link's, seen by the sensors)
+            let_go = was_stuck & ~stuck[held]
+            if let_go.any():
+                out_hold[k, held] += let_go * np.sign(acc[held]) * gear_coulomb[held]
         np.abs(vs, out=speed_before)
         vs += dt * acc
         # a joint whose target stands sticks once it has (nearly) stopped: slowing down, not
@@ -603,7 +611,13 @@ def simulate_batch(arms: list[Arm], plans: list[Plan], scenarios: list[Scenario]
         n = sl.plan.n
         arms[i].reset_payloads()
         v_i = out_v[:n, i].copy()
-        fric = friction_torque(arms[i], v_i, scenarios[i].coulomb_scale, scenarios[i].viscous_scale) + out_hold[:n, i]
+        # the friction that acted in each step: of the speed the step started from (the one the
+        # integration used), the holding friction of a standing joint and the kinetic friction of
+        # a breakaway step (``out_hold``). Versions 1-20 logged it at the speed the step ended
+        # with and without the breakaway's kinetic friction: a one-step jump of the link torque
+        # by the Coulomb level at every breakaway, which rang the sensors' modes.
+        v_start = np.concatenate([np.zeros((1, 6)), v_i[:-1]])
+        fric = friction_torque(arms[i], v_start, scenarios[i].coulomb_scale, scenarios[i].viscous_scale) + out_hold[:n, i]
         motions.append(Motion(out_q[:n, i].copy(), v_i, out_a[:n, i].copy(), out_tau[:n, i].copy(), fric, sl.cup, sl.ext, sl.vacuum, sl.holding, out_quant[:n, i].copy()))
     return motions
 

@@ -591,9 +591,10 @@ SENSOR_HELD_SHARE = 0.08
 #: sampling phase do not share (1702 and 1703, the best of seven shifts) is 0.164 / 0.097 / 0.089 /
 #: 0.029 / 0.030 / 0.018 Nm on the a sensors in the first move (rows 56-93), where version 20's
 #: trios' most alike pairs differ by a median 0.39 / 0.20 / 0.24 / 0.11 / 0.10 / 0.06 Nm (the
-#: fixture's below their 5 % on every axis) and version 21's by 0.24 / 0.08 / 0.12 / 0.07 / 0.03 /
-#: 0.04 (inside the 5-95 % band but on axis 4, still too random there; development seed 1, scale
-#: 0.1; the v21 dev log).
+#: fixture's below their 5 % on every axis) and version 21's by 0.22 / 0.08 / 0.12 / 0.066 / 0.025
+#: / 0.028 (the fixture inside the 5-95 % band on axes 1, 2, 5 and 6, at its lower edge on axis 3
+#: and below it on axis 4, whose sensors stay too random; development seed 1, scale 0.1; the v21
+#: dev log).
 
 
 #: The torque sensors' reading error as a fixed function of the motor angle: per sensor (a, b),
