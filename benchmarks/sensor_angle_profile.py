@@ -138,7 +138,11 @@ def main(argv: list[str] | None = None) -> int:
     except DataError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    data = sensor_data(windows)
+    try:
+        data = sensor_data(windows)
+    except ValueError as exc:  # a window without the first move
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     grid, error, orders, weight = choose(data)
     print(f"held-out share (mean over {len(data)} sensors, leave one of {len(windows)} cycles out), rows {FIT_ROWS.start}-{FIT_ROWS.stop - 1}")
     print("orders " + "".join(f"{'ridge ' + format(w, 'g'):>11}" for w in RIDGE_GRID))

@@ -551,7 +551,8 @@ def test_motion_noise_finds_the_torques_slope_at_rest_and_the_noise_the_current_
 @pytest.mark.skipif(not (Path(__file__).resolve().parents[2] / "shared" / "data" / "voraus-ad-fixture-4samples.parquet").is_file(), reason="the real fixture is absent")
 def test_sensor_angle_profile_prints_the_simulators_constant(capsys: pytest.CaptureFixture[str]) -> None:
     """``sensor_angle_profile.py`` fits the profile to the fixture; the simulator's constant
-    ``sensors.SENSOR_ANGLE_PROFILE`` is its printed table (to the printed 1e-4 Nm), and the fit
+    ``sensors.SENSOR_ANGLE_PROFILE`` is its printed table (to the printed 1e-4 Nm, a last digit of
+    rounding either way), and the fit
     predicts a held-out cycle's residual on axes 2-6 by more than a third."""
     from vorausad.simulate.sensors import SENSOR_ANGLE_PROFILE
 
@@ -560,7 +561,24 @@ def test_sensor_angle_profile_prints_the_simulators_constant(capsys: pytest.Capt
     out = capsys.readouterr().out
     table = out[out.index("SENSOR_ANGLE_PROFILE = np.array([") :]
     numbers = [float(x) for x in re.findall(r"-?\d+\.\d{4}", table)]
-    np.testing.assert_allclose(np.array(numbers).reshape(SENSOR_ANGLE_PROFILE.shape), SENSOR_ANGLE_PROFILE, atol=5e-5)
+    np.testing.assert_allclose(np.array(numbers).reshape(SENSOR_ANGLE_PROFILE.shape), SENSOR_ANGLE_PROFILE, atol=1.5e-4)
     assert "chosen: orders 1-12, ridge 3" in out
     shares = {line.split()[0]: float(line.split()[2]) for line in out.splitlines() if line.startswith("torque_sensor_")}
     assert len(shares) == 12 and all(v > 0.33 for k, v in shares.items() if not k.endswith("_1")), shares
+
+
+@pytest.mark.skipif(not (Path(__file__).resolve().parents[2] / "shared" / "data" / "voraus-ad-fixture-4samples.parquet").is_file(), reason="the real fixture is absent")
+def test_sensor_angle_profile_refuses_a_cycle_without_the_first_move(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A fixture whose axis 1 never moves has no first move to fit: one ``error:`` line and 2."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    fixture = Path(__file__).resolve().parents[2] / "shared" / "data" / "voraus-ad-fixture-4samples.parquet"
+    table = pq.read_table(fixture)
+    column = table.schema.get_field_index("target_velocity_1")
+    still = table.set_column(column, "target_velocity_1", pa.array(np.zeros(table.num_rows), type=table.schema.field(column).type))
+    path = tmp_path / "still.parquet"
+    pq.write_table(still, path)
+    assert _script_module("sensor_angle_profile").main(["--fixture", str(path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error: ") and "first move" in err[0]

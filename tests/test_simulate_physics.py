@@ -446,7 +446,7 @@ def test_batched_stuck_joint_dynamics_equal_each_arm_solved_alone_bit_for_bit() 
     gravity = np.stack([pin.computeGeneralizedGravity(a.model, a.data, q[i]).copy() for i, a in enumerate(arms)])
     # torques near what holds each arm, so that some joints stay and some break away
     net = gravity + rng.normal(0.0, 1.0, (g, 6)) * static
-    acc, held, hold = stuck_accelerations([(a.model, a.data) for a in arms], q, v, net, stuck, static, coulomb)
+    acc, held, hold, kinetic = stuck_accelerations([(a.model, a.data) for a in arms], q, v, net, stuck, static, coulomb)
     for i, a in enumerate(arms):
         ref = _stuck_reference(a.model, a.data, q[i], v[i], net[i].copy(), stuck[i], static[i], coulomb[i])
         for got, want in zip((acc[i], held[i], hold[i]), ref):
@@ -455,6 +455,8 @@ def test_batched_stuck_joint_dynamics_equal_each_arm_solved_alone_bit_for_bit() 
     assert len({s.tobytes() for s in stuck}) > 10
     assert np.all(acc[held] == 0.0) and np.all(hold[~held] == 0.0)
     assert np.all(np.abs(hold[held]) <= static[held])
+    broke = stuck & ~held  # each slides against its Coulomb friction, opposing what was held
+    assert np.all(np.abs(kinetic[broke]) == coulomb[broke]) and np.all(kinetic[~broke] == 0.0)
 
 
 def test_joint_positions_step_in_float32_ulps_of_the_encoder_reading_as_in_the_fixture() -> None:
@@ -1084,23 +1086,25 @@ def test_the_torque_sensors_fine_structure_repeats_from_cycle_to_cycle_as_in_the
         assert value > (0.6 if name.endswith("_4") else 0.85), (name, value)
 
 
-def test_the_link_torque_does_not_jump_when_static_friction_lets_a_joint_go() -> None:
-    """The logged friction is the one that acted in each step (``simulate_batch``): at a
-    breakaway the link torque ``tau_motor - armature x a - friction`` moves no more than the
-    loop's own step-to-step noise (axis 6, whose link carries almost none of it: 0.2 % of the
-    Coulomb level). Versions 1-20 logged the friction at the step's end speed without the
-    breakaway's kinetic friction: a jump by 0.98-1.55 Coulomb levels at every breakaway, which
-    rang the torque sensors' modes."""
-    from vorausad.simulate.dynamics import simulate_batch
+def test_the_logged_friction_is_the_one_that_acted_also_when_a_joint_breaks_away() -> None:
+    """``Motion.friction`` is the friction that acted in each step (``simulate_batch``): around
+    each axis's first breakaway the rigid-body balance ``M(q) a + h(q, v) = tau_motor -
+    friction`` (q, v at the step's start) holds on every joint within 1e-6 Nm, and in the
+    breakaway step the released joint's friction is its kinetic level (sign x Coulomb). Versions
+    1-20 logged ``friction_torque`` of the step's end speed: off by about the Coulomb level in
+    the breakaway step, so the link torque the sensors see jumped by it."""
+    from vorausad.simulate.dynamics import _mass_matrix, simulate_batch
 
     prepared = [_prepare(_spec(schema.NORMAL_CATEGORY, schema.TRAIN_SETTING, sample=s), True) for s in range(2)]
     arms = _workspace().arms(len(prepared))
     motions = simulate_batch(arms, [p.plan for p in prepared], [p.scenario for p in prepared], [p.ff for p in prepared])
-    drive = arms[0].drive
-    for motion in motions:
-        link = motion.tau_motor - drive.armature * motion.a - motion.friction
-        jump = np.abs(np.diff(link, axis=0)) / drive.coulomb
-        breakaway = (motion.v[:-1] == 0.0) & (motion.v[1:] != 0.0)
-        assert breakaway.sum(0).min() >= 3  # every axis starts from standstill a few times
-        worst = np.where(breakaway, jump, 0.0).max(0)
-        assert np.all(worst < 0.7) and worst[5] < 0.05, worst
+    for arm, motion, p in zip(arms, motions, prepared):
+        model, data, drive = arm.model, arm.data, arm.drive
+        kinetic = p.scenario.coulomb_scale * drive.coulomb  # the session's friction level
+        for axis in range(6):
+            k = int(np.flatnonzero((motion.v[:-1, axis] == 0.0) & (motion.v[1:, axis] != 0.0))[0]) + 1
+            for step in range(k - 1, k + 4):
+                q, v = motion.q[step - 1], motion.v[step - 1]
+                balance = _mass_matrix(model, data, q) @ motion.a[step] + pin.nonLinearEffects(model, data, q, v)
+                np.testing.assert_allclose(balance, motion.tau_motor[step] - motion.friction[step], atol=1e-6)
+            np.testing.assert_allclose(abs(motion.friction[k, axis]), np.broadcast_to(kinetic, 6)[axis], rtol=1e-12)

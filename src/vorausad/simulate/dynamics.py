@@ -393,7 +393,9 @@ def _pattern(held: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.n
     return found
 
 
-def stuck_accelerations(arms: list[tuple[pin.Model, pin.Data]], q: np.ndarray, v: np.ndarray, net: np.ndarray, stuck: np.ndarray, static: np.ndarray, coulomb: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def stuck_accelerations(
+    arms: list[tuple[pin.Model, pin.Data]], q: np.ndarray, v: np.ndarray, net: np.ndarray, stuck: np.ndarray, static: np.ndarray, coulomb: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Accelerations of arms some of whose joints are held by static friction.
 
     arms: (model, data) of each of g arms. q, v, net: (g, 6) joint angles, velocities and
@@ -402,7 +404,8 @@ def stuck_accelerations(arms: list[tuple[pin.Model, pin.Data]], q: np.ndarray, v
     follow the constrained dynamics M_FF a_F = (tau - h)_F; the friction that holds a stuck
     joint is (tau - h)_S - M_SF a_F. A joint whose holding torque exceeds its static friction
     breaks away (kinetic friction against it) and the rest is solved again. Returns
-    (acceleration, still stuck, holding friction torque), each (g, 6).
+    (acceleration, still stuck, holding friction torque, the kinetic friction torque of the joints
+    that broke away: sign x Coulomb, 0 elsewhere), each (g, 6).
 
     Runs at every step for every arm with a standing joint, so the arms that share a pattern
     of stuck joints are solved in one stacked call; each arm's arithmetic is the same as solving
@@ -416,6 +419,7 @@ def stuck_accelerations(arms: list[tuple[pin.Model, pin.Data]], q: np.ndarray, v
     held = stuck.copy()
     acc = np.zeros((g, 6))
     hold = np.zeros((g, 6))
+    kinetic = np.zeros((g, 6))
     upper = np.empty((g, 36))  # each arm's mass matrix, flat, once it is needed
     have = [False] * g
     todo = list(range(g))
@@ -452,13 +456,15 @@ def stuck_accelerations(arms: list[tuple[pin.Model, pin.Data]], q: np.ndarray, v
         if not again.any():
             break
         ta, over = ta[again], over[again]
-        r_t, hold_t = r[ta], hold[ta]
-        r_t[over] -= np.sign(hold_t[over]) * coulomb[ta][over]
+        r_t, hold_t, kinetic_t = r[ta], hold[ta], kinetic[ta]
+        kinetic_t[over] = np.sign(hold_t[over]) * coulomb[ta][over]
+        r_t[over] -= kinetic_t[over]
         r[ta] = r_t
+        kinetic[ta] = kinetic_t
         held[ta] &= ~over
         todo = ta.tolist()
     hold[~held] = 0.0
-    return acc, held, hold
+    return acc, held, hold, kinetic
 
 
 def simulate_batch(arms: list[Arm], plans: list[Plan], scenarios: list[Scenario], ffs: list[Feedforward]) -> list[Motion]:
@@ -481,6 +487,10 @@ def simulate_batch(arms: list[Arm], plans: list[Plan], scenarios: list[Scenario]
     viscous = np.empty((b, 6))
     coulomb = np.empty((b, 6))
     gear_coulomb = np.empty((b, 6))
+    gear_viscous = np.empty((b, 6))
+    # the gear's share of the static and kinetic friction (an extra output-side friction of the
+    # friction anomalies acts after the torque sensors: the link's, not the gear's)
+    gear_share = np.empty((b, 6))
     for i, (arm, plan, sc, ff) in enumerate(zip(arms, plans, scenarios, ffs)):
         d = arm.drive
         pad = n_max - plan.n
@@ -495,7 +505,9 @@ def simulate_batch(arms: list[Arm], plans: list[Plan], scenarios: list[Scenario]
         kd[i] = d.kd
         viscous[i] = sc.viscous_scale * d.viscous + sc.extra_viscous
         coulomb[i] = sc.coulomb_scale * d.coulomb + sc.extra_coulomb
+        gear_share[i] = sc.coulomb_scale * d.coulomb / coulomb[i]
         gear_coulomb[i] = sc.coulomb_scale * d.coulomb
+        gear_viscous[i] = sc.viscous_scale * d.viscous
     inv_eps = 1.0 / arms[0].drive.friction_eps
     dt = DT
 
@@ -505,6 +517,7 @@ def simulate_batch(arms: list[Arm], plans: list[Plan], scenarios: list[Scenario]
     stuck = np.ones((b, 6), dtype=bool)
     static = STATIC_FRICTION_RATIO * coulomb
     out_hold = np.zeros((n_max, b, 6))
+    out_fric = np.empty((n_max, b, 6))
     integral = np.zeros((b, 6))
     counts = np.floor(qs / MOTOR_COUNT)
     inv_count_dt = MOTOR_COUNT / DT
@@ -562,6 +575,7 @@ def simulate_batch(arms: list[Arm], plans: list[Plan], scenarios: list[Scenario]
         # net joint torque: the motor torque (the controller's output) less the gear friction
         np.multiply(vs, inv_eps, out=net)
         np.tanh(net, out=net)
+        unit = net.copy()
         net *= coulomb
         net += viscous * vs
         np.subtract(tau, net, out=net)
@@ -583,13 +597,11 @@ def simulate_batch(arms: list[Arm], plans: list[Plan], scenarios: list[Scenario]
                 acc[i] = aba(model, data, q, v, tn)
         if True in any_stuck:
             held = np.flatnonzero(any_stuck)
-            was_stuck = stuck[held]
-            acc[held], stuck[held], out_hold[k, held] = stuck_accelerations([pairs[i] for i in held], qs[held], vs[held], net[held], stuck[held], static[held], coulomb[held])
-            # a joint that breaks away moves in this step against its kinetic friction (the
-            # gear's own part: an output-side extra friction is the link's, seen by the sensors)
-            let_go = was_stuck & ~stuck[held]
-            if let_go.any():
-                out_hold[k, held] += let_go * np.sign(acc[held]) * gear_coulomb[held]
+            acc[held], stuck[held], hold, kinetic = stuck_accelerations([pairs[i] for i in held], qs[held], vs[held], net[held], stuck[held], static[held], coulomb[held])
+            # what static friction holds, and the kinetic friction of a joint breaking away in this step
+            out_hold[k, held] = hold + kinetic
+        # the friction that acted in this step, the gear's part (what the torque sensors do not see)
+        out_fric[k] = unit * gear_coulomb + gear_viscous * vs + out_hold[k] * gear_share
         np.abs(vs, out=speed_before)
         vs += dt * acc
         # a joint whose target stands sticks once it has (nearly) stopped: slowing down, not
@@ -611,13 +623,15 @@ def simulate_batch(arms: list[Arm], plans: list[Plan], scenarios: list[Scenario]
         n = sl.plan.n
         arms[i].reset_payloads()
         v_i = out_v[:n, i].copy()
-        # the friction that acted in each step: of the speed the step started from (the one the
-        # integration used), the holding friction of a standing joint and the kinetic friction of
-        # a breakaway step (``out_hold``). Versions 1-20 logged it at the speed the step ended
-        # with and without the breakaway's kinetic friction: a one-step jump of the link torque
-        # by the Coulomb level at every breakaway, which rang the sensors' modes.
-        v_start = np.concatenate([np.zeros((1, 6)), v_i[:-1]])
-        fric = friction_torque(arms[i], v_start, scenarios[i].coulomb_scale, scenarios[i].viscous_scale) + out_hold[:n, i]
+        # the friction that acted in each step (``out_fric``). Versions 1-20 logged
+        # ``friction_torque`` of the speed the step ended with, without a breakaway's kinetic
+        # friction and with an extra friction's holding share: a one-step jump of the link torque
+        # by the Coulomb level into every breakaway step, which rang the sensors' modes. (The
+        # smoothed law ``tanh(v / friction_eps)`` that acts from the next step on is 2-10 % of the
+        # Coulomb level at a released joint's first speeds, so the joint still lurches with most
+        # of the held torque: the model's, not the log's; a slide at the full Coulomb level was
+        # tried and made the sensors stick-slip, the v21 dev log, part 7)
+        fric = out_fric[:n, i].copy()
         motions.append(Motion(out_q[:n, i].copy(), v_i, out_a[:n, i].copy(), out_tau[:n, i].copy(), fric, sl.cup, sl.ext, sl.vacuum, sl.holding, out_quant[:n, i].copy()))
     return motions
 

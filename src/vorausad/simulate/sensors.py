@@ -579,22 +579,23 @@ def measured_hold(hold: Hold | None, n: int) -> tuple[np.ndarray, np.ndarray]:
 SENSOR_HELD_SHARE = 0.08
 
 
-#: The velocity loop's count-quantisation torque (``dynamics.VELOCITY_QUANT_GAIN``), broadband up
-#: to the loop's rate, reaches the torque sensors on the gear output only through the joint's
-#: compliance: its share in the rigid link torque (the link's part of the joint's inertia) passes
-#: the axis's elastic mode (``arm.Drive.mode_hz``) on every axis, also on axes 2-4, whose sensors
-#: see the rest of the link torque through the arm's mode only in part (``mode_share``). Versions
-#: 13-20 let the sensors see it directly (-0.29 / -0.46 / -0.38 / 0.24 / 0.34 / -0.19 times it,
-#: from the ratio of the fixture's sensor and motor-torque residuals in the first move) and, on
-#: axes 2-4, through the unfiltered part: a random fine structure drawn anew in every cycle. The
-#: fixture's sensors repeat theirs (``SENSOR_ANGLE_PROFILE``): what two of its cycles with the same
-#: sampling phase do not share (1702 and 1703, the best of seven shifts) is 0.164 / 0.097 / 0.089 /
-#: 0.029 / 0.030 / 0.018 Nm on the a sensors in the first move (rows 56-93), where version 20's
-#: trios' most alike pairs differ by a median 0.39 / 0.20 / 0.24 / 0.11 / 0.10 / 0.06 Nm (the
-#: fixture's below their 5 % on every axis) and version 21's by 0.22 / 0.08 / 0.12 / 0.066 / 0.025
-#: / 0.028 (the fixture inside the 5-95 % band on axes 1, 2, 5 and 6, at its lower edge on axis 3
-#: and below it on axis 4, whose sensors stay too random; development seed 1, scale 0.1; the v21
-#: dev log).
+# How the torque sensors see the velocity loop's quantisation torque (``machine_signals``).
+# The velocity loop's count-quantisation torque (``dynamics.VELOCITY_QUANT_GAIN``), broadband up
+# to the loop's rate, reaches the torque sensors on the gear output only through the joint's
+# compliance: its share in the rigid link torque (the link's part of the joint's inertia) passes
+# the axis's elastic mode (``arm.Drive.mode_hz``) on every axis, also on axes 2-4, whose sensors
+# see the rest of the link torque through the arm's mode only in part (``mode_share``). Versions
+# 13-20 let the sensors see it directly (-0.29 / -0.46 / -0.38 / 0.24 / 0.34 / -0.19 times it,
+# from the ratio of the fixture's sensor and motor-torque residuals in the first move) and, on
+# axes 2-4, through the unfiltered part: a random fine structure drawn anew in every cycle. The
+# fixture's sensors repeat theirs (``SENSOR_ANGLE_PROFILE``): what two of its cycles with the same
+# sampling phase do not share (1702 and 1703, the best of seven shifts) is 0.164 / 0.097 / 0.089 /
+# 0.029 / 0.030 / 0.018 Nm on the a sensors in the first move (rows 56-93), where version 20's
+# trios' most alike pairs differ by a median 0.39 / 0.20 / 0.24 / 0.11 / 0.10 / 0.06 Nm (the
+# fixture's below their 5 % on every axis) and version 21's by 0.22 / 0.08 / 0.12 / 0.066 / 0.025
+# / 0.028 (the fixture inside the 5-95 % band on axes 1, 2, 5 and 6, at its lower edge on axis 3
+# and below it on axis 4, whose sensors stay too random; development seed 1, scale 0.1; the v21
+# dev log).
 
 
 #: The torque sensors' reading error as a fixed function of the motor angle: per sensor (a, b),
@@ -605,15 +606,20 @@ SENSOR_HELD_SHARE = 0.08
 #: cycle (+0.85...+0.95 between cycles 1702 and 1703, the v19 dev log part 5) and follows the
 #: motor angle rather than the time since the move's start (``benchmarks/sensor_angle_scan.py``,
 #: the v20 dev log part 4): what a strain gauge on a strain-wave gear reads of the wave
-#: generator's passing ellipse (order 2: axis 6, both sensors) and of the motor's torque ripple.
+#: generator's passing ellipse (order 2, the best single order of both of axis 6's sensors in
+#: that scan) and of the motor's torque ripple.
 #: One motor revolution is the period (the wave generator turns with the motor); the profile is
 #: the robot's own, the same in every cycle and dataset. The coefficients are the ridge fit of
 #: ``python benchmarks/sensor_angle_profile.py`` to the three normal cycles' first move (rows
 #: 50-96), beside the free response of the axis's elastic mode (which the simulator makes
 #: itself), orders and ridge weight chosen by leave-one-cycle-out prediction on the fixture (one
 #: standard error rule): a held-out cycle's residual is predicted by 0.24-0.28 on axis 1 (whose
-#: motor turns at up to 25 rev/s, beyond what 100 Hz resolves), 0.37-0.80 on axes 2-6. Where the
-#: cycles' motion passes angles that the first move did not, the series is read there as it is.
+#: motor turns at up to 25 rev/s, beyond what 100 Hz resolves), 0.37-0.80 on axes 2-6. Not
+#: constrained by the fixture: the series' levels at other angles (the first move turns the motors
+#: of axes 2 and 5 by less than a revolution; the fit sees only the high-passed residual, so the
+#: low orders' size comes from the fast part of the move), which put pose-dependent offsets of up
+#: to about 1 Nm into the sensors at rest; and at 500 Hz output (``hz=500``) its content above
+#: 50 Hz, which the 100 Hz fixture cannot show (on axis 1 the higher orders may be aliases).
 SENSOR_ANGLE_PROFILE = np.array([
     [  # torque_sensor_a
         [[0.1093, -0.0596], [-0.3070, -0.0212], [0.0779, 0.1298], [0.0237, -0.2463], [-0.1892, 0.3732], [-0.1046, -0.0367], [-0.0028, 0.0775], [-0.0610, 0.0384], [0.1060, 0.0370], [-0.0506, -0.0792], [0.3210, -0.0342], [-0.1048, 0.1358]],
@@ -930,7 +936,7 @@ def machine_signals(
     tau_s = tau_link + d.mode_share * (_elastic_mode(tau_link, d.mode_hz, d.mode_zeta) - tau_link)
     if motion.tau_quant is not None:
         # the velocity loop's count-quantisation torque reaches the gear output only through the
-        # joint's compliance, on every axis (the comment above ``SENSOR_ANGLE_PROFILE``): its part
+        # joint's compliance, on every axis (the comment before ``SENSOR_ANGLE_PROFILE``): its part
         # of the rigid link torque less the part the mix above let through unfiltered
         q_link = motion.tau_quant * (ff.inertia / (ff.inertia + d.armature))
         tau_s = tau_s + (1.0 - d.mode_share) * (_elastic_mode(q_link, d.mode_hz, d.mode_zeta) - q_link)
