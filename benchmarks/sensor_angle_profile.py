@@ -111,9 +111,9 @@ def sensor_data(windows: np.ndarray) -> list[Sensor]:
     return out
 
 
-def choose(data: list[Sensor]) -> tuple[dict[tuple[int, float], float], float, int, float]:
-    """The grid's mean held-out shares, the best one's standard error over the sensors and the
-    chosen (orders, ridge weight)."""
+def choose(data: list[Sensor]) -> tuple[dict[tuple[int, float], float], float, int, float, np.ndarray]:
+    """The grid's mean held-out shares, the best one's standard error over the sensors, the
+    chosen (orders, ridge weight) and each sensor's held-out share there."""
     shares = {}
     for orders in ORDER_GRID:
         for weight in RIDGE_GRID:
@@ -123,7 +123,7 @@ def choose(data: list[Sensor]) -> tuple[dict[tuple[int, float], float], float, i
     error = float(shares[best].std(ddof=1) / np.sqrt(len(data)))
     orders = min(k for (k, _), v in grid.items() if v >= grid[best] - error)
     weight = max(RIDGE_GRID, key=lambda w: grid[orders, w])
-    return grid, error, orders, weight
+    return grid, error, orders, weight, shares[orders, weight]
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -143,7 +143,7 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as exc:  # a window without the first move
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    grid, error, orders, weight = choose(data)
+    grid, error, orders, weight, chosen = choose(data)
     print(f"held-out share (mean over {len(data)} sensors, leave one of {len(windows)} cycles out), rows {FIT_ROWS.start}-{FIT_ROWS.stop - 1}")
     print("orders " + "".join(f"{'ridge ' + format(w, 'g'):>11}" for w in RIDGE_GRID))
     for k in ORDER_GRID:
@@ -151,9 +151,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f"chosen: orders 1-{orders}, ridge {weight:g} (the smallest K within one standard error, {error:.3f}, of the best {max(grid.values()):.3f})")
     print(f"{'sensor':<20}{'residual (Nm)':>14}{'held-out share':>16}{'profile':>10}{'mode':>10}{'rest':>10}")
     rows = []
-    for name, y, angle, mode in data:
+    for (name, y, angle, mode), share in zip(data, chosen):
         x = design(angle, orders, mode)[:, FIT_ROWS]
-        share = held_out_share(x, y[:, FIT_ROWS], weight)
         coef = ridge(x.reshape(-1, x.shape[-1]), y[:, FIT_ROWS].ravel(), weight)
         profile = x[..., :-MODE_COLUMNS] @ coef[:-MODE_COLUMNS]
         ringing = x[..., -MODE_COLUMNS:] @ coef[-MODE_COLUMNS:]

@@ -15,6 +15,9 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 
 
+#: The real fixture (``../shared`` beside the repository).
+FIXTURE = Path(__file__).resolve().parents[2] / "shared" / "data" / "voraus-ad-fixture-4samples.parquet"
+
 def _run(*args: str, script: str = "drift_grid.py") -> subprocess.CompletedProcess[str]:
     env = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
     return subprocess.run([sys.executable, str(ROOT / "benchmarks" / script), *args], capture_output=True, text=True, env=env, timeout=120)
@@ -548,7 +551,7 @@ def test_motion_noise_finds_the_torques_slope_at_rest_and_the_noise_the_current_
     assert np.isnan(mod.rest_slope(w, 1))  # no current at rest on axis 1
 
 
-@pytest.mark.skipif(not (Path(__file__).resolve().parents[2] / "shared" / "data" / "voraus-ad-fixture-4samples.parquet").is_file(), reason="the real fixture is absent")
+@pytest.mark.skipif(not FIXTURE.is_file(), reason="the real fixture is absent")
 def test_sensor_angle_profile_prints_the_simulators_constant(capsys: pytest.CaptureFixture[str]) -> None:
     """``sensor_angle_profile.py`` fits the profile to the fixture; the simulator's constant
     ``sensors.SENSOR_ANGLE_PROFILE`` is its printed table (to the printed 1e-4 Nm, a last digit of
@@ -567,14 +570,13 @@ def test_sensor_angle_profile_prints_the_simulators_constant(capsys: pytest.Capt
     assert len(shares) == 12 and all(v > 0.33 for k, v in shares.items() if not k.endswith("_1")), shares
 
 
-@pytest.mark.skipif(not (Path(__file__).resolve().parents[2] / "shared" / "data" / "voraus-ad-fixture-4samples.parquet").is_file(), reason="the real fixture is absent")
+@pytest.mark.skipif(not FIXTURE.is_file(), reason="the real fixture is absent")
 def test_sensor_angle_profile_refuses_a_cycle_without_the_first_move(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     """A fixture whose axis 1 never moves has no first move to fit: one ``error:`` line and 2."""
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    fixture = Path(__file__).resolve().parents[2] / "shared" / "data" / "voraus-ad-fixture-4samples.parquet"
-    table = pq.read_table(fixture)
+    table = pq.read_table(FIXTURE)
     column = table.schema.get_field_index("target_velocity_1")
     still = table.set_column(column, "target_velocity_1", pa.array(np.zeros(table.num_rows), type=table.schema.field(column).type))
     path = tmp_path / "still.parquet"

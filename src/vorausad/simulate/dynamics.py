@@ -488,9 +488,6 @@ def simulate_batch(arms: list[Arm], plans: list[Plan], scenarios: list[Scenario]
     coulomb = np.empty((b, 6))
     gear_coulomb = np.empty((b, 6))
     gear_viscous = np.empty((b, 6))
-    # the gear's share of the static and kinetic friction (an extra output-side friction of the
-    # friction anomalies acts after the torque sensors: the link's, not the gear's)
-    gear_share = np.empty((b, 6))
     for i, (arm, plan, sc, ff) in enumerate(zip(arms, plans, scenarios, ffs)):
         d = arm.drive
         pad = n_max - plan.n
@@ -505,9 +502,11 @@ def simulate_batch(arms: list[Arm], plans: list[Plan], scenarios: list[Scenario]
         kd[i] = d.kd
         viscous[i] = sc.viscous_scale * d.viscous + sc.extra_viscous
         coulomb[i] = sc.coulomb_scale * d.coulomb + sc.extra_coulomb
-        gear_share[i] = sc.coulomb_scale * d.coulomb / coulomb[i]
         gear_coulomb[i] = sc.coulomb_scale * d.coulomb
         gear_viscous[i] = sc.viscous_scale * d.viscous
+    # the gear's share of the static and kinetic friction (an extra output-side friction of the
+    # friction anomalies acts after the torque sensors: the link's, not the gear's)
+    gear_share = gear_coulomb / coulomb
     inv_eps = 1.0 / arms[0].drive.friction_eps
     dt = DT
 
